@@ -1,0 +1,48 @@
+"""The ``motion-synth`` command: one entry point, one subcommand per job.
+
+Each subcommand lives in its own module, which provides
+``register(subparsers)`` adding its parser and setting ``func`` (a callable
+taking the parsed arguments and returning an exit code). Heavy imports
+(torch, rclpy) belong inside those functions so ``--help`` stays fast.
+"""
+import argparse
+import importlib
+import sys
+
+from motion_synth_node.errors import MotionSynthError
+
+# Modules providing subcommands, in the order ``--help`` lists them.
+SUBCOMMAND_MODULES = (
+)
+
+
+def build_parser():
+    """Return the top-level argument parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(
+        prog='motion-synth',
+        description='Human motion synthesis (Attention WGAN-GP): data, training, '
+                    'evaluation and demos. Run `motion-synth SUBCOMMAND --help` for details.')
+    subparsers = parser.add_subparsers(dest='command', metavar='SUBCOMMAND')
+    for module_name in SUBCOMMAND_MODULES:
+        importlib.import_module(module_name).register(subparsers)
+    return parser
+
+
+def main(argv=None):
+    """Run ``motion-synth``; return the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, 'func', None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+    except MotionSynthError as error:
+        print(f'motion-synth {args.command}: error: {error}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""The predictor interface every model sits behind, and the zero-velocity baseline (ROS-free).
+
+A predictor maps a seed window in metres (any world frame, REP-103, z up) and a
+control vector to the next horizon in the same frame. Canonicalisation,
+normalisation and the network stay inside; the synthesizer, the node and the
+evaluation only ever see metres.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from motion_synth_node.skeleton import Skeleton
+
+
+class MotionPredictor:
+    """Base class: seed (B, T_s, J, 3) + control (B, L) -> future (B, T_f, J, 3), metres.
+
+    Attributes:
+        skeleton: joint order of every array.
+        label_names: L action labels; control vectors index them.
+        fps: frame rate of seeds and futures.
+        seed_frames: T_s, frames of seed a prediction needs.
+        future_frames: T_f, frames one prediction returns.
+        seed_windows: label -> (T_s, J, 3) real seed window, so a consumer
+            can start moving before any input arrives.
+
+    """
+
+    name = 'predictor'
+
+    def __init__(self, skeleton: Skeleton, label_names, fps: float, seed_frames: int,
+                 future_frames: int, seed_windows: dict[str, np.ndarray] | None = None):
+        self.skeleton = skeleton
+        self.label_names = list(label_names)
+        self.fps = float(fps)
+        self.seed_frames = int(seed_frames)
+        self.future_frames = int(future_frames)
+        self.seed_windows = {label: np.asarray(window, dtype=np.float32)
+                             for label, window in (seed_windows or {}).items()}
+
+    @property
+    def num_labels(self) -> int:
+        """Number of action labels L."""
+        return len(self.label_names)
+
+    def label_vector(self, label: str) -> np.ndarray:
+        """Return the one-hot (L,) control for ``label``; ValueError lists the valid labels."""
+        if label not in self.label_names:
+            raise ValueError(f'unknown label {label!r}; valid labels: {", ".join(self.label_names)}')
+        vector = np.zeros(self.num_labels, dtype=np.float32)
+        vector[self.label_names.index(label)] = 1.0
+        return vector
+
+    def check_inputs(self, seed: np.ndarray, control: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Validate shapes; return float32 seed (B, T_s, J, 3) and control (B, L)."""
+        seed = np.asarray(seed, dtype=np.float32)
+        control = np.asarray(control, dtype=np.float32)
+        expected = (self.seed_frames, self.skeleton.num_joints, 3)
+        if seed.ndim != 4 or seed.shape[1:] != expected:
+            raise ValueError(f'seed must be (B, {expected[0]}, {expected[1]}, 3), got {seed.shape}')
+        if control.shape != (seed.shape[0], self.num_labels):
+            raise ValueError(f'control must be ({seed.shape[0]}, {self.num_labels}), got {control.shape}')
+        return seed, control
+
+    def predict(self, seed: np.ndarray, control: np.ndarray, generator=None) -> np.ndarray:
+        """Return the future (B, T_f, J, 3) continuing ``seed`` under ``control``.
+
+        Args:
+            seed: (B, T_s, J, 3) metres, any world frame.
+            control: (B, L) label weights (one-hot, or a blend summing to 1).
+            generator: optional torch.Generator for models that sample noise.
+
+        """
+        raise NotImplementedError
+
+
+class ZeroVelocityPredictor(MotionPredictor):
+    """Baseline: repeat the last seed frame for the whole horizon."""
+
+    name = 'zero_velocity'
+
+    def predict(self, seed, control, generator=None):
+        """Return the last seed frame repeated: (B, T_f, J, 3)."""
+        seed, control = self.check_inputs(seed, control)
+        return np.repeat(seed[:, -1:], self.future_frames, axis=1)
