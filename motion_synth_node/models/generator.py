@@ -1,0 +1,90 @@
+"""Generator G(seed, control, noise) -> future window (canonical, normalised frame)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from motion_synth_node.models.layers import (
+    ConvBlock,
+    broadcast_condition,
+    channels_to_motion,
+    motion_to_channels,
+)
+
+
+@dataclass
+class GeneratorConfig:
+    """Generator hyper-parameters.
+
+    Attributes:
+        num_joints: J.
+        num_labels: L, size of the control vector.
+        seed_frames: T_s frames in.
+        future_frames: T_f frames out.
+        hidden: channels of every convolution.
+        layers: convolutions before and after the temporal map (each).
+        kernel_size: temporal kernel of the convolutions (odd).
+        attention: self-attention after the last encoder and decoder convolution.
+        noise_dim: size of the per-window noise vector (0 = deterministic).
+        residual: predict the change from the last seed frame (else the poses).
+
+    """
+
+    num_joints: int
+    num_labels: int
+    seed_frames: int = 30
+    future_frames: int = 30
+    hidden: int = 128
+    layers: int = 2
+    kernel_size: int = 5
+    attention: bool = True
+    noise_dim: int = 8
+    residual: bool = True
+
+
+class Generator(nn.Module):
+    """Conv encoder over the seed, a learnt T_s -> T_f temporal map, conv decoder; conditioned on control.
+
+    Shapes: seed (B, T_s, J, 3) + control (B, L) [+ noise (B, Z)] -> future (B, T_f, J, 3).
+    """
+
+    def __init__(self, config: GeneratorConfig):
+        super().__init__()
+        self.config = config
+        c = config
+        condition = c.num_labels + c.noise_dim
+        encoder = []
+        for i in range(c.layers):
+            encoder.append(ConvBlock(3 * c.num_joints + condition if i == 0 else c.hidden, c.hidden,
+                                     c.kernel_size, attention=c.attention and i == c.layers - 1))
+        self.encoder = nn.Sequential(*encoder)
+        self.time_map = nn.Linear(c.seed_frames, c.future_frames)   # mixes all seed frames per channel
+        decoder = []
+        for i in range(c.layers):
+            decoder.append(ConvBlock(c.hidden + condition if i == 0 else c.hidden, c.hidden,
+                                     c.kernel_size, attention=c.attention and i == c.layers - 1))
+        self.decoder = nn.Sequential(*decoder)
+        self.head = nn.Conv1d(c.hidden, 3 * c.num_joints, c.kernel_size, padding=c.kernel_size // 2)
+        if c.residual:  # start as the zero-velocity baseline
+            nn.init.zeros_(self.head.weight)
+            nn.init.zeros_(self.head.bias)
+
+    def sample_noise(self, batch: int, device, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Return (B, Z) standard normal noise."""
+        return torch.randn(batch, self.config.noise_dim, device=device, generator=generator)
+
+    def forward(self, seed: torch.Tensor, control: torch.Tensor, noise: torch.Tensor | None = None,
+                generator: torch.Generator | None = None) -> torch.Tensor:
+        """Return the future (B, T_f, J, 3) of seed (B, T_s, J, 3) under control (B, L)."""
+        c = self.config
+        if noise is None:
+            noise = self.sample_noise(seed.shape[0], seed.device, generator)
+        condition = torch.cat([control, noise], dim=1)                               # (B, L + Z)
+        x = torch.cat([motion_to_channels(seed), broadcast_condition(condition, c.seed_frames)], 1)
+        x = self.encoder(x)                                                          # (B, H, T_s)
+        x = self.time_map(x)                                                         # (B, H, T_f)
+        x = self.decoder(torch.cat([x, broadcast_condition(condition, c.future_frames)], 1))
+        out = channels_to_motion(self.head(x), c.num_joints)                         # (B, T_f, J, 3)
+        return seed[:, -1:] + out if c.residual else out

@@ -1,0 +1,148 @@
+"""Losses equal hand-computed values; the gradient penalty agrees with finite differences."""
+import math
+
+import pytest
+import torch
+
+from motion_synth_node.losses import (
+    blend_loss,
+    classification_loss,
+    critic_loss,
+    generator_loss,
+    gradient_penalty,
+    reconstruction_loss,
+    skeleton_loss,
+)
+from motion_synth_node.models import Critic, CriticConfig
+from motion_synth_node.skeleton import Skeleton
+
+TWO_JOINTS = Skeleton(['root', 'tip'], [-1, 0])
+
+
+def two_joint_motion(tips):
+    """(1, T, 2, 3): root at the origin, tip at the given (x, y, z) per frame."""
+    tips = torch.tensor(tips, dtype=torch.float64)
+    return torch.stack([torch.zeros_like(tips), tips], dim=1)[None]
+
+
+def test_skeleton_loss_length_and_vector_forms_by_hand():
+    seed = two_joint_motion([[1.0, 0, 0], [5.0, 5, 5]])        # reference bone: first seed frame, length 1
+    future = two_joint_motion([[0, 2.0, 0], [0, 0, 1.0]])       # lengths 2 and 1, both rotated
+    # length form: mean over frames of (1 - 2)^2, (1 - 1)^2
+    assert skeleton_loss(seed, future, TWO_JOINTS).item() == pytest.approx(0.5)
+    # vector form: ||(1,0,0) - (0,2,0)||^2 = 5, ||(1,0,0) - (0,0,1)||^2 = 2
+    assert skeleton_loss(seed, future, TWO_JOINTS, form='vector').item() == pytest.approx(3.5)
+    with pytest.raises(ValueError, match='length'):
+        skeleton_loss(seed, future, TWO_JOINTS, form='angle')
+
+
+def test_blend_loss_by_hand():
+    seed = two_joint_motion([[9.0, 9, 9], [1.0, 0, 0]])
+    future = two_joint_motion([[1.0, 2, 2], [7.0, 7, 7]])
+    # last seed pose vs first future pose: root 0, tip ||(0, 2, 2)||^2 = 8
+    assert blend_loss(seed, future).item() == pytest.approx(8.0)
+    batch = torch.cat([seed, seed]), torch.cat([future, seed[:, -1:].repeat(1, 2, 1, 1)])
+    assert blend_loss(*batch).item() == pytest.approx(4.0)
+
+
+def test_classification_loss_by_hand():
+    logits = torch.tensor([[0.0, math.log(3.0)], [0.0, 0.0]])
+    control = torch.tensor([[1.0, 0.0], [0.5, 0.5]])
+    # sample 1: -log(1/4); sample 2: -(0.5 log 0.5 + 0.5 log 0.5) = log 2
+    expected = (math.log(4.0) + math.log(2.0)) / 2
+    assert classification_loss(logits, control).item() == pytest.approx(expected, rel=1e-6)
+    hard = torch.nn.functional.cross_entropy(logits[:1], torch.tensor([0]))
+    assert classification_loss(logits[:1], control[:1]).item() == pytest.approx(hard.item(), rel=1e-6)
+
+
+def test_reconstruction_and_generator_loss_by_hand():
+    seed = two_joint_motion([[1.0, 0, 0], [1.0, 0, 0]])
+    future = two_joint_motion([[1.0, 0, 1.0], [2.0, 0, 0]])
+    target = two_joint_motion([[1.0, 0, 0], [1.0, 0, 0]])
+    assert reconstruction_loss(future, target).item() == pytest.approx(2.0 / 12)
+    scores = torch.tensor([0.5, 1.5], dtype=torch.float64)
+    logits = torch.tensor([[0.0, 0.0]], dtype=torch.float64)
+    control = torch.tensor([[1.0, 0.0]], dtype=torch.float64)
+    weights = {'adversarial': 1.0, 'skeleton': 2.0, 'blend': 3.0, 'class': 4.0, 'reconstruction': 5.0}
+    loss, terms = generator_loss(scores, seed, future, TWO_JOINTS, weights, logits=logits, control=control,
+                                 target=target)
+    # adversarial -1; skeleton ((sqrt 2 - 1)^2 + 1) / 2; blend ||(0,0,1)||^2 = 1; class log 2; mse 1/6
+    skel = ((math.sqrt(2) - 1) ** 2 + 1) / 2
+    assert terms['adversarial'] == pytest.approx(-1.0)
+    assert terms['skeleton'] == pytest.approx(skel)
+    assert terms['blend'] == pytest.approx(1.0)
+    assert terms['class'] == pytest.approx(math.log(2))
+    assert loss.item() == pytest.approx(-1 + 2 * skel + 3 + 4 * math.log(2) + 5 / 6)
+    # a zero weight drops the term
+    _, terms = generator_loss(scores, seed, future, TWO_JOINTS, {**weights, 'skeleton': 0, 'blend': 0})
+    assert 'skeleton' not in terms and 'blend' not in terms
+
+
+def test_critic_loss_uses_the_standard_sign_convention():
+    def score(m):
+        return m.flatten(1).sum(dim=1)        # linear critic, gradient norm sqrt(numel) everywhere
+
+    real = torch.ones(4, 3, 2, 3)
+    fake = torch.zeros(4, 3, 2, 3)
+    loss, stats = critic_loss(score, real, fake, gp_weight=10.0)
+    penalty = (math.sqrt(18) - 1) ** 2
+    assert stats['critic_real'] == pytest.approx(18.0) and stats['critic_fake'] == 0.0
+    assert stats['wasserstein'] == pytest.approx(18.0)
+    assert stats['gradient_penalty'] == pytest.approx(penalty, rel=1e-5)
+    # minimised by the critic: fakes low, reals high
+    assert loss.item() == pytest.approx(0.0 - 18.0 + 10 * penalty, rel=1e-5)
+
+
+def tiny_critic():
+    torch.manual_seed(5)
+    return Critic(CriticConfig(num_joints=2, num_labels=2, hidden=4, layers=1, kernel_size=3)).double()
+
+
+def test_gradient_penalty_matches_finite_differences():
+    critic = tiny_critic()
+    control = torch.eye(2, dtype=torch.float64)[[0, 1, 1]]
+    real = torch.randn(3, 6, 2, 3, dtype=torch.float64)
+    fake = torch.randn(3, 6, 2, 3, dtype=torch.float64)
+
+    def score(m):
+        return critic.forward_motion(m, control)
+
+    penalty = gradient_penalty(score, real, fake, generator=torch.Generator().manual_seed(9))
+    eps = torch.rand(3, 1, 1, 1, generator=torch.Generator().manual_seed(9), dtype=torch.float64)
+    mixed = eps * real + (1 - eps) * fake
+    h = 1e-6
+    grads = torch.zeros_like(mixed)
+    flat = mixed.reshape(3, -1)
+    for b in range(3):
+        for i in range(flat.shape[1]):
+            up, down = flat.clone(), flat.clone()
+            up[b, i] += h
+            down[b, i] -= h
+            grads.reshape(3, -1)[b, i] = (score(up.reshape(mixed.shape))[b]
+                                          - score(down.reshape(mixed.shape))[b]) / (2 * h)
+    expected = ((grads.flatten(1).norm(dim=1) - 1) ** 2).mean()
+    assert penalty.item() == pytest.approx(expected.item(), rel=1e-6)
+
+
+def test_gradient_penalty_weight_gradient_matches_finite_differences():
+    critic = tiny_critic()
+    control = torch.eye(2, dtype=torch.float64)[[0, 1]]
+    real = torch.randn(2, 6, 2, 3, dtype=torch.float64)
+    fake = torch.randn(2, 6, 2, 3, dtype=torch.float64)
+
+    def penalty():
+        return gradient_penalty(lambda m: critic.forward_motion(m, control), real, fake,
+                                generator=torch.Generator().manual_seed(1))
+
+    weight = critic.features[0][0].weight
+    critic.zero_grad()
+    penalty().backward()                      # double backward through the input gradient
+    analytic = weight.grad[1, 2, 0].item()
+    h = 1e-6
+    with torch.no_grad():
+        weight[1, 2, 0] += h
+    up = penalty().item()
+    with torch.no_grad():
+        weight[1, 2, 0] -= 2 * h
+    down = penalty().item()
+    assert analytic == pytest.approx((up - down) / (2 * h), rel=1e-5, abs=1e-9)

@@ -1,0 +1,113 @@
+"""Networks: shapes for any joint count, self-attention maths, gamma at 0 and learning, bone re-projection."""
+import pytest
+import torch
+
+from motion_synth_node.models import (
+    Classifier,
+    ClassifierConfig,
+    Critic,
+    CriticConfig,
+    Generator,
+    GeneratorConfig,
+    LSTMConfig,
+    LSTMForecaster,
+    SelfAttention,
+)
+from motion_synth_node.models.bones import bone_lengths, reproject_bone_lengths
+from motion_synth_node.skeleton import Skeleton
+
+
+def chain_skeleton(joints):
+    return Skeleton([f'j{i}' for i in range(joints)], [-1] + [max(0, i - 2) for i in range(1, joints)])
+
+
+@pytest.mark.parametrize('joints', [1, 4, 15, 31])
+@pytest.mark.parametrize('attention', [True, False])
+def test_shapes_for_any_joint_count(joints, attention):
+    torch.manual_seed(0)
+    labels, batch, seed_frames, future_frames = 3, 2, 12, 7
+    seed = torch.randn(batch, seed_frames, joints, 3)
+    control = torch.eye(labels)[[0, 2]]
+    generator = Generator(GeneratorConfig(joints, labels, seed_frames, future_frames, hidden=16,
+                                          attention=attention))
+    future = generator(seed, control)
+    assert future.shape == (batch, future_frames, joints, 3)
+    critic = Critic(CriticConfig(joints, labels, hidden=16, attention=attention))
+    assert critic(seed, future, control).shape == (batch,)
+    classifier = Classifier(ClassifierConfig(joints, labels, hidden=16))
+    assert classifier(future).shape == (batch, labels)
+    lstm = LSTMForecaster(LSTMConfig(joints, labels, seed_frames, future_frames, hidden=16))
+    assert lstm(seed, control).shape == (batch, future_frames, joints, 3)
+    has_attention = any(isinstance(m, SelfAttention) for m in generator.modules())
+    assert has_attention == attention
+    assert any(isinstance(m, SelfAttention) for m in critic.modules()) == attention
+
+
+def test_residual_networks_start_as_zero_velocity():
+    seed = torch.randn(3, 10, 5, 3)
+    control = torch.eye(2)[[0, 1, 0]]
+    nets = Generator(GeneratorConfig(5, 2, 10, 6, hidden=8)), LSTMForecaster(LSTMConfig(5, 2, 10, 6, 8))
+    for net in nets:
+        future = net(seed, control)
+        assert torch.equal(future, seed[:, -1:].expand(-1, 6, -1, -1))
+
+
+def test_generator_noise_is_reproducible_with_a_torch_generator():
+    net = Generator(GeneratorConfig(4, 2, 8, 8, hidden=8, residual=False))
+    seed, control = torch.randn(2, 8, 4, 3), torch.eye(2)
+    a = net(seed, control, generator=torch.Generator().manual_seed(3))
+    b = net(seed, control, generator=torch.Generator().manual_seed(3))
+    c = net(seed, control, generator=torch.Generator().manual_seed(4))
+    assert torch.equal(a, b) and not torch.equal(a, c)
+
+
+def test_self_attention_matches_equations_1_to_3():
+    torch.manual_seed(1)
+    layer = SelfAttention(16)
+    assert layer.f.out_channels == 2 and layer.v.out_channels == 16
+    assert layer.gamma.item() == 0.0
+    x = torch.randn(2, 16, 5)
+    assert torch.equal(layer(x), x)  # gamma = 0: identity
+    with torch.no_grad():
+        layer.gamma.fill_(0.7)
+    y = layer(x)
+    wf, wg, wh, wv = (m.weight[:, :, 0] for m in (layer.f, layer.g, layer.h, layer.v))
+    for b in range(2):
+        xs = x[b]                                             # (C, N)
+        for j in range(5):
+            s = torch.stack([(wf @ xs[:, i]) @ (wg @ xs[:, j]) for i in range(5)])
+            beta = torch.exp(s) / torch.exp(s).sum()
+            o_j = wv @ sum(beta[i] * (wh @ xs[:, i]) for i in range(5))
+            torch.testing.assert_close(y[b, :, j], 0.7 * o_j + xs[:, j], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(layer.last_attention.sum(-1), torch.ones(2, 5))
+
+
+def test_gamma_moves_under_training():
+    torch.manual_seed(2)
+    net = Generator(GeneratorConfig(3, 2, 8, 8, hidden=16, residual=False))
+    gammas = [m.gamma for m in net.modules() if isinstance(m, SelfAttention)]
+    assert gammas and all(g.item() == 0.0 for g in gammas)
+    optimizer = torch.optim.Adam(net.parameters(), lr=1e-2)
+    seed, control, target = torch.randn(8, 8, 3, 3), torch.eye(2)[[0, 1] * 4], torch.randn(8, 8, 3, 3)
+    for _ in range(5):
+        optimizer.zero_grad()
+        ((net(seed, control, noise=torch.zeros(8, 8)) - target) ** 2).mean().backward()
+        optimizer.step()
+    assert all(abs(g.item()) > 1e-4 for g in gammas)
+
+
+def test_bone_reprojection_restores_reference_lengths_and_directions():
+    torch.manual_seed(3)
+    skeleton = chain_skeleton(7)
+    poses = torch.randn(4, 6, 7, 3)
+    target = torch.rand(len(skeleton.bones)) + 0.1
+    out = reproject_bone_lengths(poses, target, skeleton)
+    torch.testing.assert_close(bone_lengths(out, skeleton), target.expand(4, 6, -1))
+    torch.testing.assert_close(out[..., 0, :], poses[..., 0, :])
+    for parent, child in skeleton.bones:
+        before = poses[..., child, :] - poses[..., parent, :]
+        after = out[..., child, :] - out[..., parent, :]
+        cosine = torch.nn.functional.cosine_similarity(before, after, dim=-1)
+        torch.testing.assert_close(cosine, torch.ones_like(cosine))
+    # already-correct poses are unchanged
+    torch.testing.assert_close(reproject_bone_lengths(out, target, skeleton), out)
