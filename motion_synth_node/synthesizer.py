@@ -1,0 +1,418 @@
+"""Real-time roll-out around a MotionPredictor: seed buffers, control, playback (ROS-free).
+
+The :class:`Synthesizer` keeps, for each of N streams (skeletons), a ring
+buffer of real seed frames with their stamps, the current control (a label or
+a soft vector of label weights) and the history of its own output. Each call
+of :meth:`Synthesizer.next_horizon` builds one seed window per stream — the
+latest second of real input while it is fresh, its own output otherwise, the
+predictor's stored seed window before anything else — and runs every stream in
+ONE batched ``predict`` call. Outputs stay in the frame of their seed.
+
+:class:`Playback` turns horizons (at the model's fps) into a steady stream of
+frames at the output fps, interpolating when the two rates differ.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from motion_synth_node.predictor import MotionPredictor
+
+# Where a stream's seed window came from.
+SOURCE_INPUT = 'input'            # the latest second of real input
+SOURCE_FEEDBACK = 'feedback'      # the synthesizer's own previous output
+SOURCE_STORED = 'stored_seed'     # the predictor's stored real seed window (nothing else yet)
+
+
+class InputRejected(ValueError):
+    """A seed frame, label or control vector that was refused; ``reason`` is a short key for counters."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+class SeedBuffer:
+    """Ring buffer of one stream's real frames (J, 3) with stamps in seconds.
+
+    Frames must come with strictly increasing stamps. A gap longer than
+    ``gap_reset_s`` starts the buffer afresh, so a window never interpolates
+    across an outage.
+    """
+
+    def __init__(self, num_joints: int, span_s: float, gap_reset_s: float,
+                 max_abs_position_m: float = 100.0, capacity: int = 512):
+        self.num_joints = int(num_joints)
+        self.span_s = float(span_s)
+        self.gap_reset_s = float(gap_reset_s)
+        self.max_abs_position_m = float(max_abs_position_m)
+        self._stamps: deque[float] = deque(maxlen=capacity)
+        self._frames: deque[np.ndarray] = deque(maxlen=capacity)
+        self.latest_received: float | None = None
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    @property
+    def latest_stamp(self) -> float | None:
+        """Stamp (s) of the newest frame, or None when empty."""
+        return self._stamps[-1] if self._stamps else None
+
+    def clear(self):
+        """Drop every frame."""
+        self._stamps.clear()
+        self._frames.clear()
+        self.latest_received = None
+
+    def check(self, positions, stamp: float) -> np.ndarray:
+        """Return ``positions`` as float32 (J, 3); InputRejected says why a frame is unusable."""
+        try:
+            frame = np.asarray(positions, dtype=np.float32)
+        except (TypeError, ValueError):
+            raise InputRejected('not_numeric', 'seed frame is not numeric') from None
+        if frame.size == 0:
+            raise InputRejected('empty', 'seed frame is empty')
+        if frame.shape != (self.num_joints, 3):
+            joints = frame.shape[0] if frame.ndim >= 1 else 0
+            raise InputRejected('joint_count', f'seed frame has shape {frame.shape} ({joints} joints); '
+                                              f'expected ({self.num_joints}, 3)')
+        if not np.all(np.isfinite(frame)):
+            raise InputRejected('not_finite', 'seed frame contains NaN or Inf')
+        if np.abs(frame).max() > self.max_abs_position_m:
+            raise InputRejected('out_of_range', f'seed frame has a coordinate beyond '
+                                               f'{self.max_abs_position_m:g} m')
+        if not np.isfinite(stamp):
+            raise InputRejected('bad_stamp', f'seed stamp {stamp!r} is not finite')
+        latest = self.latest_stamp
+        if latest is not None and stamp <= latest:
+            raise InputRejected('stamp_backwards', f'seed stamp {stamp:.6f} s is not after the previous '
+                                                  f'one ({latest:.6f} s)')
+        return frame
+
+    def push(self, positions, stamp: float, received: float):
+        """Append a frame (J, 3) stamped ``stamp`` (s), received at ``received`` (s, local clock)."""
+        frame = self.check(positions, float(stamp))
+        latest = self.latest_stamp
+        if latest is not None and stamp - latest > self.gap_reset_s:
+            self.clear()
+        self._stamps.append(float(stamp))
+        self._frames.append(frame)
+        self.latest_received = float(received)
+        while len(self._stamps) > 2 and self._stamps[-1] - self._stamps[1] >= self.span_s:
+            self._stamps.popleft()
+            self._frames.popleft()
+
+    def window(self, frames: int, fps: float) -> np.ndarray:
+        """Return (frames, J, 3): the buffer resampled at ``fps``, ending at the newest frame.
+
+        Times before the oldest frame hold the oldest frame (a short buffer
+        seeds a motion that starts at rest).
+        """
+        if not self._frames:
+            raise ValueError('the seed buffer is empty')
+        stamps = np.asarray(self._stamps, dtype=np.float64)
+        data = np.stack(self._frames)                                   # (F, J, 3)
+        times = stamps[-1] - (frames - 1 - np.arange(frames)) / fps      # (frames,)
+        if len(stamps) == 1:
+            return np.repeat(data, frames, axis=0)
+        upper = np.clip(np.searchsorted(stamps, times, side='left'), 1, len(stamps) - 1)
+        lower = upper - 1
+        span = stamps[upper] - stamps[lower]
+        weight = np.clip((times - stamps[lower]) / span, 0.0, 1.0)[:, None, None]
+        return ((1.0 - weight) * data[lower] + weight * data[upper]).astype(np.float32)
+
+
+@dataclass
+class Horizon:
+    """One generated horizon for all streams.
+
+    Attributes:
+        frames: (N, H, J, 3) metres, each stream in its seed's frame, at the model fps.
+        sources: N seed sources (SOURCE_INPUT, SOURCE_FEEDBACK or SOURCE_STORED).
+        controls: (N, L) the label weights used.
+        labels: N label names, or None for a blended control.
+        seeds: (N, T_s, J, 3) the seed windows given to the predictor.
+        inference_s: wall time of the batched predict call.
+
+    """
+
+    frames: np.ndarray
+    sources: tuple[str, ...]
+    controls: np.ndarray
+    labels: tuple[str | None, ...]
+    seeds: np.ndarray
+    inference_s: float
+
+
+class _Stream:
+    def __init__(self, seeds: SeedBuffer, control: np.ndarray, label: str | None, history: np.ndarray):
+        self.seeds = seeds
+        self.control = control
+        self.label = label
+        self.history = history        # (T_s, J, 3) latest output (or the stored seed window)
+        self.started = False          # has any horizon been generated yet
+
+
+class Synthesizer:
+    """Seeded, controllable, autoregressive roll-out of a predictor for N streams.
+
+    Thread-safe: seeds and controls may arrive from other threads while
+    :meth:`next_horizon` runs (the predictor runs outside the lock).
+    """
+
+    def __init__(self, predictor: MotionPredictor, num_streams: int = 1, horizon_frames: int | None = None,
+                 seed_timeout_s: float = 0.5, default_label: str | None = None,
+                 max_abs_position_m: float = 100.0, clock=time.monotonic, generator=None):
+        """Wrap ``predictor``.
+
+        Args:
+            predictor: any MotionPredictor (metres in, metres out, same frame).
+            num_streams: N skeletons served by one batched predict call.
+            horizon_frames: H frames of each prediction used (1..T_f; default T_f); the
+                next horizon starts where these end.
+            seed_timeout_s: real input older than this (by receive time) is stale and
+                the synthesizer continues from its own output.
+            default_label: initial label of every stream (default: the first label with
+                a stored seed window).
+            max_abs_position_m: seed coordinates beyond this are rejected.
+            clock: monotonic clock (s) for freshness, injectable for tests.
+            generator: optional torch.Generator passed to ``predict``.
+
+        """
+        if num_streams < 1:
+            raise ValueError(f'num_streams must be >= 1, got {num_streams}')
+        if not predictor.seed_windows:
+            raise ValueError(f'predictor {predictor.name!r} has no stored seed windows to start from')
+        horizon_frames = predictor.future_frames if horizon_frames is None else int(horizon_frames)
+        if not 1 <= horizon_frames <= predictor.future_frames:
+            raise ValueError(f'horizon_frames must be in 1..{predictor.future_frames} (the model predicts '
+                             f'{predictor.future_frames} frames), got {horizon_frames}')
+        if seed_timeout_s <= 0:
+            raise ValueError(f'seed_timeout_s must be > 0, got {seed_timeout_s}')
+        self.predictor = predictor
+        self.horizon_frames = horizon_frames
+        self.seed_timeout_s = float(seed_timeout_s)
+        self.clock = clock
+        self.generator = generator
+        self._lock = threading.Lock()
+        if default_label is None:
+            default_label = next(label for label in predictor.label_names if label in predictor.seed_windows)
+        control = self._label_control(default_label)
+        self.default_label = default_label
+        span_s = (predictor.seed_frames + 1) / predictor.fps
+        joints = predictor.skeleton.num_joints
+        self._streams = [
+            _Stream(SeedBuffer(joints, span_s, self.seed_timeout_s, max_abs_position_m),
+                    control.copy(), default_label, self._stored_window(default_label))
+            for _ in range(num_streams)]
+
+    # -- properties ---------------------------------------------------------------------------------
+    @property
+    def num_streams(self) -> int:
+        """Number of streams N."""
+        return len(self._streams)
+
+    @property
+    def label_names(self) -> list[str]:
+        """The predictor's L labels."""
+        return self.predictor.label_names
+
+    @property
+    def fps(self) -> float:
+        """Frame rate of every horizon (the model's)."""
+        return self.predictor.fps
+
+    @property
+    def horizon_s(self) -> float:
+        """Duration of one horizon in seconds."""
+        return self.horizon_frames / self.predictor.fps
+
+    # -- input --------------------------------------------------------------------------------------
+    def push_seed(self, positions, stamp: float, stream: int = 0, received: float | None = None):
+        """Add a real frame (J, 3) metres stamped ``stamp`` seconds; InputRejected says why not."""
+        state = self._stream(stream)
+        received = self.clock() if received is None else received
+        with self._lock:
+            state.seeds.push(positions, stamp, received)
+
+    def set_label(self, label: str, stream: int | None = None):
+        """Switch to ``label`` from the next horizon on; InputRejected lists the valid labels."""
+        control = self._label_control(label)
+        with self._lock:
+            for state in self._targets(stream):
+                state.control, state.label = control.copy(), label
+
+    def set_control(self, weights, stream: int | None = None):
+        """Blend labels with (L,) non-negative weights (normalised to sum 1) from the next horizon on."""
+        try:
+            vector = np.asarray(weights, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise InputRejected('bad_control', 'control vector is not numeric') from None
+        count = self.predictor.num_labels
+        if vector.size != count:
+            raise InputRejected('bad_control', f'control vector has {vector.size} weights; expected {count} '
+                                              f'(one per label: {", ".join(self.label_names)})')
+        if not np.all(np.isfinite(vector)) or np.any(vector < 0) or vector.sum() <= 0:
+            raise InputRejected('bad_control', 'control weights must be finite, >= 0 and not all zero')
+        vector = (vector / vector.sum()).astype(np.float32)
+        hot = np.flatnonzero(vector > 1.0 - 1e-6)
+        label = self.label_names[hot[0]] if hot.size == 1 else None
+        with self._lock:
+            for state in self._targets(stream):
+                state.control, state.label = vector.copy(), label
+
+    def control(self, stream: int = 0) -> np.ndarray:
+        """Return the (L,) control the next horizon of ``stream`` uses."""
+        with self._lock:
+            return self._stream(stream).control.copy()
+
+    def label(self, stream: int = 0) -> str | None:
+        """Return the current label of ``stream``, or None for a blend."""
+        with self._lock:
+            return self._stream(stream).label
+
+    def seed_is_fresh(self, stream: int = 0, now: float | None = None) -> bool:
+        """Whether ``stream`` has real input received within ``seed_timeout_s``."""
+        now = self.clock() if now is None else now
+        with self._lock:
+            return self._is_fresh(self._stream(stream), now)
+
+    def reset(self, stream: int | None = None):
+        """Forget input and output: restart from the stored seed window of the current label."""
+        with self._lock:
+            for state in self._targets(stream):
+                state.seeds.clear()
+                state.history = self._stored_window(state.label or self.default_label)
+                state.started = False
+
+    # -- generation ---------------------------------------------------------------------------------
+    def next_horizon(self, now: float | None = None) -> Horizon:
+        """Generate the next H frames of every stream in one batched predict call."""
+        now = self.clock() if now is None else now
+        predictor = self.predictor
+        with self._lock:
+            seeds, sources = [], []
+            for state in self._streams:
+                if self._is_fresh(state, now):
+                    seeds.append(state.seeds.window(predictor.seed_frames, predictor.fps))
+                    sources.append(SOURCE_INPUT)
+                else:
+                    seeds.append(state.history)
+                    sources.append(SOURCE_FEEDBACK if state.started else SOURCE_STORED)
+            seed = np.stack(seeds).astype(np.float32)                   # (N, T_s, J, 3)
+            controls = np.stack([state.control for state in self._streams])   # (N, L)
+            labels = tuple(state.label for state in self._streams)
+        start = time.perf_counter()
+        future = np.asarray(predictor.predict(seed, controls, generator=self.generator), dtype=np.float32)
+        inference_s = time.perf_counter() - start
+        expected = (self.num_streams, predictor.future_frames, predictor.skeleton.num_joints, 3)
+        if future.shape != expected:
+            raise RuntimeError(f'predictor {predictor.name!r} returned {future.shape}, expected {expected}')
+        frames = future[:, :self.horizon_frames]                        # (N, H, J, 3)
+        with self._lock:
+            for index, state in enumerate(self._streams):
+                timeline = np.concatenate([seed[index], frames[index]], axis=0)
+                state.history = timeline[-predictor.seed_frames:].copy()
+                state.started = True
+        return Horizon(frames=frames, sources=tuple(sources), controls=controls, labels=labels,
+                       seeds=seed, inference_s=inference_s)
+
+    # -- helpers ------------------------------------------------------------------------------------
+    def _label_control(self, label) -> np.ndarray:
+        if not isinstance(label, str) or label not in self.predictor.label_names:
+            raise InputRejected('unknown_label', f'unknown label {label!r}; valid labels: '
+                                                f'{", ".join(self.predictor.label_names)}')
+        return self.predictor.label_vector(label)
+
+    def _stored_window(self, label: str) -> np.ndarray:
+        windows = self.predictor.seed_windows
+        window = windows.get(label)
+        if window is None:
+            window = windows[next(iter(windows))]
+        window = np.asarray(window, dtype=np.float32)
+        expected = (self.predictor.seed_frames, self.predictor.skeleton.num_joints, 3)
+        if window.shape != expected:
+            raise ValueError(f'stored seed window of {label!r} is {window.shape}, expected {expected}')
+        return window.copy()
+
+    def _stream(self, stream: int) -> _Stream:
+        if not 0 <= stream < len(self._streams):
+            raise IndexError(f'stream {stream} out of range 0..{len(self._streams) - 1}')
+        return self._streams[stream]
+
+    def _targets(self, stream: int | None) -> list[_Stream]:
+        return list(self._streams) if stream is None else [self._stream(stream)]
+
+    def _is_fresh(self, state: _Stream, now: float) -> bool:
+        received = state.seeds.latest_received
+        return received is not None and len(state.seeds) > 0 and now - received <= self.seed_timeout_s
+
+
+class Playback:
+    """Frames generated at ``model_fps`` played out at ``output_fps``, one frame per call.
+
+    Horizons are appended to one continuous timeline; :meth:`next_frame`
+    samples it every 1/output_fps (linear interpolation between model frames).
+    When the timeline runs dry the last frame is held and ``underruns`` counts
+    it; playback resumes where it stopped once a new horizon arrives.
+    """
+
+    def __init__(self, model_fps: float, output_fps: float):
+        if model_fps <= 0 or output_fps <= 0:
+            raise ValueError(f'frame rates must be > 0, got {model_fps} and {output_fps}')
+        self.step = float(model_fps) / float(output_fps)   # model frames per output frame
+        self.model_fps = float(model_fps)
+        self._frames: np.ndarray | None = None            # (N, F, J, 3)
+        self._position = 0.0                               # index into _frames of the next output frame
+        self._last: np.ndarray | None = None
+        self.underruns = 0
+        self.frames_out = 0
+        self._lock = threading.Lock()
+
+    def append(self, frames: np.ndarray):
+        """Append a horizon (N, H, J, 3) after everything queued."""
+        frames = np.asarray(frames, dtype=np.float32)
+        with self._lock:
+            if self._frames is None:
+                self._frames = frames.copy()
+                return
+            drop = max(int(np.floor(self._position)) - 1, 0)   # keep one frame behind for interpolation
+            self._frames = np.concatenate([self._frames[:, drop:], frames], axis=1)
+            self._position -= drop
+
+    @property
+    def remaining_s(self) -> float:
+        """Seconds of queued motion from the next output frame on (0 when empty)."""
+        with self._lock:
+            if self._frames is None or self._position > self._frames.shape[1] - 1 + 1e-9:
+                return 0.0
+            return (self._frames.shape[1] - self._position) / self.model_fps
+
+    def next_frame(self) -> np.ndarray | None:
+        """Return the next (N, J, 3) output frame; None before the first horizon."""
+        with self._lock:
+            if self._frames is None:
+                return None
+            last_index = self._frames.shape[1] - 1
+            if self._position > last_index + 1e-9:
+                self.underruns += 1
+                frame = self._frames[:, -1]
+            else:
+                lower = int(np.floor(self._position))
+                weight = self._position - lower
+                frame = self._frames[:, lower]
+                if weight > 1e-9 and lower < last_index:
+                    frame = (1.0 - weight) * frame + weight * self._frames[:, lower + 1]
+                self._position += self.step
+            self.frames_out += 1
+            self._last = np.asarray(frame, dtype=np.float32)
+            return self._last.copy()
+
+    def clear(self):
+        """Drop every queued frame."""
+        with self._lock:
+            self._frames, self._position, self._last = None, 0.0, None

@@ -1,0 +1,294 @@
+"""Synthesizer and Playback (ROS-free): seed buffer, control, roll-out, batching, frames."""
+import numpy as np
+import pytest
+
+from motion_synth_node.predictor import MotionPredictor, ZeroVelocityPredictor
+from motion_synth_node.skeleton import Skeleton
+from motion_synth_node.synthesizer import (
+    SOURCE_FEEDBACK,
+    SOURCE_INPUT,
+    SOURCE_STORED,
+    InputRejected,
+    Playback,
+    SeedBuffer,
+    Synthesizer,
+)
+
+SKELETON = Skeleton(['root', 'spine', 'head', 'left_hip', 'right_hip'], [-1, 0, 1, 0, 0],
+                    mirror_pairs=[(3, 4)], heading_joints=(3, 4))
+LABELS = ['run', 'walk']
+SPEED = {'run': 3.0, 'walk': 1.0}   # m/s along x, what LabelSpeedPredictor does per label
+FPS = 30.0
+T = 30
+
+
+def pose(x=0.0, y=0.0):
+    """(J, 3) standing pose with the root at (x, y, 1)."""
+    base = np.array([[0, 0, 1.0], [0, 0, 1.3], [0, 0, 1.6], [0, 0.1, 1.0], [0, -0.1, 1.0]], np.float32)
+    return base + np.array([x, y, 0], np.float32)
+
+
+def walk_window(start_x=0.0, speed=1.0, frames=T):
+    """(frames, J, 3) walking forward at ``speed`` from ``start_x``."""
+    return np.stack([pose(start_x + speed * i / FPS) for i in range(frames)])
+
+
+class LabelSpeedPredictor(MotionPredictor):
+    """Deterministic test model: translate the last seed frame along x at the control's speed."""
+
+    name = 'label_speed'
+
+    def __init__(self):
+        super().__init__(SKELETON, LABELS, FPS, T, T,
+                         seed_windows={'walk': walk_window(speed=1.0), 'run': walk_window(-2.0, 3.0)})
+        self.calls = []
+
+    def predict(self, seed, control, generator=None):
+        seed, control = self.check_inputs(seed, control)
+        self.calls.append((seed.copy(), control.copy()))
+        speed = control @ np.array([SPEED[label] for label in self.label_names], np.float32)   # (B,)
+        steps = np.arange(1, self.future_frames + 1, dtype=np.float32) / self.fps                # (T_f,)
+        offset = np.zeros((seed.shape[0], self.future_frames, 1, 3), np.float32)
+        offset[..., 0] = (speed[:, None] * steps[None, :])[..., None]
+        return seed[:, -1:] + offset
+
+
+class FakeClock:
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        return self.now
+
+
+def make(**kwargs):
+    clock = FakeClock()
+    predictor = LabelSpeedPredictor()
+    return Synthesizer(predictor, clock=clock, default_label='walk', **kwargs), predictor, clock
+
+
+def root_speed(frames):
+    """Mean root speed (m/s) along x of (..., H, J, 3) frames."""
+    return float(np.mean(np.diff(frames[..., 0, 0], axis=-1)) * FPS)
+
+
+def test_starts_from_the_stored_seed_then_feeds_back_continuously():
+    synth, predictor, _ = make()
+    first = synth.next_horizon()
+    assert first.sources == (SOURCE_STORED,)
+    np.testing.assert_allclose(first.seeds[0], predictor.seed_windows['walk'])
+    assert first.frames.shape == (1, T, SKELETON.num_joints, 3)
+    second = synth.next_horizon()
+    assert second.sources == (SOURCE_FEEDBACK,)
+    # the second seed is the end of the first output, and the motion continues without a jump
+    np.testing.assert_allclose(second.seeds[0, -1], first.frames[0, -1])
+    step = second.frames[0, 0, 0, 0] - first.frames[0, -1, 0, 0]
+    assert step == pytest.approx(1.0 / FPS, abs=1e-5)
+    assert root_speed(np.concatenate([first.frames, second.frames], axis=1)) == pytest.approx(1.0, rel=1e-4)
+
+
+def test_fresh_real_input_seeds_the_next_horizon_in_its_own_frame():
+    synth, predictor, clock = make()
+    synth.next_horizon()
+    real = walk_window(start_x=5.0, speed=0.5)          # somewhere else in the world
+    for index, frame in enumerate(real):
+        synth.push_seed(frame, stamp=10.0 + index / FPS)
+    horizon = synth.next_horizon()
+    assert horizon.sources == (SOURCE_INPUT,)
+    np.testing.assert_allclose(horizon.seeds[0], real, atol=1e-5)
+    # output continues from the latest real frame, in the seed's frame
+    assert horizon.frames[0, 0, 0, 0] == pytest.approx(real[-1, 0, 0] + 1.0 / FPS, abs=1e-5)
+
+
+def test_stale_input_falls_back_to_own_output_so_motion_continues():
+    synth, _, clock = make(seed_timeout_s=0.5)
+    for index, frame in enumerate(walk_window(start_x=5.0)):
+        synth.push_seed(frame, stamp=index / FPS)
+    assert synth.seed_is_fresh()
+    from_input = synth.next_horizon()
+    clock.now += 0.6
+    assert not synth.seed_is_fresh()
+    continued = synth.next_horizon()
+    assert continued.sources == (SOURCE_FEEDBACK,)
+    np.testing.assert_allclose(continued.seeds[0, -1], from_input.frames[0, -1])
+    assert continued.frames[0, -1, 0, 0] > from_input.frames[0, -1, 0, 0]   # still moving
+
+
+def test_seed_window_is_resampled_by_stamp():
+    synth, _, _ = make()
+    for index in range(40):                              # 60 Hz input, x = t
+        synth.push_seed(pose(x=index / 60.0), stamp=index / 60.0)
+    window = synth.next_horizon().seeds[0]
+    latest = 39 / 60.0
+    expected_x = latest - (T - 1 - np.arange(T)) / FPS
+    expected_x = np.maximum(expected_x, 0.0)             # before the oldest frame: hold it
+    np.testing.assert_allclose(window[:, 0, 0], expected_x, atol=1e-5)
+
+
+def test_a_short_buffer_holds_its_oldest_frame():
+    buffer = SeedBuffer(SKELETON.num_joints, span_s=1.1, gap_reset_s=0.5)
+    buffer.push(pose(1.0), stamp=0.0, received=0.0)
+    np.testing.assert_allclose(buffer.window(T, FPS), np.repeat(pose(1.0)[None], T, axis=0))
+    buffer.push(pose(2.0), stamp=0.1, received=0.1)
+    window = buffer.window(T, FPS)
+    assert window[0, 0, 0] == pytest.approx(1.0) and window[-1, 0, 0] == pytest.approx(2.0)
+
+
+def test_a_gap_in_the_input_restarts_the_buffer():
+    buffer = SeedBuffer(SKELETON.num_joints, span_s=1.1, gap_reset_s=0.5)
+    for index in range(10):
+        buffer.push(pose(0.0), stamp=index / FPS, received=0.0)
+    buffer.push(pose(3.0), stamp=5.0, received=5.0)
+    assert len(buffer) == 1
+    assert np.allclose(buffer.window(T, FPS)[:, 0, 0], 3.0)
+
+
+def test_buffer_keeps_about_one_second():
+    buffer = SeedBuffer(SKELETON.num_joints, span_s=(T + 1) / FPS, gap_reset_s=0.5)
+    for index in range(300):
+        buffer.push(pose(index / FPS), stamp=index / FPS, received=index / FPS)
+    assert T <= len(buffer) <= T + 3
+
+
+@pytest.mark.parametrize(('frame', 'stamp', 'reason'), [
+    (np.zeros((4, 3)), 1.0, 'joint_count'),
+    (np.zeros((5, 2)), 1.0, 'joint_count'),
+    (np.zeros((0, 3)), 1.0, 'empty'),
+    (np.full((5, 3), np.nan), 1.0, 'not_finite'),
+    (np.full((5, 3), np.inf), 1.0, 'not_finite'),
+    (np.full((5, 3), 1e6), 1.0, 'out_of_range'),
+    (pose(), 0.5, 'stamp_backwards'),
+    (pose(), 1.0, 'stamp_backwards'),
+    (pose(), float('nan'), 'bad_stamp'),
+    ('not a pose', 2.0, 'not_numeric'),
+])
+def test_bad_seed_frames_are_rejected_with_a_reason(frame, stamp, reason):
+    synth, _, _ = make()
+    synth.push_seed(pose(), stamp=1.0)
+    with pytest.raises(InputRejected) as caught:
+        synth.push_seed(frame, stamp=stamp)
+    assert caught.value.reason == reason
+    assert str(caught.value)
+    assert synth.next_horizon().seeds[0, -1] == pytest.approx(pose())   # the good frame is still there
+
+
+def test_label_change_takes_effect_at_the_next_horizon():
+    synth, _, _ = make()
+    assert root_speed(synth.next_horizon().frames) == pytest.approx(1.0, rel=1e-4)
+    synth.set_label('run')
+    assert synth.label() == 'run'
+    np.testing.assert_array_equal(synth.control(), [1.0, 0.0])
+    assert root_speed(synth.next_horizon().frames) == pytest.approx(3.0, rel=1e-4)
+
+
+def test_unknown_label_is_rejected_listing_valid_ones():
+    synth, _, _ = make()
+    with pytest.raises(InputRejected, match='valid labels: run, walk') as caught:
+        synth.set_label('moonwalk')
+    assert caught.value.reason == 'unknown_label'
+    assert synth.label() == 'walk'
+
+
+def test_soft_control_vector_blends_and_is_validated():
+    synth, _, _ = make()
+    synth.set_control([1.0, 3.0])                      # 25 % run, 75 % walk -> 1.5 m/s
+    np.testing.assert_allclose(synth.control(), [0.25, 0.75])
+    assert synth.label() is None
+    assert root_speed(synth.next_horizon().frames) == pytest.approx(1.5, rel=1e-4)
+    synth.set_control([0.0, 2.0])
+    assert synth.label() == 'walk'
+    for bad in ([1.0], [1.0, 2.0, 3.0], [-1.0, 2.0], [0.0, 0.0], [np.nan, 1.0], 'x'):
+        with pytest.raises(InputRejected) as caught:
+            synth.set_control(bad)
+        assert caught.value.reason == 'bad_control'
+    np.testing.assert_allclose(synth.control(), [0.0, 1.0])
+
+
+def test_streams_share_one_batched_predict_call_and_stay_independent():
+    synth, predictor, _ = make(num_streams=3)
+    synth.set_label('run', stream=2)
+    real = walk_window(start_x=-4.0)
+    for index, frame in enumerate(real):
+        synth.push_seed(frame, stamp=index / FPS, stream=1)
+    horizon = synth.next_horizon()
+    assert len(predictor.calls) == 1
+    assert predictor.calls[0][0].shape == (3, T, SKELETON.num_joints, 3)
+    assert horizon.frames.shape == (3, T, SKELETON.num_joints, 3)
+    assert horizon.sources == (SOURCE_STORED, SOURCE_INPUT, SOURCE_STORED)
+    assert horizon.labels == ('walk', 'walk', 'run')
+    assert root_speed(horizon.frames[0]) == pytest.approx(1.0, rel=1e-4)
+    assert root_speed(horizon.frames[2]) == pytest.approx(3.0, rel=1e-4)
+    assert horizon.frames[1, 0, 0, 0] == pytest.approx(real[-1, 0, 0] + 1 / FPS, abs=1e-5)
+    with pytest.raises(IndexError):
+        synth.push_seed(pose(), stamp=1.0, stream=3)
+
+
+def test_shorter_horizon_feeds_back_only_the_frames_it_used():
+    synth, _, _ = make(horizon_frames=10)
+    first = synth.next_horizon()
+    second = synth.next_horizon()
+    assert first.frames.shape[1] == 10
+    np.testing.assert_allclose(second.seeds[0, -1], first.frames[0, -1])
+    np.testing.assert_allclose(second.seeds[0, -11], first.seeds[0, -1])
+    assert synth.horizon_s == pytest.approx(10 / FPS)
+    with pytest.raises(ValueError, match='horizon_frames'):
+        make(horizon_frames=31)
+
+
+def test_reset_returns_to_the_stored_seed_of_the_current_label():
+    synth, predictor, _ = make()
+    synth.next_horizon()
+    synth.set_label('run')
+    synth.reset()
+    horizon = synth.next_horizon()
+    assert horizon.sources == (SOURCE_STORED,)
+    np.testing.assert_allclose(horizon.seeds[0], predictor.seed_windows['run'])
+
+
+def test_zero_velocity_predictor_runs_end_to_end():
+    window = walk_window()
+    predictor = ZeroVelocityPredictor(SKELETON, LABELS, FPS, T, T, seed_windows={'walk': window})
+    synth = Synthesizer(predictor)
+    assert synth.default_label == 'walk'                 # the first label with a stored window
+    horizon = synth.next_horizon()
+    assert np.allclose(horizon.frames[0], window[-1])
+
+
+def test_needs_a_stored_seed_window():
+    predictor = ZeroVelocityPredictor(SKELETON, LABELS, FPS, T, T)
+    with pytest.raises(ValueError, match='no stored seed windows'):
+        Synthesizer(predictor)
+
+
+def test_playback_at_the_model_rate_plays_every_frame_in_order():
+    playback = Playback(model_fps=30, output_fps=30)
+    assert playback.next_frame() is None
+    horizon = walk_window()[None]                        # (1, 30, J, 3)
+    playback.append(horizon)
+    assert playback.remaining_s == pytest.approx(1.0)
+    frames = [playback.next_frame() for _ in range(30)]
+    np.testing.assert_allclose(np.stack(frames, axis=1), horizon)
+    assert playback.remaining_s == 0.0
+    assert playback.underruns == 0
+
+
+def test_playback_interpolates_to_a_higher_rate():
+    playback = Playback(model_fps=30, output_fps=60)
+    playback.append(walk_window()[None])
+    frames = np.stack([playback.next_frame() for _ in range(59)], axis=1)
+    assert root_speed(frames) == pytest.approx(0.5, rel=1e-4)    # half the model step per output frame
+    assert frames[0, 1, 0, 0] == pytest.approx(0.5 / FPS)
+
+
+def test_playback_underrun_holds_the_last_frame_and_resumes_in_order():
+    playback = Playback(model_fps=30, output_fps=30)
+    window = walk_window(frames=60)
+    playback.append(window[None, :30])
+    for _ in range(30):
+        playback.next_frame()
+    held = playback.next_frame()
+    assert playback.underruns == 1
+    np.testing.assert_allclose(held[0], window[29])
+    playback.append(window[None, 30:])
+    np.testing.assert_allclose(playback.next_frame()[0], window[30])
+    assert playback.frames_out == 32
