@@ -1,0 +1,191 @@
+"""DeepMimic motion files (as shipped in ``pybullet_data/data/motions/``) -> clips.
+
+A DeepMimic motion is JSON: ``Loop`` (``wrap`` = cyclic, ``none``) and
+``Frames``, each ``[duration, root position (3), root quaternion (4, w x y z),
+then one entry per moving URDF joint in file order: a quaternion (4, w x y z)
+for a spherical joint, an angle (1, radians) for a revolute one]``. Positions
+are computed with our own forward kinematics of ``humanoid/humanoid.urdf`` at
+pybullet's scale 0.25 (metres; checked against pybullet to < 1 mm in the
+tests) and converted from DeepMimic's y-up frame to REP-103 (x forward, y
+left, z up).
+
+The humanoid skeleton has 15 joints: the URDF's links, without ``base`` (a
+duplicate of the root link, joined to it by a fixed joint with zero offset),
+the root link renamed ``pelvis``; a joint's position is its link frame's
+origin, so ``neck`` is the base of the head and the wrists are end effectors.
+"""
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from motion_synth_node.data.clip import Clip
+from motion_synth_node.data.labels import label_from_path, take_from_path
+from motion_synth_node.data.urdf import JOINT_DOFS, UrdfModel
+from motion_synth_node.errors import MotionDataError
+from motion_synth_node.skeleton import Skeleton
+
+#: pybullet's globalScaling for the DeepMimic humanoid (URDF units -> metres)
+HUMANOID_SCALE = 0.25
+#: rotation taking DeepMimic's y-up frame (x forward, z right) to REP-103 (x forward, y left, z up)
+Y_UP_TO_REP103 = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+_ROOT_LINK_RENAMES = {'root': 'pelvis'}
+
+
+def pybullet_data_path() -> Path:
+    """Return the installed ``pybullet_data`` folder."""
+    try:
+        import pybullet_data
+    except ImportError:
+        raise MotionDataError('pybullet is not installed (pip install pybullet) so its clips are '
+                              'unavailable') from None
+    return Path(pybullet_data.getDataPath())
+
+
+def pybullet_clip_paths() -> list[Path]:
+    """Return the humanoid DeepMimic clips in pybullet_data, ``walker/`` included (not the dog)."""
+    motions = pybullet_data_path() / 'data' / 'motions'
+    paths = sorted(motions.glob('humanoid3d_*.txt')) + sorted((motions / 'walker').glob('*.txt'))
+    if not paths:
+        raise MotionDataError(f'{motions}: no humanoid DeepMimic clips found')
+    return paths
+
+
+def humanoid_urdf_path() -> Path:
+    """Return pybullet_data's ``humanoid/humanoid.urdf``."""
+    return pybullet_data_path() / 'humanoid' / 'humanoid.urdf'
+
+
+@lru_cache(maxsize=4)
+def _humanoid(urdf_path: str, scale: float) -> tuple[UrdfModel, Skeleton, tuple[str, ...]]:
+    """Return the URDF model, its Skeleton and the URDF link behind each skeleton joint."""
+    model = UrdfModel.load(urdf_path, scale=scale)
+    joint_of_child = {joint.child: joint for joint in model.joints}
+    # the base link is dropped when a fixed joint with zero offset attaches the root link to it
+    first = joint_of_child.get(model.links[1]) if len(model.links) > 1 else None
+    drop_base = (first is not None and first.parent == model.base and first.type == 'fixed'
+                 and not first.origin_xyz.any())
+    links = model.links[1:] if drop_base else model.links
+    index = {link: i for i, link in enumerate(links)}
+    parents = [-1]
+    for link in links[1:]:
+        parent = joint_of_child[link].parent
+        parents.append(index[parent])
+    names = [_ROOT_LINK_RENAMES.get(link, link) if i == 0 else link for i, link in enumerate(links)]
+    mirror_pairs = [(names.index(name), names.index('right_' + name[5:]))
+                    for name in names if name.startswith('left_') and 'right_' + name[5:] in names]
+    heading = ((names.index('left_hip'), names.index('right_hip'))
+               if {'left_hip', 'right_hip'} <= set(names) else None)
+    skeleton = Skeleton(names, parents, mirror_pairs=mirror_pairs, heading_joints=heading)
+    return model, skeleton, tuple(links)
+
+
+def humanoid_skeleton(urdf_path: str | Path | None = None, scale: float = HUMANOID_SCALE) -> Skeleton:
+    """Return the 15-joint skeleton of the DeepMimic humanoid."""
+    return _humanoid(str(urdf_path or humanoid_urdf_path()), float(scale))[1]
+
+
+def read_deepmimic(path: str | Path) -> tuple[np.ndarray, bool]:
+    """Return the raw frames (N, D) float64 and whether the motion loops; MotionDataError on bad files."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as error:
+        raise MotionDataError(f'{path}: cannot read: {error}') from None
+    except json.JSONDecodeError as error:
+        raise MotionDataError(f'{path}: not valid DeepMimic JSON (truncated?): {error}') from None
+    if not isinstance(data, dict) or 'Frames' not in data:
+        raise MotionDataError(f'{path}: not a DeepMimic motion (no "Frames" list)')
+    frames = data['Frames']
+    if not isinstance(frames, list) or not frames:
+        raise MotionDataError(f'{path}: "Frames" is empty; the clip has no frames')
+    widths = {len(frame) if isinstance(frame, list) else -1 for frame in frames}
+    if len(widths) != 1:
+        raise MotionDataError(f'{path}: frames have different lengths {sorted(widths)}')
+    try:
+        array = np.array(frames, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise MotionDataError(f'{path}: "Frames" holds non-numeric values') from None
+    if not np.isfinite(array).all():
+        row = int(np.nonzero(~np.isfinite(array).all(axis=1))[0][0])
+        raise MotionDataError(f'{path}: NaN or infinite value in frame {row}')
+    loop = str(data.get('Loop', 'none')).lower()
+    if loop not in ('wrap', 'none', 'clamp'):
+        raise MotionDataError(f'{path}: unknown "Loop" value {data.get("Loop")!r} (expected wrap or none)')
+    return array, loop == 'wrap'
+
+
+def _quaternions(values, path, what):
+    """(N, 4) w x y z -> Rotation; MotionDataError on zero quaternions."""
+    norms = np.linalg.norm(values, axis=1)
+    if (norms < 1e-6).any():
+        raise MotionDataError(f'{path}: zero quaternion for {what} in frame {int(np.argmax(norms < 1e-6))}')
+    return Rotation.from_quat(values, scalar_first=True)
+
+
+def deepmimic_fk(frames: np.ndarray, urdf_path: str | Path | None = None, scale: float = HUMANOID_SCALE,
+                 source: str = '<frames>', y_up: bool = False) -> tuple[np.ndarray, dict]:
+    """Forward kinematics of DeepMimic frames (N, D).
+
+    Returns joint positions (N, J, 3) in metres, REP-103 frame (or DeepMimic's
+    y-up frame when ``y_up``), and link name -> (position (N, 3), rotation
+    (N, 3, 3)) of every URDF link frame in the same frame.
+    """
+    model, skeleton, links = _humanoid(str(urdf_path or humanoid_urdf_path()), float(scale))
+    moving = model.moving_joints
+    expected = 8 + sum(JOINT_DOFS[joint.type] for joint in moving)
+    if frames.ndim != 2 or frames.shape[1] != expected:
+        raise MotionDataError(f'{source}: frames have {frames.shape[-1]} values, the humanoid needs '
+                              f'{expected} (duration, root position 3, root quaternion 4, then '
+                              + ', '.join(f'{j.name} {JOINT_DOFS[j.type]}' for j in moving) + ')')
+    base_rotation = _quaternions(frames[:, 4:8], source, 'the root').as_matrix()
+    rotations, column = {}, 8
+    for joint in moving:
+        if joint.type == 'spherical':
+            rotations[joint.name] = _quaternions(frames[:, column:column + 4], source, joint.name).as_matrix()
+            column += 4
+        else:
+            angle = frames[:, column:column + 1]
+            rotations[joint.name] = Rotation.from_rotvec(angle * joint.axis).as_matrix()
+            column += 1
+    world = model.forward_kinematics(frames[:, 1:4], base_rotation, rotations)
+    if not y_up:
+        world = {link: (position @ Y_UP_TO_REP103.T, Y_UP_TO_REP103 @ rotation)
+                 for link, (position, rotation) in world.items()}
+    positions = np.stack([world[link][0] for link in links], axis=1)
+    return positions, world
+
+
+def load_deepmimic(path: str | Path, label: str | None = None, take: str | None = None,
+                   urdf_path: str | Path | None = None, scale: float = HUMANOID_SCALE) -> Clip:
+    """Load one DeepMimic humanoid motion file as a Clip at its own frame rate.
+
+    Frames of unequal duration are linearly resampled to the median frame
+    duration. The label comes from the file name unless given.
+    """
+    path = Path(path)
+    frames, cyclic = read_deepmimic(path)
+    positions, _ = deepmimic_fk(frames, urdf_path, scale, source=str(path))
+    durations = frames[:-1, 0]
+    if len(frames) > 1 and (durations <= 0).any():
+        raise MotionDataError(f'{path}: frame {int(np.argmax(durations <= 0))} has a non-positive duration')
+    period = float(np.median(durations)) if len(frames) > 1 else 1.0 / 30.0
+    times = np.concatenate([[0.0], np.cumsum(durations)])
+    if len(frames) > 1 and np.abs(durations - period).max() > 1e-3 * period:
+        count = int(round(times[-1] / period)) + 1
+        uniform = np.linspace(0.0, times[-1], count)
+        period = times[-1] / (count - 1)
+        flat = positions.reshape(len(frames), -1)
+        positions = np.stack([np.interp(uniform, times, flat[:, k]) for k in range(flat.shape[1])], axis=1)
+        positions = positions.reshape(count, -1, 3)
+    skeleton = humanoid_skeleton(urdf_path, scale)
+    fps = 1.0 / period
+    if abs(fps - round(fps)) < 0.01:  # durations are stored rounded (0.033332 s for 30 fps)
+        fps = float(round(fps))
+    return Clip(positions=positions.astype(np.float32), fps=fps,
+                label=label or label_from_path(path), skeleton=skeleton, source=str(path),
+                take=take or take_from_path(path), cyclic=cyclic)

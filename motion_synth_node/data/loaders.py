@@ -1,0 +1,98 @@
+"""Find motion files and load them as clips, whatever their format."""
+from __future__ import annotations
+
+import glob
+from collections.abc import Iterable
+from pathlib import Path
+
+from motion_synth_node.data.clip import Clip
+from motion_synth_node.errors import MotionDataError
+
+#: file suffixes :func:`load_clips` reads
+MOTION_SUFFIXES = ('.txt', '.json', '.bvh', '.csv', '.npz')
+#: the source word that stands for every humanoid clip shipped with pybullet
+PYBULLET = 'pybullet'
+
+
+def expand_sources(sources: Iterable[str | Path]) -> list[Path]:
+    """Expand ``pybullet``, directories (recursively) and glob patterns into motion files.
+
+    Skeleton JSON files beside CSV/NPZ data are not motion files and are skipped
+    in directories. MotionDataError for a path that does not exist or a
+    directory without motion files.
+    """
+    paths: list[Path] = []
+    for source in sources:
+        text = str(source)
+        if text == PYBULLET:
+            from motion_synth_node.data.deepmimic import pybullet_clip_paths
+            paths.extend(pybullet_clip_paths())
+            continue
+        path = Path(text).expanduser()
+        if path.is_dir():
+            found = sorted(p for p in path.rglob('*') if p.is_file() and _is_motion_file(p))
+            if not found:
+                raise MotionDataError(f'{path}: no motion files '
+                                      f'({", ".join(MOTION_SUFFIXES)}) in this folder')
+            paths.extend(found)
+        elif path.exists():
+            paths.append(path)
+        elif any(ch in text for ch in '*?['):
+            found = sorted(Path(p) for p in glob.glob(text, recursive=True) if _is_motion_file(Path(p)))
+            if not found:
+                raise MotionDataError(f'{text}: the pattern matches no motion files')
+            paths.extend(found)
+        else:
+            raise MotionDataError(f'{path}: no such file or directory')
+    unique = list(dict.fromkeys(p.resolve() for p in paths))
+    return unique
+
+
+def _is_motion_file(path: Path) -> bool:
+    if path.suffix.lower() not in MOTION_SUFFIXES:
+        return False
+    if path.suffix.lower() == '.json':  # skeleton descriptions, not DeepMimic motions
+        return not (path.name.endswith('.skeleton.json') or path.name == 'skeleton.json')
+    return True
+
+
+def load_clip(path: str | Path, label: str | None = None, bvh_scale: float | None = None) -> Clip:
+    """Load one motion file by its format (DeepMimic .txt/.json, .bvh, .csv/.npz + skeleton JSON)."""
+    path = Path(path)
+    if not path.is_file():
+        raise MotionDataError(f'{path}: no such file')
+    suffix = path.suffix.lower()
+    if suffix in ('.txt', '.json'):
+        from motion_synth_node.data.deepmimic import load_deepmimic
+        return load_deepmimic(path, label=label)
+    if suffix == '.bvh':
+        from motion_synth_node.data.bvh import load_bvh
+        return load_bvh(path, label=label, scale=bvh_scale)
+    if suffix in ('.csv', '.npz'):
+        from motion_synth_node.data.positions import load_positions
+        return load_positions(path, label=label)
+    raise MotionDataError(f'{path}: unknown motion format {suffix!r}; '
+                          f'readable: {", ".join(MOTION_SUFFIXES)}')
+
+
+def load_clips(paths: Iterable[str | Path], labels: dict[str, str] | None = None,
+               bvh_scale: float | None = None) -> list[Clip]:
+    """Load motion files (or ``pybullet`` / directories / globs) as clips.
+
+    Args:
+        paths: files, directories, glob patterns or the word ``pybullet``.
+        labels: optional take id (file stem) -> label overrides.
+        bvh_scale: metres per BVH unit (None: guessed from the skeleton's size).
+
+    Take ids are file stems; where two files share a stem, their parent folder
+    names are prefixed (``walk/01`` and ``run/01``).
+
+    """
+    labels = labels or {}
+    files = expand_sources(paths)
+    clips = [load_clip(path, label=labels.get(path.stem), bvh_scale=bvh_scale) for path in files]
+    stems = [clip.take for clip in clips]
+    for clip, path in zip(clips, files, strict=True):
+        if stems.count(clip.take) > 1:
+            clip.take = f'{path.parent.name}/{clip.take}'
+    return clips

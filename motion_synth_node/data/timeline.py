@@ -1,0 +1,73 @@
+"""Time-axis operations on clips: resampling, repeating cycles, padding, cutting."""
+from __future__ import annotations
+
+import numpy as np
+
+from motion_synth_node.data.canonical import heading_frame, to_local, to_world
+from motion_synth_node.data.clip import Clip
+
+
+def interpolate(positions: np.ndarray, times: np.ndarray, new_times: np.ndarray) -> np.ndarray:
+    """Linearly interpolate positions (T, J, 3) sampled at ``times`` (T,) at ``new_times`` (T',)."""
+    index = np.clip(np.searchsorted(times, new_times, side='right') - 1, 0, len(times) - 2)
+    span = times[index + 1] - times[index]
+    weight = ((new_times - times[index]) / span).astype(np.float64)[:, None, None]
+    return (1.0 - weight) * positions[index] + weight * positions[index + 1]
+
+
+def resample(clip: Clip, fps: float) -> Clip:
+    """Return ``clip`` at ``fps`` (linear interpolation of positions; any source rate).
+
+    A non-cyclic clip keeps its start and is cut at the last whole frame. A
+    cyclic clip is stretched to a whole number of frames per cycle (by at most
+    half a frame), so its last frame still starts the next cycle.
+    """
+    fps = float(fps)
+    if abs(clip.fps - fps) < 1e-9 * fps or clip.num_frames < 2:
+        return clip.with_positions(clip.positions, fps=fps)
+    times = np.arange(clip.num_frames, dtype=np.float64) / clip.fps
+    if clip.cyclic:
+        count = max(2, int(round(clip.duration * fps)) + 1)
+        new_times = np.linspace(0.0, times[-1], count)
+    else:
+        count = int(np.floor(clip.duration * fps + 1e-6)) + 1
+        new_times = np.arange(count, dtype=np.float64) / fps
+    positions = interpolate(clip.positions.astype(np.float64), times, new_times)
+    return clip.with_positions(positions.astype(np.float32), fps=fps)
+
+
+def repeat_cycles(clip: Clip, min_frames: int) -> Clip:
+    """Return a cyclic clip continued cycle after cycle to at least ``min_frames`` frames.
+
+    Each new cycle is the first one moved rigidly (ground translation and yaw)
+    so that its first frame lands on the heading frame of the previous cycle's
+    last frame: a walk keeps walking, a turn keeps turning. The result is not
+    cyclic. Non-cyclic clips (and clips of one frame) come back unchanged.
+    """
+    if not clip.cyclic or clip.num_frames < 2 or clip.num_frames >= min_frames:
+        return clip
+    origin, yaw = heading_frame(clip.positions[0].astype(np.float64), clip.skeleton)
+    cycle = to_local(clip.positions.astype(np.float64), origin, yaw)[1:]
+    parts = [clip.positions.astype(np.float64)]
+    length = clip.num_frames
+    while length < min_frames:
+        origin, yaw = heading_frame(parts[-1][-1], clip.skeleton)
+        parts.append(to_world(cycle, origin, yaw))
+        length += len(cycle)
+    return clip.with_positions(np.concatenate(parts).astype(np.float32), cyclic=False)
+
+
+def pad_hold(clip: Clip, min_frames: int) -> Clip:
+    """Return a clip of at least ``min_frames`` frames, holding its first and last poses (half each)."""
+    missing = min_frames - clip.num_frames
+    if missing <= 0:
+        return clip
+    before = missing // 2
+    positions = np.concatenate([np.repeat(clip.positions[:1], before, axis=0), clip.positions,
+                                np.repeat(clip.positions[-1:], missing - before, axis=0)])
+    return clip.with_positions(positions, cyclic=False)
+
+
+def cut(clip: Clip, start: int, stop: int) -> Clip:
+    """Return frames [start, stop) of ``clip`` as a non-cyclic clip (same take)."""
+    return clip.with_positions(clip.positions[start:stop], cyclic=False)
