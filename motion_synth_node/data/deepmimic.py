@@ -164,28 +164,48 @@ def load_deepmimic(path: str | Path, label: str | None = None, take: str | None 
                    urdf_path: str | Path | None = None, scale: float = HUMANOID_SCALE) -> Clip:
     """Load one DeepMimic humanoid motion file as a Clip at its own frame rate.
 
-    Frames of unequal duration are linearly resampled to the median frame
-    duration. The label comes from the file name unless given.
+    Frames of unequal duration are resampled to the median frame duration
+    (slerp of the joint rotations, so bones stay rigid). The label comes from
+    the file name unless given.
     """
     path = Path(path)
     frames, cyclic = read_deepmimic(path)
-    positions, _ = deepmimic_fk(frames, urdf_path, scale, source=str(path))
     durations = frames[:-1, 0]
     if len(frames) > 1 and (durations <= 0).any():
         raise MotionDataError(f'{path}: frame {int(np.argmax(durations <= 0))} has a non-positive duration')
     period = float(np.median(durations)) if len(frames) > 1 else 1.0 / 30.0
-    times = np.concatenate([[0.0], np.cumsum(durations)])
     if len(frames) > 1 and np.abs(durations - period).max() > 1e-3 * period:
+        times = np.concatenate([[0.0], np.cumsum(durations)])
         count = int(round(times[-1] / period)) + 1
-        uniform = np.linspace(0.0, times[-1], count)
         period = times[-1] / (count - 1)
-        flat = positions.reshape(len(frames), -1)
-        positions = np.stack([np.interp(uniform, times, flat[:, k]) for k in range(flat.shape[1])], axis=1)
-        positions = positions.reshape(count, -1, 3)
+        frames = _resample_frames(frames, times, np.linspace(0.0, times[-1], count), urdf_path, scale, path)
+    positions, _ = deepmimic_fk(frames, urdf_path, scale, source=str(path))
     skeleton = humanoid_skeleton(urdf_path, scale)
     fps = 1.0 / period
-    if abs(fps - round(fps)) < 0.01:  # durations are stored rounded (0.033332 s for 30 fps)
+    if abs(fps - round(fps)) < 1e-3 * fps:  # durations are stored rounded (0.033332 s for 30 fps)
         fps = float(round(fps))
     return Clip(positions=positions.astype(np.float32), fps=fps,
                 label=label or label_from_path(path), skeleton=skeleton, source=str(path),
                 take=take or take_from_path(path), cyclic=cyclic)
+
+
+def _resample_frames(frames, times, new_times, urdf_path, scale, path):
+    """Resample DeepMimic frames (N, D) at ``new_times``: slerp for rotations, linear for the rest."""
+    from scipy.spatial.transform import Slerp
+    model = _humanoid(str(urdf_path or humanoid_urdf_path()), float(scale))[0]
+    result = np.empty((len(new_times), frames.shape[1]))
+    result[:, 0] = np.diff(new_times, append=new_times[-1])
+    spans = [(1, 3, 'root position'), (4, 4, 'the root')]
+    column = 8
+    for joint in model.moving_joints:
+        spans.append((column, JOINT_DOFS[joint.type], joint.name))
+        column += JOINT_DOFS[joint.type]
+    for start, width, name in spans:
+        values = frames[:, start:start + width]
+        if width == 4:
+            rotations = Slerp(times, _quaternions(values, path, name))(new_times)
+            result[:, start:start + 4] = rotations.as_quat(scalar_first=True)
+        else:
+            for k in range(width):
+                result[:, start + k] = np.interp(new_times, times, values[:, k])
+    return result
