@@ -416,3 +416,48 @@ class Playback:
         """Drop every queued frame."""
         with self._lock:
             self._frames, self._position, self._last = None, 0.0, None
+
+
+ZERO_VELOCITY = 'zero_velocity'
+
+
+def clip_seed_windows(clips, fps: float, seed_frames: int) -> dict[str, np.ndarray]:
+    """Return label -> (seed_frames, J, 3): the start of each label's first clip at ``fps``."""
+    from motion_synth_node.data.timeline import pad_hold, repeat_cycles, resample
+
+    windows = {}
+    for clip in clips:
+        if clip.label in windows:
+            continue
+        clip = pad_hold(repeat_cycles(resample(clip, fps), seed_frames), seed_frames)
+        windows[clip.label] = clip.positions[:seed_frames].astype(np.float32)
+    return windows
+
+
+def zero_velocity_predictor(clip_paths=None, fps: float = 30.0, seed_frames: int = 30,
+                            future_frames: int = 30) -> MotionPredictor:
+    """Return the zero-velocity baseline with labels and seed windows of real clips (default: pybullet's)."""
+    from motion_synth_node.data import load_clips, pybullet_clip_paths
+    from motion_synth_node.predictor import ZeroVelocityPredictor
+
+    clips = load_clips(clip_paths or pybullet_clip_paths())
+    skeleton = clips[0].skeleton
+    labels = sorted({clip.label for clip in clips})
+    return ZeroVelocityPredictor(skeleton, labels, fps, seed_frames, future_frames,
+                                 seed_windows=clip_seed_windows(clips, fps, seed_frames))
+
+
+def load_synthesis_predictor(checkpoint: str = '', device: str = 'cpu', num_threads: int | None = None):
+    """Return the predictor named by ``checkpoint``.
+
+    ``''`` is the shipped default model, ``'zero_velocity'`` the baseline on
+    the pybullet clips, ``'zero_velocity:CLIP[,CLIP...]'`` the baseline on
+    those clips; anything else is a checkpoint path. CheckpointError /
+    MotionDataError explain what is wrong.
+    """
+    if checkpoint == ZERO_VELOCITY or checkpoint.startswith(ZERO_VELOCITY + ':'):
+        paths = [path for path in checkpoint.partition(':')[2].split(',') if path]
+        return zero_velocity_predictor(paths or None)
+    from motion_synth_node.checkpoint import load_predictor
+
+    return load_predictor(checkpoint or None, device=device, num_threads=num_threads or None)

@@ -1,0 +1,34 @@
+# Parameters of the motion_synth node (every one it declares; `ros2 param describe` gives ranges).
+# Used by launch/motion_synth.launch.py; pass another file with config:=/path/to/file.yaml.
+/**:
+  ros__parameters:
+    # model (read on configure)
+    checkpoint: ''              # '' = the shipped default model; a .safetensors path; 'zero_velocity' baseline
+    device: cpu                 # cpu, cuda, cuda:N or mps
+    num_threads: 1              # torch CPU threads (0 = torch default)
+    # timing (read on configure)
+    fps: 30.0                   # output frame rate, Hz (interpolated if it differs from the model's)
+    horizon_s: 1.0              # seconds of each prediction played (<= the model's horizon)
+    generation_lead_s: 0.25     # generate the next horizon when this much queued motion is left
+    seed_timeout_s: 0.5         # input older than this is stale: continue from own output
+    # frames and control
+    frame_id: world             # output frame; seeds must carry it (or an empty frame_id)
+    default_label: walk         # label on start-up ('' = walk if the model has it, else its first label)
+    label: ''                   # run-time label (also via the control_label topic); '' = default_label
+    max_abs_position_m: 100.0   # seed coordinates beyond this are rejected
+    marker_namespace: motion_synth
+    warning_throttle_s: 2.0     # at most one warning per kind of bad message per this many seconds
+    # QoS
+    seed_qos_depth: 1
+    seed_qos_reliability: best_effort   # best_effort also accepts reliable publishers
+    control_qos_depth: 10
+    output_qos_depth: 10
+    # topics (relative: a namespace or remapping moves them all)
+    seed_pose_array_topic: seed/pose_array
+    seed_joint_states_topic: seed/joint_states
+    control_label_topic: control_label
+    control_vector_topic: control_vector
+    pose_array_topic: synthesized/pose_array
+    joint_states_topic: synthesized/joint_states
+    trajectory_topic: synthesized/trajectory
+    markers_topic: synthesized/markers

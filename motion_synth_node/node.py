@@ -1,0 +1,537 @@
+"""The ``motion_synth`` lifecycle node: a thin ROS 2 adapter around the Synthesizer.
+
+Subscribes seed skeletons (``seed/pose_array``, ``seed/joint_states``) and
+controls (``control_label``, ``control_vector``); publishes one synthesised
+frame every 1/fps (``synthesized/pose_array``, ``synthesized/joint_states``,
+``synthesized/markers``) and each whole horizon (``synthesized/trajectory``).
+
+Lifecycle: parameters are declared in ``__init__``; ``configure`` reads them
+and loads the model; ``activate`` creates publishers, subscriptions and timers
+and generates the first horizon from the model's stored seed window;
+``deactivate`` frees them; ``cleanup`` frees the model. With ``autostart``
+(default) the node configures and activates itself.
+
+Threads: the horizon timer (its own callback group) runs the generator once
+the queued motion drops below ``generation_lead_s``; the frame timer (another
+group) only samples the queue and publishes, so inference never blocks it.
+Output stamps are ``start + k / fps``.
+"""
+from __future__ import annotations
+
+import re
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseArray
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.lifecycle import Node as LifecycleNode
+from rclpy.lifecycle import State, TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float32MultiArray, String
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from motion_synth_node import ros_convert
+from motion_synth_node.errors import MotionSynthError
+from motion_synth_node.synthesizer import (
+    SOURCE_FEEDBACK,
+    SOURCE_INPUT,
+    SOURCE_STORED,
+    InputRejected,
+    Playback,
+    Synthesizer,
+    load_synthesis_predictor,
+)
+
+NODE_NAME = 'motion_synth'
+TOPIC_PARAMETERS = {
+    'seed_pose_array_topic': 'seed/pose_array',
+    'seed_joint_states_topic': 'seed/joint_states',
+    'control_label_topic': 'control_label',
+    'control_vector_topic': 'control_vector',
+    'pose_array_topic': 'synthesized/pose_array',
+    'joint_states_topic': 'synthesized/joint_states',
+    'trajectory_topic': 'synthesized/trajectory',
+    'markers_topic': 'synthesized/markers',
+}
+RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT, 'reliable': ReliabilityPolicy.RELIABLE}
+PREFERRED_LABEL = 'walk'   # default_label '' picks it when the model has it
+SOURCE_MESSAGES = {
+    SOURCE_INPUT: 'seeding from real input',
+    SOURCE_FEEDBACK: 'no fresh input: continuing from own output',
+    SOURCE_STORED: "starting from the model's stored seed window",
+}
+DEVICE_PATTERN = re.compile(r'^(cpu|cuda(:\d+)?|mps)$')
+
+
+def _descriptor(description: str, *, low=None, high=None, step=None, read_only=False, constraints=''):
+    """Return a ParameterDescriptor with an optional integer or floating-point range."""
+    descriptor = ParameterDescriptor(description=description, read_only=read_only,
+                                     additional_constraints=constraints)
+    if isinstance(low, int) and isinstance(high, int):
+        descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=step or 1)]
+    elif low is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
+                                                              step=float(step or 0.0))]
+    return descriptor
+
+
+# name -> (default, descriptor); every one of them is also in config/motion_synth.yaml.
+PARAMETERS = {
+    'autostart': (True, _descriptor('configure and activate on start-up', read_only=True)),
+    'checkpoint': ('', _descriptor('model checkpoint (.safetensors); empty = the shipped default model; '
+                                   "'zero_velocity' = the baseline on the pybullet clips",
+                                   constraints='read on configure')),
+    'device': ('cpu', _descriptor('torch device for inference', constraints='cpu, cuda, cuda:N or mps; '
+                                  'read on configure')),
+    'num_threads': (1, _descriptor('torch CPU threads for inference (0 = torch default)', low=0, high=256,
+                                   constraints='read on configure')),
+    'fps': (30.0, _descriptor('output frame rate (Hz); frames are interpolated if it differs from the '
+                              "model's", low=1.0, high=240.0, constraints='read on configure')),
+    'horizon_s': (1.0, _descriptor('seconds of each prediction played before the next one is generated; '
+                                   "at most the model's horizon", low=0.05, high=10.0,
+                                   constraints='read on configure')),
+    'generation_lead_s': (0.25, _descriptor('generate the next horizon when this much queued motion is '
+                                            'left (latency vs. safety margin)', low=0.0, high=10.0,
+                                            constraints='read on configure')),
+    'frame_id': ('world', _descriptor('frame of the output and of accepted seeds (seeds with an empty '
+                                      'frame_id are taken as this frame)', constraints='read on configure')),
+    'default_label': ('', _descriptor("label on start-up; empty = walk if the model has it, else the model's "
+                                      'first label with a stored seed window',
+                                      constraints='read on configure')),
+    'label': ('', _descriptor('current action label, changeable at run time (empty = default_label); '
+                              'takes effect at the next horizon')),
+    'seed_timeout_s': (0.5, _descriptor('real input older than this is stale; the node then continues '
+                                        'from its own output', low=0.01, high=60.0,
+                                        constraints='read on configure')),
+    'max_abs_position_m': (100.0, _descriptor('seed coordinates beyond this are rejected', low=0.1,
+                                              high=1.0e6, constraints='read on configure')),
+    'seed_qos_depth': (1, _descriptor('queue depth of the seed subscriptions', low=1, high=1000)),
+    'seed_qos_reliability': ('best_effort', _descriptor('seed subscription reliability (best_effort also '
+                                                        'accepts reliable publishers)',
+                                                        constraints='best_effort or reliable')),
+    'control_qos_depth': (10, _descriptor('queue depth of the control subscriptions (reliable)', low=1,
+                                          high=1000)),
+    'output_qos_depth': (10, _descriptor('queue depth of the output publishers (reliable)', low=1,
+                                         high=1000)),
+    'marker_namespace': ('motion_synth', _descriptor('MarkerArray namespace')),
+    'warning_throttle_s': (2.0, _descriptor('at most one warning per kind of bad message per this many '
+                                            'seconds', low=0.0, high=3600.0)),
+    **{name: (topic, _descriptor(f'topic name (relative names follow the namespace); default {topic}',
+                                 constraints='read on activate'))
+       for name, topic in TOPIC_PARAMETERS.items()},
+}
+
+
+@dataclass
+class NodeSettings:
+    """Parameter values read on configure."""
+
+    checkpoint: str
+    device: str
+    num_threads: int
+    fps: float
+    horizon_s: float
+    generation_lead_s: float
+    frame_id: str
+    default_label: str
+    seed_timeout_s: float
+    max_abs_position_m: float
+    seed_qos_depth: int
+    seed_qos_reliability: str
+    control_qos_depth: int
+    output_qos_depth: int
+    marker_namespace: str
+    warning_throttle_s: float
+    topics: dict
+
+
+class MotionSynthNode(LifecycleNode):
+    """Managed node ``motion_synth``: seeds + label in, synthesised skeleton motion out."""
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.settings: NodeSettings | None = None
+        self.predictor = None
+        self.synthesizer: Synthesizer | None = None
+        self.playback: Playback | None = None
+        self.dropped: dict[str, int] = {}            # reason -> count of bad messages dropped
+        self.horizons = 0                             # horizons generated since activation
+        self.frames_published = 0
+        self.last_horizon = None
+        self._last_warning: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+        self._active_entities = []                    # publishers, subscriptions, timers while active
+        self._outputs = {}
+        self.joint_names: list[str] = []
+        self._generate_lock = threading.Lock()        # one horizon at a time; no teardown mid-horizon
+        self._publish_lock = threading.Lock()         # no teardown mid-frame
+        self._active = False
+        self._start_ns = 0
+        self._last_source = None
+        self.autostart_failed = False
+        if self.get_parameter('autostart').value:
+            self.autostart_failed = not self._autostart()
+
+    # -- lifecycle ------------------------------------------------------------------------------------
+    def _autostart(self) -> bool:
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error('autostart: configure failed; the node stays unconfigured')
+            return False
+        if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error('autostart: activate failed; the node stays inactive')
+            return False
+        return True
+
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        """Read the parameters, load the model and build the synthesizer."""
+        try:
+            settings = self._read_settings()
+            predictor = load_synthesis_predictor(settings.checkpoint, settings.device, settings.num_threads)
+            horizon_frames = int(round(settings.horizon_s * predictor.fps))
+            if not 1 <= horizon_frames <= predictor.future_frames:
+                raise MotionSynthError(f'horizon_s {settings.horizon_s} is beyond the model horizon of '
+                                       f'{predictor.future_frames / predictor.fps:g} s')
+            default_label = settings.default_label or (PREFERRED_LABEL if PREFERRED_LABEL in
+                                                       predictor.seed_windows else None)
+            synthesizer = Synthesizer(predictor, num_streams=1, horizon_frames=horizon_frames,
+                                      seed_timeout_s=settings.seed_timeout_s, default_label=default_label,
+                                      max_abs_position_m=settings.max_abs_position_m)
+            label = self.get_parameter('label').value
+            if label:
+                synthesizer.set_label(label)
+        except (MotionSynthError, ValueError, OSError, RuntimeError) as error:
+            self.get_logger().error(f'configure failed: {error}')
+            return TransitionCallbackReturn.FAILURE
+        self.settings, self.predictor, self.synthesizer = settings, predictor, synthesizer
+        self.joint_names = ros_convert.joint_state_names(predictor.skeleton)
+        self.get_logger().info(
+            f'configured: {getattr(predictor, "name", type(predictor).__name__)} model '
+            f'({settings.checkpoint or "shipped default"}), {predictor.skeleton.num_joints} joints, '
+            f'labels {", ".join(predictor.label_names)}; label {synthesizer.label()}, '
+            f'{settings.fps:g} fps, horizon {synthesizer.horizon_s:g} s')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        """Create publishers, subscriptions and timers; queue the first horizon."""
+        settings = self.settings
+        try:
+            self._create_entities(settings)
+            self.playback = Playback(self.synthesizer.fps, settings.fps)
+            self.horizons = self.frames_published = 0
+            self._start_ns = self.get_clock().now().nanoseconds
+            self._generate()
+        except Exception as error:  # noqa: BLE001 - any failure here must leave the node inactive
+            self.get_logger().error(f'activate failed: {error}')
+            self._destroy_entities()
+            return TransitionCallbackReturn.FAILURE
+        self._active = True
+        topic = self._outputs['pose'].topic_name
+        self.get_logger().info(f'active: streaming {settings.fps:g} Hz on {topic}')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        """Stop timers and free publishers and subscriptions (the model stays loaded)."""
+        self._active = False
+        self._destroy_entities()
+        self.playback = None
+        self.get_logger().info('inactive')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: State) -> TransitionCallbackReturn:
+        """Free the model."""
+        self._free_model()
+        self.get_logger().info('cleaned up')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: State) -> TransitionCallbackReturn:
+        """Free everything."""
+        self._active = False
+        self._destroy_entities()
+        self._free_model()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: State) -> TransitionCallbackReturn:
+        """Free everything and return to unconfigured."""
+        self.on_shutdown(state)
+        return TransitionCallbackReturn.SUCCESS
+
+    def _free_model(self):
+        with self._generate_lock:
+            self.synthesizer = self.predictor = self.playback = self.settings = None
+
+    def lifecycle_state(self) -> str:
+        """Return the current lifecycle state label (unconfigured, inactive, active, finalized)."""
+        return self._state_machine.current_state[1]
+
+    # -- parameters -----------------------------------------------------------------------------------
+    def _read_settings(self) -> NodeSettings:
+        value = {name: self.get_parameter(name).value for name in PARAMETERS}
+        topics = {name: value[name] for name in TOPIC_PARAMETERS}
+        fields = {name: value[name] for name in NodeSettings.__dataclass_fields__ if name != 'topics'}
+        return NodeSettings(topics=topics, **fields)
+
+    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Refuse values the node cannot use (ranges are checked by rclpy from the descriptors)."""
+        for parameter in parameters:
+            name, value = parameter.name, parameter.value
+            problem = None
+            if name in TOPIC_PARAMETERS and not value:
+                problem = 'topic names must not be empty'
+            elif name == 'device' and not DEVICE_PATTERN.match(str(value)):
+                problem = f'device {value!r} is not cpu, cuda, cuda:N or mps'
+            elif name == 'seed_qos_reliability' and value not in RELIABILITY:
+                problem = f'seed_qos_reliability {value!r} is not best_effort or reliable'
+            elif name == 'frame_id' and not value:
+                problem = 'frame_id must not be empty'
+            elif name == 'label' and value and self.synthesizer is not None \
+                    and value not in self.synthesizer.label_names:
+                problem = (f'unknown label {value!r}; valid labels: '
+                           f'{", ".join(self.synthesizer.label_names)}')
+            if problem:
+                self.get_logger().warning(f'parameter {name} refused: {problem}')
+                return SetParametersResult(successful=False, reason=problem)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]):
+        """Apply run-time parameters (the label); others take effect on the next configure."""
+        for parameter in parameters:
+            if parameter.name == 'label' and self.synthesizer is not None:
+                label = parameter.value or self.synthesizer.default_label
+                self.synthesizer.set_label(label)
+                self.get_logger().info(f'label -> {label} (from the next horizon)')
+
+    # -- entities -------------------------------------------------------------------------------------
+    def _create_entities(self, settings: NodeSettings):
+        topics = settings.topics
+        output_qos = QoSProfile(depth=settings.output_qos_depth, history=HistoryPolicy.KEEP_LAST,
+                                reliability=ReliabilityPolicy.RELIABLE)
+        seed_qos = QoSProfile(depth=settings.seed_qos_depth, history=HistoryPolicy.KEEP_LAST,
+                              reliability=RELIABILITY[settings.seed_qos_reliability])
+        control_qos = QoSProfile(depth=settings.control_qos_depth, history=HistoryPolicy.KEEP_LAST,
+                                 reliability=ReliabilityPolicy.RELIABLE)
+        self._outputs = {
+            'pose': self.create_publisher(PoseArray, topics['pose_array_topic'], output_qos),
+            'joints': self.create_publisher(JointState, topics['joint_states_topic'], output_qos),
+            'trajectory': self.create_publisher(JointTrajectory, topics['trajectory_topic'], output_qos),
+            'markers': self.create_publisher(MarkerArray, topics['markers_topic'], output_qos),
+        }
+        inputs = MutuallyExclusiveCallbackGroup()
+        self._active_entities = [
+            *self._outputs.values(),
+            self.create_subscription(PoseArray, topics['seed_pose_array_topic'], self._on_seed_pose_array,
+                                     seed_qos, callback_group=inputs),
+            self.create_subscription(JointState, topics['seed_joint_states_topic'], self._on_seed_joint_state,
+                                     seed_qos, callback_group=inputs),
+            self.create_subscription(String, topics['control_label_topic'], self._on_control_label,
+                                     control_qos, callback_group=inputs),
+            self.create_subscription(Float32MultiArray, topics['control_vector_topic'],
+                                     self._on_control_vector, control_qos, callback_group=inputs),
+            self.create_timer(1.0 / settings.fps, self._on_frame_timer,
+                              callback_group=MutuallyExclusiveCallbackGroup()),
+            self.create_timer(1.0 / settings.fps, self._on_horizon_timer,
+                              callback_group=MutuallyExclusiveCallbackGroup()),
+        ]
+
+    def _destroy_entities(self):
+        with self._generate_lock, self._publish_lock:
+            for entity in self._active_entities:
+                kind = type(entity).__name__
+                if kind == 'Timer':
+                    entity.cancel()
+                    self.destroy_timer(entity)
+                elif kind == 'Subscription':
+                    self.destroy_subscription(entity)
+                else:
+                    self.destroy_publisher(entity)
+            self._active_entities, self._outputs = [], {}
+
+    # -- timers ---------------------------------------------------------------------------------------
+    def _on_horizon_timer(self):
+        """Generate the next horizon once the queued motion is down to ``generation_lead_s``."""
+        playback, settings = self.playback, self.settings
+        if not self._active or playback is None or playback.remaining_s > settings.generation_lead_s:
+            return
+        try:
+            self._generate()
+        except Exception as error:  # noqa: BLE001 - a model failure must not stop the frame stream
+            self._warn('inference', f'generating a horizon failed: {error!r}; holding the last frame')
+
+    def _generate(self):
+        with self._generate_lock:
+            synthesizer, playback, settings = self.synthesizer, self.playback, self.settings
+            if synthesizer is None or playback is None:
+                return
+            horizon = synthesizer.next_horizon()
+            start_frame = self.frames_published + int(round(playback.remaining_s * settings.fps))
+            playback.append(horizon.frames)
+            self.horizons += 1
+            self.last_horizon = horizon
+            source = horizon.sources[0]
+            if source != self._last_source:
+                self.get_logger().info(SOURCE_MESSAGES.get(source, source))
+                self._last_source = source
+            publisher = self._outputs.get('trajectory')
+            if publisher is not None:
+                publisher.publish(ros_convert.horizon_to_trajectory(
+                    horizon.frames[0], self.joint_names, synthesizer.fps, self._stamp(start_frame),
+                    settings.frame_id))
+
+    def _on_frame_timer(self):
+        """Publish the next frame with stamp start + k / fps."""
+        playback, settings, synthesizer = self.playback, self.settings, self.synthesizer
+        if not self._active or playback is None or synthesizer is None:
+            return
+        underruns = playback.underruns
+        frames = playback.next_frame()
+        if frames is None:
+            return
+        if playback.underruns != underruns:
+            self._warn('underrun', 'no new horizon in time; holding the last frame')
+        stamp = self._stamp(self.frames_published)
+        frame = frames[0]
+        pose_array = ros_convert.positions_to_pose_array(frame, stamp, settings.frame_id)
+        joint_state = ros_convert.positions_to_joint_state(frame, self.joint_names, stamp, settings.frame_id)
+        markers = ros_convert.skeleton_markers(frame, synthesizer.predictor.skeleton, stamp,
+                                               settings.frame_id, settings.marker_namespace,
+                                               text=self._control_text())
+        with self._publish_lock:
+            publishers = self._outputs
+            if not publishers:          # deactivated meanwhile
+                return
+            publishers['pose'].publish(pose_array)
+            publishers['joints'].publish(joint_state)
+            publishers['markers'].publish(markers)
+            self.frames_published += 1
+
+    def _stamp(self, frame_index: int):
+        return Time(nanoseconds=self._start_ns + int(round(frame_index * 1e9 / self.settings.fps))).to_msg()
+
+    def _control_text(self) -> str:
+        horizon = self.last_horizon
+        if horizon is None:
+            return ''
+        if horizon.labels[0] is not None:
+            return horizon.labels[0]
+        weights = horizon.controls[0]
+        order = np.argsort(weights)[::-1]
+        names = self.synthesizer.label_names
+        return ' + '.join(f'{names[i]} {weights[i]:.2f}' for i in order if weights[i] > 0)
+
+    # -- inputs ---------------------------------------------------------------------------------------
+    def _on_seed_pose_array(self, message: PoseArray):
+        self._take_seed('seed/pose_array', message.header, lambda: ros_convert.pose_array_to_positions(
+            message, self.synthesizer.predictor.skeleton.num_joints))
+
+    def _on_seed_joint_state(self, message: JointState):
+        self._take_seed('seed/joint_states', message.header, lambda: ros_convert.joint_state_to_positions(
+            message, self.synthesizer.predictor.skeleton))
+
+    def _take_seed(self, topic: str, header, convert):
+        synthesizer, settings = self.synthesizer, self.settings
+        if synthesizer is None:
+            return
+        if header.frame_id and header.frame_id != settings.frame_id:
+            self._drop('frame_id', f'{topic}: seed in frame {header.frame_id!r}, expected '
+                                   f'{settings.frame_id!r} (set frame_id or transform the seed)')
+            return
+        try:
+            positions = convert()
+        except ValueError as error:
+            reason = 'empty' if 'empty' in str(error) else 'joint_count' if 'pose' in topic else 'joint_names'
+            self._drop(reason, f'{topic}: {error}')
+            return
+        if ros_convert.stamp_is_set(header.stamp):
+            stamp = ros_convert.time_to_seconds(header.stamp)
+        else:
+            stamp = self.get_clock().now().nanoseconds * 1e-9
+        try:
+            synthesizer.push_seed(positions, stamp)
+        except InputRejected as error:
+            self._drop(error.reason, f'{topic}: {error}')
+
+    def _on_control_label(self, message: String):
+        synthesizer = self.synthesizer
+        if synthesizer is None:
+            return
+        label = message.data.strip()
+        if label not in synthesizer.label_names:
+            self._drop('unknown_label', f'control_label: unknown label {label!r}; valid labels: '
+                                        f'{", ".join(synthesizer.label_names)}')
+            return
+        self.set_parameters([Parameter('label', Parameter.Type.STRING, label)])
+
+    def _on_control_vector(self, message: Float32MultiArray):
+        synthesizer = self.synthesizer
+        if synthesizer is None:
+            return
+        try:
+            synthesizer.set_control(np.asarray(message.data, dtype=np.float64))
+        except InputRejected as error:
+            self._drop(error.reason, f'control_vector: {error}')
+
+    # -- warnings -------------------------------------------------------------------------------------
+    def _drop(self, reason: str, message: str):
+        """Count a dropped message and warn, at most once per ``warning_throttle_s`` per reason."""
+        self.dropped[reason] = self.dropped.get(reason, 0) + 1
+        total = sum(self.dropped.values())
+        self._warn(reason, f'dropped bad message ({reason}): {message} [{self.dropped[reason]} {reason}, '
+                           f'{total} dropped in all]')
+
+    def _warn(self, key: str, message: str):
+        now = time.monotonic()
+        throttle = self.settings.warning_throttle_s if self.settings else 2.0
+        last = self._last_warning.get(key)
+        if last is not None and now - last < throttle:
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+            return
+        suppressed = self._suppressed.pop(key, 0)
+        suffix = f' ({suppressed} similar warnings suppressed)' if suppressed else ''
+        self._last_warning[key] = now
+        self.get_logger().warning(message + suffix)
+
+
+def main(argv=None) -> int:
+    """Run the node until SIGINT/SIGTERM; return the exit code (1 if autostart failed)."""
+    rclpy.init(args=argv if argv is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    node = None
+    code = 0
+    try:
+        node = MotionSynthNode()
+        if node.autostart_failed:
+            code = 1
+        else:
+            executor = MultiThreadedExecutor(num_threads=4)
+            executor.add_node(node)
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            if rclpy.ok() and node.lifecycle_state() != 'finalized':
+                node.trigger_shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

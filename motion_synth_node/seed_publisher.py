@@ -1,0 +1,204 @@
+"""``seed_publisher``: replay a real motion clip as seed input, and optionally switch labels on a schedule.
+
+Publishes the clip (default: pybullet's DeepMimic walk) at its own frame rate
+as ``seed/pose_array`` (and/or ``seed/joint_states``), looping. A cyclic clip
+keeps going: each new cycle starts where the last one ended (ground
+translation and heading carried over), so a walk walks on instead of jumping
+back. With ``control_labels`` it also publishes those labels on
+``control_label``, one every ``control_period_s``.
+
+    ros2 run motion_synth_node seed_publisher --ros-args -p label:=run
+    python -m motion_synth_node.seed_publisher --ros-args -p clip:=/data/take.bvh
+"""
+from __future__ import annotations
+
+import signal
+import sys
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseArray
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from motion_synth_node import ros_convert
+from motion_synth_node.errors import MotionSynthError
+
+DEFAULT_LABEL = 'walk'
+
+
+class ClipLoop:
+    """Endless frames (J, 3) of a clip; cyclic clips continue cycle after cycle (ROS-free)."""
+
+    def __init__(self, clip, loop: bool = True):
+        from motion_synth_node.data.canonical import heading_frame, to_local
+
+        self.clip = clip
+        self.loop = loop
+        self._index = 0
+        self._heading_frame = heading_frame
+        positions = clip.positions.astype(np.float64)
+        self._cycle = positions
+        if clip.cyclic and clip.num_frames > 1:
+            origin, yaw = heading_frame(positions[0], clip.skeleton)
+            self._local_cycle = to_local(positions, origin, yaw)   # the first frame at the heading origin
+        else:
+            self._local_cycle = None
+        self.finished = False
+
+    def next(self) -> np.ndarray:
+        """Return the next frame (J, 3) metres; after the end of a non-looping clip, its last frame."""
+        from motion_synth_node.data.canonical import to_world
+
+        frames = len(self._cycle)
+        if self._index >= frames:
+            if not self.loop:
+                self.finished = True
+                return self._cycle[-1].astype(np.float32)
+            if self._local_cycle is not None:
+                # the last frame of a cyclic clip is the first pose of the next cycle: start from it
+                origin, yaw = self._heading_frame(self._cycle[-1], self.clip.skeleton)
+                self._cycle = to_world(self._local_cycle, origin, yaw)
+                self._index = 1
+            else:
+                self._index = 0
+        frame = self._cycle[self._index]
+        self._index += 1
+        return frame.astype(np.float32)
+
+
+def find_clip(clip_path: str = '', label: str = DEFAULT_LABEL):
+    """Return the clip at ``clip_path``, or (empty path) the first pybullet clip labelled ``label``."""
+    from motion_synth_node.data import load_clip, load_clips, pybullet_clip_paths
+
+    if clip_path:
+        clip = load_clip(clip_path, label=label or None)
+        return clip
+    clips = load_clips(pybullet_clip_paths())
+    label = label or DEFAULT_LABEL
+    for clip in clips:
+        if clip.label == label:
+            return clip
+    raise MotionSynthError(f'no pybullet clip labelled {label!r}; labels: '
+                           f'{", ".join(sorted({clip.label for clip in clips}))}')
+
+
+def _float_range(low, high):
+    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+
+
+class SeedPublisher(Node):
+    """Replays a clip as seed skeletons; optionally cycles control labels."""
+
+    def __init__(self, node_name: str = 'seed_publisher', **kwargs):
+        super().__init__(node_name, **kwargs)
+        declare = self.declare_parameter
+        declare('clip', '', ParameterDescriptor(description='motion file to replay (DeepMimic .txt, .bvh, '
+                                                            '.csv/.npz); empty = the pybullet clip of label'))
+        declare('label', DEFAULT_LABEL, ParameterDescriptor(description='which pybullet clip (when clip is '
+                                                                        'empty), else the clip label'))
+        declare('fps', 0.0, ParameterDescriptor(description="publish rate; 0 = the clip's own frame rate",
+                                                floating_point_range=_float_range(0.0, 1000.0)))
+        declare('loop', True, ParameterDescriptor(description='loop the clip'))
+        declare('seed_duration_s', 0.0, ParameterDescriptor(
+            description='stop publishing seeds after this many seconds (0 = never)',
+            floating_point_range=_float_range(0.0, 1e6)))
+        declare('frame_id', 'world', ParameterDescriptor(description='header frame_id of the seeds'))
+        declare('publish_pose_array', True, ParameterDescriptor(description='publish seed/pose_array'))
+        declare('publish_joint_states', False, ParameterDescriptor(description='publish seed/joint_states'))
+        declare('pose_array_topic', 'seed/pose_array', ParameterDescriptor(description='PoseArray topic'))
+        declare('joint_states_topic', 'seed/joint_states',
+                ParameterDescriptor(description='JointState topic'))
+        declare('control_labels', [''], ParameterDescriptor(
+            description='labels to publish on control_label in turn (empty = none)'))
+        declare('control_period_s', 5.0, ParameterDescriptor(
+            description='seconds between control labels', floating_point_range=_float_range(0.1, 1e6)))
+        declare('control_topic', 'control_label', ParameterDescriptor(description='control label topic'))
+
+        value = {name: self.get_parameter(name).value for name in (
+            'clip', 'label', 'fps', 'loop', 'seed_duration_s', 'frame_id', 'publish_pose_array',
+            'publish_joint_states', 'pose_array_topic', 'joint_states_topic', 'control_labels',
+            'control_period_s', 'control_topic')}
+        self.clip = find_clip(value['clip'], value['label'])
+        self.frames = ClipLoop(self.clip, loop=value['loop'])
+        self.frame_id = value['frame_id']
+        self.seed_duration_s = value['seed_duration_s']
+        self.joint_names = ros_convert.joint_state_names(self.clip.skeleton)
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pose_publisher = (self.create_publisher(PoseArray, value['pose_array_topic'], qos)
+                               if value['publish_pose_array'] else None)
+        self.joint_publisher = (self.create_publisher(JointState, value['joint_states_topic'], qos)
+                                if value['publish_joint_states'] else None)
+        self.published = 0
+        self._start = self.get_clock().now()
+        fps = value['fps'] or self.clip.fps
+        self.seed_timer = self.create_timer(1.0 / fps, self._publish_seed)
+        self.control_labels = [label for label in value['control_labels'] if label]
+        self._control_index = 0
+        if self.control_labels:
+            self.control_publisher = self.create_publisher(String, value['control_topic'], 10)
+            self.control_timer = self.create_timer(value['control_period_s'], self._publish_control)
+        self.get_logger().info(
+            f'replaying {self.clip.source} ({self.clip.label}, {self.clip.num_frames} frames at '
+            f'{self.clip.fps:g} fps, published at {fps:g} Hz'
+            + (f', for {self.seed_duration_s:g} s' if self.seed_duration_s else '') + ')'
+            + (f'; labels {", ".join(self.control_labels)} every {value["control_period_s"]:g} s'
+               if self.control_labels else ''))
+
+    def _publish_seed(self):
+        now = self.get_clock().now()
+        if self.seed_duration_s and (now - self._start).nanoseconds * 1e-9 > self.seed_duration_s:
+            self.get_logger().info(f'seed duration over after {self.published} frames; seeds stop')
+            self.seed_timer.cancel()
+            return
+        frame = self.frames.next()
+        if self.frames.finished:
+            self.seed_timer.cancel()
+            self.get_logger().info('clip finished')
+            return
+        stamp = now.to_msg()
+        if self.pose_publisher is not None:
+            self.pose_publisher.publish(ros_convert.positions_to_pose_array(frame, stamp, self.frame_id))
+        if self.joint_publisher is not None:
+            self.joint_publisher.publish(
+                ros_convert.positions_to_joint_state(frame, self.joint_names, stamp, self.frame_id))
+        self.published += 1
+
+    def _publish_control(self):
+        label = self.control_labels[self._control_index % len(self.control_labels)]
+        self._control_index += 1
+        self.control_publisher.publish(String(data=label))
+        self.get_logger().info(f'control label -> {label}')
+
+
+def main(argv=None) -> int:
+    """Run the seed publisher until SIGINT/SIGTERM."""
+    rclpy.init(args=argv if argv is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    node = None
+    code = 0
+    try:
+        node = SeedPublisher()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except MotionSynthError as error:
+        print(f'seed_publisher: error: {error}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
