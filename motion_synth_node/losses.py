@@ -131,7 +131,8 @@ def reconstruction_loss(prediction: torch.Tensor, target: torch.Tensor) -> torch
 def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future: torch.Tensor,
                    skeleton: Skeleton, weights: dict, logits: torch.Tensor | None = None,
                    control: torch.Tensor | None = None, target: torch.Tensor | None = None,
-                   skeleton_form: str = 'length') -> tuple[torch.Tensor, dict]:
+                   skeleton_form: str = 'length', reference: torch.Tensor | None = None,
+                   ) -> tuple[torch.Tensor, dict]:
     """Return L_gen = -w_adv E[D(f)] + w_skel L_skel + w_blend L_blend + w_class L_class + w_mse MSE (eq. 8).
 
     Terms whose weight is 0 (or whose input is None) are skipped.
@@ -146,6 +147,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         control: (B, L) the requested labels.
         target: (B, T_f, J, 3) metres, the real future (for the reconstruction term), or None.
         skeleton_form: 'length' or 'vector'.
+        reference: (B, 1, J, 3) metres, the skeleton-loss reference pose; default the first seed frame.
 
     Returns:
         (loss, {term name: float}).
@@ -155,7 +157,8 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
     if fake_scores is not None and weights.get('adversarial', 0):
         terms['adversarial'] = -fake_scores.mean()
     if weights.get('skeleton', 0):
-        terms['skeleton'] = skeleton_loss(seed, future, skeleton, skeleton_form)
+        terms['skeleton'] = skeleton_loss(seed if reference is None else reference, future, skeleton,
+                                          skeleton_form)
     if weights.get('blend', 0):
         terms['blend'] = blend_loss(seed, future)
     if logits is not None and weights.get('class', 0):

@@ -83,3 +83,50 @@ class ZeroVelocityPredictor(MotionPredictor):
         """Return the last seed frame repeated: (B, T_f, J, 3)."""
         seed, control = self.check_inputs(seed, control)
         return np.repeat(seed[:, -1:], self.future_frames, axis=1)
+
+
+class NetworkPredictor(MotionPredictor):
+    """A trained forecasting network (GAN generator or LSTM) behind the predictor interface.
+
+    predict(): canonicalise the seed on its last frame, normalise, run the
+    network, denormalise, optionally re-project every bone (root outwards) onto
+    the seed's mean bone lengths, and map back to the seed's world frame.
+    Built by ``motion_synth_node.checkpoint.load_predictor``.
+    """
+
+    def __init__(self, network, *, kind: str, skeleton: Skeleton, normalizer, label_names, fps: float,
+                 seed_frames: int, future_frames: int, seed_windows=None, device: str = 'cpu',
+                 reproject_bones: bool = True):
+        super().__init__(skeleton, label_names, fps, seed_frames, future_frames, seed_windows)
+        import torch
+
+        self.kind = kind
+        self.name = {'gan': 'attention_wgan_gp', 'lstm': 'lstm'}.get(kind, kind)
+        self.device = torch.device(device)
+        self.network = network.to(self.device).eval()
+        self.normalizer = normalizer
+        self.reproject_bones = bool(reproject_bones)
+        self.metadata = {}
+
+    def predict_tensor(self, seed, control, generator=None):
+        """Torch path of :meth:`predict`: seed (B, T_s, J, 3), control (B, L) tensors -> (B, T_f, J, 3)."""
+        from motion_synth_node.data.canonical import canonicalize, to_world
+        from motion_synth_node.models.bones import bone_lengths, reproject_bone_lengths
+
+        local, origin, yaw = canonicalize(seed, self.seed_frames - 1, self.skeleton)
+        future = self.normalizer.denormalize(
+            self.network(self.normalizer.normalize(local), control, generator=generator))
+        if self.reproject_bones:
+            lengths = bone_lengths(local, self.skeleton).mean(dim=1, keepdim=True)       # (B, 1, S)
+            future = reproject_bone_lengths(future, lengths, self.skeleton)
+        return to_world(future, origin, yaw)
+
+    def predict(self, seed, control, generator=None):
+        """Return the future (B, T_f, J, 3) metres in the seed's frame; see :class:`MotionPredictor`."""
+        import torch
+
+        seed, control = self.check_inputs(seed, control)
+        with torch.inference_mode():
+            future = self.predict_tensor(torch.from_numpy(seed).to(self.device),
+                                         torch.from_numpy(control).to(self.device), generator)
+        return future.cpu().numpy().astype(np.float32)

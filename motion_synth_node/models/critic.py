@@ -36,7 +36,7 @@ class CriticConfig:
 class Critic(nn.Module):
     """Conv critic without normalisation layers (the gradient penalty is per sample).
 
-    Shapes: seed (B, T_s, J, 3), future (B, T_f, J, 3), control (B, L) -> score (B,).
+    Shapes: motion = cat([seed, future], dim=1) (B, T_s + T_f, J, 3), control (B, L) -> score (B,).
     """
 
     def __init__(self, config: CriticConfig):
@@ -49,14 +49,10 @@ class Critic(nn.Module):
         self.score = nn.Linear(c.hidden, 1)
         self.embed = nn.Linear(c.num_labels, c.hidden, bias=False) if c.label_projection else None
 
-    def forward_motion(self, motion: torch.Tensor, control: torch.Tensor) -> torch.Tensor:
-        """Score (B,) a whole motion (B, T_s + T_f, J, 3)."""
+    def forward(self, motion: torch.Tensor, control: torch.Tensor) -> torch.Tensor:
+        """Score (B,) a motion (B, T_s + T_f, J, 3): the seed followed by the future, concatenated in time."""
         h = self.features(motion_to_channels(motion)).mean(dim=2)                   # (B, H)
         score = self.score(h)[:, 0]
         if self.embed is not None:
             score = score + (self.embed(control) * h).sum(dim=1)
         return score
-
-    def forward(self, seed: torch.Tensor, future: torch.Tensor, control: torch.Tensor) -> torch.Tensor:
-        """Score (B,) the seed followed by the future."""
-        return self.forward_motion(torch.cat([seed, future], dim=1), control)

@@ -1,0 +1,160 @@
+"""Training configuration (``config/train/*.yaml``): defaults, ``--set`` overrides and checks."""
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+from motion_synth_node.errors import ConfigError
+
+#: every key of a training config, with its default (the default model's values)
+DEFAULTS = {
+    'data': '../data/pybullet.yaml',     # data config (relative to this file), or a prepared dataset dir
+    'model': {
+        'kind': 'gan',                   # gan | lstm
+        'generator': {'hidden': 128, 'layers': 2, 'kernel_size': 5, 'attention': True, 'noise_dim': 8,
+                      'residual': True},
+        'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
+        'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
+        'lstm': {'hidden': 256, 'residual': True},
+    },
+    'loss': {
+        'gp_weight': 10.0,               # lambda of the gradient penalty
+        'adversarial': 1.0,              # weight of -E[D(f)] in the generator loss
+        'skeleton': 10.0,                # w_skel (metres^2)
+        'skeleton_form': 'length',       # length | vector (eq. 9 as printed)
+        'blend': 1.0,                    # w_blend (metres^2)
+        'class': 0.1,                    # w_class
+        'reconstruction': 100.0,         # MSE to the real future (metres^2), during and after warm-up
+        'reconstruction_final': 10.0,    # ... decayed linearly to this after warm-up
+        'reconstruction_decay_steps': 1000,
+    },
+    'training': {
+        'steps': 2000,                   # steps (each: n_critic, 1 classifier, n_generator updates)
+        'warmup_steps': 500,             # first steps: generator on reconstruction/skeleton/blend only
+        'batch_size': 64,                # per process
+        'n_critic': 1,
+        'n_generator': 1,
+        'lr_generator': 2.0e-4,
+        'lr_critic': 8.0e-4,
+        'lr_classifier': 1.0e-3,
+        'betas': [0.0, 0.9],
+        'rollout_windows': 2,            # k windows generated autoregressively per sample (<= dataset K)
+        'detach_rollout': False,         # cut gradients between rollout windows
+        'seed': 0,
+        'num_threads': 2,                # torch threads per process
+        'log_every': 10,                 # steps between CSV / event-log rows
+        'checkpoint_every': 250,         # steps between checkpoints (model + resume state)
+        'sample_every': 500,             # steps between sample rollouts (NPZ + PNG); 0 = off
+        'sample_windows': 4,             # windows per sample rollout
+        'device': 'auto',                # auto | cpu | cuda
+    },
+    'predictor': {
+        'reproject_bones': True,         # rescale each bone to the seed's lengths at inference
+    },
+}
+
+MODEL_KINDS = ('gan', 'lstm')
+
+
+def _merge(defaults: dict, given: dict, where: str) -> dict:
+    merged = copy.deepcopy(defaults)
+    for key, value in given.items():
+        if key not in defaults:
+            raise ConfigError(f'{where}: unknown key {key!r}; known keys: {", ".join(defaults)}')
+        if isinstance(defaults[key], dict):
+            if not isinstance(value, dict):
+                raise ConfigError(f'{where}.{key}: expected a mapping, got {value!r}')
+            merged[key] = _merge(defaults[key], value, f'{where}.{key}')
+        else:
+            merged[key] = _check_type(defaults[key], value, f'{where}.{key}')
+    return merged
+
+
+def _check_type(default, value, where: str):
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f'{where}: expected true or false, got {value!r}')
+    elif isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f'{where}: expected an integer, got {value!r}')
+    elif isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f'{where}: expected a number, got {value!r}')
+        value = float(value)
+    elif isinstance(default, str) and not isinstance(value, str):
+        raise ConfigError(f'{where}: expected a string, got {value!r}')
+    elif isinstance(default, list) and not isinstance(value, list):
+        raise ConfigError(f'{where}: expected a list, got {value!r}')
+    return value
+
+
+def parse_override(text: str) -> tuple[list[str], object]:
+    """Parse ``key.sub=value`` (value in YAML syntax) into (['key', 'sub'], value)."""
+    import yaml
+
+    if '=' not in text:
+        raise ConfigError(f'--set {text!r}: expected KEY=VALUE, e.g. training.steps=100')
+    key, raw = text.split('=', 1)
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as error:
+        raise ConfigError(f'--set {text!r}: value is not valid YAML: {error}') from None
+    return key.strip().split('.'), value
+
+
+def _nest(keys: list[str], value) -> dict:
+    for key in reversed(keys):
+        value = {key: value}
+    return value
+
+
+def load_train_config(path: str | Path | None, overrides=()) -> dict:
+    """Return the full config from a YAML file (None = defaults) plus ``key=value`` overrides.
+
+    The ``data`` path is resolved relative to the config file. ConfigError
+    names the file or override and the problem.
+    """
+    import yaml
+
+    given, where, base = {}, 'train config', Path(__file__).resolve().parents[2] / 'config' / 'train'
+    if path is not None:
+        path = Path(path)
+        where, base = str(path), path.resolve().parent
+        try:
+            given = yaml.safe_load(path.read_text()) or {}
+        except OSError as error:
+            raise ConfigError(f'{path}: cannot read: {error}') from None
+        except yaml.YAMLError as error:
+            raise ConfigError(f'{path}: not valid YAML: {error}') from None
+        if not isinstance(given, dict):
+            raise ConfigError(f'{path}: expected a mapping of training options')
+    config = _merge(DEFAULTS, given, where)
+    for text in overrides:
+        keys, value = parse_override(text)
+        config = _merge(config, _nest(keys, value), f'--set {text}')
+    data = Path(config['data']).expanduser()
+    config['data'] = str(data if data.is_absolute() else (base / data).resolve())
+    _check(config, where)
+    return config
+
+
+def _check(config: dict, where: str) -> None:
+    model, loss, training = config['model'], config['loss'], config['training']
+    if model['kind'] not in MODEL_KINDS:
+        raise ConfigError(f'{where}: model.kind must be one of {MODEL_KINDS}, got {model["kind"]!r}')
+    if loss['skeleton_form'] not in ('length', 'vector'):
+        raise ConfigError(f'{where}: loss.skeleton_form must be length or vector')
+    for key in ('steps', 'batch_size', 'n_critic', 'n_generator', 'rollout_windows', 'log_every',
+                'checkpoint_every', 'num_threads'):
+        if training[key] < 1:
+            raise ConfigError(f'{where}: training.{key} must be >= 1, got {training[key]}')
+    if training['warmup_steps'] < 0 or training['sample_every'] < 0:
+        raise ConfigError(f'{where}: training.warmup_steps and sample_every must be >= 0')
+    if len(training['betas']) != 2:
+        raise ConfigError(f'{where}: training.betas must be two numbers')
+    if training['device'] not in ('auto', 'cpu', 'cuda'):
+        raise ConfigError(f'{where}: training.device must be auto, cpu or cuda')
+    for key in ('gp_weight', 'adversarial', 'skeleton', 'blend', 'class', 'reconstruction',
+                'reconstruction_final'):
+        if loss[key] < 0:
+            raise ConfigError(f'{where}: loss.{key} must be >= 0, got {loss[key]}')

@@ -1,0 +1,100 @@
+"""One module per training stage: its forward returns the stage's loss, its parameters are its own network's.
+
+Wrapping a stage (not a bare network) in DistributedDataParallel means one
+forward per backward even though a rollout calls the generator k times and
+the gradient penalty differentiates the critic twice; networks of the other
+stages are held outside the module (not registered), frozen while it runs.
+"""
+from __future__ import annotations
+
+import contextlib
+
+import torch
+from torch import nn
+
+from motion_synth_node.losses import classification_loss, critic_loss, generator_loss
+from motion_synth_node.training.rollout import rollout
+
+
+@contextlib.contextmanager
+def frozen(*networks):
+    """Within the block, no parameter of ``networks`` requires grad (no gradient can reach them)."""
+    networks = [net for net in networks if net is not None]
+    saved = [[p.requires_grad for p in net.parameters()] for net in networks]
+    for net in networks:
+        net.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for net, flags in zip(networks, saved, strict=True):
+            for parameter, flag in zip(net.parameters(), flags, strict=True):
+                parameter.requires_grad_(flag)
+
+
+class CriticObjective(nn.Module):
+    """WGAN-GP critic loss on real vs generated (seed + future) motions, normalised (B, T, J, 3)."""
+
+    def __init__(self, critic: nn.Module, gp_weight: float):
+        super().__init__()
+        self.critic = critic
+        self.gp_weight = gp_weight
+
+    def forward(self, real: torch.Tensor, fake: torch.Tensor, control: torch.Tensor):
+        """Return (loss, stats) for real/fake motions (B, T_s + T_f, J, 3) and control (B, L)."""
+        def score(motion):  # real, fake and interpolates arrive as one (3B, ...) batch
+            return self.critic(motion, control.repeat(motion.shape[0] // control.shape[0], 1))
+
+        return critic_loss(score, real, fake, self.gp_weight)
+
+
+class ClassifierObjective(nn.Module):
+    """Cross-entropy of the classifier on REAL future windows only (normalised (B, T_f, J, 3))."""
+
+    def __init__(self, classifier: nn.Module):
+        super().__init__()
+        self.classifier = classifier
+
+    def forward(self, future: torch.Tensor, control: torch.Tensor):
+        """Return (loss, {'classifier', 'classifier_accuracy'})."""
+        logits = self.classifier(future)
+        loss = classification_loss(logits, control)
+        accuracy = (logits.argmax(1) == control.argmax(1)).float().mean()
+        return loss, {'classifier': loss.item(), 'classifier_accuracy': accuracy.item()}
+
+
+class GeneratorObjective(nn.Module):
+    """Generator loss (eq. 8 + reconstruction) over a k-window autoregressive rollout.
+
+    ``critic`` and ``classifier`` (may be None) are kept out of the module's
+    parameters and frozen during the forward; only the forecaster learns.
+    """
+
+    def __init__(self, network: nn.Module, critic, classifier, normalizer, skeleton, seed_frames: int,
+                 future_frames: int, skeleton_form: str = 'length'):
+        super().__init__()
+        self.network = network
+        self._others = (critic, classifier)          # a tuple: not registered as submodules
+        self.normalizer = normalizer
+        self.skeleton = skeleton
+        self.seed_frames = seed_frames
+        self.future_frames = future_frames
+        self.skeleton_form = skeleton_form
+
+    def forward(self, windows: torch.Tensor, control: torch.Tensor, weights: dict, num_windows: int,
+                detach: bool = False):
+        """Return (loss, terms) for data windows (B, T_s + k T_f, J, 3) metres and control (B, L)."""
+        critic, classifier = self._others
+        use_critic = critic is not None and weights.get('adversarial', 0) > 0
+        use_classifier = classifier is not None and weights.get('class', 0) > 0
+        with frozen(critic, classifier):
+            roll = rollout(self.network, windows, control, self.normalizer, self.skeleton, self.seed_frames,
+                           self.future_frames, num_windows, detach)
+            seed_n = self.normalizer.normalize(roll.seed)
+            future_n = self.normalizer.normalize(roll.future)
+            scores = critic(torch.cat([seed_n, future_n], 1), roll.control) if use_critic else None
+            logits = classifier(future_n) if use_classifier else None
+            # the skeleton loss compares every window with the real first seed frame of the data window
+            loss, terms = generator_loss(scores, roll.seed, roll.future, self.skeleton, weights,
+                                         logits=logits, control=roll.control, target=roll.target,
+                                         skeleton_form=self.skeleton_form, reference=roll.reference)
+        return loss, terms, roll

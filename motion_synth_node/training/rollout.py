@@ -1,0 +1,74 @@
+"""Differentiable autoregressive rollouts: generated windows become the next seed.
+
+Each generated window is predicted in the canonical frame of its own seed
+(re-canonicalised on the seed's last frame with ``canonicalize``) and mapped
+back to the frame of the data window, so the next seed is the last T_s frames
+of everything so far, exactly as at inference.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from motion_synth_node.data.canonical import canonicalize, to_local, to_world
+
+
+@dataclass
+class Rollout:
+    """k generated windows, stacked window-major along the batch (k B, ...), metres.
+
+    Attributes:
+        seed: (kB, T_s, J, 3) the seed of each window, canonical on its last frame.
+        future: (kB, T_f, J, 3) generated, same frame as ``seed``.
+        target: (kB, T_f, J, 3) the real future in that same frame.
+        reference: (kB, 1, J, 3) the real first seed frame of the data window in that frame
+            (the skeleton-loss reference, so bone lengths cannot drift over windows).
+        real: (kB, T_s + T_f, J, 3) the real window k, canonical on its own last seed frame.
+        control: (kB, L) control of each row.
+        generated: (B, k T_f, J, 3) generated frames in the data window's frame.
+
+    """
+
+    seed: torch.Tensor
+    future: torch.Tensor
+    target: torch.Tensor
+    reference: torch.Tensor
+    real: torch.Tensor
+    control: torch.Tensor
+    generated: torch.Tensor
+
+
+def rollout(network, windows: torch.Tensor, control: torch.Tensor, normalizer, skeleton, seed_frames: int,
+            future_frames: int, num_windows: int, detach: bool = False) -> Rollout:
+    """Generate ``num_windows`` futures autoregressively from the first seed of ``windows``.
+
+    Args:
+        network: seed (B, T_s, J, 3) normalised, control (B, L) -> future (B, T_f, J, 3) normalised.
+        windows: (B, T_s + k T_f, J, 3) real data windows, metres, canonical on frame T_s - 1.
+        control: (B, L) label weights.
+        normalizer: the dataset Normalizer (normalises (..., J, 3)).
+        skeleton: the joint topology (heading joints for re-canonicalisation).
+        seed_frames: T_s.
+        future_frames: T_f.
+        num_windows: k.
+        detach: stop gradients flowing from one window into the next.
+
+    """
+    history = windows[:, :seed_frames]
+    parts = {name: [] for name in ('seed', 'future', 'target', 'reference', 'real')}
+    for k in range(num_windows):
+        start = seed_frames + k * future_frames
+        seed, origin, yaw = canonicalize(history[:, -seed_frames:], seed_frames - 1, skeleton)
+        future = normalizer.denormalize(network(normalizer.normalize(seed), control))
+        parts['seed'].append(seed)
+        parts['future'].append(future)
+        parts['target'].append(to_local(windows[:, start:start + future_frames], origin, yaw))
+        parts['reference'].append(to_local(windows[:, :1], origin, yaw))
+        real, _, _ = canonicalize(windows[:, start - seed_frames:start + future_frames], seed_frames - 1,
+                                  skeleton)
+        parts['real'].append(real)
+        generated = to_world(future, origin, yaw)
+        history = torch.cat([history, generated.detach() if detach else generated], dim=1)
+    return Rollout(**{name: torch.cat(values) for name, values in parts.items()},
+                   control=control.repeat(num_windows, 1), generated=history[:, seed_frames:])

@@ -1,0 +1,403 @@
+"""The staged training loop: n_critic critic updates, one classifier update, n_generator generator updates.
+
+Everything the ablations and the LSTM baseline change is config; see
+``config/train/*.yaml`` and :mod:`motion_synth_node.training.config`.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import random
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from motion_synth_node import checkpoint as ckpt
+from motion_synth_node.errors import CheckpointError, ConfigError
+from motion_synth_node.models import (
+    Classifier,
+    ClassifierConfig,
+    Critic,
+    CriticConfig,
+    Generator,
+    GeneratorConfig,
+    LSTMConfig,
+    LSTMForecaster,
+)
+from motion_synth_node.training.distributed import DistributedContext, wrap
+from motion_synth_node.training.objectives import ClassifierObjective, CriticObjective, GeneratorObjective
+
+CSV_COLUMNS = ('step', 'wall_s', 'stage', 'generator_total', 'adversarial', 'skeleton', 'blend', 'class',
+               'reconstruction', 'critic_total', 'critic_real', 'critic_fake', 'wasserstein',
+               'gradient_penalty', 'classifier', 'classifier_accuracy', 'w_reconstruction')
+#: config keys that may differ when resuming (everything else must match the interrupted run)
+RESUMABLE_CHANGES = ('training.steps', 'training.checkpoint_every', 'training.sample_every',
+                     'training.log_every', 'training.num_threads', 'training.device')
+MODEL_FILE = 'model.safetensors'
+STATE_FILE = 'train_state.safetensors'
+
+
+def load_dataset(data: str, progress: bool = True):
+    """Return the PreparedDataset of a data config YAML or a prepared dataset directory."""
+    from motion_synth_node.data.prepared import PreparedDataset, prepare_dataset
+
+    path = Path(data)
+    if path.is_dir():
+        return PreparedDataset.load(path)
+    if not path.is_file():
+        raise ConfigError(f'data: {path} is neither a data config file nor a prepared dataset directory')
+    return prepare_dataset(path, progress=progress)
+
+
+def _flatten(config: dict, prefix: str = '') -> dict:
+    flat = {}
+    for key, value in config.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+class Trainer:
+    """Builds the networks and optimisers of a config and runs the staged loop on a PreparedDataset."""
+
+    def __init__(self, config: dict, dataset, out_dir, context: DistributedContext | None = None,
+                 progress: bool = True):
+        self.config = config
+        self.dataset = dataset
+        self.out_dir = Path(out_dir)
+        self.context = context or DistributedContext()
+        self.progress = progress and self.context.is_main
+        train, model, loss = config['training'], config['model'], config['loss']
+        self.kind = model['kind']
+        self.device = self.context.device
+        torch.set_num_threads(train['num_threads'])
+        seed = train['seed'] + 1000 * self.context.rank
+        random.seed(seed)
+        np.random.seed(seed)
+        torch.manual_seed(seed)
+        self.data_rng = torch.Generator().manual_seed(seed)
+
+        ds = dataset
+        self.skeleton, self.label_names = ds.skeleton, list(ds.label_names)
+        self.seed_frames, self.future_frames = ds.seed_frames, ds.future_frames
+        self.num_windows = train['rollout_windows']
+        if self.num_windows > ds.rollout_windows:
+            raise ConfigError(f'training.rollout_windows = {self.num_windows} but the dataset windows hold '
+                              f'only {ds.rollout_windows} futures (data config rollout_windows)')
+        frames = self.seed_frames + self.num_windows * self.future_frames
+        split = ds.split('train')
+        self.windows = torch.from_numpy(np.ascontiguousarray(split.windows[:, :frames])).float()
+        self.labels = torch.from_numpy(split.labels).long()
+        self.eye = torch.eye(len(self.label_names))
+        self.normalizer = ds.normalizer
+        joints, labels = self.skeleton.num_joints, len(self.label_names)
+
+        if self.kind == 'gan':
+            self.network_config = asdict(GeneratorConfig(joints, labels, self.seed_frames, self.future_frames,
+                                                         **model['generator']))
+            self.network = Generator(GeneratorConfig(**self.network_config))
+            self.critic = Critic(CriticConfig(joints, labels, **model['critic']))
+            self.classifier = Classifier(ClassifierConfig(joints, labels, **model['classifier']))
+        else:
+            self.network_config = asdict(LSTMConfig(joints, labels, self.seed_frames, self.future_frames,
+                                                    **model['lstm']))
+            self.network = LSTMForecaster(LSTMConfig(**self.network_config))
+            self.critic = self.classifier = None
+        self.networks = {'network': self.network, 'critic': self.critic, 'classifier': self.classifier}
+        for net in self.networks.values():
+            if net is not None:
+                net.to(self.device)
+        betas = tuple(train['betas'])
+        self.generator_objective = wrap(GeneratorObjective(
+            self.network, self.critic, self.classifier, self.normalizer, self.skeleton, self.seed_frames,
+            self.future_frames, loss['skeleton_form']), self.context)
+        self.optimizers = {'network': torch.optim.Adam(self.network.parameters(), train['lr_generator'],
+                                                       betas=betas)}
+        if self.critic is not None:
+            self.critic_objective = wrap(CriticObjective(self.critic, loss['gp_weight']), self.context)
+            self.classifier_objective = wrap(ClassifierObjective(self.classifier), self.context)
+            self.optimizers['critic'] = torch.optim.Adam(self.critic.parameters(), train['lr_critic'],
+                                                         betas=betas)
+            self.optimizers['classifier'] = torch.optim.Adam(self.classifier.parameters(),
+                                                             train['lr_classifier'], betas=betas)
+        self.step = 0
+        self.elapsed = 0.0
+        self.last_row = {}
+
+    # ---- data -----------------------------------------------------------------------------------------
+
+    def sample_batch(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Return windows (B, T_s + k T_f, J, 3) metres and one-hot control (B, L), drawn with replacement."""
+        index = torch.randint(len(self.windows), (self.config['training']['batch_size'],),
+                              generator=self.data_rng)
+        return self.windows[index].to(self.device), self.eye[self.labels[index]].to(self.device)
+
+    def loss_weights(self, step: int) -> dict:
+        """Return the generator loss weights at ``step`` (warm-up, then decaying reconstruction)."""
+        loss, train = self.config['loss'], self.config['training']
+        warm = step < train['warmup_steps'] or self.critic is None
+        decay = min(1.0, max(0.0, step - train['warmup_steps']) / max(1, loss['reconstruction_decay_steps']))
+        reconstruction = loss['reconstruction']
+        if step >= train['warmup_steps']:
+            reconstruction += (loss['reconstruction_final'] - loss['reconstruction']) * decay
+        return {'adversarial': 0.0 if warm else loss['adversarial'], 'skeleton': loss['skeleton'],
+                'blend': loss['blend'], 'class': 0.0 if warm else loss['class'],
+                'reconstruction': reconstruction}
+
+    # ---- stages ---------------------------------------------------------------------------------------
+
+    def critic_stage(self) -> dict:
+        """n_critic critic updates on real vs generated motions; only the critic moves."""
+        stats = {}
+        for _ in range(self.config['training']['n_critic']):
+            windows, control = self.sample_batch()
+            with torch.no_grad():
+                from motion_synth_node.training.rollout import rollout
+                roll = rollout(self.network, windows, control, self.normalizer, self.skeleton,
+                               self.seed_frames, self.future_frames, self.num_windows)
+                real = self.normalizer.normalize(roll.real)
+                fake = self.normalizer.normalize(torch.cat([roll.seed, roll.future], 1))
+            loss, stats = self.critic_objective(real, fake, roll.control)
+            self.optimizers['critic'].zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizers['critic'].step()
+            stats['critic_total'] = loss.item()
+        return stats
+
+    def classifier_stage(self) -> dict:
+        """One classifier update on real future windows only; only the classifier moves."""
+        windows, control = self.sample_batch()
+        future = self.normalizer.normalize(windows[:, self.seed_frames:self.seed_frames + self.future_frames])
+        loss, stats = self.classifier_objective(future, control)
+        self.optimizers['classifier'].zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizers['classifier'].step()
+        return stats
+
+    def generator_stage(self, step: int) -> dict:
+        """n_generator updates of the forecaster over k-window rollouts; critic and classifier frozen."""
+        weights = self.loss_weights(step)
+        terms = {}
+        for _ in range(self.config['training']['n_generator']):
+            windows, control = self.sample_batch()
+            loss, terms, _ = self.generator_objective(windows, control, weights, self.num_windows,
+                                                      self.config['training']['detach_rollout'])
+            self.optimizers['network'].zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizers['network'].step()
+            terms['generator_total'] = loss.item()
+        terms['w_reconstruction'] = weights['reconstruction']
+        return terms
+
+    def train_step(self) -> dict:
+        """Run one step of every stage; return the logged values."""
+        row = {}
+        adversarial = self.critic is not None and self.step >= self.config['training']['warmup_steps']
+        if adversarial:
+            row.update(self.critic_stage())
+        if self.classifier is not None:
+            row.update(self.classifier_stage())
+        row.update(self.generator_stage(self.step))
+        row['stage'] = 'adversarial' if adversarial else ('warmup' if self.critic is not None else 'mse')
+        self.step += 1
+        return row
+
+    # ---- predictor, checkpoints, resume ------------------------------------------------------------
+
+    def seed_windows(self) -> dict:
+        """Return label -> (T_s, J, 3): each label's first non-mirrored train window (else val/test)."""
+        windows = {}
+        for name in ('train', 'val', 'test'):
+            split = self.dataset.split(name)
+            for i in np.flatnonzero(~split.mirrored):
+                label = self.label_names[int(split.labels[i])]
+                windows.setdefault(label, split.windows[i, :self.seed_frames])
+        return windows
+
+    def predictor(self):
+        """Return a NetworkPredictor sharing this trainer's forecaster (leave it in train mode after use)."""
+        from motion_synth_node.predictor import NetworkPredictor
+
+        return NetworkPredictor(self.network, kind=self.kind, skeleton=self.skeleton,
+                                normalizer=self.normalizer, label_names=self.label_names,
+                                fps=self.dataset.fps,
+                                seed_frames=self.seed_frames, future_frames=self.future_frames,
+                                seed_windows=self.seed_windows(), device=str(self.device),
+                                **self.config['predictor'])
+
+    def save_model(self, path, extra: dict | None = None) -> Path:
+        """Write the predictor checkpoint (forecaster + metadata + seed windows)."""
+        ds = self.dataset
+        summary = {'sources': [Path(s).name for s in ds.meta.get('sources', [])],
+                   'takes': ds.meta.get('takes', []), 'split': ds.meta.get('split', {}),
+                   'data_config': ds.meta.get('config', {}),
+                   'windows': {name: len(ds.split(name)) for name in ('train', 'val', 'test')}}
+        return ckpt.save_checkpoint(
+            path, kind=self.kind, network=self.network, network_config=self.network_config,
+            skeleton=self.skeleton, normalizer=self.normalizer, label_names=self.label_names, fps=ds.fps,
+            seed_frames=self.seed_frames, future_frames=self.future_frames, seed_windows=self.seed_windows(),
+            predictor_options=self.config['predictor'], data_summary=summary, train_config=self.config,
+            extra={'step': self.step, 'wall_s': round(self.elapsed, 1), **(extra or {})})
+
+    def save_state(self, path) -> Path:
+        """Write everything ``--resume`` needs: networks, optimisers, step, RNG states."""
+        tensors, optimizers = {}, {}
+        for name, net in self.networks.items():
+            if net is not None:
+                tensors.update({f'{name}.{key}': value for key, value in net.state_dict().items()})
+        for name, optimizer in self.optimizers.items():
+            opt_tensors, optimizers[name] = ckpt.optimizer_state_to_tensors(f'optimizer.{name}',
+                                                                            optimizer.state_dict())
+            tensors.update(opt_tensors)
+        rng_tensors, rng_meta = ckpt.rng_state()
+        tensors.update(rng_tensors)
+        tensors['rng.data'] = self.data_rng.get_state()
+        meta = {'kind': 'train_state', 'step': self.step, 'elapsed': self.elapsed, 'config': self.config,
+                'optimizers': optimizers, 'rng': rng_meta}
+        return ckpt.write_container(path, tensors, meta)
+
+    def load_state(self, path) -> None:
+        """Restore :meth:`save_state` output; ConfigError if the run's config differs."""
+        tensors, meta = ckpt.read_container(path)
+        if meta.get('kind') != 'train_state':
+            raise CheckpointError(f'{path}: not a training state file')
+        ours, theirs = _flatten(self.config), _flatten(meta['config'])
+        changed = sorted(key for key in set(ours) | set(theirs)
+                         if ours.get(key) != theirs.get(key) and key not in RESUMABLE_CHANGES)
+        if changed:
+            details = ', '.join(f'{key} ({theirs.get(key)!r} -> {ours.get(key)!r})' for key in changed)
+            raise ConfigError(f'{path}: cannot resume with a different config; changed: {details}')
+        for name, net in self.networks.items():
+            if net is not None:
+                net.load_state_dict({key[len(name) + 1:]: value for key, value in tensors.items()
+                                     if key.startswith(f'{name}.')})
+        for name, optimizer in self.optimizers.items():
+            optimizer.load_state_dict(ckpt.optimizer_state_from_tensors(f'optimizer.{name}', tensors,
+                                                                        meta['optimizers'][name]))
+        self.step, self.elapsed = int(meta['step']), float(meta['elapsed'])
+        if self.context.rank == 0:
+            ckpt.set_rng_state(tensors, meta['rng'])
+            self.data_rng.set_state(tensors['rng.data'])
+        else:  # other ranks: fresh, rank- and step-specific streams (statistically, not bitwise, the same)
+            seed = self.config['training']['seed'] + 1000 * self.context.rank + 7919 * self.step
+            random.seed(seed)
+            np.random.seed(seed)
+            torch.manual_seed(seed)
+            self.data_rng.manual_seed(seed)
+
+    # ---- evaluation and samples -------------------------------------------------------------------
+
+    def quick_eval(self, split: str = 'val', limit: int = 256) -> dict:
+        """Return mean joint errors (mm) of the first window on ``split``, model and zero-velocity."""
+        from motion_synth_node.training.samples import mean_joint_error
+
+        data = self.dataset.split(split)
+        if not len(data):
+            return {}
+        index = np.linspace(0, len(data) - 1, min(limit, len(data))).astype(int)
+        windows = data.windows[index]
+        seeds = windows[:, :self.seed_frames]
+        target = windows[:, self.seed_frames:self.seed_frames + self.future_frames]
+        control = self.eye.numpy()[data.labels[index]]
+        noise = torch.Generator(self.device).manual_seed(0)
+        future = self.predictor().predict(seeds, control, generator=noise)
+        self.network.train()
+        error = mean_joint_error(future, target)
+        zero = mean_joint_error(np.repeat(seeds[:, -1:], self.future_frames, axis=1), target)
+        return {f'{split}_mm_first_frame': float(error[0]), f'{split}_mm_last_frame': float(error[-1]),
+                f'{split}_mm_mean': float(error.mean()), f'{split}_zero_velocity_mm_mean': float(zero.mean())}
+
+    def write_sample(self, name: str) -> None:
+        """Roll the model out from every label's seed window for ``sample_windows`` windows; NPZ + PNG."""
+        from motion_synth_node.training.samples import rollout_predictor, write_sample
+
+        predictor = self.predictor()
+        labels = list(predictor.seed_windows)
+        seeds = np.stack([predictor.seed_windows[label] for label in labels])
+        control = np.stack([predictor.label_vector(label) for label in labels])
+        motion = rollout_predictor(predictor, seeds, control, self.config['training']['sample_windows'],
+                                   generator=torch.Generator(self.device).manual_seed(0))
+        self.network.train()
+        write_sample(self.out_dir / 'samples' / name, motion, labels, self.skeleton, self.seed_frames,
+                     self.dataset.fps)
+
+    # ---- the loop -------------------------------------------------------------------------------------
+
+    def _open_logs(self, resume: bool):
+        from motion_synth_node.training.events import EventWriter
+
+        path = self.out_dir / 'losses.csv'
+        rows = []
+        if resume and path.is_file():  # drop rows written after the checkpoint we resume from
+            with open(path, newline='') as stream:
+                rows = [row for row in csv.DictReader(stream) if int(row['step']) <= self.step]
+        stream = open(path, 'w', newline='')
+        writer = csv.DictWriter(stream, fieldnames=CSV_COLUMNS, extrasaction='ignore')
+        writer.writeheader()
+        writer.writerows(rows)
+        return stream, writer, EventWriter(self.out_dir / 'events')
+
+    def checkpoint(self) -> None:
+        """Write model + resume state (main process only)."""
+        if self.context.is_main:
+            self.save_model(self.out_dir / MODEL_FILE, extra={'losses': self.last_row})
+            self.save_state(self.out_dir / STATE_FILE)
+
+    def run(self, resume: bool = False) -> dict:
+        """Train to ``training.steps``; return a summary (final losses, quick eval numbers, wall time)."""
+        from tqdm import tqdm
+
+        train = self.config['training']
+        state_path = self.out_dir / STATE_FILE
+        if resume:
+            if not state_path.is_file():
+                raise CheckpointError(f'--resume: no {state_path} to resume from')
+            self.load_state(state_path)
+        main = self.context.is_main
+        if main:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            (self.out_dir / 'config.json').write_text(json.dumps(self.config, indent=2))
+            stream, writer, events = self._open_logs(resume)
+        bar = tqdm(total=train['steps'], initial=self.step, disable=not self.progress, unit='step',
+                   desc=f'train {self.kind}')
+        started = time.monotonic() - self.elapsed
+        try:
+            while self.step < train['steps']:
+                row = self.train_step()
+                self.elapsed = time.monotonic() - started
+                row.update(step=self.step, wall_s=round(self.elapsed, 2))
+                self.last_row = {k: v for k, v in row.items() if k not in ('stage', 'wall_s')}
+                if main:
+                    writer.writerow(row)
+                    events.add_scalars(self.step, {f'loss/{k}': v for k, v in row.items()
+                                                   if isinstance(v, float) and k != 'wall_s'})
+                    if self.step % train['log_every'] == 0 or self.step == train['steps']:
+                        stream.flush()
+                        events.flush()
+                        bar.set_postfix({k: f'{row[k]:.3g}' for k in ('reconstruction', 'wasserstein',
+                                                                    'skeleton', 'blend') if k in row})
+                    if train['sample_every'] and self.step % train['sample_every'] == 0:
+                        self.write_sample(f'step_{self.step:07d}')
+                    if self.step % train['checkpoint_every'] == 0 and self.step < train['steps']:
+                        self.checkpoint()
+                bar.update(1)
+        finally:
+            bar.close()
+            if main:
+                stream.close()
+                events.close()
+        summary = {'step': self.step, 'wall_s': round(self.elapsed, 1), 'losses': self.last_row}
+        if main:
+            summary.update(self.quick_eval('val'))
+            summary.update(self.quick_eval('test'))
+            self.save_model(self.out_dir / MODEL_FILE, extra={'losses': self.last_row, 'eval': summary})
+            self.save_state(state_path)
+            if train['sample_every']:
+                self.write_sample('final')
+            (self.out_dir / 'summary.json').write_text(json.dumps(summary, indent=2))
+        return summary
