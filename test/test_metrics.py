@@ -65,6 +65,18 @@ def test_mean_joint_angle_curve_and_deviation():
     np.testing.assert_allclose(deviation, bent_angle / 3, rtol=1e-6)
 
 
+def test_paired_deviation_sees_what_the_averaged_curve_misses():
+    # a cycle seen from every phase: the averaged curve of a frozen pose matches, the paired one does not
+    motion = _walk(frames=40)[0]
+    windows = np.stack([np.roll(motion, -shift, axis=0)[:20] for shift in range(20)])
+    frozen = np.repeat(windows[:, :1], 20, axis=1)
+    averaged = metrics.mean_angle_deviation(frozen, windows, SKELETON)
+    paired = metrics.paired_mean_angle_deviation(frozen, windows, SKELETON)
+    assert paired.mean() > 3 * averaged.mean()
+    same = metrics.paired_mean_angle_deviation(windows, windows, SKELETON)
+    np.testing.assert_allclose(same, 0.0, atol=1e-9)
+
+
 def test_frame_index_and_horizons():
     assert [metrics.frame_index(ms, 30) for ms in metrics.HORIZONS_MS] == [1, 4, 9, 11, 16, 29]
     assert metrics.frame_index(80, 25) == 1 and metrics.frame_index(1, 30) == 0

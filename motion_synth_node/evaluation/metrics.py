@@ -67,6 +67,20 @@ def mean_angle_deviation(generated: np.ndarray, truth: np.ndarray, skeleton: Ske
     return np.abs(mean_joint_angle(generated, skeleton) - mean_joint_angle(truth, skeleton))
 
 
+def paired_mean_angle_deviation(generated: np.ndarray, truth: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+    """Return mean over motions of |mean-angle(z_n,t) - mean-angle(x_n,t)| per frame (T,) in degrees.
+
+    Like :func:`mean_angle_deviation` but each generated motion is compared
+    with its own ground truth before averaging, so a model cannot score well
+    by matching only the average over many phases of a cycle (which even a
+    frozen pose does when windows start at every phase).
+    """
+    generated, truth = _same_shape(generated, truth)
+    generated_mean = joint_angles(generated, skeleton).mean(axis=2)  # (N, T)
+    truth_mean = joint_angles(truth, skeleton).mean(axis=2)
+    return np.degrees(np.abs(generated_mean - truth_mean).mean(axis=0))
+
+
 def frame_index(ms: float, fps: float) -> int:
     """Return the index into a generated future of the frame ``ms`` milliseconds after the seed.
 

@@ -1,0 +1,248 @@
+"""``motion-synth evaluate``, ``motion-synth report`` and ``motion-synth compare``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from motion_synth_node.errors import CheckpointError, ConfigError
+
+BASELINES = ('zero_velocity',)
+
+
+def register(subparsers):
+    """Add the evaluate, report and compare subcommands."""
+    evaluate = subparsers.add_parser(
+        'evaluate', help='measure checkpoints and baselines on held-out real motion',
+        description='Roll every model out on the same held-out windows (1 s, 10 s, 30 s), compute all '
+                    'metrics, aggregate checkpoints of one model kind (training seeds) as mean ± std, '
+                    'and write results.json, results.csv, runs.csv and samples.safetensors to --out.')
+    evaluate.add_argument('--checkpoint', action='append', default=[], metavar='[NAME=]PATH',
+                          help='a checkpoint to evaluate (repeatable; PATH "default" is the shipped model). '
+                               'Checkpoints with the same NAME are seeds of one model kind; without '
+                               'NAME the kind recorded in the checkpoint is used.')
+    evaluate.add_argument('--baseline', action='append', default=[], choices=BASELINES,
+                          help='also evaluate a baseline (repeatable)')
+    source = evaluate.add_mutually_exclusive_group()
+    source.add_argument('--data', metavar='CONFIG', help='data config (e.g. config/data/pybullet.yaml); '
+                        'prepared again with rollout_windows from the evaluation config')
+    source.add_argument('--dataset', metavar='DIR', help='a prepared dataset directory instead')
+    evaluate.add_argument('--config', metavar='YAML', help='evaluation config (default: built-in defaults, '
+                          'as in config/eval/default.yaml)')
+    evaluate.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                          help='override an evaluation config key (VALUE parsed as YAML)')
+    evaluate.add_argument('--recognizer', metavar='PATH',
+                          help='action recogniser to use; trained on the real training split and saved '
+                               'there if the file does not exist (default: OUT/recognizer.safetensors)')
+    evaluate.add_argument('--out', required=True, metavar='DIR', help='results directory')
+    evaluate.add_argument('--threads', type=int, default=1, help='torch threads (default 1)')
+    evaluate.add_argument('--no-progress', action='store_true', help='no progress bars')
+    evaluate.set_defaults(func=run_evaluate)
+
+    report = subparsers.add_parser(
+        'report', help='Markdown report with plots and animations from evaluation results',
+        description='Write report.md, PNG plots (mean-angle curves, pose strips, motion energy) and one '
+                    'animated GIF per model from a `motion-synth evaluate` results directory.')
+    report.add_argument('results', metavar='RESULTS_DIR')
+    report.add_argument('--out', required=True, metavar='DIR')
+    report.add_argument('--title', default='Motion synthesis evaluation')
+    report.add_argument('--note', action='append', default=[],
+                        help='a line to put at the top of the report (repeatable)')
+    report.set_defaults(func=run_report)
+
+    compare = subparsers.add_parser(
+        'compare', help='train every model kind over several seeds, evaluate and report (one command)',
+        description='Run the comparison described by CONFIG (see config/eval/compare.yaml): train each '
+                    'model kind for each seed with `motion-synth train`, evaluate all checkpoints and '
+                    'the baselines on the same data, and write the report.')
+    compare.add_argument('config', metavar='CONFIG')
+    compare.add_argument('--out', metavar='DIR', help="output directory (default: the config's out)")
+    compare.add_argument('--skip-existing', action='store_true',
+                         help='do not retrain a model whose checkpoint already exists')
+    compare.add_argument('--dry-run', action='store_true', help='print the commands only')
+    compare.set_defaults(func=run_compare)
+
+
+def parse_overrides(items) -> dict:
+    """Parse ``KEY=VALUE`` strings (VALUE as YAML) into a dict; ConfigError on bad items."""
+    import yaml
+    overrides = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        if not sep or not key:
+            raise ConfigError(f'--set {item!r}: expected KEY=VALUE')
+        try:
+            overrides[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as error:
+            raise ConfigError(f'--set {item!r}: VALUE is not valid YAML ({error})') from None
+    return overrides
+
+
+def load_eval_config(path=None, overrides=None):
+    """Return the EvalConfig from a YAML file (optional) plus overrides."""
+    import yaml
+
+    from motion_synth_node.evaluation.evaluate import EvalConfig
+    data, source = {}, 'evaluation config'
+    if path:
+        source = str(path)
+        try:
+            data = yaml.safe_load(Path(path).read_text()) or {}
+        except OSError as error:
+            raise ConfigError(f'{path}: cannot read: {error}') from None
+        except yaml.YAMLError as error:
+            raise ConfigError(f'{path}: not valid YAML: {error}') from None
+        if not isinstance(data, dict):
+            raise ConfigError(f'{path}: expected a mapping of evaluation options')
+        data = data.get('evaluation', data)
+    data.update(overrides or {})
+    return EvalConfig.from_dict(data, source)
+
+
+def parse_checkpoint_spec(spec: str) -> tuple[str | None, str]:
+    """Split ``[NAME=]PATH`` into (NAME or None, PATH)."""
+    name, sep, path = spec.partition('=')
+    if sep and name and '/' not in name:
+        return name, path
+    return None, spec
+
+
+def kind_of(predictor, fallback: str) -> str:
+    """Return the paper variant a checkpoint's metadata describes, else ``fallback``.
+
+    An explicit ``variant`` in the checkpoint's ``extra`` or training config
+    wins; otherwise lstm -> ``lstm``; gan without generator attention ->
+    ``wgan_gp``; gan with skeleton and blend loss weights both 0 ->
+    ``attention_wgan_gp_no_skel_blend``; other gans -> ``attention_wgan_gp``.
+    """
+    meta = getattr(predictor, 'metadata', None)
+    if not isinstance(meta, dict) or 'kind' not in meta:
+        return getattr(predictor, 'name', None) or fallback
+    train_config = meta.get('train_config') or {}
+    for holder in (meta.get('extra') or {}, train_config):
+        if isinstance(holder.get('variant'), str):
+            return holder['variant']
+    if meta['kind'] != 'gan':
+        return str(meta['kind'])
+    if not (meta.get('network_config') or {}).get('attention', True):
+        return 'wgan_gp'
+    loss = train_config.get('loss') or {}
+    if loss.get('skeleton', 1) == 0 and loss.get('blend', 1) == 0:
+        return 'attention_wgan_gp_no_skel_blend'
+    return 'attention_wgan_gp'
+
+
+def run_evaluate(args) -> int:
+    """Handle ``motion-synth evaluate``."""
+    import torch
+    from tqdm import tqdm
+
+    from motion_synth_node.evaluation.evaluate import (
+        build_references,
+        check_compatible,
+        evaluate_predictor,
+        load_eval_data,
+        write_results,
+    )
+    from motion_synth_node.predictor import ZeroVelocityPredictor
+    torch.set_num_threads(max(1, args.threads))
+    if not args.checkpoint and not args.baseline:
+        raise ConfigError('nothing to evaluate: give --checkpoint and/or --baseline')
+    config = load_eval_config(args.config, parse_overrides(args.set))
+    data_config = args.data
+    if data_config is None and args.dataset is None:
+        raise ConfigError('give the data: --data config/data/pybullet.yaml or --dataset DIR')
+    out = Path(args.out)
+    data = load_eval_data(config, data_config=data_config, dataset_dir=args.dataset)
+    recognizer_path = Path(args.recognizer) if args.recognizer else out / 'recognizer.safetensors'
+    recognizer = obtain_recognizer(recognizer_path, data, config, progress=not args.no_progress)
+    references = build_references(data, recognizer, config)
+    print(f'held-out: {data.summary["windows"]} windows of {data.summary["window_frames"]} frames '
+          f'({", ".join(data.summary["takes"]) or data.summary["split"]}); recogniser accuracy on them '
+          f'{references.recognizer_real_accuracy:.2f}')
+
+    predictors = []  # (group, name, source, loader)
+    for spec in args.checkpoint:
+        name, path = parse_checkpoint_spec(spec)
+        predictors.append((name, path))
+    for baseline in args.baseline:
+        predictors.append((baseline, f'baseline:{baseline}'))
+    runs = []
+    per_run_steps = 5
+    with tqdm(total=per_run_steps * len(predictors), desc='evaluate', unit='stage',
+              disable=args.no_progress) as progress:
+        for group, source in predictors:
+            if source.startswith('baseline:'):
+                seeds = {data.label_names[k]: data.reference_windows[i, :data.seed_frames]
+                         for k, i in _first_reference(data).items()}
+                predictor = ZeroVelocityPredictor(data.skeleton, data.label_names, data.fps, data.seed_frames,
+                                                  data.step_frames, seeds)
+                kind, run_name = 'zero_velocity', 'zero_velocity'
+            else:
+                predictor = _load_checkpoint(source)
+                kind = kind_of(predictor, Path(source).stem)
+                run_name = f'{group or kind}:{Path(source).stem}' if source != 'default' else 'default'
+            group = group or kind
+            check_compatible(predictor, data, source)
+            progress.set_description(f'evaluate {run_name}')
+            result = evaluate_predictor(predictor, data, recognizer, references, config, progress=progress)
+            runs.append({'group': group, 'name': run_name, 'kind': kind, 'source': source, **result})
+    path = write_results(out, runs, data, references, config, extra={'recognizer_file': str(recognizer_path)})
+    print(f'results: {path}')
+    _print_summary(runs)
+    return 0
+
+
+def _first_reference(data) -> dict:
+    import numpy as np
+    labels = data.reference_labels
+    return {int(k): int(np.flatnonzero(labels == k)[0]) for k in np.unique(labels)}
+
+
+def _load_checkpoint(source: str):
+    from motion_synth_node.checkpoint import load_predictor
+    path = None if source == 'default' else source
+    if path is not None and not Path(path).is_file():
+        raise CheckpointError(f'{path}: no such checkpoint')
+    return load_predictor(path)
+
+
+def obtain_recognizer(path: Path, data, config, progress: bool = True):
+    """Load the recogniser at ``path`` if it fits the data, else train it on real train windows; save it."""
+    from motion_synth_node.evaluation.recognizer import ActionRecognizer, RecognizerConfig, train_recognizer
+    if path.is_file():
+        recognizer = ActionRecognizer.load(path)
+        if recognizer.label_names != data.label_names or \
+                recognizer.skeleton.joint_names != data.skeleton.joint_names:
+            raise ConfigError(f'{path}: the recogniser was trained on other labels or joints; delete it '
+                              'or pass another --recognizer path')
+        return recognizer
+    try:
+        recognizer_config = RecognizerConfig.from_dict(config.recognizer)
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f'evaluation config recognizer: {error}') from None
+    recognizer = train_recognizer(data.train_windows, data.train_labels, data.skeleton, data.label_names,
+                                  recognizer_config, progress=progress)
+    recognizer.save(path)
+    return recognizer
+
+
+def _print_summary(runs):
+    keys = ('angle_deviation_deg', 'mpjpe_mm@1000ms', 'bone_error_pct@30s', 'energy_ratio@30s',
+            'control_accuracy')
+    print('run'.ljust(28) + ''.join(k.rjust(22) for k in keys))
+    for run in runs:
+        values = ''.join(f'{run["metrics"].get(k, float("nan")):22.3f}' for k in keys)
+        print(run['name'][:27].ljust(28) + values)
+
+
+def run_report(args) -> int:
+    """Handle ``motion-synth report``."""
+    from motion_synth_node.evaluation.report import write_report
+    path = write_report(args.results, args.out, title=args.title, notes=args.note)
+    print(f'report: {path}')
+    return 0
+
+
+def run_compare(args) -> int:
+    """Handle ``motion-synth compare``."""
+    from motion_synth_node.evaluation.compare import run_comparison
+    return run_comparison(args.config, out=args.out, skip_existing=args.skip_existing, dry_run=args.dry_run)
