@@ -240,7 +240,9 @@ def optimizer_state_from_tensors(prefix: str, tensors: dict, meta: dict) -> dict
     for name, value in meta['scalars'].items():
         index, key = name.split('.', 1)
         state.setdefault(int(index), {})[key] = value
-    return {'state': state, 'param_groups': meta['param_groups']}
+    groups = [{key: tuple(value) if isinstance(value, list) and key != 'params' else value
+               for key, value in group.items()} for group in meta['param_groups']]  # JSON lists -> tuples
+    return {'state': state, 'param_groups': groups}
 
 
 def rng_state() -> tuple[dict, dict]:

@@ -1,0 +1,38 @@
+# The default model: Attention WGAN-GP (paper section II) with the lessons of DESIGN.md built in:
+# canonical frame + dataset normalizer, residual generator conditioned on the label, MSE warm-up then a
+# decaying reconstruction term, 2-window autoregressive rollouts, a cheap critic (n_critic 1, lr 4x,
+# betas (0, 0.9)) with label projection, bone-length re-projection at inference.
+# motion-synth train config/train/attention_wgan_gp.yaml
+data: ../data/pybullet.yaml
+model:
+  kind: gan
+  generator: {hidden: 128, layers: 2, kernel_size: 5, attention: true, noise_dim: 8, residual: true}
+  critic: {hidden: 64, layers: 2, kernel_size: 5, attention: true, label_projection: true}
+  classifier: {hidden: 64, layers: 2, kernel_size: 5}
+loss:
+  gp_weight: 10.0
+  adversarial: 1.0
+  skeleton: 10.0
+  skeleton_form: length
+  blend: 1.0
+  class: 0.1
+  reconstruction: 100.0
+  reconstruction_final: 10.0
+  reconstruction_decay_steps: 1000
+training:
+  steps: 2000
+  warmup_steps: 500
+  batch_size: 64
+  n_critic: 1
+  n_generator: 1
+  lr_generator: 2.0e-4
+  lr_critic: 8.0e-4
+  lr_classifier: 1.0e-3
+  betas: [0.0, 0.9]
+  rollout_windows: 2
+  seed: 0
+  num_threads: 2
+  checkpoint_every: 250
+  sample_every: 500
+predictor:
+  reproject_bones: true
