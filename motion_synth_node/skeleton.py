@@ -111,3 +111,45 @@ class Skeleton:
     def from_json(cls, text: str) -> Skeleton:
         """Parse :meth:`to_json` output."""
         return cls.from_dict(json.loads(text))
+
+
+# Left/right spellings in joint names, tried in this order: (left, right) regex pairs.
+_SIDE_PATTERNS = (
+    (r'Left', 'Right'), (r'left', 'right'), (r'LEFT', 'RIGHT'),
+    (r'^L(?=[A-Z_\-.])', 'R'), (r'(?<=[:_\-.])L(?=[A-Z_\-.])', 'R'),  # LHip, mixamorig:LHand, j_L_arm
+    (r'^l(?=[_\-.])', 'r'), (r'(?<=[_\-.])l(?=[_\-.]|$)', 'r'),       # l_hip, hip_l, hip.l
+    (r'(?<=[_\-.])L$', 'R'),                                            # Hip_L, Hip.L
+)
+_HEADING_WORDS = (('hip', 'upleg', 'thigh', 'femur', 'leg'), ('shoulder', 'clavicle', 'collar', 'arm'))
+
+
+def _swap_side(name: str, left: str, right: str) -> str | None:
+    import re
+    swapped = re.sub(left, right, name, count=1)
+    return swapped if swapped != name else None
+
+
+def mirror_pairs_from_names(joint_names) -> tuple[tuple[int, int], ...]:
+    """Return (left, right) index pairs found in names (``LeftArm``/``RightArm``, ``l_hip``/``r_hip``)."""
+    names = list(joint_names)
+    index = {name: i for i, name in enumerate(names)}
+    pairs, used = [], set()
+    for i, name in enumerate(names):
+        for left, right in _SIDE_PATTERNS:
+            partner = _swap_side(name, left, right)
+            if partner is not None and partner in index and i not in used and index[partner] not in used:
+                pairs.append((i, index[partner]))
+                used.update((i, index[partner]))
+                break
+    return tuple(pairs)
+
+
+def heading_joints_from_names(joint_names, mirror_pairs) -> tuple[int, int] | None:
+    """Return the (left, right) pair defining the heading: hips (or thighs) first, else shoulders."""
+    names = [name.lower() for name in joint_names]
+    parents_first = sorted(mirror_pairs)  # joints nearer the root come first in a skeleton
+    for words in _HEADING_WORDS:
+        for left, right in parents_first:
+            if any(word in names[left] for word in words):
+                return (left, right)
+    return None
