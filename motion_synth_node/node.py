@@ -23,6 +23,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -174,6 +175,8 @@ class MotionSynthNode(LifecycleNode):
         self.horizons = 0                             # horizons generated since activation
         self.frames_published = 0
         self.last_horizon = None
+        self._texts = deque()                         # (first output frame, marker text) per horizon
+        self._text = ''
         self._last_warning: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
         self._active_entities = []                    # publishers, subscriptions, timers while active
@@ -234,6 +237,7 @@ class MotionSynthNode(LifecycleNode):
             self._create_entities(settings)
             self.playback = Playback(self.synthesizer.fps, settings.fps)
             self.horizons = self.frames_published = 0
+            self._texts.clear()
             self._start_ns = self.get_clock().now().nanoseconds
             self._generate()
         except Exception as error:  # noqa: BLE001 - any failure here must leave the node inactive
@@ -382,6 +386,7 @@ class MotionSynthNode(LifecycleNode):
             playback.append(horizon.frames)
             self.horizons += 1
             self.last_horizon = horizon
+            self._texts.append((start_frame, self._control_text(horizon)))
             source = horizon.sources[0]
             if source != self._last_source:
                 self.get_logger().info(SOURCE_MESSAGES.get(source, source))
@@ -404,12 +409,14 @@ class MotionSynthNode(LifecycleNode):
         if playback.underruns != underruns:
             self._warn('underrun', 'no new horizon in time; holding the last frame')
         stamp = self._stamp(self.frames_published)
+        while self._texts and self._texts[0][0] <= self.frames_published:
+            self._text = self._texts.popleft()[1]
         frame = frames[0]
         pose_array = ros_convert.positions_to_pose_array(frame, stamp, settings.frame_id)
         joint_state = ros_convert.positions_to_joint_state(frame, self.joint_names, stamp, settings.frame_id)
         markers = ros_convert.skeleton_markers(frame, synthesizer.predictor.skeleton, stamp,
                                                settings.frame_id, settings.marker_namespace,
-                                               text=self._control_text())
+                                               text=self._text)
         with self._publish_lock:
             publishers = self._outputs
             if not publishers:          # deactivated meanwhile
@@ -422,10 +429,7 @@ class MotionSynthNode(LifecycleNode):
     def _stamp(self, frame_index: int):
         return Time(nanoseconds=self._start_ns + int(round(frame_index * 1e9 / self.settings.fps))).to_msg()
 
-    def _control_text(self) -> str:
-        horizon = self.last_horizon
-        if horizon is None:
-            return ''
+    def _control_text(self, horizon) -> str:
         if horizon.labels[0] is not None:
             return horizon.labels[0]
         weights = horizon.controls[0]
@@ -507,7 +511,7 @@ class MotionSynthNode(LifecycleNode):
 
 
 def main(argv=None) -> int:
-    """Run the node until SIGINT/SIGTERM; return the exit code (1 if autostart failed)."""
+    """Run the node until SIGINT/SIGTERM or the shutdown transition; return 1 if autostart failed."""
     rclpy.init(args=argv if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
@@ -520,8 +524,9 @@ def main(argv=None) -> int:
         else:
             executor = MultiThreadedExecutor(num_threads=4)
             executor.add_node(node)
-            while rclpy.ok():
+            while rclpy.ok() and node.lifecycle_state() != 'finalized':   # shutdown transition ends it
                 executor.spin_once(timeout_sec=0.1)
+            executor.shutdown()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

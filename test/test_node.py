@@ -1,0 +1,409 @@
+"""The motion_synth node over real DDS: the installed executable, a test client, no mocks.
+
+One node process (started with no arguments, so it runs the shipped default
+model) serves the tests in file order; the lifecycle test ends it with the
+shutdown transition. A second process checks SIGINT.
+"""
+import os
+import signal
+import subprocess
+import threading
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PoseArray
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import DescribeParameters, SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float32MultiArray, String
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from motion_synth_node import ros_convert
+from motion_synth_node.seed_publisher import ClipLoop, find_clip
+
+FPS = 30.0
+OUTPUTS = {
+    'synthesized/pose_array': PoseArray,
+    'synthesized/joint_states': JointState,
+    'synthesized/trajectory': JointTrajectory,
+    'synthesized/markers': MarkerArray,
+}
+# Set MOTION_SYNTH_TEST_CHECKPOINT=zero_velocity to try the plumbing without the shipped model.
+CHECKPOINT = os.environ.get('MOTION_SYNTH_TEST_CHECKPOINT', '')
+
+
+def executable() -> Path:
+    prefix = Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0])
+    return prefix / 'lib' / 'motion_synth_node' / 'motion_synth_node'
+
+
+def start_node(log_path: Path, *ros_args: str) -> subprocess.Popen:
+    """Start the installed executable in its own process group, stderr+stdout to ``log_path``."""
+    args = [str(executable())]
+    if CHECKPOINT:
+        ros_args = ('-p', f'checkpoint:={CHECKPOINT}', *ros_args)
+    if ros_args:
+        args += ['--ros-args', *ros_args]
+    log = open(log_path, 'w')
+    return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                            env={**os.environ, 'RCUTILS_LOGGING_BUFFERED_STREAM': '0',
+                                 'PYTHONUNBUFFERED': '1'})
+
+
+def stop(process: subprocess.Popen, timeout: float = 10.0) -> int:
+    """SIGINT the process group; return the exit code (kill after ``timeout``)."""
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGINT)
+    try:
+        return process.wait(timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+        raise
+
+
+class Client:
+    """A plain rclpy client of the node: records every output, publishes seeds and controls."""
+
+    def __init__(self):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('motion_synth_test_client', context=self.context)
+        self._lock = threading.Lock()
+        self.records = defaultdict(list)            # topic -> [(receive time, message)]
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        for topic, kind in OUTPUTS.items():
+            self.node.create_subscription(kind, topic, self._recorder(topic), reliable)
+        self.seed_pose = self.node.create_publisher(PoseArray, 'seed/pose_array', 10)        # reliable
+        self.seed_joints = self.node.create_publisher(
+            JointState, 'seed/joint_states', QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.label = self.node.create_publisher(String, 'control_label', 10)
+        self.vector = self.node.create_publisher(Float32MultiArray, 'control_vector', 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - context shut down under us
+                return
+
+    def _recorder(self, topic):
+        def record(message):
+            with self._lock:
+                self.records[topic].append((time.monotonic(), message))
+        return record
+
+    def messages(self, topic, since=0.0):
+        with self._lock:
+            return [(t, m) for t, m in self.records[topic] if t >= since]
+
+    def wait_for(self, topic, count=1, since=0.0, timeout=10.0):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            found = self.messages(topic, since)
+            if len(found) >= count:
+                return found
+            time.sleep(0.02)
+        raise AssertionError(f'{len(self.messages(topic, since))} of {count} messages on {topic} '
+                             f'within {timeout} s')
+
+    def collect(self, topic, seconds):
+        start = time.monotonic()
+        time.sleep(seconds)
+        return [(t, m) for t, m in self.messages(topic, start) if t <= start + seconds]
+
+    def now(self):
+        return self.node.get_clock().now()
+
+    def call(self, kind, name, request, timeout=10.0):
+        client = self.node.create_client(kind, name)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout), f'service {name} not available'
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert future.done(), f'service {name} did not answer within {timeout} s'
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+        self._thread.join(timeout=2.0)
+
+
+def pose_array(positions, stamp, frame_id='world'):
+    return ros_convert.positions_to_pose_array(positions, stamp, frame_id)
+
+
+def positions(message):
+    return np.array([(p.position.x, p.position.y, p.position.z) for p in message.poses])
+
+
+def stamp_seconds(message):
+    return ros_convert.time_to_seconds(message.header.stamp)
+
+
+def assert_on_time(records, seconds, fps=FPS):
+    """~fps messages over ``seconds``, stamps exactly 1/fps apart."""
+    assert len(records) >= 0.8 * fps * seconds, f'{len(records)} frames in {seconds} s at {fps} Hz'
+    assert len(records) <= 1.2 * fps * seconds + 2
+    steps = np.diff([stamp_seconds(m) for _, m in records])
+    np.testing.assert_allclose(steps, 1.0 / fps, atol=2e-6)
+
+
+@pytest.fixture(scope='module')
+def walk():
+    return find_clip('', 'walk')
+
+
+@pytest.fixture(scope='module')
+def client():
+    client = Client()
+    yield client
+    client.close()
+
+
+@pytest.fixture(scope='module')
+def node(tmp_path_factory, client):
+    log_path = tmp_path_factory.mktemp('node') / 'motion_synth.log'
+    process = start_node(log_path)                 # no arguments: the shipped model at 30 Hz
+    try:
+        client.wait_for('synthesized/pose_array', timeout=30.0)
+    except AssertionError:
+        stop(process)
+        raise AssertionError('no output from the node; its log:\n' + log_path.read_text()) from None
+    process.log_path = log_path
+    yield process
+    if process.poll() is None:
+        stop(process)
+
+
+def publish_walk(client, walk, seconds, offset=(0.0, 0.0, 0.0), as_joint_state=False, names=None):
+    """Publish the real walk clip shifted by ``offset`` at 30 Hz for ``seconds``; return the last frame."""
+    frames = ClipLoop(walk)
+    frame = None
+    shift = np.asarray(offset, np.float32)
+    for _ in range(int(seconds * walk.fps)):
+        frame = frames.next() + shift
+        stamp = client.now().to_msg()
+        if as_joint_state:
+            order = np.random.default_rng(0).permutation(len(names))
+            flat = frame.reshape(-1)
+            client.seed_joints.publish(JointState(header=pose_array(frame, stamp).header,
+                                                  name=[names[i] for i in order],
+                                                  position=flat[order].tolist()))
+        else:
+            client.seed_pose.publish(pose_array(frame, stamp))
+        time.sleep(1.0 / walk.fps)
+    return frame
+
+
+def test_streams_frames_at_the_configured_rate_with_the_right_joints(node, client, walk):
+    records = client.collect('synthesized/pose_array', 2.0)
+    assert_on_time(records, 2.0)
+    assert all(len(m.poses) == walk.skeleton.num_joints for _, m in records)
+    assert all(m.header.frame_id == 'world' for _, m in records)
+    joint_states = client.wait_for('synthesized/joint_states')
+    assert list(joint_states[-1][1].name) == ros_convert.joint_state_names(walk.skeleton)
+    markers = client.wait_for('synthesized/markers')[-1][1].markers
+    assert [(m.ns, m.id) for m in markers] == [('motion_synth', 0), ('motion_synth', 1), ('motion_synth', 2)]
+    assert markers[2].text == 'walk'
+    trajectory = client.wait_for('synthesized/trajectory', timeout=3.0)[-1][1]
+    assert len(trajectory.points) == 30
+    assert list(trajectory.joint_names) == ros_convert.joint_state_names(walk.skeleton)
+
+
+def test_seed_input_moves_the_output_to_the_seed(node, client, walk):
+    offset = (-30.0, 40.0, 0.0)
+    before = positions(client.messages('synthesized/pose_array')[-1][1])
+    assert np.linalg.norm(before[0, :2] - offset[:2]) > 10.0
+    start = time.monotonic()
+    last_seed = publish_walk(client, walk, 2.5, offset)
+    records = client.messages('synthesized/pose_array', start)
+    assert_on_time(records, time.monotonic() - start)
+    after = positions(records[-1][1])
+    # the output now lives where the input is, in the seed's frame
+    assert np.linalg.norm(after[0, :2] - last_seed[0, :2]) < 1.0
+
+
+def test_joint_state_seeds_in_any_name_order_are_used(node, client, walk):
+    offset = (40.0, -30.0, 0.0)
+    names = ros_convert.joint_state_names(walk.skeleton)
+    last_seed = publish_walk(client, walk, 2.0, offset, as_joint_state=True, names=names)
+    after = positions(client.messages('synthesized/pose_array')[-1][1])
+    assert np.linalg.norm(after[0, :2] - last_seed[0, :2]) < 1.0
+
+
+def test_when_input_stops_the_output_continues(node, client, walk):
+    last_seed = publish_walk(client, walk, 1.0)
+    time.sleep(1.0)                                       # input is now stale (seed_timeout_s 0.5)
+    records = client.collect('synthesized/pose_array', 2.0)
+    assert_on_time(records, 2.0)
+    frames = np.stack([positions(m) for _, m in records])
+    assert np.linalg.norm(frames[0, 0, :2] - last_seed[0, :2]) < 2.0      # continues where input ended
+    speed = np.linalg.norm(np.diff(frames, axis=0), axis=-1).mean() * FPS   # mean joint speed, m/s
+    assert speed > 0.1, f'the avatar froze when the input stopped (mean joint speed {speed:.3f} m/s)'
+
+
+def test_label_change_changes_the_motion_within_one_horizon(node, client, walk):
+    from motion_synth_node.synthesizer import load_synthesis_predictor
+
+    predictor = load_synthesis_predictor(CHECKPOINT, num_threads=1)
+    time.sleep(0.6)                                       # no fresh input: the node feeds back its output
+    switch_label = 'run' if 'run' in predictor.label_names else predictor.label_names[0]
+    previous = client.wait_for('synthesized/trajectory', since=time.monotonic(), timeout=3.0)[-1][1]
+    switched = time.monotonic()
+    client.label.publish(String(data=switch_label))
+    trajectory = client.wait_for('synthesized/trajectory', since=switched, timeout=3.0)[0]
+    waited = trajectory[0] - switched
+    assert waited <= 1.0 + 0.3, f'no new horizon {waited:.2f} s after the switch'
+    generated = ros_convert.trajectory_to_frames(trajectory[1], predictor.skeleton)
+    seed = ros_convert.trajectory_to_frames(previous, predictor.skeleton)[-predictor.seed_frames:]
+    as_switched = predictor.predict(seed[None], predictor.label_vector(switch_label)[None])[0]
+    as_before = predictor.predict(seed[None], predictor.label_vector('walk')[None])[0]
+    assert np.abs(as_switched - as_before).mean() > 0.005, 'the model ignores the label'
+    # the first horizon after the switch is the model's motion for the new label, from the same seed
+    error_switched = np.abs(generated - as_switched).mean()
+    error_before = np.abs(generated - as_before).mean()
+    assert error_switched < 0.5 * error_before, (error_switched, error_before)
+    # the label shown above the head switches when that horizon starts playing
+    markers = client.wait_for('synthesized/markers', since=trajectory[0] + 0.5)[-1][1].markers
+    assert markers[2].text == switch_label
+    client.label.publish(String(data='walk'))
+
+
+def test_bad_messages_are_dropped_with_throttled_warnings_and_output_stays_on_time(node, client, walk):
+    joints = walk.skeleton.num_joints
+    names = ros_convert.joint_state_names(walk.skeleton)
+    good = walk.positions[0]
+    start = time.monotonic()
+    for _ in range(20):
+        stamp = client.now().to_msg()
+        earlier = (client.now() - rclpy.duration.Duration(seconds=1.0)).to_msg()
+        garbage = [
+            (client.seed_pose, pose_array(good[:joints - 3], stamp)),                     # wrong joint count
+            (client.seed_pose, pose_array(np.full((joints, 3), np.nan), stamp)),          # NaN
+            (client.seed_pose, PoseArray()),                                              # empty
+            (client.seed_pose, pose_array(good, stamp, frame_id='camera')),               # wrong frame
+            (client.seed_joints, JointState(name=names[:-3], position=[0.0] * (3 * joints - 3))),
+            (client.label, String(data='moonwalk')),                                      # unknown label
+            (client.vector, Float32MultiArray(data=[1.0, 2.0])),                          # wrong length
+            (client.seed_pose, pose_array(good, stamp)),                                  # a good frame, then
+            (client.seed_pose, pose_array(good, earlier)),                                # stamps backwards
+        ]
+        for publisher, message in garbage:       # paced: the seed subscription keeps only the latest
+            publisher.publish(message)
+            time.sleep(0.004)
+        time.sleep(1.0 / 30)
+    records = client.messages('synthesized/pose_array', start)
+    assert_on_time(records, time.monotonic() - start)
+    assert node.poll() is None, 'the node died'
+    time.sleep(2.1)                                       # the throttle window passes
+    client.seed_pose.publish(pose_array(good[:joints - 3], client.now().to_msg()))
+    time.sleep(0.5)
+    log = node.log_path.read_text()
+    for reason in ('joint_count', 'not_finite', 'empty', 'frame_id', 'joint_names', 'unknown_label',
+                   'bad_control', 'stamp_backwards'):
+        warnings = [line for line in log.splitlines() if f'dropped bad message ({reason})' in line]
+        assert warnings, f'no warning for {reason}:\n{log}'
+        assert len(warnings) <= 3, f'{len(warnings)} {reason} warnings: not throttled'
+    last = [line for line in log.splitlines() if 'dropped bad message (joint_count)' in line][-1]
+    assert 'similar warnings suppressed' in last, last
+    assert int(last.split('[')[-1].split()[0]) >= 10, last        # the counter counts every drop
+    assert 'valid labels: ' in log and 'walk' in log
+    markers = client.wait_for('synthesized/markers', since=time.monotonic())[-1][1].markers
+    assert markers[2].text == 'walk'                     # the unknown label changed nothing
+
+
+def parameter(name, value):
+    if isinstance(value, str):
+        return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                            string_value=value))
+    return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                        double_value=float(value)))
+
+
+def test_parameters_have_ranges_and_the_label_parameter_is_validated(node, client):
+    described = client.call(DescribeParameters, 'motion_synth/describe_parameters',
+                            DescribeParameters.Request(names=['fps', 'checkpoint', 'seed_qos_depth']))
+    fps, checkpoint, depth = described.descriptors
+    assert (fps.floating_point_range[0].from_value, fps.floating_point_range[0].to_value) == (1.0, 240.0)
+    assert 'default model' in checkpoint.description
+    assert depth.integer_range[0].from_value == 1
+    result = client.call(SetParameters, 'motion_synth/set_parameters',
+                         SetParameters.Request(parameters=[parameter('fps', 1000.0)])).results[0]
+    assert not result.successful
+    result = client.call(SetParameters, 'motion_synth/set_parameters',
+                         SetParameters.Request(parameters=[parameter('label', 'moonwalk')])).results[0]
+    assert not result.successful and 'valid labels' in result.reason
+    changed = time.monotonic()
+    result = client.call(SetParameters, 'motion_synth/set_parameters',
+                         SetParameters.Request(parameters=[parameter('label', 'run')])).results[0]
+    assert result.successful
+    trajectory_time = client.wait_for('synthesized/trajectory', since=changed, timeout=3.0)[0][0]
+    markers = client.wait_for('synthesized/markers', since=trajectory_time + 0.5)[-1][1].markers
+    assert markers[2].text == 'run'
+    client.call(SetParameters, 'motion_synth/set_parameters',
+                SetParameters.Request(parameters=[parameter('label', 'walk')]))
+
+
+def change_state(client, transition):
+    response = client.call(ChangeState, 'motion_synth/change_state',
+                           ChangeState.Request(transition=Transition(id=transition)))
+    assert response.success, f'transition {transition} failed'
+
+
+def lifecycle_state(client):
+    return client.call(GetState, 'motion_synth/get_state', GetState.Request()).current_state.id
+
+
+def test_lifecycle_transitions_and_shutdown_are_clean(node, client):
+    assert lifecycle_state(client) == State.PRIMARY_STATE_ACTIVE
+    change_state(client, Transition.TRANSITION_DEACTIVATE)
+    assert lifecycle_state(client) == State.PRIMARY_STATE_INACTIVE
+    time.sleep(0.3)
+    assert not client.collect('synthesized/pose_array', 1.0), 'an inactive node published'
+    change_state(client, Transition.TRANSITION_ACTIVATE)
+    client.wait_for('synthesized/pose_array', since=time.monotonic(), timeout=5.0)
+    change_state(client, Transition.TRANSITION_DEACTIVATE)
+    change_state(client, Transition.TRANSITION_CLEANUP)
+    assert lifecycle_state(client) == State.PRIMARY_STATE_UNCONFIGURED
+    change_state(client, Transition.TRANSITION_CONFIGURE)
+    change_state(client, Transition.TRANSITION_ACTIVATE)
+    resumed = client.wait_for('synthesized/pose_array', count=30, since=time.monotonic(), timeout=5.0)
+    assert_on_time(resumed[:30], 1.0)
+    change_state(client, Transition.TRANSITION_ACTIVE_SHUTDOWN)
+    assert node.wait(10.0) == 0
+    log = node.log_path.read_text()
+    assert 'Traceback' not in log and 'ERROR' not in log, log
+
+
+def test_executable_with_no_arguments_streams_and_stops_on_sigint(tmp_path, client):
+    process = start_node(tmp_path / 'node.log')
+    try:
+        first = client.wait_for('synthesized/pose_array', since=time.monotonic(), timeout=30.0)[0][0]
+        time.sleep(max(0.0, first + 0.2 - time.monotonic()))
+        assert_on_time(client.collect('synthesized/pose_array', 2.0), 2.0)
+    finally:
+        code = stop(process)
+    assert code == 0
+    log = (tmp_path / 'node.log').read_text()
+    assert 'Traceback' not in log, log
