@@ -13,6 +13,7 @@ from motion_synth_node.errors import MotionSynthError
 
 # Modules providing subcommands, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = (
+    'motion_synth_node.data.cli',
     'motion_synth_node.training.cli',
     'motion_synth_node.evaluation.cli',
 )

@@ -59,9 +59,27 @@ def load_data_config(config: dict | str | Path | None) -> dict:
         if not isinstance(config, dict):
             raise ConfigError(f'{path}: expected a mapping of data options')
         config = config.get('data', config)
+        config = {**config, 'sources': _relative_to(path.parent, config.get('sources', DEFAULTS['sources']))}
     merged = _merge(DEFAULTS, config, where)
     _check(merged, where)
     return merged
+
+
+def _relative_to(folder: Path, sources):
+    """Resolve relative sources against the config's folder where something exists there."""
+    if isinstance(sources, str):
+        sources = [sources]
+    if not isinstance(sources, list):
+        return sources
+    resolved = []
+    for source in sources:
+        text = str(source)
+        candidate = folder / text
+        if text != 'pybullet' and not Path(text).is_absolute() and (
+                candidate.exists() or (any(ch in text for ch in '*?[') and any(folder.glob(text)))):
+            text = str(candidate)
+        resolved.append(text)
+    return resolved
 
 
 def _check(config: dict, where: str):
