@@ -179,16 +179,26 @@ def run_evaluate(args) -> int:
             else:
                 predictor = _load_checkpoint(source)
                 kind = kind_of(predictor, Path(source).stem)
-                run_name = f'{group or kind}:{Path(source).stem}' if source != 'default' else 'default'
+                run_name = 'default' if source == 'default' else _run_label(Path(source))
             group = group or kind
+            taken = {run['name'] for run in runs}
+            base, count = run_name, 1
+            while run_name in taken:
+                count += 1
+                run_name = f'{base}#{count}'
             check_compatible(predictor, data, source)
             progress.set_description(f'evaluate {run_name}')
             result = evaluate_predictor(predictor, data, recognizer, references, config, progress=progress)
             runs.append({'group': group, 'name': run_name, 'kind': kind, 'source': source, **result})
     path = write_results(out, runs, data, references, config, extra={'recognizer_file': str(recognizer_path)})
     print(f'results: {path}')
-    _print_summary(runs)
+    _print_summary(runs, f'{max(config.long_seconds):g}s')
     return 0
+
+
+def _run_label(path: Path) -> str:
+    """Name a run by its file, or by its folder when the file has the trainer's generic name."""
+    return path.parent.name if path.stem in ('model', 'checkpoint') and path.parent.name else path.stem
 
 
 def _first_reference(data) -> dict:
@@ -225,9 +235,9 @@ def obtain_recognizer(path: Path, data, config, progress: bool = True):
     return recognizer
 
 
-def _print_summary(runs):
-    keys = ('angle_deviation_deg', 'mpjpe_mm@1000ms', 'bone_error_pct@30s', 'energy_ratio@30s',
-            'control_accuracy')
+def _print_summary(runs, longest: str):
+    keys = ('angle_deviation_paired_deg', 'mpjpe_mm@1000ms', f'bone_error_pct@{longest}',
+            f'energy_ratio@{longest}', 'control_accuracy')
     print('run'.ljust(28) + ''.join(k.rjust(22) for k in keys))
     for run in runs:
         values = ''.join(f'{run["metrics"].get(k, float("nan")):22.3f}' for k in keys)

@@ -49,9 +49,9 @@ def rollout(predictor: MotionPredictor, seed: np.ndarray, controls: np.ndarray, 
         motion = seed[start:stop, -predictor.seed_frames:]
         generated = []
         for step in range(steps):
-            future = np.asarray(predictor.predict(motion[:, -predictor.seed_frames:],
-                                                  controls[step, start:stop], generator=generator),
-                                dtype=np.float32)
+            control = np.array(controls[step, start:stop], dtype=np.float32)  # writable copy
+            future = np.asarray(predictor.predict(motion[:, -predictor.seed_frames:], control,
+                                                  generator=generator), dtype=np.float32)
             if future.shape[1:] != (predictor.future_frames, *seed.shape[2:]):
                 raise ValueError(f'{predictor.name} returned {future.shape}, expected '
                                  f'(B, {predictor.future_frames}, {seed.shape[2]}, 3)')

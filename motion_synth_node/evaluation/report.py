@@ -1,0 +1,412 @@
+"""``motion-synth report``: Markdown, plots and animations from ``motion-synth evaluate`` results.
+
+Everything in the report is computed from ``results.json`` and
+``samples.safetensors``; the section on the paper's claims compares the
+measured numbers and says for each claim whether they agree.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from motion_synth_node.errors import MotionSynthError
+from motion_synth_node.evaluation import plots
+from motion_synth_node.evaluation.evaluate import RESULTS_FORMAT
+from motion_synth_node.skeleton import Skeleton
+
+# Group names the claims refer to, with the names the report shows.
+PAPER_MODEL = 'attention_wgan_gp'
+NO_ATTENTION = 'wgan_gp'
+NO_SKEL_BLEND = 'attention_wgan_gp_no_skel_blend'
+LSTM = 'lstm'
+ZERO_VELOCITY = 'zero_velocity'
+DISPLAY_NAMES = {
+    PAPER_MODEL: 'Attention WGAN-GP',
+    NO_ATTENTION: 'WGAN-GP (no attention)',
+    NO_SKEL_BLEND: 'Attention WGAN-GP w/o L_skel, L_blend',
+    LSTM: 'LSTM baseline',
+    ZERO_VELOCITY: 'zero-velocity baseline',
+}
+#: an energy ratio below this after 30 s counts as a collapse to a (mean) still pose
+COLLAPSE_RATIO = 0.25
+
+# (metric key, column title, better: 'lower' | 'higher' | 'one' (closest to 1))
+SHORT_TABLE = [
+    ('angle_deviation_deg', 'Fig. 2 mean-angle dev. (°)', 'lower'),
+    ('angle_deviation_paired_deg', 'per-motion mean-angle dev. (°)', 'lower'),
+    ('angle_error_deg@80ms', 'angle err. 80 ms (°)', 'lower'),
+    ('angle_error_deg@400ms', 'angle err. 400 ms (°)', 'lower'),
+    ('angle_error_deg@1000ms', 'angle err. 1000 ms (°)', 'lower'),
+    ('mpjpe_mm@80ms', 'MPJPE 80 ms', 'lower'),
+    ('mpjpe_mm@160ms', 'MPJPE 160 ms', 'lower'),
+    ('mpjpe_mm@320ms', 'MPJPE 320 ms', 'lower'),
+    ('mpjpe_mm@400ms', 'MPJPE 400 ms', 'lower'),
+    ('mpjpe_mm@560ms', 'MPJPE 560 ms', 'lower'),
+    ('mpjpe_mm@1000ms', 'MPJPE 1000 ms', 'lower'),
+    ('blend_discontinuity', 'blend jump / real step', 'one'),
+]
+LONG_TABLE = [
+    ('bone_error_pct@1s', 'bone err. 1 s (%)', 'lower'),
+    ('bone_error_pct@10s', 'bone err. 10 s (%)', 'lower'),
+    ('bone_error_pct@30s', 'bone err. 30 s (%)', 'lower'),
+    ('energy_ratio@1s', 'energy ratio 1 s', 'one'),
+    ('energy_ratio@10s', 'energy ratio 10 s', 'one'),
+    ('energy_ratio@30s', 'energy ratio 30 s', 'one'),
+    ('npss@1s', 'NPSS 1 s', 'lower'),
+    ('npss@10s', 'NPSS 10 s', 'lower'),
+    ('npss@30s', 'NPSS 30 s', 'lower'),
+]
+CONTROL_TABLE = [
+    ('control_accuracy', 'control accuracy', 'higher'),
+    ('switch_success', 'switch shown', 'higher'),
+    ('switch_latency_frames', 'switch latency (frames)', 'lower'),
+    ('switch_accuracy', 'accuracy after switch', 'higher'),
+    ('diversity_mm', 'diversity (mm)', 'higher'),
+    ('ms_per_horizon', 'ms per 1 s horizon', 'lower'),
+]
+
+
+def display(group: str) -> str:
+    """Return the name the report shows for a group."""
+    return DISPLAY_NAMES.get(group, group)
+
+
+def load_results(results_dir) -> tuple[dict, dict]:
+    """Return (results.json document, samples: run index -> dict of arrays + names)."""
+    from safetensors import SafetensorError, safe_open
+    results_dir = Path(results_dir)
+    path = results_dir / 'results.json'
+    try:
+        document = json.loads(path.read_text())
+    except OSError as error:
+        raise MotionSynthError(f'{path}: cannot read results ({error}); run `motion-synth evaluate` first') \
+            from None
+    except json.JSONDecodeError as error:
+        raise MotionSynthError(f'{path}: not valid JSON ({error})') from None
+    if document.get('format') != RESULTS_FORMAT:
+        raise MotionSynthError(f'{path}: not evaluation results (format {document.get("format")!r})')
+    samples = {}
+    samples_path = results_dir / 'samples.safetensors'
+    try:
+        with safe_open(str(samples_path), framework='numpy') as handle:
+            names = json.loads((handle.metadata() or {}).get('runs', '{}'))
+            for index, info in names.items():
+                samples[int(index)] = {**info, **{key: handle.get_tensor(f'{index}/{key}')
+                                                  for key in ('seed', 'generated', 'truth')}}
+    except (OSError, SafetensorError, KeyError, json.JSONDecodeError) as error:
+        raise MotionSynthError(f'{samples_path}: cannot read samples ({error})') from None
+    return document, samples
+
+
+def _stat(group: dict, key: str) -> tuple[float | None, float | None]:
+    entry = group['metrics'].get(key) or {}
+    return entry.get('mean'), entry.get('std')
+
+
+def format_stat(mean, std, digits: int = 3) -> str:
+    """Return 'mean ± std' (or 'mean' for one run, '–' when missing)."""
+    if mean is None or (isinstance(mean, float) and not math.isfinite(mean)):
+        return '–'
+    text = f'{mean:.{digits}g}' if abs(mean) < 1000 else f'{mean:.0f}'
+    if std is not None:
+        text += f' ± {std:.2g}'
+    return text
+
+
+def _score(value: float, better: str) -> float:
+    """Smaller is better."""
+    if better == 'lower':
+        return value
+    if better == 'higher':
+        return -value
+    return abs(math.log(max(value, 1e-6)))  # closest to 1
+
+
+def markdown_table(groups: dict, columns) -> str:
+    """Return a Markdown table of groups x metric columns, the best value of each column in bold."""
+    names = list(groups)
+    header = '| model | runs | ' + ' | '.join(title for _, title, _ in columns) + ' |'
+    lines = [header, '|' + '---|' * (len(columns) + 2)]
+    best = {}
+    for key, _, better in columns:
+        values = [(_score(m, better), name) for name in names
+                  if (m := _stat(groups[name], key)[0]) is not None]
+        if values:
+            best[key] = min(values)[1]
+    for name in names:
+        cells = []
+        for key, _, _ in columns:
+            text = format_stat(*_stat(groups[name], key))
+            cells.append(f'**{text}**' if best.get(key) == name and len(names) > 1 else text)
+        lines.append(f'| {display(name)} | {len(groups[name]["runs"])} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+class Verdict:
+    """One claim of the paper, checked against the results."""
+
+    def __init__(self, claim: str, verdict: str, evidence: list[str]):
+        self.claim, self.verdict, self.evidence = claim, verdict, evidence
+
+    def markdown(self) -> str:
+        """Return the claim as a Markdown list item."""
+        evidence = ''.join(f'\n  - {line}' for line in self.evidence)
+        return f'- **{self.verdict.upper()}** — {self.claim}{evidence}'
+
+
+def _versus(groups: dict, model: str, other: str, key: str, better: str) -> tuple[bool | None, str]:
+    """Compare ``model`` with ``other`` on one metric: (model better?, evidence line)."""
+    mean_a, std_a = _stat(groups[model], key)
+    mean_b, std_b = _stat(groups[other], key)
+    if mean_a is None or mean_b is None:
+        return None, f'{key}: not measured'
+    wins = _score(mean_a, better) < _score(mean_b, better)
+    spread = (std_a or 0.0) + (std_b or 0.0)
+    if std_a is None and std_b is None:
+        note = 'single runs, no seed spread'
+    elif abs(mean_a - mean_b) > spread:
+        note = 'difference larger than the seed spread'
+    else:
+        note = 'within the seed spread'
+    return wins, (f'{key}: {display(model)} {format_stat(mean_a, std_a)} vs {display(other)} '
+                  f'{format_stat(mean_b, std_b)} ({"better" if wins else "worse"}; {note})')
+
+
+def _majority(groups, model, other, checks) -> tuple[str, list[str]]:
+    results = [_versus(groups, model, other, key, better) for key, better in checks]
+    wins = [win for win, _ in results if win is not None]
+    evidence = [line for _, line in results]
+    if not wins:
+        return 'not tested', evidence
+    share = sum(wins) / len(wins)
+    verdict = 'agrees' if share > 0.5 else 'disagrees' if share < 0.5 else 'mixed'
+    if 0 < share < 1 and verdict != 'mixed':
+        verdict += ' (mostly)'
+    return verdict, evidence
+
+
+def check_claims(groups: dict) -> list[Verdict]:
+    """Check the paper's claims (Section III-C, Figs. 1-2) against aggregated results."""
+    verdicts = []
+    learned = [name for name in groups if name != ZERO_VELOCITY]
+
+    def missing(*names):
+        absent = [display(n) for n in names if n not in groups]
+        return f'no {" / ".join(absent)} in these results' if absent else None
+
+    # Fig. 2: the Attention WGAN-GP deviates least from the ground-truth mean angle
+    claim = ("Fig. 2: the Attention WGAN-GP's mean joint angle stays closest to the ground truth "
+             'over 70 frames.')
+    if (why := missing(PAPER_MODEL)) or len(learned) < 2:
+        verdicts.append(Verdict(claim, 'not tested', [why or 'fewer than two learned models']))
+    else:
+        evidence, wins = [], []
+        for key in ('angle_deviation_deg', 'angle_deviation_paired_deg'):
+            ranked = sorted((m, name) for name in learned if (m := _stat(groups[name], key)[0]) is not None)
+            if ranked:
+                wins.append(ranked[0][1] == PAPER_MODEL)
+                evidence.append(f'{key}: ' + ', '.join(f'{display(n)} {format_stat(*_stat(groups[n], key))}'
+                                                      for _, n in ranked))
+        if ZERO_VELOCITY in groups:
+            zero = _stat(groups[ZERO_VELOCITY], 'angle_deviation_deg')[0]
+            evidence.append(f'the zero-velocity baseline scores {format_stat(zero, None)}° on the Fig. 2 '
+                            'deviation: averaged over windows that start at every phase of a cycle, the '
+                            'curve cannot tell a frozen pose from motion, so the per-motion deviation is '
+                            'the one to trust')
+        verdict = 'agrees' if all(wins) else 'disagrees' if not any(wins) else 'mixed'
+        verdicts.append(Verdict(claim, verdict, evidence))
+
+    # LSTM: starts close to the ground truth, then collapses to a mean pose
+    claim = 'The LSTM starts close to the ground truth but collapses into a mean pose (mean angles decrease).'
+    if why := missing(LSTM):
+        verdicts.append(Verdict(claim, 'not tested', [why]))
+    else:
+        ratio, ratio_std = _stat(groups[LSTM], 'energy_ratio@30s')
+        curve = np.asarray(groups[LSTM]['curves'].get('mean_angle_generated') or [], dtype=float)
+        truth = np.asarray(groups[LSTM]['curves'].get('mean_angle_truth') or [], dtype=float)
+        evidence = [f'energy ratio after 30 s: {format_stat(ratio, ratio_std)} '
+                    f'(collapse if < {COLLAPSE_RATIO})']
+        if len(curve) > 1 and len(truth) == len(curve):
+            slope = float(np.polyfit(np.arange(len(curve)), curve - truth, 1)[0]) * len(curve)
+            evidence.append(f'mean angle minus ground truth changes by {slope:+.2f}° '
+                            f'over {len(curve)} frames')
+        early = _stat(groups[LSTM], 'angle_error_deg@80ms')
+        if early[0] is not None:
+            evidence.append(f'angle error at 80 ms: {format_stat(*early)}°')
+        verdict = 'not tested' if ratio is None else 'agrees' if ratio < COLLAPSE_RATIO else 'disagrees'
+        verdicts.append(Verdict(claim, verdict, evidence))
+
+    # attention helps
+    claim = 'Adding attention to the WGAN-GP improves the generated motion.'
+    if why := missing(PAPER_MODEL, NO_ATTENTION):
+        verdicts.append(Verdict(claim, 'not tested', [why]))
+    else:
+        verdicts.append(Verdict(claim, *_majority(groups, PAPER_MODEL, NO_ATTENTION, [
+            ('angle_deviation_paired_deg', 'lower'), ('mpjpe_mm@1000ms', 'lower'),
+            ('npss@10s', 'lower'), ('npss@30s', 'lower'), ('energy_ratio@30s', 'one')])))
+
+    # skeleton and blend losses help
+    claim = 'Without the skeleton and blend losses the motion degrades (bones, continuity, accuracy).'
+    if why := missing(PAPER_MODEL, NO_SKEL_BLEND):
+        verdicts.append(Verdict(claim, 'not tested', [why]))
+    else:
+        verdicts.append(Verdict(claim, *_majority(groups, PAPER_MODEL, NO_SKEL_BLEND, [
+            ('bone_error_pct@30s', 'lower'), ('blend_discontinuity', 'one'),
+            ('angle_deviation_paired_deg', 'lower'), ('mpjpe_mm@1000ms', 'lower')])))
+
+    # only the Attention WGAN-GP stays realistic over 10 s and 30 s
+    claim = 'Only the Attention WGAN-GP generates realistic motion over 10 s and 30 s (Fig. 1).'
+    if (why := missing(PAPER_MODEL)) or len(learned) < 2:
+        verdicts.append(Verdict(claim, 'not tested', [why or 'fewer than two learned models']))
+    else:
+        evidence, wins = [], []
+        for key, better in (('energy_ratio@10s', 'one'), ('energy_ratio@30s', 'one'), ('npss@30s', 'lower'),
+                            ('bone_error_pct@30s', 'lower')):
+            ranked = sorted((_score(m, better), name) for name in learned
+                            if (m := _stat(groups[name], key)[0]) is not None)
+            if ranked:
+                wins.append(ranked[0][1] == PAPER_MODEL)
+                evidence.append(f'{key} (best first): ' + ', '.join(
+                    f'{display(n)} {format_stat(*_stat(groups[n], key))}' for _, n in ranked))
+        share = sum(wins) / max(len(wins), 1)
+        verdict = 'agrees' if share == 1 else 'disagrees' if share == 0 else 'mixed'
+        verdicts.append(Verdict(claim, verdict, evidence))
+
+    # beats the LSTM
+    claim = 'The Attention WGAN-GP outperforms the LSTM baseline, especially over long horizons.'
+    if why := missing(PAPER_MODEL, LSTM):
+        verdicts.append(Verdict(claim, 'not tested', [why]))
+    else:
+        verdicts.append(Verdict(claim, *_majority(groups, PAPER_MODEL, LSTM, [
+            ('angle_deviation_paired_deg', 'lower'), ('mpjpe_mm@1000ms', 'lower'),
+            ('energy_ratio@30s', 'one'), ('npss@30s', 'lower'), ('bone_error_pct@30s', 'lower')])))
+    return verdicts
+
+
+def control_table(document: dict) -> str:
+    """Return per-label control accuracy (recogniser on generated motion) beside its real-data accuracy."""
+    groups = document['groups']
+    runs_by_group = {}
+    for run in document['runs']:
+        runs_by_group.setdefault(run['group'], []).append(run)
+    real = document['recognizer']['real_per_label']
+    labels = list(real)
+    lines = ['| label | reference split | recogniser on real | '
+             + ' | '.join(display(g) for g in groups) + ' |', '|' + '---|' * (len(groups) + 3)]
+    split_of = document['data'].get('reference_split', {})
+    for label in labels:
+        cells = []
+        for group in groups:
+            values = [run['per_label']['control_accuracy'].get(label) for run in runs_by_group[group]]
+            values = [v for v in values if v is not None]
+            cells.append(f'{np.mean(values):.2f}' if values else '–')
+        lines.append(f'| {label} | {split_of.get(label, "?")} | {real[label]:.2f} | '
+                     + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation', notes=()) -> Path:
+    """Write ``report.md`` with tables, plots and animations into ``out_dir``; return its path."""
+    document, samples = load_results(results_dir)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    groups = document['groups']
+    skeleton = Skeleton.from_dict(document['skeleton'])
+    fps = float(document['fps'])
+    config = document['config']
+
+    # --- figures ---
+    first = next(iter(groups.values()))['curves']
+    def curve(key):
+        return {display(g): v['curves'][key] for g, v in groups.items()}
+
+    plots.mean_angle_figure(out_dir / 'mean_angle.png', first['mean_angle_truth'],
+                            curve('mean_angle_generated'), curve('angle_deviation'),
+                            curve('angle_deviation_paired'), fps)
+    plots.energy_figure(out_dir / 'energy.png', curve('energy_ratio_per_second'))
+    sample_of = {}
+    for index in sorted(samples):
+        sample_of.setdefault(samples[index]['group'], samples[index])
+    truth = next(iter(sample_of.values()))
+    rows = {'ground truth': truth['truth']}
+    rows.update({display(g): s['generated'] for g, s in sample_of.items()})
+    strips = []
+    for seconds in (10, 30):
+        if max(len(s['generated']) for s in sample_of.values()) >= seconds * fps:
+            name = f'poses_{seconds}s.png'
+            caption = (f'{seconds} s generations ({truth["label"]}) beside the ground truth '
+                       f'({len(truth["truth"]) / fps:.0f} s real clip)')
+            plots.pose_strip_figure(out_dir / name, rows, skeleton, fps, seconds, title=caption)
+            strips.append((seconds, name))
+    animations = []
+    for group, sample in sample_of.items():
+        name = f'generation_{group}.gif'
+        plots.animation_gif(out_dir / name, sample['generated'][:int(round(10 * fps))], skeleton, fps,
+                            title=display(group), truth=sample['truth'])
+        animations.append((group, name))
+
+    # --- text ---
+    data = document['data']
+    lines = [f'# {title}', '']
+    lines += [f'> {note}' for note in notes] + ([''] if notes else [])
+    lines += [
+        f'Generated by `motion-synth report` from `{Path(results_dir).name}/results.json` '
+        f'(evaluated {document["created"]}). Metric definitions: `docs/evaluation.md`.',
+        '',
+        '## Data',
+        '',
+        f'- Held-out windows: {data["windows"]} from the `{data["split"]}` split (takes: '
+        f'{", ".join(data.get("takes") or []) or "?"}), {data["window_frames"]} frames each '
+        f'({data["seed_frames"]} seed frames + ground-truth future) at {fps:g} fps; labels '
+        f'{", ".join(f"{k} ({v})" for k, v in data["windows_per_label"].items())}.',
+        f'- Long rollouts ({", ".join(str(s) for s in config["long_seconds"])} s) start from '
+        f'{config["long_seeds_per_label"]} real seed(s) per label; their real reference motion comes from '
+        'the first split in ' + ', '.join(config['reference_splits']) + ' that has the label ('
+        + ', '.join(f'{k}: {v}' for k, v in data.get('reference_split', {}).items()) + '). Labels '
+        'without a held-out take are compared with training motion.',
+        f"- Recogniser (trained on real training windows only, not the GAN's classifier C): accuracy "
+        f'{document["recognizer"]["real_accuracy"]:.2f} on the held-out windows — the ceiling for control '
+        'accuracy on those labels.',
+        '',
+        '## Results (mean ± sample std over training seeds; best per column in bold)',
+        '',
+        '### Short horizon (held-out ground truth; MPJPE in mm)',
+        '',
+        markdown_table(groups, SHORT_TABLE),
+        '',
+        '### Long horizon (autoregressive rollouts)',
+        '',
+        markdown_table(groups, LONG_TABLE),
+        '',
+        '### Control, diversity, speed',
+        '',
+        markdown_table(groups, CONTROL_TABLE),
+        '',
+        'Control accuracy per conditioned label (30 s rollouts):',
+        '',
+        control_table(document),
+        '',
+        "## How our numbers compare with the paper's claims",
+        '',
+        'Each verdict below is computed from the table above (see `motion_synth_node/evaluation/report.py`).',
+        '',
+    ]
+    lines += [verdict.markdown() for verdict in check_claims(groups)]
+    lines += ['', '## Figures', '', '### Mean joint angle over 70 frames (style of Fig. 2)', '',
+              '![mean angle](mean_angle.png)', '', '### Motion energy over 30 s', '',
+              '![energy](energy.png)', '']
+    for seconds, name in strips:
+        lines += [f'### Poses of a {seconds} s generation (style of Fig. 1)', '',
+                  f'![{seconds} s poses]({name})', '']
+    lines += ['### Animations (10 s generation, real clip in grey)', '']
+    lines += [f'- {display(group)}: ![{group}]({name})' for group, name in animations]
+    lines += ['', '## Runs', '', '| model | run | source |', '|---|---|---|']
+    lines += [f'| {display(run["group"])} | {run["name"]} | `{run.get("source", "")}` |'
+              for run in document['runs']]
+    lines.append('')
+    path = out_dir / 'report.md'
+    path.write_text('\n'.join(lines))
+    return path
