@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from motion_synth_node.data import load_clips, pybullet_clip_paths
-from motion_synth_node.data.canonical import heading_frame
+from motion_synth_node.data.canonical import canonicalize, heading_frame
 from motion_synth_node.data.deepmimic import (
     deepmimic_fk,
     humanoid_skeleton,
@@ -197,3 +197,21 @@ def test_nonuniform_frame_durations_are_resampled_to_the_median(tmp_path, good_m
     frames[5][0] = 2 * frames[5][0]  # one frame lasts twice as long
     clip = load_deepmimic(_write(tmp_path, 'uneven_walk.txt', good_motion))
     assert clip.fps == 30.0 and clip.num_frames == len(frames) + 1
+
+
+def test_cyclic_clips_are_loop_closed_without_moving_bones(clips):
+    worst_raw = 0.0
+    for clip in clips.values():
+        if not clip.cyclic:
+            continue
+        raw = load_deepmimic(clip.source, close_loops=False)
+        ends_raw, _, _ = canonicalize(raw.positions[[0, -1]].astype(np.float64), 0, raw.skeleton)
+        worst_raw = max(worst_raw, float(np.abs(ends_raw[0] - ends_raw[1]).max()))
+        # the same pose (in its own heading frame) at both ends of the cycle
+        local_first, _, _ = canonicalize(clip.positions[[0]].astype(np.float64), 0, clip.skeleton)
+        local_last, _, _ = canonicalize(clip.positions[[-1]].astype(np.float64), 0, clip.skeleton)
+        assert np.abs(local_first - local_last).max() < 1e-3, clip.take
+        np.testing.assert_allclose(clip.positions[0], raw.positions[0], atol=1e-6)  # first frame untouched
+        np.testing.assert_allclose(clip.skeleton.bone_lengths(clip.positions),
+                                   raw.skeleton.bone_lengths(raw.positions), rtol=1e-4)
+    assert worst_raw > 0.1  # the stored loops do not close by themselves

@@ -127,6 +127,71 @@ def _quaternions(values, path, what):
     return Rotation.from_quat(values, scalar_first=True)
 
 
+def _check_width(frames, model, source):
+    """MotionDataError unless frames are (N, 8 + values of the moving joints)."""
+    moving = model.moving_joints
+    expected = 8 + sum(JOINT_DOFS[joint.type] for joint in moving)
+    if frames.ndim != 2 or frames.shape[1] != expected:
+        raise MotionDataError(f'{source}: frames have {frames.shape[-1]} values, the humanoid needs '
+                              f'{expected} (duration, root position 3, root quaternion 4, then '
+                              + ', '.join(f'{j.name} {JOINT_DOFS[j.type]}' for j in moving) + ')')
+
+
+def _spans(model):
+    """Yield (first column, width, name) of the root position, root rotation and every moving joint."""
+    yield 1, 3, 'root position'
+    yield 4, 4, 'the root'
+    column = 8
+    for joint in model.moving_joints:
+        yield column, JOINT_DOFS[joint.type], joint.name
+        column += JOINT_DOFS[joint.type]
+
+
+def close_loop(frames: np.ndarray, urdf_path: str | Path | None = None, scale: float = HUMANOID_SCALE,
+               source: str = '<frames>') -> np.ndarray:
+    """Make a cyclic motion's last frame repeat its first pose; return new frames (N, D).
+
+    The stored loops do not close exactly (the last pose differs from the
+    first by up to 0.28 m at a joint in the pybullet clips), which would put a
+    jump at every cycle seam. The mismatch of every joint rotation, of the
+    root's tilt (its rotation without the yaw about up) and of the root height
+    is spread over the cycle: frame t gets slerp(identity, delta, t / (N - 1)).
+    The root's ground position and yaw are left alone: cycles are chained by
+    moving each one onto the previous one's last frame (``repeat_cycles``).
+    Rotations, so bones stay rigid.
+    """
+    from scipy.spatial.transform import Slerp
+    model = _humanoid(str(urdf_path or humanoid_urdf_path()), float(scale))[0]
+    count = len(frames)
+    if count < 3:
+        return frames
+    weight = np.arange(count) / (count - 1)
+    result = frames.copy()
+
+    def towards(delta):  # slerp from the identity (weight 0) to delta (weight 1)
+        return Slerp([0.0, 1.0], Rotation.concatenate([Rotation.identity(), delta]))
+
+    for start, width, name in _spans(model):
+        values = frames[:, start:start + width]
+        if width == 3:  # root position: close the height only (DeepMimic y is up)
+            result[:, start + 1] += weight * (values[0, 1] - values[-1, 1])
+        elif width == 1:
+            result[:, start] += weight * (values[0, 0] - values[-1, 0])
+        else:
+            rotations = _quaternions(values, source, name)
+            if name == 'the root':  # remove yaw about y: twist/swing split, keep the tilt (swing)
+                quat = rotations.as_quat(scalar_first=True)
+                twist = np.stack([quat[:, 0], np.zeros(count), quat[:, 2], np.zeros(count)], axis=1)
+                twist = Rotation.from_quat(twist / np.linalg.norm(twist, axis=1, keepdims=True),
+                                           scalar_first=True)
+                tilt = twist.inv() * rotations
+                corrected = twist * (towards(tilt[0] * tilt[-1].inv())(weight) * tilt)
+            else:
+                corrected = towards(rotations[0] * rotations[-1].inv())(weight) * rotations
+            result[:, start:start + 4] = corrected.as_quat(scalar_first=True)
+    return result
+
+
 def deepmimic_fk(frames: np.ndarray, urdf_path: str | Path | None = None, scale: float = HUMANOID_SCALE,
                  source: str = '<frames>', y_up: bool = False) -> tuple[np.ndarray, dict]:
     """Forward kinematics of DeepMimic frames (N, D).
@@ -137,11 +202,7 @@ def deepmimic_fk(frames: np.ndarray, urdf_path: str | Path | None = None, scale:
     """
     model, skeleton, links = _humanoid(str(urdf_path or humanoid_urdf_path()), float(scale))
     moving = model.moving_joints
-    expected = 8 + sum(JOINT_DOFS[joint.type] for joint in moving)
-    if frames.ndim != 2 or frames.shape[1] != expected:
-        raise MotionDataError(f'{source}: frames have {frames.shape[-1]} values, the humanoid needs '
-                              f'{expected} (duration, root position 3, root quaternion 4, then '
-                              + ', '.join(f'{j.name} {JOINT_DOFS[j.type]}' for j in moving) + ')')
+    _check_width(frames, model, source)
     base_rotation = _quaternions(frames[:, 4:8], source, 'the root').as_matrix()
     rotations, column = {}, 8
     for joint in moving:
@@ -161,15 +222,18 @@ def deepmimic_fk(frames: np.ndarray, urdf_path: str | Path | None = None, scale:
 
 
 def load_deepmimic(path: str | Path, label: str | None = None, take: str | None = None,
-                   urdf_path: str | Path | None = None, scale: float = HUMANOID_SCALE) -> Clip:
+                   urdf_path: str | Path | None = None, scale: float = HUMANOID_SCALE,
+                   close_loops: bool = True) -> Clip:
     """Load one DeepMimic humanoid motion file as a Clip at its own frame rate.
 
     Frames of unequal duration are resampled to the median frame duration
-    (slerp of the joint rotations, so bones stay rigid). The label comes from
-    the file name unless given.
+    (slerp of the joint rotations, so bones stay rigid). Cyclic clips are
+    loop-closed (:func:`close_loop`) unless ``close_loops`` is False. The
+    label comes from the file name unless given.
     """
     path = Path(path)
     frames, cyclic = read_deepmimic(path)
+    _check_width(frames, _humanoid(str(urdf_path or humanoid_urdf_path()), float(scale))[0], path)
     durations = frames[:-1, 0]
     if len(frames) > 1 and (durations <= 0).any():
         raise MotionDataError(f'{path}: frame {int(np.argmax(durations <= 0))} has a non-positive duration')
@@ -179,6 +243,8 @@ def load_deepmimic(path: str | Path, label: str | None = None, take: str | None 
         count = int(round(times[-1] / period)) + 1
         period = times[-1] / (count - 1)
         frames = _resample_frames(frames, times, np.linspace(0.0, times[-1], count), urdf_path, scale, path)
+    if cyclic and close_loops:
+        frames = close_loop(frames, urdf_path, scale, source=str(path))
     positions, _ = deepmimic_fk(frames, urdf_path, scale, source=str(path))
     skeleton = humanoid_skeleton(urdf_path, scale)
     fps = 1.0 / period
@@ -195,12 +261,7 @@ def _resample_frames(frames, times, new_times, urdf_path, scale, path):
     model = _humanoid(str(urdf_path or humanoid_urdf_path()), float(scale))[0]
     result = np.empty((len(new_times), frames.shape[1]))
     result[:, 0] = np.diff(new_times, append=new_times[-1])
-    spans = [(1, 3, 'root position'), (4, 4, 'the root')]
-    column = 8
-    for joint in model.moving_joints:
-        spans.append((column, JOINT_DOFS[joint.type], joint.name))
-        column += JOINT_DOFS[joint.type]
-    for start, width, name in spans:
+    for start, width, name in _spans(model):
         values = frames[:, start:start + width]
         if width == 4:
             rotations = Slerp(times, _quaternions(values, path, name))(new_times)
