@@ -224,3 +224,12 @@ def test_inconsistent_skeletons_and_bad_configs_are_reported(clips, tmp_path):
     bad.write_text('fps: [')
     with pytest.raises(ConfigError, match='bad.yaml'):
         load_data_config(bad)
+
+
+def test_root_trajectory_places_canonical_windows_back_in_the_world(clips):
+    walk = resample(clips['turn_left0'], 30)
+    origin, yaw = walk.root_trajectory()
+    assert origin.shape == (walk.num_frames, 3) and yaw.shape == (walk.num_frames,)
+    window = walk.positions[:30].astype(np.float64)
+    local, _, _ = canonicalize(window, 29, walk.skeleton)
+    np.testing.assert_allclose(to_world(local, origin[29], yaw[29]), window, atol=1e-5)
