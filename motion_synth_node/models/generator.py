@@ -29,6 +29,8 @@ class GeneratorConfig:
         attention: self-attention after the last encoder and decoder convolution.
         noise_dim: size of the per-window noise vector (0 = deterministic).
         residual: predict the change from the last seed frame (else the poses).
+        velocity: with ``residual``, the network outputs per-frame velocities that are
+            integrated (cumulative sum) from the last seed frame.
 
     """
 
@@ -42,6 +44,7 @@ class GeneratorConfig:
     attention: bool = True
     noise_dim: int = 8
     residual: bool = True
+    velocity: bool = True
 
 
 class Generator(nn.Module):
@@ -87,4 +90,6 @@ class Generator(nn.Module):
         x = self.time_map(x)                                                         # (B, H, T_f)
         x = self.decoder(torch.cat([x, broadcast_condition(condition, c.future_frames)], 1))
         out = channels_to_motion(self.head(x), c.num_joints)                         # (B, T_f, J, 3)
-        return seed[:, -1:] + out if c.residual else out
+        if not c.residual:
+            return out
+        return seed[:, -1:] + (out.cumsum(dim=1) if c.velocity else out)

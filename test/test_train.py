@@ -1,0 +1,196 @@
+"""Training on the real pybullet clips: stage isolation, losses falling, exact resume, CLI and configs."""
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from motion_synth_node.checkpoint import load_predictor, read_container
+from motion_synth_node.cli import main
+from motion_synth_node.errors import ConfigError
+from motion_synth_node.models import SelfAttention
+from motion_synth_node.training.config import load_train_config
+from motion_synth_node.training.events import read_records
+from motion_synth_node.training.trainer import Trainer, load_dataset
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT = REPO / 'config' / 'train' / 'attention_wgan_gp.yaml'
+TINY = ['model.generator.hidden=16', 'model.critic.hidden=16', 'model.classifier.hidden=16',
+        'model.lstm.hidden=16', 'training.batch_size=8', 'training.num_threads=1', 'training.sample_every=0']
+
+
+@pytest.fixture(scope='module')
+def dataset():
+    return load_dataset(str(REPO / 'config' / 'data' / 'pybullet.yaml'), progress=False)
+
+
+def _snapshot(net):
+    return {name: value.detach().clone() for name, value in net.named_parameters()}
+
+
+def _changed(net, before):
+    return {name for name, value in net.named_parameters() if not torch.equal(value, before[name])}
+
+
+def test_each_stage_moves_only_its_own_network(dataset, tmp_path):
+    config = load_train_config(DEFAULT, [*TINY, 'training.warmup_steps=0'])
+    trainer = Trainer(config, dataset, tmp_path, progress=False)
+    nets = {'generator': trainer.network, 'critic': trainer.critic, 'classifier': trainer.classifier}
+
+    def run(stage, moving):
+        for net in nets.values():
+            net.zero_grad(set_to_none=True)
+        before = {name: _snapshot(net) for name, net in nets.items()}
+        stage()
+        for name, net in nets.items():
+            if name == moving:
+                assert _changed(net, before[name]), f'{name} did not move in its own stage'
+                assert all(p.requires_grad for p in net.parameters())
+            else:
+                assert not _changed(net, before[name]), f'{name} moved in the {moving} stage'
+                assert all(p.grad is None for p in net.parameters()), f'a gradient reached the frozen {name}'
+                assert all(p.requires_grad for p in net.parameters()), f'{name} left frozen'
+
+    run(trainer.critic_stage, 'critic')
+    run(trainer.classifier_stage, 'classifier')
+    weights = trainer.loss_weights(0)
+    assert weights['adversarial'] > 0 and weights['class'] > 0       # the generator stage uses D and C
+    run(lambda: trainer.generator_stage(0), 'generator')
+
+
+def test_warmup_schedule_and_lstm_weights(dataset, tmp_path):
+    config = load_train_config(DEFAULT, [*TINY, 'training.warmup_steps=10', 'loss.reconstruction=100',
+                                         'loss.reconstruction_final=10',
+                                         'loss.reconstruction_decay_steps=10'])
+    trainer = Trainer(config, dataset, tmp_path, progress=False)
+    assert trainer.loss_weights(0)['adversarial'] == 0 and trainer.loss_weights(0)['reconstruction'] == 100
+    assert trainer.loss_weights(15)['reconstruction'] == pytest.approx(55)
+    assert trainer.loss_weights(30)['reconstruction'] == 10 and trainer.loss_weights(30)['adversarial'] == 1
+    lstm_config = load_train_config(REPO / 'config/train/lstm.yaml', TINY)
+    lstm = Trainer(lstm_config, dataset, tmp_path, progress=False)
+    assert lstm.critic is None and lstm.loss_weights(10_000)['adversarial'] == 0
+
+
+def _sets(*items):
+    return [part for item in items for part in ('--set', item)]
+
+
+def _rows(path):
+    with open(path, newline='') as stream:
+        return list(csv.DictReader(stream))
+
+
+def test_short_real_training_lowers_blend_and_skeleton_losses(tmp_path):
+    # a generator that starts from poses (not residual) must learn continuity and bone lengths
+    out = tmp_path / 'run'
+    code = main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
+                 *_sets('training.steps=60', 'training.warmup_steps=20', 'model.generator.residual=false',
+                        'loss.skeleton=1000.0', 'loss.blend=100.0', 'loss.reconstruction=0.0',
+                        'loss.reconstruction_final=0.0', 'training.lr_generator=2.0e-3',
+                        *[item for item in TINY if 'sample_every' not in item], 'training.sample_every=30')])
+    assert code == 0
+    rows = _rows(out / 'losses.csv')
+    assert [int(r['step']) for r in rows] == list(range(1, 61))
+    assert {r['stage'] for r in rows[:20]} == {'warmup'}
+    assert {r['stage'] for r in rows[20:]} == {'adversarial'}
+    for term, factor in (('blend', 0.7), ('skeleton', 0.5)):
+        first = np.mean([float(r[term]) for r in rows[:5]])
+        last = np.mean([float(r[term]) for r in rows[-10:]])
+        assert last < factor * first, f'{term} did not fall: {first} -> {last}'
+    assert all(r['wasserstein'] for r in rows[20:]) and all(r['gradient_penalty'] for r in rows[20:])
+    # gamma of every attention layer moved away from 0 in real training
+    tensors, meta = read_container(out / 'model.safetensors')
+    gammas = [value.item() for name, value in tensors.items() if name.endswith('gamma')]
+    assert gammas and all(g != 0 for g in gammas)
+    # logs: TensorBoard events with the loss tags, sample rollouts, a loadable model
+    events = list((out / 'events').glob('events.out.tfevents.*'))
+    records = read_records(events[0])
+    assert len(records) == 61 and b'loss/blend' in records[-1] and b'loss/wasserstein' in records[-1]
+    samples = {p.name for p in (out / 'samples').iterdir()}
+    assert samples >= {'step_0000030.png', 'step_0000030.npz', 'final.png'}
+    sample = np.load(out / 'samples' / 'final.npz')
+    assert sample['positions'].shape[1:] == (30 + 4 * 30, 15, 3)
+    predictor = load_predictor(out / 'model.safetensors')
+    label = predictor.label_names[0]
+    future = predictor.predict(predictor.seed_windows[label][None], predictor.label_vector(label)[None])
+    assert future.shape == (1, 30, 15, 3) and np.isfinite(future).all()
+    assert meta['extra']['step'] == 60 and 'val_mm_mean' in meta['extra']['eval']
+
+
+def _train(out, steps, *extra):
+    return main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
+                 *_sets(f'training.steps={steps}', 'training.warmup_steps=2', 'training.checkpoint_every=3',
+                        *TINY), *extra])
+
+
+def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatch):
+    assert _train(tmp_path / 'straight', 6) == 0
+    # a run killed during step 5 (last checkpoint at step 3, rows 4 already logged)
+    original = Trainer.train_step
+
+    def dying(self):
+        if self.step == 4:
+            raise KeyboardInterrupt
+        return original(self)
+
+    monkeypatch.setattr(Trainer, 'train_step', dying)
+    assert _train(tmp_path / 'killed', 6) == 130
+    monkeypatch.setattr(Trainer, 'train_step', original)
+    assert len(_rows(tmp_path / 'killed' / 'losses.csv')) == 4
+    assert _train(tmp_path / 'killed', 6, '--resume') == 0
+    a = load_file(str(tmp_path / 'straight' / 'train_state.safetensors'))
+    b = load_file(str(tmp_path / 'killed' / 'train_state.safetensors'))
+    assert a.keys() == b.keys() and any(k.startswith('optimizer.critic.state') for k in a)
+    for key in a:
+        assert torch.equal(a[key], b[key]), f'{key} differs after resume'
+    assert read_container(tmp_path / 'killed' / 'train_state.safetensors')[1]['step'] == 6
+    straight, resumed = _rows(tmp_path / 'straight' / 'losses.csv'), _rows(tmp_path / 'killed' / 'losses.csv')
+    assert [r['step'] for r in resumed] == [str(s) for s in range(1, 7)]
+    for x, y in zip(straight, resumed, strict=True):
+        assert {k: v for k, v in x.items() if k != 'wall_s'} == {k: v for k, v in y.items() if k != 'wall_s'}
+    # resuming with a changed model is refused
+    with pytest.raises(ConfigError, match='model.generator.hidden'):
+        Trainer(load_train_config(DEFAULT, [*TINY, 'model.generator.hidden=32']), load_dataset(
+            str(REPO / 'config/data/pybullet.yaml'), progress=False), tmp_path / 'killed',
+            progress=False).run(resume=True)
+
+
+@pytest.mark.parametrize('name', ['lstm', 'wgan_gp_no_attention', 'attention_wgan_gp_no_skel_blend'])
+def test_ablation_and_lstm_configs_train_with_the_same_command(tmp_path, name):
+    config = REPO / 'config' / 'train' / f'{name}.yaml'
+    out = tmp_path / name
+    code = main(['train', str(config), '--out', str(out), '--no-progress', '--set', 'training.steps=3',
+                 '--set', 'training.warmup_steps=1', *_sets(*TINY)])
+    assert code == 0
+    predictor = load_predictor(out / 'model.safetensors')
+    resolved = load_train_config(config)
+    if name == 'lstm':
+        assert predictor.kind == 'lstm' and predictor.name == 'lstm'
+    else:
+        assert predictor.kind == 'gan'
+        has_attention = any(isinstance(m, SelfAttention) for m in predictor.network.modules())
+        assert has_attention == resolved['model']['generator']['attention']
+    if name == 'attention_wgan_gp_no_skel_blend':
+        assert resolved['loss']['skeleton'] == 0 and resolved['loss']['blend'] == 0
+        last = _rows(out / 'losses.csv')[-1]
+        assert not last['skeleton'] and not last['blend']
+
+
+def test_bad_configs_are_refused_with_the_key_named(tmp_path, capsys):
+    with pytest.raises(ConfigError, match='unknown key .stepz.'):
+        load_train_config(DEFAULT, ['training.stepz=3'])
+    with pytest.raises(ConfigError, match='training.steps: expected an integer'):
+        load_train_config(DEFAULT, ['training.steps=many'])
+    with pytest.raises(ConfigError, match='KEY=VALUE'):
+        load_train_config(DEFAULT, ['training.steps'])
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('model: {kind: diffusion}\n')
+    with pytest.raises(ConfigError, match='model.kind'):
+        load_train_config(bad)
+    assert main(['train', str(bad)]) == 1
+    assert 'model.kind' in capsys.readouterr().err
+    assert main(['train', str(DEFAULT), '--out', str(tmp_path / 'none'), '--resume', '--no-progress',
+                 *_sets(*TINY)]) == 1
+    assert 'no ' in capsys.readouterr().err
