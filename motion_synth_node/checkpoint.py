@@ -79,6 +79,9 @@ def write_container(path, tensors: dict, meta: dict) -> Path:
             stream.write(payload)
             stream.flush()
             os.fsync(stream.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temp, 0o666 & ~umask)       # mkstemp creates 0600; give the usual file mode
         os.replace(temp, path)
     except BaseException:
         Path(temp).unlink(missing_ok=True)
