@@ -6,9 +6,10 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from motion_synth_node.data.clip import Clip
+from motion_synth_node.data.rosbag import bag_folder
 from motion_synth_node.errors import MotionDataError
 
-#: file suffixes :func:`load_clips` reads
+#: file suffixes :func:`load_clips` reads (and rosbag2 folders)
 MOTION_SUFFIXES = ('.txt', '.json', '.bvh', '.csv', '.npz')
 #: the source word that stands for every humanoid clip shipped with pybullet
 PYBULLET = 'pybullet'
@@ -29,8 +30,10 @@ def expand_sources(sources: Iterable[str | Path]) -> list[Path]:
             paths.extend(pybullet_clip_paths())
             continue
         path = Path(text).expanduser()
-        if path.is_dir():
-            found = sorted(p for p in path.rglob('*') if p.is_file() and _is_motion_file(p))
+        if bag_folder(path) is not None:
+            paths.append(bag_folder(path))
+        elif path.is_dir():
+            found = _motion_files(path)
             if not found:
                 raise MotionDataError(f'{path}: no motion files '
                                       f'({", ".join(MOTION_SUFFIXES)}) in this folder')
@@ -48,6 +51,14 @@ def expand_sources(sources: Iterable[str | Path]) -> list[Path]:
     return unique
 
 
+def _motion_files(folder: Path) -> list[Path]:
+    """Motion files and rosbag2 folders under ``folder``, sorted; a bag's own files are not listed."""
+    bags = sorted(p.parent for p in folder.rglob('metadata.yaml') if bag_folder(p.parent) is not None)
+    files = [p for p in folder.rglob('*') if p.is_file() and _is_motion_file(p)
+             and not any(bag in p.parents for bag in bags)]
+    return sorted(files + bags)
+
+
 def _is_motion_file(path: Path) -> bool:
     if path.suffix.lower() not in MOTION_SUFFIXES:
         return False
@@ -57,8 +68,11 @@ def _is_motion_file(path: Path) -> bool:
 
 
 def load_clip(path: str | Path, label: str | None = None, bvh_scale: float | None = None) -> Clip:
-    """Load one motion file by its format (DeepMimic .txt/.json, .bvh, .csv/.npz + skeleton JSON)."""
+    """Load one motion file by its format (DeepMimic .txt/.json, .bvh, .csv/.npz + skeleton JSON, rosbag2)."""
     path = Path(path)
+    if bag_folder(path) is not None:
+        from motion_synth_node.data.rosbag import load_rosbag
+        return load_rosbag(path, label=label)
     if not path.is_file():
         raise MotionDataError(f'{path}: no such file')
     suffix = path.suffix.lower()

@@ -1,0 +1,138 @@
+"""rosbag2 recordings of skeleton topics -> clips, read with rosbags (no rclpy, no ROS install).
+
+A bag (a folder with ``metadata.yaml``, sqlite3 or mcap storage) holds
+skeletons in this package's wire conventions: ``geometry_msgs/PoseArray``
+(``poses[i].position`` is joint i) or ``sensor_msgs/JointState`` (names
+``<joint>/x``, ``<joint>/y``, ``<joint>/z``). The skeleton comes from a JSON
+as for CSV/NPZ data (``skeleton.json`` inside the bag folder, or
+``<bag>.skeleton.json`` beside it; see ``positions``). Frame times are the
+header stamps (the recording time where a stamp is zero); uneven times are
+resampled to their median step. Positions are taken as REP-103 metres unless
+the skeleton JSON says otherwise (``scale``, ``up``, ``forward``).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from motion_synth_node.data.bvh import axes_rotation
+from motion_synth_node.data.clip import Clip
+from motion_synth_node.data.labels import label_from_path
+from motion_synth_node.data.positions import _uniform, read_skeleton_json
+from motion_synth_node.errors import MotionDataError
+
+POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+
+
+def bag_folder(path: str | Path) -> Path | None:
+    """Return the rosbag2 folder ``path`` is or belongs to (its metadata.yaml, .mcap, .db3), else None."""
+    path = Path(path)
+    if path.is_dir() and (path / 'metadata.yaml').is_file():
+        return path
+    if path.is_file() and (path.name == 'metadata.yaml' or path.suffix.lower() in ('.mcap', '.db3')) \
+            and (path.parent / 'metadata.yaml').is_file():
+        return path.parent
+    return None
+
+
+def _skeleton_for(folder: Path):
+    for candidate in (folder / 'skeleton.json', folder.with_name(folder.name + '.skeleton.json')):
+        if candidate.is_file():
+            return read_skeleton_json(candidate)
+    raise MotionDataError(f'{folder}: no skeleton description for this bag (skeleton.json inside it or '
+                          f'{folder.name}.skeleton.json beside it); see docs/data.md')
+
+
+def _pick_topic(folder, connections, topic):
+    supported = {c.topic: c.msgtype for c in connections if c.msgtype in (POSE_ARRAY, JOINT_STATE)}
+    if topic is not None:
+        if topic not in supported:
+            raise MotionDataError(f'{folder}: no PoseArray or JointState topic {topic!r}; '
+                                  f'skeleton topics: {sorted(supported) or "none"}')
+        return topic
+    for msgtype in (POSE_ARRAY, JOINT_STATE):
+        topics = sorted(t for t, kind in supported.items() if kind == msgtype)
+        if len(topics) == 1:
+            return topics[0]
+        if len(topics) > 1:
+            raise MotionDataError(f'{folder}: several {msgtype} topics {topics}; name one (topic=...)')
+    raise MotionDataError(f'{folder}: no PoseArray or JointState topic; topics: '
+                          f'{sorted(c.topic for c in connections) or "none"}')
+
+
+def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = None,
+                take: str | None = None) -> Clip:
+    """Load the skeleton topic of a rosbag2 recording as a Clip (see the module doc)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    folder = bag_folder(path)
+    if folder is None:
+        raise MotionDataError(f'{path}: not a rosbag2 recording (no metadata.yaml)')
+    skeleton, fields = _skeleton_for(folder)
+    index = {name: i for i, name in enumerate(skeleton.joint_names)}
+    try:
+        reader_context = AnyReader([folder], default_typestore=get_typestore(Stores.ROS2_KILTED))
+        with reader_context as reader:
+            topic = _pick_topic(folder, reader.connections, topic)
+            connections = [c for c in reader.connections if c.topic == topic]
+            times, frames = [], []
+            for number, (connection, stamp, raw) in enumerate(reader.messages(connections=connections)):
+                message = reader.deserialize(raw, connection.msgtype)
+                header = message.header.stamp
+                stamped = header.sec or header.nanosec
+                seconds = header.sec + header.nanosec * 1e-9 if stamped else stamp * 1e-9
+                frames.append(_positions(message, connection.msgtype, index, folder, topic, number))
+                times.append(seconds)
+    except MotionDataError:
+        raise
+    except Exception as error:  # rosbags raises many types for damaged bags
+        raise MotionDataError(f'{folder}: cannot read the bag: {type(error).__name__}: {error}') from None
+    if not frames:
+        raise MotionDataError(f'{folder}: topic {topic!r} has no messages; the clip has no frames')
+    order = np.argsort(times, kind='stable')
+    times = np.asarray(times)[order]
+    positions = np.stack(frames)[order]
+    keep = np.concatenate([[True], np.diff(times) > 0])  # drop repeated stamps
+    times, positions = times[keep], positions[keep]
+    if not np.isfinite(positions).all():
+        frame = int(np.nonzero(~np.isfinite(positions).all(axis=(1, 2)))[0][0])
+        raise MotionDataError(f'{folder}: NaN or infinite positions in message {frame} of {topic}')
+    positions, fps = _uniform(folder, positions, times)
+    fps = fps or fields.get('fps')
+    if not fps:
+        raise MotionDataError(f'{folder}: one message and no "fps" in the skeleton JSON: no frame rate')
+    rotation = axes_rotation(fields.get('up', 'z'), fields.get('forward', 'x'))
+    positions = positions @ rotation.T * float(fields.get('scale', 1.0))
+    return Clip(positions=positions.astype(np.float32), fps=float(fps),
+                label=label or fields.get('label') or label_from_path(folder), skeleton=skeleton,
+                source=str(folder), take=take or fields.get('take') or folder.name,
+                cyclic=bool(fields.get('cyclic', False)))
+
+
+def _positions(message, msgtype, index, folder, topic, number) -> np.ndarray:
+    """One message -> (J, 3); MotionDataError naming the bag, topic and message on a mismatch."""
+    joints = len(index)
+    if msgtype == POSE_ARRAY:
+        if len(message.poses) != joints:
+            raise MotionDataError(f'{folder}: message {number} of {topic} has {len(message.poses)} poses, '
+                                  f'the skeleton {joints} joints')
+        return np.array([[p.position.x, p.position.y, p.position.z] for p in message.poses])
+    frame = np.zeros((joints, 3))
+    filled = np.zeros((joints, 3), dtype=bool)
+    if len(message.name) != len(message.position):
+        raise MotionDataError(f'{folder}: message {number} of {topic}: {len(message.name)} names, '
+                              f'{len(message.position)} positions')
+    for name, value in zip(message.name, message.position, strict=True):
+        joint, _, axis = name.rpartition('/')
+        if joint not in index or axis not in ('x', 'y', 'z'):
+            raise MotionDataError(f'{folder}: message {number} of {topic}: unknown joint coordinate {name!r} '
+                                  '(expected <joint>/x|y|z of the skeleton)')
+        frame[index[joint], 'xyz'.index(axis)] = value
+        filled[index[joint], 'xyz'.index(axis)] = True
+    if not filled.all():
+        missing = sorted({n for n, i in index.items() if not filled[i].all()})
+        raise MotionDataError(f'{folder}: message {number} of {topic} lacks joints {missing}')
+    return frame

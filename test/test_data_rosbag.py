@@ -1,0 +1,108 @@
+"""rosbag2 recordings of PoseArray / JointState skeletons (written here with rosbags) -> clips."""
+import json
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from motion_synth_node.data import load_clips
+from motion_synth_node.data.rosbag import load_rosbag
+from motion_synth_node.errors import MotionDataError
+
+STORE = get_typestore(Stores.ROS2_KILTED)
+
+
+@pytest.fixture(scope='module')
+def walk():
+    return next(c for c in load_clips(['pybullet']) if c.take == '0walk_forward')
+
+
+def _stamp(seconds):
+    Time = STORE.types['builtin_interfaces/msg/Time']
+    return Time(sec=int(seconds), nanosec=int(round((seconds - int(seconds)) * 1e9)))
+
+
+def _pose_array(frame, seconds):
+    types = STORE.types
+    Header, Pose = types['std_msgs/msg/Header'], types['geometry_msgs/msg/Pose']
+    Point, Quaternion = types['geometry_msgs/msg/Point'], types['geometry_msgs/msg/Quaternion']
+    identity = Quaternion(x=0, y=0, z=0, w=1)
+    poses = [Pose(position=Point(x=float(x), y=float(y), z=float(z)), orientation=identity)
+             for x, y, z in frame]
+    return types['geometry_msgs/msg/PoseArray'](header=Header(stamp=_stamp(seconds), frame_id='world'),
+                                                poses=poses)
+
+
+def _joint_state(frame, seconds, names):
+    types = STORE.types
+    return types['sensor_msgs/msg/JointState'](
+        header=types['std_msgs/msg/Header'](stamp=_stamp(seconds), frame_id='world'),
+        name=[f'{n}/{a}' for n in names for a in 'xyz'], position=np.asarray(frame, np.float64).reshape(-1),
+        velocity=np.zeros(0), effort=np.zeros(0))
+
+
+def _write_bag(folder, topic, msgtype, messages, storage=StoragePlugin.SQLITE3):
+    with Writer(folder, version=9, storage_plugin=storage) as writer:
+        connection = writer.add_connection(topic, msgtype, typestore=STORE)
+        for k, message in enumerate(messages):
+            writer.write(connection, 1_000_000_000 + k, STORE.serialize_cdr(message, msgtype))
+
+
+def _skeleton_json(folder, clip, **extra):
+    (folder / 'skeleton.json').write_text(json.dumps({**clip.skeleton.to_dict(), **extra}))
+
+
+def test_pose_array_bag_round_trip(tmp_path, walk):
+    bag = tmp_path / 'walk_session'
+    messages = [_pose_array(frame, 100.0 + k / 30) for k, frame in enumerate(walk.positions)]
+    _write_bag(bag, '/synthesized/pose_array', 'geometry_msgs/msg/PoseArray', messages)
+    _skeleton_json(bag, walk, label='walk')
+    clip = load_rosbag(bag)
+    assert clip.fps == pytest.approx(30.0, rel=1e-6) and clip.label == 'walk' and clip.take == 'walk_session'
+    np.testing.assert_allclose(clip.positions, walk.positions, atol=1e-6)
+    # folders holding bags expand to the bag, not to its files
+    clips = load_clips([tmp_path])
+    assert len(clips) == 1 and clips[0].source == str(bag.resolve())
+
+
+def test_joint_state_bag_with_a_dropped_message_is_resampled(tmp_path, walk):
+    bag = tmp_path / 'js'
+    names = walk.skeleton.joint_names
+    stamps = [k / 30 for k in range(walk.num_frames) if k != 5]
+    messages = [_joint_state(walk.positions[round(t * 30)], 5.0 + t, names) for t in stamps]
+    _write_bag(bag, '/seed/joint_states', 'sensor_msgs/msg/JointState', messages, StoragePlugin.MCAP)
+    _skeleton_json(bag, walk)
+    clip = load_rosbag(bag)
+    assert clip.num_frames == walk.num_frames and clip.fps == pytest.approx(30.0, rel=1e-6)
+    np.testing.assert_allclose(clip.positions[[0, 4, 6, -1]], walk.positions[[0, 4, 6, -1]], atol=1e-5)
+    np.testing.assert_allclose(clip.positions[5], (walk.positions[4] + walk.positions[6]) / 2, atol=1e-5)
+
+
+def test_bad_bags_name_the_bag_and_problem(tmp_path, walk):
+    bag = tmp_path / 'short_poses'
+    _write_bag(bag, '/pose', 'geometry_msgs/msg/PoseArray', [_pose_array(walk.positions[0, :10], 1.0)])
+    with pytest.raises(MotionDataError, match='short_poses: no skeleton description'):
+        load_rosbag(bag)
+    _skeleton_json(bag, walk, fps=30)
+    with pytest.raises(MotionDataError, match='short_poses: message 0 of /pose has 10 poses, the skeleton'):
+        load_rosbag(bag)
+    with pytest.raises(MotionDataError, match="no PoseArray or JointState topic '/other'"):
+        load_rosbag(bag, topic='/other')
+    odd = tmp_path / 'odd_names'
+    state = _joint_state(walk.positions[0], 1.0, ['tail'] + list(walk.skeleton.joint_names[1:]))
+    _write_bag(odd, '/js', 'sensor_msgs/msg/JointState', [state])
+    _skeleton_json(odd, walk, fps=30)
+    with pytest.raises(MotionDataError, match="odd_names: message 0 of /js: unknown joint coordinate 'tail"):
+        load_rosbag(odd)
+    nan = tmp_path / 'nan_bag'
+    frames = walk.positions[:3].copy()
+    frames[1, 2, 0] = np.nan
+    messages = [_pose_array(f, k / 30) for k, f in enumerate(frames)]
+    _write_bag(nan, '/pose', 'geometry_msgs/msg/PoseArray', messages)
+    _skeleton_json(nan, walk)
+    with pytest.raises(MotionDataError, match='nan_bag: NaN'):
+        load_rosbag(nan)
+    (nan / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9')
+    with pytest.raises(MotionDataError, match='nan_bag: cannot read the bag'):
+        load_rosbag(nan)
