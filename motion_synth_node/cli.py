@@ -16,6 +16,7 @@ SUBCOMMAND_MODULES = (
     'motion_synth_node.data.cli',
     'motion_synth_node.training.cli',
     'motion_synth_node.evaluation.cli',
+    'motion_synth_node.demo',
 )
 
 

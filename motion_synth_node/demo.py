@@ -1,0 +1,299 @@
+"""``motion-synth demo --out DIR``: the node, a seed publisher and a client, end to end, as a GIF.
+
+Starts the installed ``motion_synth_node`` executable (the shipped default
+model unless ``--checkpoint``) and the ``seed_publisher`` (the pybullet walk
+clip) as real processes, listens to ``synthesized/pose_array`` like any
+client, switches through a few labels on ``control_label`` once the seed has
+stopped, and writes what was streamed:
+
+- ``DIR/motion.gif``: a 3D stick figure (camera follows the root), with time,
+  label and phase in the title;
+- ``DIR/summary.json`` (also printed): rate, jitter, stamp regularity,
+  frames, the label timeline and per-label motion statistics;
+- ``DIR/frames.npz`` (receive times, stamps, positions), ``DIR/node.log``,
+  ``DIR/seed_publisher.log``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from motion_synth_node.errors import MotionSynthError
+
+DEFAULT_LABELS = 'walk,run,jump,punch'
+
+
+def register(subparsers):
+    """Add ``motion-synth demo``."""
+    parser = subparsers.add_parser(
+        'demo', help='run the node with a seed publisher, switch labels, write a GIF and a summary',
+        description='Run motion_synth_node (default model) and seed_publisher, listen to '
+                    'synthesized/pose_array, switch labels, and write DIR/motion.gif and DIR/summary.json.')
+    parser.add_argument('--out', default='out/demo', metavar='DIR',
+                        help='output directory (default: out/demo)')
+    parser.add_argument('--checkpoint', default='', help="model checkpoint ('' = the shipped default)")
+    parser.add_argument('--labels', default=DEFAULT_LABELS,
+                        help='labels to switch through after the seed, comma-separated '
+                             f'(default: {DEFAULT_LABELS})')
+    parser.add_argument('--seed-seconds', type=float, default=5.0,
+                        help='seconds of real seed input (the walk clip) before the labels (default: 5)')
+    parser.add_argument('--label-seconds', type=float, default=7.0, help='seconds per label (default: 7)')
+    parser.add_argument('--gif-fps', type=float, default=10.0, help='GIF frame rate (default: 10)')
+    parser.add_argument('--startup-timeout', type=float, default=60.0,
+                        help='seconds to wait for the first frame (default: 60)')
+    parser.set_defaults(func=run_demo)
+
+
+def executable(name: str) -> list[str]:
+    """Return the command of an installed executable of this package (lib/motion_synth_node/<name>)."""
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p] + [sys.prefix]
+    for prefix in prefixes:
+        path = Path(prefix) / 'lib' / 'motion_synth_node' / name
+        if path.is_file() and os.access(path, os.X_OK):
+            return [str(path)]
+    module = {'motion_synth_node': 'motion_synth_node.node',
+              'seed_publisher': 'motion_synth_node.seed_publisher'}
+    return [sys.executable, '-m', module[name]]
+
+
+def _start(command: list[str], log_path: Path) -> subprocess.Popen:
+    log = open(log_path, 'w')
+    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                            env={**os.environ, 'PYTHONUNBUFFERED': '1', 'RCUTILS_COLORIZED_OUTPUT': '0'})
+
+
+def _stop(process: subprocess.Popen, timeout: float = 10.0) -> int:
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGINT)
+    try:
+        return process.wait(timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        return process.wait()
+
+
+class StreamListener:
+    """An rclpy client: records synthesized/pose_array, publishes control labels."""
+
+    def __init__(self):
+        import rclpy
+        from geometry_msgs.msg import PoseArray
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import String
+
+        self._rclpy, self._string = rclpy, String
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('motion_synth_demo', context=self.context)
+        self._lock = threading.Lock()
+        self.frames: list[tuple[float, float, np.ndarray]] = []     # (receive time, stamp, (J, 3))
+        self.seed_times: list[float] = []                           # receive times of seed frames
+        self.node.create_subscription(PoseArray, 'synthesized/pose_array', self._on_frame,
+                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.node.create_subscription(PoseArray, 'seed/pose_array', self._on_seed,
+                                      QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.label_publisher = self.node.create_publisher(String, 'control_label', 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - the context was shut down
+                return
+
+    def _on_frame(self, message):
+        stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        positions = np.array([(p.position.x, p.position.y, p.position.z) for p in message.poses], np.float32)
+        with self._lock:
+            self.frames.append((time.monotonic(), stamp, positions))
+
+    def _on_seed(self, message):
+        with self._lock:
+            self.seed_times.append(time.monotonic())
+
+    def count(self) -> int:
+        """Return the number of frames received so far."""
+        with self._lock:
+            return len(self.frames)
+
+    def publish_label(self, label: str):
+        """Publish ``label`` on control_label."""
+        self.label_publisher.publish(self._string(data=label))
+
+    def close(self):
+        """Stop spinning and shut the client down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.context)
+        self._thread.join(timeout=2.0)
+
+
+def run_demo(args) -> int:
+    """Handle ``motion-synth demo``."""
+    from motion_synth_node.synthesizer import load_synthesis_predictor
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    predictor = load_synthesis_predictor(args.checkpoint)            # labels and skeleton for the client
+    labels = [label.strip() for label in args.labels.split(',') if label.strip()]
+    unknown = [label for label in labels if label not in predictor.label_names]
+    if unknown:
+        raise MotionSynthError(f'unknown labels {", ".join(unknown)}; the model has: '
+                               f'{", ".join(predictor.label_names)}')
+    node_args = ['--ros-args', '-p', f'checkpoint:={args.checkpoint}'] if args.checkpoint else []
+    seed_args = ['--ros-args', '-p', 'label:=walk', '-p', f'seed_duration_s:={args.seed_seconds}']
+    listener = StreamListener()
+    node = _start(executable('motion_synth_node') + node_args, out / 'node.log')
+    seeder = None
+    schedule = []                      # (label or 'seed', start receive time)
+    try:
+        deadline = time.monotonic() + args.startup_timeout
+        while listener.count() == 0:
+            if node.poll() is not None or time.monotonic() > deadline:
+                raise MotionSynthError('the node streamed nothing; see ' + str(out / 'node.log') + ':\n'
+                                       + (out / 'node.log').read_text()[-2000:])
+            time.sleep(0.05)
+        schedule.append(('start (stored seed window)', listener.frames[0][0]))
+        print(f'node streaming; seeding it with the walk clip for {args.seed_seconds:g} s', flush=True)
+        seeder = _start(executable('seed_publisher') + seed_args, out / 'seed_publisher.log')
+        deadline = time.monotonic() + args.startup_timeout
+        while not listener.seed_times:
+            if seeder.poll() is not None or time.monotonic() > deadline:
+                raise MotionSynthError('the seed publisher published nothing; see '
+                                       + str(out / 'seed_publisher.log'))
+            time.sleep(0.02)
+        schedule.append(('walk (seed input)', listener.seed_times[0]))
+        time.sleep(args.seed_seconds + 0.5)
+        for label in labels:
+            print(f'label -> {label}', flush=True)
+            listener.publish_label(label)
+            schedule.append((label, time.monotonic()))
+            time.sleep(args.label_seconds)
+        end = time.monotonic()
+    finally:
+        codes = {'seed_publisher': _stop(seeder) if seeder else None, 'motion_synth_node': _stop(node)}
+        listener.close()
+    frames = [frame for frame in listener.frames if frame[0] <= end]
+    if len(frames) < 2:
+        raise MotionSynthError('too few frames received to make a demo')
+    summary = summarize(frames, schedule, predictor, codes, args)
+    summary['seed_frames_sent'] = len(listener.seed_times)
+    received = np.array([f[0] for f in frames]) - frames[0][0]
+    np.savez_compressed(out / 'frames.npz', receive_time_s=received, stamp_s=np.array([f[1] for f in frames]),
+                        positions=np.stack([f[2] for f in frames]))
+    write_gif(out / 'motion.gif', frames, schedule, predictor.skeleton, fps=args.gif_fps,
+              stream_fps=summary['rate_hz_stamps'])
+    (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
+    print(json.dumps(summary, indent=2))
+    print(f'wrote {out / "motion.gif"} and {out / "summary.json"}')
+    return 0
+
+
+def _phase(schedule, received: float) -> str:
+    current = schedule[0][0]
+    for label, start in schedule:
+        if received >= start:
+            current = label
+    return current
+
+
+def summarize(frames, schedule, predictor, exit_codes, args) -> dict:
+    """Return rate, jitter, stamp regularity and per-label motion statistics of the received frames."""
+    received = np.array([f[0] for f in frames])
+    stamps = np.array([f[1] for f in frames])
+    positions = np.stack([f[2] for f in frames])                        # (F, J, 3)
+    intervals = np.diff(received)
+    stamp_steps = np.diff(stamps)
+    phases = []
+    for index, (label, start) in enumerate(schedule):
+        stop = schedule[index + 1][1] if index + 1 < len(schedule) else received[-1] + 1e-9
+        mask = (received >= start) & (received < stop)
+        chunk = positions[mask]
+        if len(chunk) < 2:
+            phases.append({'label': label, 'frames': int(mask.sum())})
+            continue
+        speed = np.linalg.norm(np.diff(chunk, axis=0), axis=-1).mean(axis=1)      # (F-1,) m/frame
+        phases.append({
+            'label': label,
+            'start_s': round(float(start - received[0]), 3),
+            'frames': int(mask.sum()),
+            'root_travel_m': round(float(np.linalg.norm(chunk[-1, 0, :2] - chunk[0, 0, :2])), 3),
+            'mean_joint_speed_m_s': round(float(speed.mean() * np.median(1.0 / stamp_steps)), 3),
+            'root_height_m': round(float(chunk[:, 0, 2].mean()), 3),
+        })
+    return {
+        'frames': int(len(frames)),
+        'duration_s': round(float(received[-1] - received[0]), 3),
+        'joints': int(positions.shape[1]),
+        'rate_hz_received': round(float((len(frames) - 1) / (received[-1] - received[0])), 3),
+        'rate_hz_stamps': round(float(1.0 / np.median(stamp_steps)), 3),
+        'jitter_ms': {
+            'receive_interval_std': round(float(intervals.std() * 1e3), 3),
+            'receive_interval_p95': round(float(np.percentile(intervals, 95) * 1e3), 3),
+            'receive_interval_max': round(float(intervals.max() * 1e3), 3),
+            'stamp_step_max_error': round(float(np.abs(stamp_steps - np.median(stamp_steps)).max() * 1e3), 6),
+        },
+        'labels': phases,
+        'model': {'name': getattr(predictor, 'name', type(predictor).__name__),
+                  'checkpoint': args.checkpoint or 'shipped default',
+                  'labels': list(predictor.label_names), 'fps': predictor.fps},
+        'exit_codes': exit_codes,
+    }
+
+
+def write_gif(path: Path, frames, schedule, skeleton, fps: float = 10.0, stream_fps: float = 30.0):
+    """Write the received frames as an animated GIF of a 3D stick figure (camera follows the root)."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    step = max(1, int(round(stream_fps / fps)))
+    chosen = frames[::step]
+    start = frames[0][0]
+    figure = plt.figure(figsize=(4.8, 4.8), dpi=72)
+    axes = figure.add_subplot(projection='3d')
+    axes.set_box_aspect((1, 1, 1))
+    left = {pair[0] for pair in skeleton.mirror_pairs}
+    right = {pair[1] for pair in skeleton.mirror_pairs}
+    colors = ['tab:blue' if child in left else 'tab:orange' if child in right else '0.25'
+              for _, child in skeleton.bones]
+    lines = [axes.plot([], [], [], color=color, linewidth=2.5)[0] for color in colors]
+    trail, = axes.plot([], [], [], color='0.6', linewidth=1.0)
+    roots = np.stack([frame[2][0] for frame in chosen])
+    axes.set_xlabel('x')
+    axes.set_ylabel('y')
+    axes.set_zlabel('z')
+    axes.view_init(elev=15, azim=-60)
+
+    def draw(index):
+        received, _, positions = chosen[index]
+        centre = positions[0]
+        axes.set_xlim(centre[0] - 1.0, centre[0] + 1.0)
+        axes.set_ylim(centre[1] - 1.0, centre[1] + 1.0)
+        axes.set_zlim(0.0, 2.0)
+        for line, (parent, child) in zip(lines, skeleton.bones, strict=True):
+            segment = positions[[parent, child]]
+            line.set_data_3d(segment[:, 0], segment[:, 1], segment[:, 2])
+        history = roots[max(0, index - 60):index + 1]
+        trail.set_data_3d(history[:, 0], history[:, 1], np.zeros(len(history)))
+        axes.set_title(f't = {received - start:5.1f} s   {_phase(schedule, received)}', fontsize=10)
+        return [*lines, trail]
+
+    animation = FuncAnimation(figure, draw, frames=len(chosen), blit=False)
+    animation.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(figure)

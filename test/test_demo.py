@@ -1,0 +1,37 @@
+"""``motion-synth demo``: node + seed publisher + client end to end, a GIF and a summary."""
+import json
+import os
+import subprocess
+import sys
+
+from PIL import Image
+
+# Set MOTION_SYNTH_TEST_CHECKPOINT=zero_velocity to try the plumbing without the shipped model.
+CHECKPOINT = os.environ.get('MOTION_SYNTH_TEST_CHECKPOINT', '')
+
+
+def test_demo_streams_switches_labels_and_writes_a_gif_and_summary(tmp_path):
+    out = tmp_path / 'demo'
+    command = [sys.executable, '-m', 'motion_synth_node.cli', 'demo', '--out', str(out),
+               '--seed-seconds', '2', '--label-seconds', '2', '--labels', 'walk,run']
+    if CHECKPOINT:
+        command += ['--checkpoint', CHECKPOINT]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['exit_codes'] == {'seed_publisher': 0, 'motion_synth_node': 0}
+    assert 27.0 <= summary['rate_hz_received'] <= 33.0
+    assert abs(summary['rate_hz_stamps'] - 30.0) < 0.01
+    assert summary['jitter_ms']['stamp_step_max_error'] < 0.01
+    assert summary['seed_frames_sent'] > 30
+    phases = [phase['label'] for phase in summary['labels']]
+    assert phases == ['start (stored seed window)', 'walk (seed input)', 'walk', 'run']
+    assert all(phase['frames'] >= 45 for phase in summary['labels'][1:])
+    assert summary['frames'] >= 30 * 6
+    seeded = summary['labels'][1]
+    assert seeded['root_travel_m'] > 0.5                    # the node followed the walking seed
+    gif = Image.open(out / 'motion.gif')
+    assert gif.n_frames >= 10 * 6
+    assert 'label -> run' in result.stdout and '"rate_hz_received"' in result.stdout
+    for name in ('frames.npz', 'node.log', 'seed_publisher.log'):
+        assert (out / name).is_file()
