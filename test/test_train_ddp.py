@@ -1,4 +1,5 @@
 """The trainer under torchrun: 2 CPU processes (gloo) train a few steps and their replicas stay identical."""
+import json
 import subprocess
 import sys
 import textwrap
@@ -51,3 +52,16 @@ def test_two_process_ddp_replicas_stay_identical(tmp_path):
     # the run was real: rank 0 wrote its model, logs and resume state
     assert (tmp_path / 'model.safetensors').is_file() and (tmp_path / 'train_state.safetensors').is_file()
     assert len((tmp_path / 'losses.csv').read_text().splitlines()) == 5
+
+
+def test_the_train_command_runs_under_torchrun(tmp_path):
+    out = tmp_path / 'run'
+    overrides = ['training.steps=3', 'model.lstm.hidden=16', 'training.batch_size=8',
+                 'training.num_threads=1', 'training.sample_every=0']
+    command = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node', '2',
+               '-m', 'motion_synth_node.cli', 'train', str(REPO / 'config/train/lstm.yaml'),
+               '--out', str(out), '--no-progress', *[part for item in overrides for part in ('--set', item)]]
+    result = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['processes'] == 2 and summary['replicas_identical'] is True and summary['step'] == 3

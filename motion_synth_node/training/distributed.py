@@ -55,3 +55,17 @@ def teardown_distributed() -> None:
     """Destroy the process group if one was created."""
     if torch.distributed.is_available() and torch.distributed.is_initialized():
         torch.distributed.destroy_process_group()
+
+
+def replicas_identical(modules, context: DistributedContext) -> bool:
+    """Return True when every process holds bit-identical parameters and buffers (True if not distributed)."""
+    if not context.enabled:
+        return True
+    mismatches = torch.zeros((), device=context.device)
+    for module in modules:
+        for tensor in module.state_dict().values():
+            reference = tensor.detach().clone()
+            torch.distributed.broadcast(reference, src=0)
+            mismatches += (reference != tensor.detach()).sum()
+    torch.distributed.all_reduce(mismatches)
+    return mismatches.item() == 0

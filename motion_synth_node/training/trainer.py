@@ -27,7 +27,7 @@ from motion_synth_node.models import (
     LSTMConfig,
     LSTMForecaster,
 )
-from motion_synth_node.training.distributed import DistributedContext, wrap
+from motion_synth_node.training.distributed import DistributedContext, replicas_identical, wrap
 from motion_synth_node.training.objectives import ClassifierObjective, CriticObjective, GeneratorObjective
 
 CSV_COLUMNS = ('step', 'wall_s', 'stage', 'generator_total', 'adversarial', 'skeleton', 'blend', 'class',
@@ -391,7 +391,13 @@ class Trainer:
             if main:
                 stream.close()
                 events.close()
-        summary = {'step': self.step, 'wall_s': round(self.elapsed, 1), 'losses': self.last_row}
+        summary = {'step': self.step, 'wall_s': round(self.elapsed, 1), 'losses': self.last_row,
+                   'processes': self.context.world_size}
+        if self.context.enabled:  # DDP keeps replicas in lock-step; verify it bit for bit
+            summary['replicas_identical'] = replicas_identical(
+                [net for net in self.networks.values() if net is not None], self.context)
+            if not summary['replicas_identical']:
+                raise RuntimeError('DDP replicas diverged: parameters differ between processes')
         if main:
             summary.update(self.quick_eval('val'))
             summary.update(self.quick_eval('test'))
