@@ -144,12 +144,26 @@ def mirror_pairs_from_names(joint_names) -> tuple[tuple[int, int], ...]:
     return tuple(pairs)
 
 
-def heading_joints_from_names(joint_names, mirror_pairs) -> tuple[int, int] | None:
-    """Return the (left, right) pair defining the heading: hips (or thighs) first, else shoulders."""
+def heading_joints_from_names(joint_names, mirror_pairs, rest_positions=None) -> tuple[int, int] | None:
+    """Return the (left, right) pair defining the heading: hips (up-legs, thighs) first, else shoulders.
+
+    Words are tried in order (``hip``, ``upleg``, ``thigh``, ``femur``, ``leg``,
+    then ``shoulder``, ``clavicle``, ``collar``, ``arm``); among the pairs
+    with a word, the one nearest the root wins. With ``rest_positions``
+    (J, 3), pairs less than 1 % of the skeleton's size apart are skipped
+    (CMU's ``LHipJoint``/``RHipJoint`` both sit on the root).
+    """
     names = [name.lower() for name in joint_names]
     parents_first = sorted(mirror_pairs)  # joints nearer the root come first in a skeleton
+    separated = None
+    if rest_positions is not None:
+        rest = np.asarray(rest_positions, dtype=np.float64)
+        size = float((rest.max(axis=0) - rest.min(axis=0)).max()) or 1.0
+        separated = {pair for pair in parents_first
+                     if np.linalg.norm(rest[pair[0]] - rest[pair[1]]) > 0.01 * size}
     for words in _HEADING_WORDS:
-        for left, right in parents_first:
-            if any(word in names[left] for word in words):
-                return (left, right)
+        for word in words:
+            for pair in parents_first:
+                if word in names[pair[0]] and (separated is None or pair in separated):
+                    return pair
     return None

@@ -67,3 +67,13 @@ def test_mirror_and_heading_pairs_from_names(names, pairs, heading):
     assert [(names[a], names[b]) for a, b in found] == pairs
     result = heading_joints_from_names(names, found)
     assert (None if result is None else (names[result[0]], names[result[1]])) == heading
+
+
+def test_heading_pair_skips_pairs_that_sit_on_the_root():
+    names = ['Hips', 'LHipJoint', 'LeftUpLeg', 'RHipJoint', 'RightUpLeg', 'LeftShoulder', 'RightShoulder']
+    rest = np.array([[0, 0, 0], [0, 0, 0], [0.1, 0, -0.1], [0, 0, 0], [-0.1, 0, -0.1], [0.2, 0, 0.5],
+                     [-0.2, 0, 0.5]])
+    pairs = mirror_pairs_from_names(names)
+    assert heading_joints_from_names(names, pairs) == (1, 3)  # by name alone: the hip joints
+    assert heading_joints_from_names(names, pairs, rest) == (2, 4)  # they coincide: the up-legs
+    assert heading_joints_from_names(names, pairs, rest[[0, 1, 1, 3, 3, 5, 6]]) == (5, 6)

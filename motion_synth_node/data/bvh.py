@@ -238,7 +238,7 @@ def load_bvh(path: str | Path, label: str | None = None, take: str | None = None
     positions = (positions @ rotation.T) * scale
     pairs = mirror_pairs_from_names(names)
     skeleton = Skeleton(names, parents, mirror_pairs=pairs,
-                        heading_joints=heading_joints_from_names(names, pairs))
+                        heading_joints=heading_joints_from_names(names, pairs, rest))
     return Clip(positions=positions.astype(np.float32), fps=fps, label=label or label_from_path(path),
                 skeleton=skeleton, source=str(path), take=take or take_from_path(path))
 

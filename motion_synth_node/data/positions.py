@@ -80,17 +80,21 @@ def read_skeleton_json(path: Path) -> tuple[Skeleton, dict]:
         pairs = [tuple(_indices(pair, names, path, 'mirror_pairs')) for pair in data['mirror_pairs']]
     else:
         pairs = mirror_pairs_from_names(names)
-    if 'heading_joints' in data:
+    guessed = 'heading_joints' not in data
+    if guessed:
+        heading = heading_joints_from_names(names, pairs)
+    else:
         heading = _indices(data['heading_joints'], names, path, 'heading_joints') \
             if data['heading_joints'] else None
-    else:
-        heading = heading_joints_from_names(names, pairs)
     try:
         skeleton = Skeleton(names, data['parents'], mirror_pairs=pairs, heading_joints=heading)
     except (ValueError, TypeError) as error:
         raise MotionDataError(f'{path}: bad skeleton: {error}') from None
-    return skeleton, {key: data[key] for key in ('fps', 'scale', 'up', 'forward', 'label', 'cyclic', 'take')
-                      if key in data}
+    fields = {key: data[key] for key in ('fps', 'scale', 'up', 'forward', 'label', 'cyclic', 'take')
+              if key in data}
+    if guessed:
+        fields['heading'] = 'guessed'
+    return skeleton, fields
 
 
 def _read_csv(path: Path, skeleton: Skeleton):
@@ -177,6 +181,10 @@ def load_positions(path: str | Path, label: str | None = None, take: str | None 
     positions, times, fps = reader(path, skeleton)
     if positions.shape[0] == 0:
         raise MotionDataError(f'{path}: the clip has no frames')
+    if 'heading' in fields and positions.shape[1] == skeleton.num_joints:
+        # a guessed heading pair must not be degenerate in the data (first frame as the rest pose)
+        heading = heading_joints_from_names(skeleton.joint_names, skeleton.mirror_pairs, positions[0])
+        skeleton = Skeleton(skeleton.joint_names, skeleton.parents, skeleton.mirror_pairs, heading)
     if positions.shape[1] != skeleton.num_joints:
         raise MotionDataError(f'{path}: {positions.shape[1]} joints in the data, {skeleton.num_joints} '
                               'in the skeleton JSON')

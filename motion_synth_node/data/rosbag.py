@@ -21,6 +21,7 @@ from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.labels import label_from_path
 from motion_synth_node.data.positions import _uniform, read_skeleton_json
 from motion_synth_node.errors import MotionDataError
+from motion_synth_node.skeleton import Skeleton, heading_joints_from_names
 
 POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
@@ -100,6 +101,9 @@ def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = 
     if not np.isfinite(positions).all():
         frame = int(np.nonzero(~np.isfinite(positions).all(axis=(1, 2)))[0][0])
         raise MotionDataError(f'{folder}: NaN or infinite positions in message {frame} of {topic}')
+    if 'heading' in fields:  # a guessed heading pair must not be degenerate in the data
+        heading = heading_joints_from_names(skeleton.joint_names, skeleton.mirror_pairs, positions[0])
+        skeleton = Skeleton(skeleton.joint_names, skeleton.parents, skeleton.mirror_pairs, heading)
     positions, fps = _uniform(folder, positions, times)
     fps = fps or fields.get('fps')
     if not fps:
