@@ -233,3 +233,18 @@ def test_root_trajectory_places_canonical_windows_back_in_the_world(clips):
     window = walk.positions[:30].astype(np.float64)
     local, _, _ = canonicalize(window, 29, walk.skeleton)
     np.testing.assert_allclose(to_world(local, origin[29], yaw[29]), window, atol=1e-5)
+
+
+def test_split_seed_matters_and_labels_draw_independently(clips):
+    def test_takes(clip_list, seed):
+        config = {'split': {'seed': seed}, 'rollout_windows': 1}
+        return {c.label: c.take for c in split_clips(clip_list, config)['test']
+                if c.label in ('walk', 'turn_left', 'turn_right')}
+
+    everything = list(clips.values())
+    draws = [test_takes(everything, seed) for seed in range(6)]
+    assert len({tuple(sorted(d.items())) for d in draws}) > 1
+    without_walk = [c for c in everything if c.label != 'walk']
+    for seed in range(3):
+        fewer = test_takes(without_walk, seed)
+        assert fewer == {k: v for k, v in draws[seed].items() if k != 'walk'}

@@ -1,7 +1,8 @@
 """Train / validation / test splits with no leakage, reproducible from a seed.
 
-The rule, per action label (labels in sorted order, takes in sorted order,
-one ``numpy.random.default_rng(split.seed)`` for the whole call):
+The rule, per action label (takes in sorted order; the draws of a label use
+``numpy.random.default_rng([split.seed, crc32(label)])``, so adding data of
+one label never reshuffles another):
 
 1. Takes named in ``split.held_out_takes`` go whole to that split; the
    label's other takes go to train.
@@ -20,6 +21,7 @@ flag (a held-out cyclic take still wraps).
 """
 from __future__ import annotations
 
+import zlib
 from collections import defaultdict
 
 import numpy as np
@@ -38,7 +40,6 @@ def plan_splits(clips: list[Clip], config: dict | None = None) -> tuple[dict[str
     length = window_frames(config)
     gap = options['gap_frames']
     held = {take: name for name in ('val', 'test') for take in options['held_out_takes'][name]}
-    rng = np.random.default_rng(options['seed'])
     by_label = defaultdict(list)
     for clip in clips:
         by_label[clip.label].append(resample(clip, config['fps']))
@@ -49,6 +50,7 @@ def plan_splits(clips: list[Clip], config: dict | None = None) -> tuple[dict[str
         takes = sorted({c.take for c in label_clips})
         whole = {take: held[take] for take in takes if take in held}
         if not whole and len(takes) >= 2:
+            rng = np.random.default_rng([int(options['seed']), zlib.crc32(label.encode())])
             order = [takes[i] for i in rng.permutation(len(takes))]
             whole[order[0]] = 'test'
             if len(takes) >= 3:
