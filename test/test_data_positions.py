@@ -120,3 +120,13 @@ def test_bad_npz_and_skeleton_files(tmp_path, walk):
     np.savez(tmp_path / 'lonely.npz', positions=np.zeros((3, 1, 3)))
     with pytest.raises(MotionDataError, match='no frame rate'):
         load_positions(tmp_path / 'lonely.npz')
+
+
+def test_no_mirroring_without_left_right_pairs(tmp_path, walk):
+    from motion_synth_node.skeleton import Skeleton
+    plain = Skeleton([f'j{i}' for i in range(15)], walk.skeleton.parents)
+    for k in range(2):
+        save_positions(walk.with_positions(walk.positions, skeleton=plain), tmp_path / f'walk{k}.npz')
+    dataset = prepare_dataset({'sources': [str(tmp_path)], 'rollout_windows': 1}, progress=False)
+    assert not dataset.split('train').mirrored.any()
+    assert 'mirror augmentation skipped' in ' '.join(dataset.meta['split']['notes'])

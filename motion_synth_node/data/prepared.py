@@ -185,6 +185,11 @@ def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] |
     label_names = sorted({clip.label for clip in clips})
     takes = sorted({clip.take for clip in clips})
     splits, notes = plan_splits(clips, config)
+    mirror_splits = set(config['mirror_splits'])
+    if mirror_splits and not skeleton.mirror_pairs:
+        # a reflection without swapping sides would put each left joint on the right
+        notes.append('the skeleton has no left/right pairs: mirror augmentation skipped')
+        mirror_splits = set()
     length = window_frames(config)
     seed_frames = config['seed_frames']
     collected = {name: ([], [], [], []) for name in SPLITS}
@@ -195,7 +200,7 @@ def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] |
         if not len(world):
             continue
         local, mirrored = canonical_windows(world, seed_frames, skeleton,
-                                            with_mirror=name in config['mirror_splits'])
+                                            with_mirror=name in mirror_splits)
         windows, labels, take_ids, flags = collected[name]
         windows.append(local)
         labels.append(np.full(len(local), label_names.index(clip.label), dtype=np.int64))
