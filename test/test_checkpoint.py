@@ -196,3 +196,18 @@ def test_optimizer_and_rng_state_round_trip(tmp_path):
 def test_default_checkpoint_path_points_into_the_package():
     path = default_checkpoint_path()
     assert path.name == 'default.safetensors' and path.parent.name == 'pretrained'
+
+
+def test_the_shipped_default_model_loads_and_continues_its_seeds():
+    predictor = load_predictor()
+    assert predictor.kind == 'gan' and predictor.num_labels >= 10 and predictor.fps == 30.0
+    labels = predictor.label_names
+    seeds = np.stack([predictor.seed_windows[label] for label in labels])
+    control = np.stack([predictor.label_vector(label) for label in labels])
+    future = predictor.predict(seeds, control, generator=torch.Generator().manual_seed(0))
+    assert future.shape == (len(labels), predictor.future_frames, predictor.skeleton.num_joints, 3)
+    assert np.isfinite(future).all()
+    jump = np.linalg.norm(future[:, 0] - seeds[:, -1], axis=-1).mean()
+    assert jump < 0.1, f'first generated frame is {jump:.3f} m from the last seed frame'
+    size = default_checkpoint_path().stat().st_size
+    assert size < 20 * 1024 * 1024
