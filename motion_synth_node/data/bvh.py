@@ -4,8 +4,10 @@
   first). Each ``End Site`` with a non-zero offset becomes an extra joint
   named ``<parent>_end`` right after its parent (head top, finger and toe
   tips carry motion information); ``end_sites=False`` drops them.
-- Channels: positions replace the offset (BVH convention), Euler rotations
-  are intrinsic in channel order (bvhio), forward kinematics here (numpy).
+- bvhio parses the hierarchy (names, offsets, channels, end sites); the
+  motion values are converted here, vectorised, with bvhio's semantics:
+  position channels replace the offset, Euler rotations compose intrinsically
+  in channel order, degrees; then forward kinematics (numpy).
 - Axes: BVH is y-up; the character is taken to face +z (CMU, Mixamo), so
   REP-103 x (forward) = BVH z, y (left) = BVH x, z (up) = BVH y. Other
   conventions: ``up`` and ``forward`` arguments (e.g. ``forward='-z'``).
@@ -20,6 +22,7 @@ waiting forever, so the file's structure is checked here first.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,17 +37,19 @@ from motion_synth_node.skeleton import Skeleton, heading_joints_from_names, mirr
 UNITS = {'m': 1.0, 'cm': 0.01, 'mm': 0.001, 'inch': 0.0254}
 TYPICAL_SIZE_M = 1.7
 _AXES = {'x': 0, 'y': 1, 'z': 2}
+_AXES_UPPER = 'XYZ'
 
 
 @dataclass(frozen=True)
 class BvhSummary:
-    """What the structural check found: joint count, channel count, frames, frame time, end sites."""
+    """What the structural check found: counts, frame time, joints with end sites, motion values (F, C)."""
 
     joints: int
     channels: int
     frames: int
     frame_time: float
     end_site_of: frozenset
+    values: np.ndarray
 
 
 def check_bvh(path: Path, text: str) -> BvhSummary:
@@ -117,15 +122,22 @@ def check_bvh(path: Path, text: str) -> BvhSummary:
         if len(tokens) != channels:
             raise MotionDataError(f'{path}: line {n}: {len(tokens)} values, '
                                   f'the hierarchy has {channels} channels')
-    values = np.array([tokens for _, tokens in data[:frames]])
-    try:
-        numbers = values.astype(np.float64)
+    try:  # fast C parse; at a non-number it stops early, warns or raises (numpy versions differ)
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore', DeprecationWarning)
+            numbers = np.fromstring(' '.join(lines[n - 1] for n, _ in data[:frames]), sep=' ')
     except ValueError:
-        raise MotionDataError(f'{path}: non-numeric motion values') from None
+        numbers = np.zeros(0)
+    if numbers.size != frames * channels:
+        try:
+            numbers = np.array([tokens for _, tokens in data[:frames]]).astype(np.float64)
+        except ValueError:
+            raise MotionDataError(f'{path}: non-numeric motion values') from None
+    numbers = numbers.reshape(frames, channels)
     if not np.isfinite(numbers).all():
         row = int(np.nonzero(~np.isfinite(numbers).all(axis=1))[0][0])
         raise MotionDataError(f'{path}: NaN or infinite value in frame {row}')
-    return BvhSummary(joints, channels, frames, frame_time, frozenset(end_site_of))
+    return BvhSummary(joints, channels, frames, frame_time, frozenset(end_site_of), numbers)
 
 
 def axes_rotation(up: str = 'y', forward: str = 'z') -> np.ndarray:
@@ -154,20 +166,54 @@ def guess_scale(size: float) -> float:
 
 def _bvhio():
     """Import bvhio, quiet about its own ``import glm`` deprecation notice."""
-    import warnings
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', PendingDeprecationWarning)
         import bvhio
     return bvhio
 
 
-def _quaternion_array(poses):
-    return np.array([[p.Rotation.w, p.Rotation.x, p.Rotation.y, p.Rotation.z] for p in poses])
+def _euler_matrices(order: str, degrees: np.ndarray) -> np.ndarray:
+    """Intrinsic Euler angles (F, k) in degrees, axes ``order`` (e.g. 'ZXY') -> matrices (F, 3, 3)."""
+    radians = np.radians(degrees)
+    result = None
+    for k, axis in enumerate(order):
+        cos, sin = np.cos(radians[:, k]), np.sin(radians[:, k])
+        matrix = np.zeros((len(radians), 3, 3))
+        i = _AXES_UPPER.index(axis)
+        a, b = (i + 1) % 3, (i + 2) % 3
+        matrix[:, i, i] = 1.0
+        matrix[:, a, a], matrix[:, a, b] = cos, -sin
+        matrix[:, b, a], matrix[:, b, b] = sin, cos
+        result = matrix if result is None else result @ matrix
+    return result
 
 
-def _rotation_matrices(quaternions):
-    from scipy.spatial.transform import Rotation
-    return Rotation.from_quat(quaternions, scalar_first=True).as_matrix()
+def _channel_motion(path, layout, summary) -> dict:
+    """Return id(joint) -> (local position (F, 3), local rotation (F, 3, 3) or None) from the values.
+
+    BVH semantics as in bvhio: position channels replace the joint's offset;
+    rotation channels compose intrinsically in the order listed (``Zrotation
+    Xrotation Yrotation`` is R = Rz Rx Ry), angles in degrees.
+    """
+    values, frames = summary.values, summary.frames
+    motion, column = {}, 0
+    for joint in layout:
+        position = np.tile(np.array(joint.Offset, dtype=np.float64), (frames, 1))
+        order, angles = '', []
+        for channel in joint.Channels:
+            kind = channel[1:].lower()
+            axis = channel[:1].upper()
+            if kind not in ('position', 'rotation') or axis not in _AXES_UPPER:
+                raise MotionDataError(f'{path}: joint {joint.Name!r} has unknown channel {channel!r}')
+            if kind == 'position':
+                position[:, _AXES_UPPER.index(axis)] = values[:, column]
+            else:
+                order += axis
+                angles.append(values[:, column])
+            column += 1
+        rotation = _euler_matrices(order, np.stack(angles, axis=1)) if order else None
+        motion[id(joint)] = (position, rotation)
+    return motion
 
 
 def read_bvh(path: str | Path, end_sites: bool = True):
@@ -179,11 +225,12 @@ def read_bvh(path: str | Path, end_sites: bool = True):
     except (OSError, UnicodeDecodeError) as error:
         raise MotionDataError(f'{path}: cannot read: {error}') from None
     summary = check_bvh(path, text)
-    try:
-        container = bvhio.readAsBvh(str(path))
+    try:  # bvhio parses the hierarchy; the motion values (checked above) are converted here, vectorised
+        container = bvhio.readAsBvh(str(path), loadKeyFrames=False)
     except (SyntaxError, ValueError, IndexError) as error:
         raise MotionDataError(f'{path}: malformed BVH: {error}') from None
     layout = [joint for joint, _, _ in container.Root.layout()]
+    channel_motion = _channel_motion(path, layout, summary)
     parent_of = {id(child): id(joint) for joint in layout for child in joint.Children}
     names, parents, rests, rotations, positions_local = [], [], [], [], []
     index_of = {}
@@ -193,9 +240,9 @@ def read_bvh(path: str | Path, end_sites: bool = True):
         names.append(joint.Name)
         parents.append(parent)
         rests.append(np.array(joint.Offset))
-        rotations.append(_rotation_matrices(_quaternion_array(joint.Keyframes)))
-        positions_local.append(np.array([[p.Position.x, p.Position.y, p.Position.z]
-                                         for p in joint.Keyframes]))
+        local_position, local_rotation = channel_motion[id(joint)]
+        rotations.append(local_rotation)
+        positions_local.append(local_position)
         if end_sites and joint.Name in summary.end_site_of and not joint.Children:
             offset = np.array(joint.EndSite)
             if np.linalg.norm(offset) > 1e-9:
