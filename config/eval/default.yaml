@@ -26,10 +26,11 @@ recognizer:                      # action recogniser trained on real training wi
   window_frames: 30
   channels: 64
   dropout: 0.2
-  steps: 400
+  steps: 600
   batch_size: 64
   learning_rate: 0.002
   weight_decay: 0.0001
   seed: 0
-  still_fraction: 0.1
-  noise_m: 0.005
+  still_fraction: 0.15
+  noise_m: 0.01
+  ensemble: 3

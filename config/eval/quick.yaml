@@ -10,4 +10,4 @@ switch_targets_per_label: 1
 diversity_samples: 2
 diversity_windows: 4
 timing_calls: 2
-recognizer: {steps: 60}
+recognizer: {steps: 60, ensemble: 1}

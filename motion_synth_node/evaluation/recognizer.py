@@ -2,8 +2,9 @@
 
 It is independent of the training classifier C (which the generator learns to
 fool): a small 1D-conv network over windows of W frames, each canonicalised on
-its last frame (translation in xy and heading removed) and normalised with
-statistics of the real training windows. Saved as safetensors weights plus JSON
+its last frame (translation in xy and heading removed), positions normalised
+with statistics of the real training windows, plus frame-to-frame velocities
+(so a frozen pose is told apart from an action that holds a pose). Saved as safetensors weights plus JSON
 metadata (no pickle).
 """
 from __future__ import annotations
@@ -23,7 +24,7 @@ from motion_synth_node.data.normalization import Normalizer
 from motion_synth_node.errors import CheckpointError
 from motion_synth_node.skeleton import Skeleton
 
-FORMAT = 'motion_synth_node.recognizer/1'
+FORMAT = 'motion_synth_node.recognizer/2'
 
 
 @dataclass
@@ -43,19 +44,22 @@ class RecognizerConfig:
             of a real window held still), labelled with an extra "still" class,
             so a model that stops moving is not credited with its seed's label.
         noise_m: std of Gaussian noise (metres) added to training crops.
+        ensemble: independently trained networks whose probabilities are
+            averaged (the held-out takes are few, one network's luck is large).
 
     """
 
     window_frames: int = 30
     channels: int = 64
     dropout: float = 0.2
-    steps: int = 400
+    steps: int = 600
     batch_size: int = 64
     learning_rate: float = 2e-3
     weight_decay: float = 1e-4
     seed: int = 0
-    still_fraction: float = 0.1
-    noise_m: float = 0.005
+    still_fraction: float = 0.15
+    noise_m: float = 0.01
+    ensemble: int = 3
 
     @classmethod
     def from_dict(cls, data: dict | None) -> RecognizerConfig:
@@ -69,7 +73,7 @@ class RecognizerConfig:
 
 
 class RecognizerNet(nn.Module):
-    """(B, W, J * 3) normalised window -> (B, L) label logits."""
+    """(B, W, F) window features (F = 2 * J * 3: positions, velocities) -> (B, L + 1) logits."""
 
     def __init__(self, num_features: int, num_labels: int, channels: int, dropout: float):
         super().__init__()
@@ -86,15 +90,30 @@ class RecognizerNet(nn.Module):
         return self.head(hidden.mean(dim=2))       # global average over time
 
 
+class RecognizerEnsemble(nn.Module):
+    """Members' averaged probabilities: (B, W, F) -> (B, L + 1) log-probabilities."""
+
+    def __init__(self, members: int, num_features: int, num_labels: int, channels: int, dropout: float):
+        super().__init__()
+        self.members = nn.ModuleList(RecognizerNet(num_features, num_labels, channels, dropout)
+                                     for _ in range(members))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Return log of the mean member probability (B, L + 1)."""
+        probabilities = torch.stack([member(x).softmax(dim=1) for member in self.members]).mean(dim=0)
+        return probabilities.clamp_min(1e-12).log()
+
+
 class ActionRecognizer:
     """Classifies windows (B, W, J, 3) of motion in metres, any world frame, into label_names.
 
     Index ``len(label_names)`` (:attr:`still_index`) means "still": no action.
     """
 
-    def __init__(self, net: RecognizerNet, skeleton: Skeleton, label_names, normalizer: Normalizer,
-                 config: RecognizerConfig, info: dict | None = None):
+    def __init__(self, net: RecognizerEnsemble, skeleton: Skeleton, label_names, normalizer: Normalizer,
+                 velocity_scale: float, config: RecognizerConfig, info: dict | None = None):
         self.net = net.eval()
+        self.velocity_scale = float(velocity_scale)
         self.skeleton = skeleton
         self.label_names = list(label_names)
         self.normalizer = normalizer
@@ -116,7 +135,7 @@ class ActionRecognizer:
         expected = (self.window_frames, self.skeleton.num_joints, 3)
         if windows.ndim != 4 or windows.shape[1:] != expected:
             raise ValueError(f'windows must be (B, {expected[0]}, {expected[1]}, 3), got {windows.shape}')
-        return _features(windows, self.skeleton, self.normalizer)
+        return _features(windows, self.skeleton, self.normalizer, self.velocity_scale)
 
     def logits(self, windows: np.ndarray) -> np.ndarray:
         """Return logits (B, L + 1) of windows (B, W, J, 3); the last column is "still"."""
@@ -151,6 +170,7 @@ class ActionRecognizer:
             'skeleton': self.skeleton.to_json(),
             'label_names': json.dumps(self.label_names),
             'normalizer': json.dumps(self.normalizer.to_dict()),
+            'velocity_scale': repr(self.velocity_scale),
             'config': json.dumps(asdict(self.config)),
             'info': json.dumps(self.info),
         }
@@ -174,21 +194,30 @@ class ActionRecognizer:
             label_names = json.loads(metadata['label_names'])
             normalizer = Normalizer.from_dict(json.loads(metadata['normalizer']))
             config = RecognizerConfig.from_dict(json.loads(metadata['config']))
-            net = RecognizerNet(skeleton.num_joints * 3, len(label_names) + 1, config.channels,
-                                config.dropout)
+            velocity_scale = float(metadata['velocity_scale'])
+            net = RecognizerEnsemble(config.ensemble, skeleton.num_joints * 6, len(label_names) + 1,
+                                     config.channels, config.dropout)
             net.load_state_dict(tensors)
-            return cls(net, skeleton, label_names, normalizer, config, json.loads(metadata.get('info', '{}')))
+            return cls(net, skeleton, label_names, normalizer, velocity_scale, config,
+                       json.loads(metadata.get('info', '{}')))
         except CheckpointError:
             raise
         except (SafetensorError, OSError, KeyError, ValueError, RuntimeError, TypeError) as error:
             raise CheckpointError(f'{path}: unreadable recognizer file ({error})') from None
 
 
-def _features(windows: np.ndarray, skeleton: Skeleton, normalizer: Normalizer) -> torch.Tensor:
-    """Canonicalise windows (B, W, J, 3) on their last frame, normalise, flatten to (B, W, J * 3)."""
-    local, _, _ = canonicalize(windows, windows.shape[1] - 1, skeleton)
-    normalised = normalizer.normalize(np.asarray(local, dtype=np.float32))
-    return torch.from_numpy(np.ascontiguousarray(normalised, dtype=np.float32)).flatten(2)
+def _features(windows: np.ndarray, skeleton: Skeleton, normalizer: Normalizer,
+              velocity_scale: float) -> torch.Tensor:
+    """Return (B, W, 2 * J * 3) features of windows (B, W, J, 3).
+
+    Canonicalised on the last frame; normalised positions, then velocities
+    (frame differences, the first frame's 0) divided by ``velocity_scale``.
+    """
+    local = np.asarray(canonicalize(windows, windows.shape[1] - 1, skeleton)[0], dtype=np.float32)
+    normalised = normalizer.normalize(local)
+    velocity = np.diff(local, axis=1, prepend=local[:, :1]) / velocity_scale
+    features = np.concatenate([normalised, velocity], axis=-1)  # (B, W, J, 6)
+    return torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32)).flatten(2)
 
 
 def _crops(windows: np.ndarray, starts: np.ndarray, indices: np.ndarray, width: int) -> np.ndarray:
@@ -217,21 +246,28 @@ def train_recognizer(windows: np.ndarray, labels: np.ndarray, skeleton: Skeleton
     sample = rng.choice(len(windows), size=min(len(windows), 512), replace=False)
     starts = rng.integers(0, windows.shape[1] - width + 1, size=len(sample))
     crops = _crops(windows, starts, sample, width)
-    local, _, _ = canonicalize(crops, width - 1, skeleton)
-    normalizer = Normalizer.fit(np.asarray(local, dtype=np.float32))
+    local = np.asarray(canonicalize(crops, width - 1, skeleton)[0], dtype=np.float32)
+    normalizer = Normalizer.fit(local)
+    velocity_scale = max(float(np.diff(local, axis=1).std()), 1e-4)
     still = len(label_names)
-    net = RecognizerNet(skeleton.num_joints * 3, len(label_names) + 1, config.channels, config.dropout)
-    optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    if config.ensemble < 1:
+        raise ValueError(f'ensemble must be at least 1, got {config.ensemble}')
+    net = RecognizerEnsemble(config.ensemble, skeleton.num_joints * 6, len(label_names) + 1, config.channels,
+                             config.dropout)
     # balance labels: sample windows with probability inversely proportional to their label's count
     counts = np.bincount(labels, minlength=len(label_names)).astype(np.float64)
     weights = 1.0 / counts[labels]
     weights /= weights.sum()
-    steps = range(config.steps)
+    steps = range(config.steps * config.ensemble)
     if progress:
         from tqdm import tqdm
         steps = tqdm(steps, desc='recognizer', unit='step', leave=False)
     net.train()
-    for _ in steps:
+    for step in steps:
+        member = net.members[step // config.steps]
+        if step % config.steps == 0:
+            optimiser = torch.optim.Adam(member.parameters(), lr=config.learning_rate,
+                                         weight_decay=config.weight_decay)
         batch = rng.choice(len(windows), size=config.batch_size, p=weights)
         starts = rng.integers(0, windows.shape[1] - width + 1, size=len(batch))
         crops = _crops(windows, starts, batch, width)
@@ -242,10 +278,10 @@ def train_recognizer(windows: np.ndarray, labels: np.ndarray, skeleton: Skeleton
             crops[frozen] = crops[frozen, held][:, None]
             targets[frozen] = still
         crops = crops + rng.normal(0.0, config.noise_m, size=crops.shape).astype(np.float32)
-        inputs = _features(crops, skeleton, normalizer)
-        loss = nn.functional.cross_entropy(net(inputs), torch.from_numpy(targets))
+        inputs = _features(crops, skeleton, normalizer, velocity_scale)
+        loss = nn.functional.cross_entropy(member(inputs), torch.from_numpy(targets))
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
-    return ActionRecognizer(net.eval(), skeleton, label_names, normalizer, config,
+    return ActionRecognizer(net.eval(), skeleton, label_names, normalizer, velocity_scale, config,
                             info={'train_windows': int(len(windows)), 'final_loss': float(loss.item())})
