@@ -192,6 +192,8 @@ BAD = {
     'bad_channels.bvh': (SMALL.replace('CHANNELS 3 Zrotation Xrotation Yrotation', 'CHANNELS 4 Zrotation', 1),
                          'CHANNELS says 4'),
     'empty.bvh': ('', 'not a BVH file'),
+    'odd_channel.bvh': (SMALL.replace('Xrotation Yrotation', 'Xrotation Wrot', 1),
+                        "joint 'Hips' has unknown channel 'Wrot'"),
 }
 
 
