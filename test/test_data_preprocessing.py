@@ -220,6 +220,8 @@ def test_inconsistent_skeletons_and_bad_configs_are_reported(clips, tmp_path):
         load_data_config({'seed_frames': 0})
     with pytest.raises(ConfigError, match='both val and test'):
         load_data_config({'split': {'held_out_takes': {'val': ['a'], 'test': ['a']}}})
+    with pytest.raises(ConfigError, match="not in the data: \\['walk_typo'\\]"):
+        split_clips(list(clips.values()), {'split': {'held_out_takes': {'test': ['walk_typo']}}})
     bad = tmp_path / 'bad.yaml'
     bad.write_text('fps: [')
     with pytest.raises(ConfigError, match='bad.yaml'):

@@ -29,6 +29,7 @@ import numpy as np
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.config import load_data_config, window_frames
 from motion_synth_node.data.timeline import cut, resample
+from motion_synth_node.errors import ConfigError
 
 SPLITS = ('train', 'val', 'test')
 
@@ -40,6 +41,10 @@ def plan_splits(clips: list[Clip], config: dict | None = None) -> tuple[dict[str
     length = window_frames(config)
     gap = options['gap_frames']
     held = {take: name for name in ('val', 'test') for take in options['held_out_takes'][name]}
+    unknown = sorted(set(held) - {clip.take for clip in clips})
+    if unknown:
+        raise ConfigError(f'split.held_out_takes names takes that are not in the data: {unknown}; '
+                          f'takes: {", ".join(sorted({clip.take for clip in clips}))}')
     by_label = defaultdict(list)
     for clip in clips:
         by_label[clip.label].append(resample(clip, config['fps']))
