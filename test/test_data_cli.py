@@ -91,3 +91,15 @@ def test_prepare_bad_config_is_a_clean_error(tmp_path, capsys):
     config.write_text('sources: [pybullet]\nstride: 0\n')
     assert main(['data', 'prepare', str(config), '--out', str(tmp_path / 'x')]) == 1
     assert 'stride must be a positive integer' in capsys.readouterr().err
+
+
+def test_inspect_json_output(tmp_path, capsys):
+    import json
+    (tmp_path / 'stand_01.bvh').write_text(SMALL_BVH)
+    assert main(['data', 'inspect', str(tmp_path / 'stand_01.bvh'), 'pybullet', '--json']) == 0
+    entries = json.loads(capsys.readouterr().out)
+    assert len(entries) == 21
+    assert entries[0]['bvh_units'] == {'metres_per_unit': 0.01, 'unit': 'cm'} and entries[0]['fps'] == 120
+    assert entries[0]['skeleton']['joint_names'][:2] == ['Hips', 'LeftUpLeg']
+    walk = next(e for e in entries if e['take'] == 'humanoid3d_walk')
+    assert walk['label'] == 'walk' and walk['cyclic'] and len(walk['skeleton']['joint_names']) == 15

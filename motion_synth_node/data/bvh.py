@@ -30,6 +30,7 @@ import numpy as np
 
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.labels import label_from_path, take_from_path
+from motion_synth_node.data.timeline import nominal_fps
 from motion_synth_node.errors import MotionDataError
 from motion_synth_node.skeleton import Skeleton, heading_joints_from_names, mirror_pairs_from_names
 
@@ -271,7 +272,7 @@ def read_bvh(path: str | Path, end_sites: bool = True):
         world_pos[:, j] = world_pos[:, parent] + moved
         world_rot[:, j] = world_rot[:, parent] @ local_rotation
         rest_world[j] = rest_world[parent] + rests[j]
-    return names, parents, world_pos, 1.0 / summary.frame_time, rest_world
+    return names, parents, world_pos, nominal_fps(1.0 / summary.frame_time), rest_world
 
 
 def load_bvh(path: str | Path, label: str | None = None, take: str | None = None,

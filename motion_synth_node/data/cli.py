@@ -21,6 +21,7 @@ def register(subparsers) -> None:
     inspect.add_argument('--bvh-scale', type=float, default=None, metavar='M',
                          help='metres per BVH unit (default: guessed from the skeleton size)')
     inspect.add_argument('--joints', action='store_true', help='list every joint with its parent')
+    inspect.add_argument('--json', action='store_true', help='print one JSON list of per-file facts instead')
     inspect.set_defaults(func=run_inspect)
     prepare = commands.add_parser(
         'prepare', help='write the prepared dataset (windows, splits, normaliser) training reads',
@@ -48,38 +49,59 @@ def _describe_skeleton(skeleton, joints: bool) -> list[str]:
     return lines
 
 
+def _summary(path, clip, bvh_scale) -> dict:
+    """Return the JSON-able facts ``inspect`` reports about one clip."""
+    entry = {'path': str(path), 'label': clip.label, 'take': clip.take, 'cyclic': clip.cyclic,
+             'fps': clip.fps, 'frames': clip.num_frames, 'duration_s': round(clip.duration, 6),
+             'height_range_m': [round(float(clip.positions[..., 2].min()), 4),
+                                round(float(clip.positions[..., 2].max()), 4)],
+             'root_travel_m': round(float(((clip.positions[-1, 0, :2] - clip.positions[0, 0, :2]) ** 2).sum()
+                                          ** 0.5), 4),
+             'skeleton': clip.skeleton.to_dict()}
+    if path.suffix.lower() == '.bvh':
+        from motion_synth_node.data.bvh import bvh_scale_guess
+        scale, name = (bvh_scale, 'given') if bvh_scale else bvh_scale_guess(path)
+        entry['bvh_units'] = {'metres_per_unit': scale, 'unit': name}
+    return entry
+
+
 def run_inspect(args) -> int:
     """Handle ``motion-synth data inspect``; exit 1 if any file could not be read."""
+    import json
+
     from motion_synth_node.data.loaders import expand_sources, load_clip
     from motion_synth_node.errors import MotionDataError
 
     files = expand_sources(args.paths)
-    clips, failures, shown = [], 0, None
+    clips, entries, failures, shown = [], [], 0, None
     for path in files:
         try:
             clip = load_clip(path, bvh_scale=args.bvh_scale)
         except MotionDataError as error:
+            entries.append({'path': str(path), 'error': str(error)})
             print(f'{path}\n  error: {error}', file=sys.stderr)
             failures += 1
             continue
         clips.append(clip)
+        entry = _summary(path, clip, args.bvh_scale)
+        entries.append(entry)
+        if args.json:
+            continue
         print(path)
-        units = ''
-        if path.suffix.lower() == '.bvh':
-            from motion_synth_node.data.bvh import bvh_scale_guess
-            scale, name = (args.bvh_scale, 'given') if args.bvh_scale else bvh_scale_guess(path)
-            units = f', BVH units: {scale:g} m/unit ({name})'
+        units = entry.get('bvh_units')
+        units = f', BVH units: {units["metres_per_unit"]:g} m/unit ({units["unit"]})' if units else ''
         print(f'  label: {clip.label}  take: {clip.take}  cyclic: {"yes" if clip.cyclic else "no"}')
         print(f'  fps: {clip.fps:g}  frames: {clip.num_frames}  duration: {clip.duration:.3f} s{units}')
-        height = clip.positions[..., 2]
-        print(f'  height range: {height.min():.3f} .. {height.max():.3f} m; root travel: '
-              f'{float(((clip.positions[-1, 0, :2] - clip.positions[0, 0, :2]) ** 2).sum() ** 0.5):.3f} m')
+        low, high = entry['height_range_m']
+        print(f'  height range: {low:.3f} .. {high:.3f} m; root travel: {entry["root_travel_m"]:.3f} m')
         if shown is None or clip.skeleton != shown:
             print('\n'.join(_describe_skeleton(clip.skeleton, args.joints)))
             shown = clip.skeleton
         else:
             print('  skeleton: same as above')
-    if clips:
+    if args.json:
+        print(json.dumps(entries, indent=1))
+    elif clips:
         labels = sorted({clip.label for clip in clips})
         skeletons = len({(c.skeleton.joint_names, c.skeleton.parents) for c in clips})
         total = sum(clip.duration for clip in clips)

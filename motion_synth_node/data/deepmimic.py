@@ -25,6 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.labels import label_from_path, take_from_path
+from motion_synth_node.data.timeline import nominal_fps
 from motion_synth_node.data.urdf import JOINT_DOFS, UrdfModel
 from motion_synth_node.errors import MotionDataError
 from motion_synth_node.skeleton import Skeleton
@@ -247,9 +248,7 @@ def load_deepmimic(path: str | Path, label: str | None = None, take: str | None 
         frames = close_loop(frames, urdf_path, scale, source=str(path))
     positions, _ = deepmimic_fk(frames, urdf_path, scale, source=str(path))
     skeleton = humanoid_skeleton(urdf_path, scale)
-    fps = 1.0 / period
-    if abs(fps - round(fps)) < 1e-3 * fps:  # durations are stored rounded (0.033332 s for 30 fps)
-        fps = float(round(fps))
+    fps = nominal_fps(1.0 / period)  # durations are stored rounded (0.033332 s for 30 fps)
     return Clip(positions=positions.astype(np.float32), fps=fps,
                 label=label or label_from_path(path), skeleton=skeleton, source=str(path),
                 take=take or take_from_path(path), cyclic=cyclic)

@@ -31,7 +31,7 @@ import numpy as np
 from motion_synth_node.data.bvh import axes_rotation
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.labels import label_from_path, take_from_path
-from motion_synth_node.data.timeline import interpolate
+from motion_synth_node.data.timeline import interpolate, nominal_fps
 from motion_synth_node.errors import MotionDataError
 from motion_synth_node.skeleton import Skeleton, heading_joints_from_names, mirror_pairs_from_names
 
@@ -219,7 +219,7 @@ def _uniform(path, positions, times):
     if np.abs(steps - step).max() > 1e-3 * step:
         count = int(np.floor((times[-1] - times[0]) / step + 1e-6)) + 1
         positions = interpolate(positions, times - times[0], np.arange(count) * step)
-    return positions, 1.0 / step
+    return positions, nominal_fps(1.0 / step)
 
 
 def save_positions(clip: Clip, path: str | Path) -> Path:

@@ -7,6 +7,12 @@ from motion_synth_node.data.canonical import heading_frame, to_local, to_world
 from motion_synth_node.data.clip import Clip
 
 
+def nominal_fps(fps: float) -> float:
+    """Return ``fps`` rounded to a whole number when within 0.1 % of it (files store rounded frame times)."""
+    fps = float(fps)
+    return float(round(fps)) if round(fps) > 0 and abs(fps - round(fps)) < 1e-3 * fps else fps
+
+
 def interpolate(positions: np.ndarray, times: np.ndarray, new_times: np.ndarray) -> np.ndarray:
     """Linearly interpolate positions (T, J, 3) sampled at ``times`` (T,) at ``new_times`` (T',)."""
     index = np.clip(np.searchsorted(times, new_times, side='right') - 1, 0, len(times) - 2)
