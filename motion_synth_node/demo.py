@@ -28,7 +28,7 @@ import numpy as np
 
 from motion_synth_node.errors import MotionSynthError
 
-DEFAULT_LABELS = 'walk,run,jump,punch'
+DEFAULT_LABELS = 'walk,run,jump'
 
 
 def register(subparsers):
@@ -43,9 +43,9 @@ def register(subparsers):
     parser.add_argument('--labels', default=DEFAULT_LABELS,
                         help='labels to switch through after the seed, comma-separated '
                              f'(default: {DEFAULT_LABELS})')
-    parser.add_argument('--seed-seconds', type=float, default=5.0,
-                        help='seconds of real seed input (the walk clip) before the labels (default: 5)')
-    parser.add_argument('--label-seconds', type=float, default=7.0, help='seconds per label (default: 7)')
+    parser.add_argument('--seed-seconds', type=float, default=4.0,
+                        help='seconds of real seed input (the walk clip) before the labels (default: 4)')
+    parser.add_argument('--label-seconds', type=float, default=6.0, help='seconds per label (default: 6)')
     parser.add_argument('--gif-fps', type=float, default=10.0, help='GIF frame rate (default: 10)')
     parser.add_argument('--startup-timeout', type=float, default=60.0,
                         help='seconds to wait for the first frame (default: 60)')
@@ -147,19 +147,19 @@ def run_demo(args) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    predictor = load_synthesis_predictor(args.checkpoint)            # labels and skeleton for the client
     labels = [label.strip() for label in args.labels.split(',') if label.strip()]
-    unknown = [label for label in labels if label not in predictor.label_names]
-    if unknown:
-        raise MotionSynthError(f'unknown labels {", ".join(unknown)}; the model has: '
-                               f'{", ".join(predictor.label_names)}')
     node_args = ['--ros-args', '-p', f'checkpoint:={args.checkpoint}'] if args.checkpoint else []
     seed_args = ['--ros-args', '-p', 'label:=walk', '-p', f'seed_duration_s:={args.seed_seconds}']
     listener = StreamListener()
     node = _start(executable('motion_synth_node') + node_args, out / 'node.log')
     seeder = None
-    schedule = []                      # (label or 'seed', start receive time)
+    schedule = []                      # (phase name, start receive time)
     try:
+        predictor = load_synthesis_predictor(args.checkpoint)   # labels, skeleton (while the node starts)
+        unknown = [label for label in labels if label not in predictor.label_names]
+        if unknown:
+            raise MotionSynthError(f'unknown labels {", ".join(unknown)}; the model has: '
+                                   f'{", ".join(predictor.label_names)}')
         deadline = time.monotonic() + args.startup_timeout
         while listener.count() == 0:
             if node.poll() is not None or time.monotonic() > deadline:
@@ -265,7 +265,7 @@ def write_gif(path: Path, frames, schedule, skeleton, fps: float = 10.0, stream_
     step = max(1, int(round(stream_fps / fps)))
     chosen = frames[::step]
     start = frames[0][0]
-    figure = plt.figure(figsize=(4.8, 4.8), dpi=72)
+    figure = plt.figure(figsize=(4.0, 4.0), dpi=72)
     axes = figure.add_subplot(projection='3d')
     axes.set_box_aspect((1, 1, 1))
     left = {pair[0] for pair in skeleton.mirror_pairs}
@@ -275,9 +275,9 @@ def write_gif(path: Path, frames, schedule, skeleton, fps: float = 10.0, stream_
     lines = [axes.plot([], [], [], color=color, linewidth=2.5)[0] for color in colors]
     trail, = axes.plot([], [], [], color='0.6', linewidth=1.0)
     roots = np.stack([frame[2][0] for frame in chosen])
-    axes.set_xlabel('x')
-    axes.set_ylabel('y')
-    axes.set_zlabel('z')
+    # no ticks or panes (they cost most of the drawing time); a floor grid that moves with the world
+    axes.set_axis_off()
+    floor = [axes.plot([], [], [], color='0.8', linewidth=0.8)[0] for _ in range(10)]
     axes.view_init(elev=15, azim=-60)
 
     def draw(index):
@@ -286,13 +286,21 @@ def write_gif(path: Path, frames, schedule, skeleton, fps: float = 10.0, stream_
         axes.set_xlim(centre[0] - 1.0, centre[0] + 1.0)
         axes.set_ylim(centre[1] - 1.0, centre[1] + 1.0)
         axes.set_zlim(0.0, 2.0)
+        low_x, low_y = np.floor(centre[0] - 1.0) - 0.5, np.floor(centre[1] - 1.0) - 0.5
+        for index_line, line in enumerate(floor[:5]):                  # lines of constant x, 0.5 m apart
+            x = low_x + 0.5 * (index_line + 1)
+            line.set_data_3d([x, x], [centre[1] - 1.0, centre[1] + 1.0], [0.0, 0.0])
+        for index_line, line in enumerate(floor[5:]):                  # lines of constant y
+            y = low_y + 0.5 * (index_line + 1)
+            line.set_data_3d([centre[0] - 1.0, centre[0] + 1.0], [y, y], [0.0, 0.0])
         for line, (parent, child) in zip(lines, skeleton.bones, strict=True):
             segment = positions[[parent, child]]
             line.set_data_3d(segment[:, 0], segment[:, 1], segment[:, 2])
-        history = roots[max(0, index - 60):index + 1]
+        history = roots[max(0, index - 30):index + 1]
+        history = history[np.abs(history[:, :2] - centre[:2]).max(axis=1) <= 1.0]   # inside the view box
         trail.set_data_3d(history[:, 0], history[:, 1], np.zeros(len(history)))
         axes.set_title(f't = {received - start:5.1f} s   {_phase(schedule, received)}', fontsize=10)
-        return [*lines, trail]
+        return [*lines, trail, *floor]
 
     animation = FuncAnimation(figure, draw, frames=len(chosen), blit=False)
     animation.save(str(path), writer=PillowWriter(fps=fps))

@@ -74,18 +74,18 @@ class ClipLoop:
 
 def find_clip(clip_path: str = '', label: str = DEFAULT_LABEL):
     """Return the clip at ``clip_path``, or (empty path) the first pybullet clip labelled ``label``."""
-    from motion_synth_node.data import load_clip, load_clips, pybullet_clip_paths
+    from motion_synth_node.data import load_clip, pybullet_clip_paths
+    from motion_synth_node.data.labels import label_from_path
 
     if clip_path:
-        clip = load_clip(clip_path, label=label or None)
-        return clip
-    clips = load_clips(pybullet_clip_paths())
+        return load_clip(clip_path, label=label or None)
     label = label or DEFAULT_LABEL
-    for clip in clips:
-        if clip.label == label:
-            return clip
+    paths = pybullet_clip_paths()
+    for path in paths:
+        if label_from_path(path) == label:
+            return load_clip(path)
     raise MotionSynthError(f'no pybullet clip labelled {label!r}; labels: '
-                           f'{", ".join(sorted({clip.label for clip in clips}))}')
+                           f'{", ".join(sorted({label_from_path(path) for path in paths}))}')
 
 
 def _float_range(low, high):
