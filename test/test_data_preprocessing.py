@@ -250,3 +250,10 @@ def test_split_seed_matters_and_labels_draw_independently(clips):
     for seed in range(3):
         fewer = test_takes(without_walk, seed)
         assert fewer == {k: v for k, v in draws[seed].items() if k != 'walk'}
+
+
+def test_shipped_data_configs_parse():
+    own = load_data_config('config/data/own_mocap.yaml')
+    assert own['sources'] == ['~/mocap'] and own['stride'] == 2 and not own['pad_short']
+    default = load_data_config(CONFIG)
+    assert default['split']['held_out_takes']['test'] == ['0walk_forward', 'turn_right1']
