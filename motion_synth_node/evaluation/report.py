@@ -29,6 +29,7 @@ DISPLAY_NAMES = {
     NO_SKEL_BLEND: 'Attention WGAN-GP w/o L_skel, L_blend',
     LSTM: 'LSTM baseline',
     ZERO_VELOCITY: 'zero-velocity baseline',
+    'default': 'shipped default model',
 }
 #: an energy ratio below this after 30 s counts as a collapse to a (mean) still pose
 COLLAPSE_RATIO = 0.25

@@ -1,0 +1,34 @@
+# The whole comparison of issue 6 in one command (paper Section III-C: the ablations and the LSTM):
+#   motion-synth compare config/eval/compare.yaml          (or: bash benchmarks/eval_compare.sh)
+# Every model kind is trained once per seed with `motion-synth train` on the same data and splits,
+# then all checkpoints and the baselines are evaluated together and reported (mean ± std over seeds).
+# Sized for < 2 hours on 2 CPU cores: 4 kinds x 3 seeds x 800 steps (about 0.3-0.6 s per step on 2
+# cores, measured times land in OUT/compare.json), about 5 minutes of evaluation.
+out: results/compare
+data: config/data/pybullet.yaml
+seeds: [0, 1, 2]
+train_set:                         # applied to every training run
+  training.num_threads: 2
+  training.sample_every: 0
+  training.checkpoint_every: 400
+models:                            # group name (as the report knows it) -> training config + overrides
+  attention_wgan_gp:
+    config: config/train/attention_wgan_gp.yaml
+    set: {training.steps: 800, training.warmup_steps: 250}
+  wgan_gp:
+    config: config/train/wgan_gp_no_attention.yaml
+    set: {training.steps: 800, training.warmup_steps: 250}
+  attention_wgan_gp_no_skel_blend:
+    config: config/train/attention_wgan_gp_no_skel_blend.yaml
+    set: {training.steps: 800, training.warmup_steps: 250}
+  lstm:
+    config: config/train/lstm.yaml
+    set: {training.steps: 800}
+checkpoints: [default=default]     # also evaluate the shipped model as it is (its own group)
+baselines: [zero_velocity]
+evaluation:
+  config: config/eval/default.yaml
+  set: {}
+report:
+  out: results/compare/report
+  title: 'Comparison: Attention WGAN-GP, ablations, LSTM and zero-velocity (3 seeds each)'

@@ -1,0 +1,34 @@
+# A REDUCED comparison that fits a busy shared 2-core machine in about 25 minutes: 2 seeds per model
+# kind, 200 training steps each (the full comparison, config/eval/compare.yaml, trains 3 seeds x 800).
+#   motion-synth compare config/eval/compare_reduced.yaml
+# Its numbers show the pipeline and early-training behaviour, not what fully trained models reach.
+out: results/reduced
+data: config/data/pybullet.yaml
+seeds: [0, 1]
+train_set:
+  training.num_threads: 1
+  training.sample_every: 0
+  training.checkpoint_every: 1000
+models:
+  attention_wgan_gp:
+    config: config/train/attention_wgan_gp.yaml
+    set: {training.steps: 200, training.warmup_steps: 100}
+  wgan_gp:
+    config: config/train/wgan_gp_no_attention.yaml
+    set: {training.steps: 200, training.warmup_steps: 100}
+  attention_wgan_gp_no_skel_blend:
+    config: config/train/attention_wgan_gp_no_skel_blend.yaml
+    set: {training.steps: 200, training.warmup_steps: 100}
+  lstm:
+    config: config/train/lstm.yaml
+    set: {training.steps: 200}
+checkpoints: [default=default]     # also evaluate the shipped model as it is (its own group)
+baselines: [zero_velocity]
+evaluation:
+  config: config/eval/default.yaml
+  set: {}
+report:
+  out: results/reduced/report
+  title: 'REDUCED comparison (2 seeds x 200 training steps per model kind)'
+  notes:
+    - 'REDUCED RUN: every model was trained for only 200 steps (2 seeds each) on a shared 2-core machine; the full comparison is `motion-synth compare config/eval/compare.yaml` (3 seeds x 800 steps, < 2 h on 2 cores). Read the verdicts as the state of short training, not as the final answer.'
