@@ -105,9 +105,10 @@ def test_resampling_any_rate_to_30_fps(clips):
     np.testing.assert_allclose(resample(at60, 30).positions, kick.positions, atol=1e-5)
     crawl = resample(clips['humanoid3d_crawl'], 30)  # 60 -> 30
     assert crawl.num_frames == 89
-    spin = resample(clips['humanoid3d_spin'], 30)  # 24 -> 30
-    lengths = spin.skeleton.bone_lengths(spin.positions)
-    assert ((lengths.max(0) - lengths.min(0)) / lengths.mean(0)).max() < 0.05
+    for clip in clips.values():  # bones keep their length (a linear blend of the 16 fps backflip lost 36 %)
+        lengths = clip.skeleton.bone_lengths(resample(clip, 30).positions.astype(np.float64))
+        reference = clip.skeleton.bone_lengths(clip.positions[0].astype(np.float64))
+        assert np.abs(lengths / reference - 1).max() < 1e-3, clip.take
 
 
 def test_cyclic_clips_continue_into_their_next_cycle(clips):

@@ -76,7 +76,9 @@ def test_joint_state_bag_with_a_dropped_message_is_resampled(tmp_path, walk):
     clip = load_rosbag(bag)
     assert clip.num_frames == walk.num_frames and clip.fps == pytest.approx(30.0, rel=1e-6)
     np.testing.assert_allclose(clip.positions[[0, 4, 6, -1]], walk.positions[[0, 4, 6, -1]], atol=1e-5)
-    np.testing.assert_allclose(clip.positions[5], (walk.positions[4] + walk.positions[6]) / 2, atol=1e-5)
+    np.testing.assert_allclose(clip.positions[5], (walk.positions[4] + walk.positions[6]) / 2, atol=0.01)
+    np.testing.assert_allclose(walk.skeleton.bone_lengths(clip.positions[5]),
+                               walk.skeleton.bone_lengths(walk.positions[5]), rtol=1e-4)  # bones kept
 
 
 def test_bad_bags_name_the_bag_and_problem(tmp_path, walk):

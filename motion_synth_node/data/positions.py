@@ -192,7 +192,7 @@ def load_positions(path: str | Path, label: str | None = None, take: str | None 
         frame = int(np.nonzero(~np.isfinite(positions).all(axis=(1, 2)))[0][0])
         raise MotionDataError(f'{path}: NaN or infinite positions (first at frame {frame})')
     if times is not None:
-        positions, fps = _uniform(path, positions, times)
+        positions, fps = _uniform(path, positions, times, skeleton)
     fps = fps or fields.get('fps')
     if not fps or float(fps) <= 0:
         raise MotionDataError(f'{path}: no frame rate: give "fps" in the skeleton JSON, a time column '
@@ -205,7 +205,7 @@ def load_positions(path: str | Path, label: str | None = None, take: str | None 
                 cyclic=bool(fields.get('cyclic', False)))
 
 
-def _uniform(path, positions, times):
+def _uniform(path, positions, times, skeleton=None):
     """Return positions at even steps of the median time step, and that rate."""
     times = np.asarray(times, dtype=np.float64)
     if len(times) != len(positions):
@@ -218,7 +218,7 @@ def _uniform(path, positions, times):
     step = float(np.median(steps))
     if np.abs(steps - step).max() > 1e-3 * step:
         count = int(np.floor((times[-1] - times[0]) / step + 1e-6)) + 1
-        positions = interpolate(positions, times - times[0], np.arange(count) * step)
+        positions = interpolate(positions, times - times[0], np.arange(count) * step, skeleton)
     return positions, nominal_fps(1.0 / step)
 
 

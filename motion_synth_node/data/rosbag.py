@@ -104,7 +104,7 @@ def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = 
     if 'heading' in fields:  # a guessed heading pair must not be degenerate in the data
         heading = heading_joints_from_names(skeleton.joint_names, skeleton.mirror_pairs, positions[0])
         skeleton = Skeleton(skeleton.joint_names, skeleton.parents, skeleton.mirror_pairs, heading)
-    positions, fps = _uniform(folder, positions, times)
+    positions, fps = _uniform(folder, positions, times, skeleton)
     fps = fps or fields.get('fps')
     if not fps:
         raise MotionDataError(f'{folder}: one message and no "fps" in the skeleton JSON: no frame rate')

@@ -13,16 +13,43 @@ def nominal_fps(fps: float) -> float:
     return float(round(fps)) if round(fps) > 0 and abs(fps - round(fps)) < 1e-3 * fps else fps
 
 
-def interpolate(positions: np.ndarray, times: np.ndarray, new_times: np.ndarray) -> np.ndarray:
-    """Linearly interpolate positions (T, J, 3) sampled at ``times`` (T,) at ``new_times`` (T',)."""
+def interpolate(positions: np.ndarray, times: np.ndarray, new_times: np.ndarray,
+                skeleton=None) -> np.ndarray:
+    """Interpolate positions (T, J, 3) sampled at ``times`` (T,) at ``new_times`` (T',).
+
+    Linear in position; with ``skeleton``, bones keep their length: each
+    bone's interpolated vector is rescaled (root outwards) to the length
+    interpolated between the two source frames, i.e. bone directions are
+    nlerp-ed, not shortened (a linear blend of a backflip at 16 fps shrinks
+    bones by a third).
+    """
+    positions = np.asarray(positions, dtype=np.float64)
     index = np.clip(np.searchsorted(times, new_times, side='right') - 1, 0, len(times) - 2)
     span = times[index + 1] - times[index]
     weight = ((new_times - times[index]) / span).astype(np.float64)[:, None, None]
-    return (1.0 - weight) * positions[index] + weight * positions[index + 1]
+    before, after = positions[index], positions[index + 1]
+    blended = (1.0 - weight) * before + weight * after
+    if skeleton is None or not skeleton.bones:
+        return blended
+    result = blended.copy()
+    w = weight[:, 0, 0]
+    for parent, child in skeleton.bones:  # parents precede children
+        vector = blended[:, child] - blended[:, parent]
+        length = np.linalg.norm(vector, axis=1)
+        target = ((1.0 - w) * np.linalg.norm(before[:, child] - before[:, parent], axis=1)
+                  + w * np.linalg.norm(after[:, child] - after[:, parent], axis=1))
+        nearer = np.where((w < 0.5)[:, None], before[:, child] - before[:, parent],
+                          after[:, child] - after[:, parent])
+        degenerate = length < 1e-9
+        vector = np.where(degenerate[:, None], nearer, vector)
+        length = np.where(degenerate, np.linalg.norm(vector, axis=1), length)
+        scale = np.divide(target, length, out=np.zeros_like(target), where=length > 0)
+        result[:, child] = result[:, parent] + vector * scale[:, None]
+    return result
 
 
 def resample(clip: Clip, fps: float) -> Clip:
-    """Return ``clip`` at ``fps`` (linear interpolation of positions; any source rate).
+    """Return ``clip`` at ``fps`` (any source rate; bone-length preserving interpolation).
 
     A non-cyclic clip keeps its start and is cut at the last whole frame. A
     cyclic clip is stretched to a whole number of frames per cycle (by at most
@@ -38,7 +65,7 @@ def resample(clip: Clip, fps: float) -> Clip:
     else:
         count = int(np.floor(clip.duration * fps + 1e-6)) + 1
         new_times = np.arange(count, dtype=np.float64) / fps
-    positions = interpolate(clip.positions.astype(np.float64), times, new_times)
+    positions = interpolate(clip.positions.astype(np.float64), times, new_times, clip.skeleton)
     return clip.with_positions(positions.astype(np.float32), fps=fps)
 
 
