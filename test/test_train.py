@@ -68,6 +68,12 @@ def test_warmup_schedule_and_lstm_weights(dataset, tmp_path):
     assert trainer.loss_weights(0)['adversarial'] == 0 and trainer.loss_weights(0)['reconstruction'] == 100
     assert trainer.loss_weights(15)['reconstruction'] == pytest.approx(55)
     assert trainer.loss_weights(30)['reconstruction'] == 10 and trainer.loss_weights(30)['adversarial'] == 1
+    schedule = load_train_config(DEFAULT, [*TINY, 'training.steps=11', 'training.lr_generator=1.0e-3',
+                                           'training.lr_generator_final=1.0e-4'])
+    trainer = Trainer(schedule, dataset, tmp_path, progress=False)
+    assert trainer.generator_lr(0) == 1e-3 and trainer.generator_lr(10) == pytest.approx(1e-4)
+    trainer.generator_stage(5)
+    assert trainer.optimizers['network'].param_groups[0]['lr'] == pytest.approx(5.5e-4)
     lstm_config = load_train_config(REPO / 'config/train/lstm.yaml', TINY)
     lstm = Trainer(lstm_config, dataset, tmp_path, progress=False)
     assert lstm.critic is None and lstm.loss_weights(10_000)['adversarial'] == 0

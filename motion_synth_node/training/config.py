@@ -35,6 +35,7 @@ DEFAULTS = {
         'n_critic': 1,
         'n_generator': 1,
         'lr_generator': 2.0e-4,
+        'lr_generator_final': 2.0e-4,    # ... decayed linearly to this over the run
         'lr_critic': 8.0e-4,
         'lr_classifier': 1.0e-3,
         'betas': [0.0, 0.9],

@@ -29,10 +29,11 @@ from motion_synth_node.models import (
 )
 from motion_synth_node.training.distributed import DistributedContext, replicas_identical, wrap
 from motion_synth_node.training.objectives import ClassifierObjective, CriticObjective, GeneratorObjective
+from motion_synth_node.training.rollout import rollout
 
 CSV_COLUMNS = ('step', 'wall_s', 'stage', 'generator_total', 'adversarial', 'skeleton', 'blend', 'class',
                'reconstruction', 'critic_total', 'critic_real', 'critic_fake', 'wasserstein',
-               'gradient_penalty', 'classifier', 'classifier_accuracy', 'w_reconstruction')
+               'gradient_penalty', 'classifier', 'classifier_accuracy', 'w_reconstruction', 'lr_generator')
 #: config keys that may differ when resuming (everything else must match the interrupted run)
 RESUMABLE_CHANGES = ('training.steps', 'training.checkpoint_every', 'training.sample_every',
                      'training.log_every', 'training.num_threads', 'training.device')
@@ -157,7 +158,6 @@ class Trainer:
         for _ in range(self.config['training']['n_critic']):
             windows, control = self.sample_batch()
             with torch.no_grad():
-                from motion_synth_node.training.rollout import rollout
                 roll = rollout(self.network, windows, control, self.normalizer, self.skeleton,
                                self.seed_frames, self.future_frames, self.num_windows)
                 real = self.normalizer.normalize(roll.real)
@@ -179,10 +179,18 @@ class Trainer:
         self.optimizers['classifier'].step()
         return stats
 
+    def generator_lr(self, step: int) -> float:
+        """Return the forecaster's learning rate at ``step``: linear, lr_generator to lr_generator_final."""
+        train = self.config['training']
+        fraction = min(1.0, step / max(1, train['steps'] - 1))
+        return train['lr_generator'] + (train['lr_generator_final'] - train['lr_generator']) * fraction
+
     def generator_stage(self, step: int) -> dict:
         """n_generator updates of the forecaster over k-window rollouts; critic and classifier frozen."""
         weights = self.loss_weights(step)
         terms = {}
+        for group in self.optimizers['network'].param_groups:
+            group['lr'] = self.generator_lr(step)
         for _ in range(self.config['training']['n_generator']):
             windows, control = self.sample_batch()
             loss, terms, _ = self.generator_objective(windows, control, weights, self.num_windows,
@@ -192,6 +200,7 @@ class Trainer:
             self.optimizers['network'].step()
             terms['generator_total'] = loss.item()
         terms['w_reconstruction'] = weights['reconstruction']
+        terms['lr_generator'] = self.generator_lr(step)
         return terms
 
     def train_step(self) -> dict:
