@@ -103,3 +103,16 @@ def test_inspect_json_output(tmp_path, capsys):
     assert entries[0]['skeleton']['joint_names'][:2] == ['Hips', 'LeftUpLeg']
     walk = next(e for e in entries if e['take'] == 'humanoid3d_walk')
     assert walk['label'] == 'walk' and walk['cyclic'] and len(walk['skeleton']['joint_names']) == 15
+
+
+def test_prepare_overrides(tmp_path, capsys):
+    out = tmp_path / 'k1'
+    assert main(['data', 'prepare', 'config/data/pybullet.yaml', '--out', str(out), '--no-progress',
+                 '--set', 'rollout_windows=1', '--set', 'stride=3', '--set', 'mirror_splits=[]']) == 0
+    dataset = PreparedDataset.load(out)
+    assert dataset.window_frames == 60 and not dataset.split('train').mirrored.any()
+    assert dataset.meta['config']['stride'] == 3
+    assert main(['data', 'prepare', 'config/data/pybullet.yaml', '--out', str(out), '--set', 'strid=3']) == 1
+    assert "unknown key 'strid'" in capsys.readouterr().err
+    assert main(['data', 'prepare', 'config/data/pybullet.yaml', '--set', 'stride']) == 1
+    assert 'expected KEY=VALUE' in capsys.readouterr().err

@@ -30,6 +30,8 @@ def register(subparsers) -> None:
     prepare.add_argument('config', metavar='CONFIG', help='data config YAML, e.g. config/data/pybullet.yaml')
     prepare.add_argument('--out', metavar='DIR', default=None,
                          help=f'output directory (default: {DEFAULT_OUT}/<config name>)')
+    prepare.add_argument('--set', dest='overrides', action='append', default=[], metavar='KEY=VALUE',
+                         help='override a config value (YAML), e.g. stride=2 or split.seed=1; repeatable')
     prepare.add_argument('--no-progress', action='store_true', help='no progress bar')
     prepare.set_defaults(func=run_prepare)
     parser.set_defaults(func=lambda args: parser.print_help() or 2)
@@ -115,10 +117,12 @@ def run_inspect(args) -> int:
 
 def run_prepare(args) -> int:
     """Handle ``motion-synth data prepare``."""
+    from motion_synth_node.data.config import apply_overrides, load_data_config
     from motion_synth_node.data.prepared import prepare_dataset
 
     out = Path(args.out) if args.out else DEFAULT_OUT / Path(args.config).stem
-    dataset = prepare_dataset(args.config, progress=not args.no_progress)
+    config = apply_overrides(load_data_config(args.config), args.overrides)
+    dataset = prepare_dataset(config, progress=not args.no_progress)
     dataset.save(out)
     print(f'wrote {out}/dataset.safetensors and {out}/dataset.json')
     print(f'  {dataset.skeleton.num_joints} joints, {len(dataset.label_names)} labels, {dataset.fps:g} fps, '

@@ -116,6 +116,27 @@ def _check(config: dict, where: str):
         raise ConfigError(f'{where}: bvh_scale must be a positive number or null')
 
 
+def apply_overrides(config: dict, overrides: list[str]) -> dict:
+    """Return ``config`` with ``KEY=VALUE`` overrides (dotted keys, YAML values) applied and checked."""
+    import yaml
+    config = copy.deepcopy(config)
+    for item in overrides or []:
+        key, sep, text = item.partition('=')
+        if not sep or not key:
+            raise ConfigError(f'--set {item!r}: expected KEY=VALUE, e.g. stride=2 or split.seed=1')
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise ConfigError(f'--set {item!r}: value is not valid YAML: {error}') from None
+        target, parts = config, key.split('.')
+        for part in parts[:-1]:
+            if not isinstance(target.get(part), dict):
+                raise ConfigError(f'--set {item!r}: {part!r} is not a section of the data config')
+            target = target[part]
+        target[parts[-1]] = value
+    return load_data_config(config)
+
+
 def window_frames(config: dict) -> int:
     """Frames per window: seed_frames + rollout_windows * future_frames."""
     return int(config['seed_frames'] + config['rollout_windows'] * config['future_frames'])
