@@ -1,0 +1,66 @@
+"""motion-synth compare: one command trains each kind per seed, evaluates and reports."""
+import json
+
+import pytest
+import yaml
+
+from motion_synth_node.cli import main
+from motion_synth_node.errors import ConfigError
+from motion_synth_node.evaluation.compare import load_compare_config, train_commands
+
+
+def test_shipped_comparison_configs_train_every_kind_of_the_paper(tmp_path):
+    config = load_compare_config('config/eval/compare.yaml')
+    kinds = {'attention_wgan_gp', 'wgan_gp', 'attention_wgan_gp_no_skel_blend', 'lstm'}
+    assert set(config['models']) == kinds
+    assert config['baselines'] == ['zero_velocity'] and len(config['seeds']) >= 3
+    commands = train_commands(config, tmp_path)
+    assert len(commands) == 4 * len(config['seeds'])
+    name, seed, checkpoint, command = commands[1]
+    assert (name, seed) == ('attention_wgan_gp', 1)
+    assert checkpoint == tmp_path / 'runs' / 'attention_wgan_gp_seed1' / 'model.safetensors'
+    assert command[2:5] == ['motion_synth_node.cli', 'train', 'config/train/attention_wgan_gp.yaml']
+    assert 'training.seed=1' in command and 'training.steps=800' in command
+    assert load_compare_config('config/eval/compare_reduced.yaml')['out'] == 'results/reduced'
+
+
+def test_bad_comparison_configs_are_named(tmp_path):
+    path = tmp_path / 'c.yaml'
+    path.write_text(yaml.safe_dump({'modles': {}}))
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['modles'\]"):
+        load_compare_config(path)
+    path.write_text(yaml.safe_dump({'models': {'x': {'config': 'config/train/nope.yaml'}}}))
+    with pytest.raises(ConfigError, match='models.x.config config/train/nope.yaml does not exist'):
+        load_compare_config(path)
+    path.write_text(yaml.safe_dump({'seeds': [], 'baselines': ['zero_velocity']}))
+    with pytest.raises(ConfigError, match='seeds must be a non-empty list'):
+        load_compare_config(path)
+
+
+def test_one_command_trains_evaluates_and_reports(tmp_path, capsys):
+    out = tmp_path / 'cmp'
+    config = {
+        'out': str(out), 'data': 'config/data/pybullet.yaml', 'seeds': [0, 1],
+        'train_set': {'training.num_threads': 1, 'training.sample_every': 0,
+                      'training.checkpoint_every': 100},
+        'models': {'lstm': {'config': 'config/train/lstm.yaml', 'set': {'training.steps': 2}}},
+        'baselines': ['zero_velocity'],
+        'evaluation': {'config': 'config/eval/quick.yaml'},
+        'report': {'title': 'tiny', 'notes': ['REDUCED']},
+    }
+    path = tmp_path / 'compare.yaml'
+    path.write_text(yaml.safe_dump(config))
+    assert main(['compare', str(path)]) == 0
+    document = json.loads((out / 'results' / 'results.json').read_text())
+    assert document['groups']['lstm']['runs'] == ['lstm_seed0', 'lstm_seed1']
+    assert document['groups']['lstm']['metrics']['mpjpe_mm@80ms']['n'] == 2
+    report = (out / 'report' / 'report.md').read_text()
+    assert report.startswith('# tiny') and '> REDUCED' in report and '| LSTM baseline | 2 |' in report
+    log = json.loads((out / 'compare.json').read_text())
+    assert [step['what'] for step in log['steps']] == ['train lstm seed 0', 'train lstm seed 1', 'evaluate',
+                                                       'report']
+    # a second call with --skip-existing only evaluates and reports
+    assert main(['compare', str(path), '--skip-existing']) == 0
+    assert 'lstm seed 0: ' in capsys.readouterr().out
+    steps = json.loads((out / 'compare.json').read_text())['steps']
+    assert [step['what'] for step in steps] == ['evaluate', 'report']
