@@ -16,6 +16,7 @@
     default_label: walk         # label on start-up ('' = walk if the model has it, else its first label)
     label: ''                   # run-time label (also via the control_label topic); '' = default_label
     max_abs_position_m: 100.0   # seed coordinates beyond this are rejected
+    streams: ['']               # skeletons served by one batched model call; [a, b] = topics under a/ and b/
     marker_namespace: motion_synth
     warning_throttle_s: 2.0     # at most one warning per kind of bad message per this many seconds
     # QoS

@@ -25,6 +25,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import rclpy
@@ -126,13 +127,34 @@ PARAMETERS = {
                                           high=1000)),
     'output_qos_depth': (10, _descriptor('queue depth of the output publishers (reliable)', low=1,
                                          high=1000)),
-    'marker_namespace': ('motion_synth', _descriptor('MarkerArray namespace')),
+    'streams': ([''], _descriptor("skeleton streams served by one batched model call; [''] = one stream on "
+                                  'the plain topic names, [a, b] = topics under a/ and b/',
+                                  constraints='read on configure; names are topic tokens')),
+    'marker_namespace': ('motion_synth', _descriptor('MarkerArray namespace (per stream: '
+                                                     '<namespace>/<stream>)')),
     'warning_throttle_s': (2.0, _descriptor('at most one warning per kind of bad message per this many '
                                             'seconds', low=0.0, high=3600.0)),
     **{name: (topic, _descriptor(f'topic name (relative names follow the namespace); default {topic}',
                                  constraints='read on activate'))
        for name, topic in TOPIC_PARAMETERS.items()},
 }
+
+
+STREAM_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+
+
+def _streams_problem(streams: list) -> str | None:
+    """Return why a ``streams`` value is unusable, or None."""
+    if streams == ['']:
+        return None
+    if not streams:
+        return "streams must not be empty (use [''] for one stream)"
+    if len(set(streams)) != len(streams):
+        return f'stream names must be unique: {streams}'
+    bad = [name for name in streams if not STREAM_NAME.match(name)]
+    if bad:
+        return f'stream names must be topic tokens (letter, then letters, digits, _): {bad}'
+    return None
 
 
 @dataclass
@@ -155,7 +177,13 @@ class NodeSettings:
     output_qos_depth: int
     marker_namespace: str
     warning_throttle_s: float
+    streams: list
     topics: dict
+
+    def topic(self, stream: int, parameter: str) -> str:
+        """Return the topic of ``parameter`` for stream ``stream`` (prefixed by its name, if any)."""
+        name = self.streams[stream]
+        return f'{name}/{self.topics[parameter]}' if name else self.topics[parameter]
 
 
 class MotionSynthNode(LifecycleNode):
@@ -175,12 +203,12 @@ class MotionSynthNode(LifecycleNode):
         self.horizons = 0                             # horizons generated since activation
         self.frames_published = 0
         self.last_horizon = None
-        self._texts = deque()                         # (first output frame, marker text) per horizon
-        self._text = ''
+        self._texts = deque()                         # (first output frame, marker text per stream)
+        self._text: tuple[str, ...] = ()
         self._last_warning: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
         self._active_entities = []                    # publishers, subscriptions, timers while active
-        self._outputs = {}
+        self._outputs: list[dict] = []                # per stream: role -> publisher
         self.joint_names: list[str] = []
         self._generate_lock = threading.Lock()        # one horizon at a time; no teardown mid-horizon
         self._publish_lock = threading.Lock()         # no teardown mid-frame
@@ -205,6 +233,9 @@ class MotionSynthNode(LifecycleNode):
         """Read the parameters, load the model and build the synthesizer."""
         try:
             settings = self._read_settings()
+            problem = _streams_problem(settings.streams)
+            if problem:
+                raise MotionSynthError(problem)
             predictor = load_synthesis_predictor(settings.checkpoint, settings.device, settings.num_threads)
             horizon_frames = int(round(settings.horizon_s * predictor.fps))
             if not 1 <= horizon_frames <= predictor.future_frames:
@@ -212,8 +243,9 @@ class MotionSynthNode(LifecycleNode):
                                        f'{predictor.future_frames / predictor.fps:g} s')
             default_label = settings.default_label or (PREFERRED_LABEL if PREFERRED_LABEL in
                                                        predictor.seed_windows else None)
-            synthesizer = Synthesizer(predictor, num_streams=1, horizon_frames=horizon_frames,
-                                      seed_timeout_s=settings.seed_timeout_s, default_label=default_label,
+            synthesizer = Synthesizer(predictor, num_streams=len(settings.streams),
+                                      horizon_frames=horizon_frames, seed_timeout_s=settings.seed_timeout_s,
+                                      default_label=default_label,
                                       max_abs_position_m=settings.max_abs_position_m)
             label = self.get_parameter('label').value
             if label:
@@ -227,7 +259,7 @@ class MotionSynthNode(LifecycleNode):
             f'configured: {getattr(predictor, "name", type(predictor).__name__)} model '
             f'({settings.checkpoint or "shipped default"}), {predictor.skeleton.num_joints} joints, '
             f'labels {", ".join(predictor.label_names)}; label {synthesizer.label()}, '
-            f'{settings.fps:g} fps, horizon {synthesizer.horizon_s:g} s')
+            f'{settings.fps:g} fps, horizon {synthesizer.horizon_s:g} s, {synthesizer.num_streams} stream(s)')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
@@ -238,6 +270,7 @@ class MotionSynthNode(LifecycleNode):
             self.playback = Playback(self.synthesizer.fps, settings.fps)
             self.horizons = self.frames_published = 0
             self._texts.clear()
+            self._text = ('',) * self.synthesizer.num_streams
             self._start_ns = self.get_clock().now().nanoseconds
             self._generate()
         except Exception as error:  # noqa: BLE001 - any failure here must leave the node inactive
@@ -245,8 +278,8 @@ class MotionSynthNode(LifecycleNode):
             self._destroy_entities()
             return TransitionCallbackReturn.FAILURE
         self._active = True
-        topic = self._outputs['pose'].topic_name
-        self.get_logger().info(f'active: streaming {settings.fps:g} Hz on {topic}')
+        topics = ', '.join(outputs['pose'].topic_name for outputs in self._outputs)
+        self.get_logger().info(f'active: streaming {settings.fps:g} Hz on {topics}')
         return super().on_activate(state)
 
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:
@@ -288,6 +321,7 @@ class MotionSynthNode(LifecycleNode):
         value = {name: self.get_parameter(name).value for name in PARAMETERS}
         topics = {name: value[name] for name in TOPIC_PARAMETERS}
         fields = {name: value[name] for name in NodeSettings.__dataclass_fields__ if name != 'topics'}
+        fields['streams'] = list(fields['streams'])
         return NodeSettings(topics=topics, **fields)
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -303,6 +337,8 @@ class MotionSynthNode(LifecycleNode):
                 problem = f'seed_qos_reliability {value!r} is not best_effort or reliable'
             elif name == 'frame_id' and not value:
                 problem = 'frame_id must not be empty'
+            elif name == 'streams':
+                problem = _streams_problem(list(value) if value is not None else [])
             elif name == 'label' and value and self.synthesizer is not None \
                     and value not in self.synthesizer.label_names:
                 problem = (f'unknown label {value!r}; valid labels: '
@@ -322,30 +358,39 @@ class MotionSynthNode(LifecycleNode):
 
     # -- entities -------------------------------------------------------------------------------------
     def _create_entities(self, settings: NodeSettings):
-        topics = settings.topics
         output_qos = QoSProfile(depth=settings.output_qos_depth, history=HistoryPolicy.KEEP_LAST,
                                 reliability=ReliabilityPolicy.RELIABLE)
         seed_qos = QoSProfile(depth=settings.seed_qos_depth, history=HistoryPolicy.KEEP_LAST,
                               reliability=RELIABILITY[settings.seed_qos_reliability])
         control_qos = QoSProfile(depth=settings.control_qos_depth, history=HistoryPolicy.KEEP_LAST,
                                  reliability=ReliabilityPolicy.RELIABLE)
-        self._outputs = {
-            'pose': self.create_publisher(PoseArray, topics['pose_array_topic'], output_qos),
-            'joints': self.create_publisher(JointState, topics['joint_states_topic'], output_qos),
-            'trajectory': self.create_publisher(JointTrajectory, topics['trajectory_topic'], output_qos),
-            'markers': self.create_publisher(MarkerArray, topics['markers_topic'], output_qos),
-        }
         inputs = MutuallyExclusiveCallbackGroup()
-        self._active_entities = [
-            *self._outputs.values(),
-            self.create_subscription(PoseArray, topics['seed_pose_array_topic'], self._on_seed_pose_array,
-                                     seed_qos, callback_group=inputs),
-            self.create_subscription(JointState, topics['seed_joint_states_topic'], self._on_seed_joint_state,
-                                     seed_qos, callback_group=inputs),
-            self.create_subscription(String, topics['control_label_topic'], self._on_control_label,
-                                     control_qos, callback_group=inputs),
-            self.create_subscription(Float32MultiArray, topics['control_vector_topic'],
-                                     self._on_control_vector, control_qos, callback_group=inputs),
+        self._outputs, self._active_entities = [], []
+        for stream in range(len(settings.streams)):
+            topic = partial(settings.topic, stream)
+            outputs = {
+                'pose': self.create_publisher(PoseArray, topic('pose_array_topic'), output_qos),
+                'joints': self.create_publisher(JointState, topic('joint_states_topic'), output_qos),
+                'trajectory': self.create_publisher(JointTrajectory, topic('trajectory_topic'), output_qos),
+                'markers': self.create_publisher(MarkerArray, topic('markers_topic'), output_qos),
+            }
+            self._outputs.append(outputs)
+            self._active_entities += [
+                *outputs.values(),
+                self.create_subscription(PoseArray, topic('seed_pose_array_topic'),
+                                         partial(self._on_seed_pose_array, stream), seed_qos,
+                                         callback_group=inputs),
+                self.create_subscription(JointState, topic('seed_joint_states_topic'),
+                                         partial(self._on_seed_joint_state, stream), seed_qos,
+                                         callback_group=inputs),
+                self.create_subscription(String, topic('control_label_topic'),
+                                         partial(self._on_control_label, stream), control_qos,
+                                         callback_group=inputs),
+                self.create_subscription(Float32MultiArray, topic('control_vector_topic'),
+                                         partial(self._on_control_vector, stream), control_qos,
+                                         callback_group=inputs),
+            ]
+        self._active_entities += [
             self.create_timer(1.0 / settings.fps, self._on_frame_timer,
                               callback_group=MutuallyExclusiveCallbackGroup()),
             self.create_timer(1.0 / settings.fps, self._on_horizon_timer,
@@ -363,7 +408,7 @@ class MotionSynthNode(LifecycleNode):
                     self.destroy_subscription(entity)
                 else:
                     self.destroy_publisher(entity)
-            self._active_entities, self._outputs = [], {}
+            self._active_entities, self._outputs = [], []
 
     # -- timers ---------------------------------------------------------------------------------------
     def _on_horizon_timer(self):
@@ -386,16 +431,18 @@ class MotionSynthNode(LifecycleNode):
             playback.append(horizon.frames)
             self.horizons += 1
             self.last_horizon = horizon
-            self._texts.append((start_frame, self._control_text(horizon)))
-            source = horizon.sources[0]
-            if source != self._last_source:
-                self.get_logger().info(SOURCE_MESSAGES.get(source, source))
-                self._last_source = source
-            publisher = self._outputs.get('trajectory')
-            if publisher is not None:
-                publisher.publish(ros_convert.horizon_to_trajectory(
-                    horizon.frames[0], self.joint_names, synthesizer.fps, self._stamp(start_frame),
-                    settings.frame_id))
+            self._texts.append((start_frame, tuple(self._control_text(horizon, stream)
+                                                   for stream in range(synthesizer.num_streams))))
+            if horizon.sources != self._last_source:
+                for stream, source in enumerate(horizon.sources):
+                    if self._last_source is None or self._last_source[stream] != source:
+                        prefix = f'{settings.streams[stream]}: ' if settings.streams[stream] else ''
+                        self.get_logger().info(prefix + SOURCE_MESSAGES.get(source, source))
+                self._last_source = horizon.sources
+            stamp = self._stamp(start_frame)
+            for stream, outputs in enumerate(self._outputs):
+                outputs['trajectory'].publish(ros_convert.horizon_to_trajectory(
+                    horizon.frames[stream], self.joint_names, synthesizer.fps, stamp, settings.frame_id))
 
     def _on_frame_timer(self):
         """Publish the next frame with stamp start + k / fps."""
@@ -411,45 +458,51 @@ class MotionSynthNode(LifecycleNode):
         stamp = self._stamp(self.frames_published)
         while self._texts and self._texts[0][0] <= self.frames_published:
             self._text = self._texts.popleft()[1]
-        frame = frames[0]
-        pose_array = ros_convert.positions_to_pose_array(frame, stamp, settings.frame_id)
-        joint_state = ros_convert.positions_to_joint_state(frame, self.joint_names, stamp, settings.frame_id)
-        markers = ros_convert.skeleton_markers(frame, synthesizer.predictor.skeleton, stamp,
-                                               settings.frame_id, settings.marker_namespace,
-                                               text=self._text)
+        messages = []
+        for stream, frame in enumerate(frames):
+            name = settings.streams[stream]
+            namespace = f'{settings.marker_namespace}/{name}' if name else settings.marker_namespace
+            messages.append((
+                ros_convert.positions_to_pose_array(frame, stamp, settings.frame_id),
+                ros_convert.positions_to_joint_state(frame, self.joint_names, stamp, settings.frame_id),
+                ros_convert.skeleton_markers(frame, synthesizer.predictor.skeleton, stamp, settings.frame_id,
+                                             namespace, text=self._text[stream])))
         with self._publish_lock:
-            publishers = self._outputs
-            if not publishers:          # deactivated meanwhile
+            if not self._outputs:          # deactivated meanwhile
                 return
-            publishers['pose'].publish(pose_array)
-            publishers['joints'].publish(joint_state)
-            publishers['markers'].publish(markers)
+            for outputs, (pose_array, joint_state, markers) in zip(self._outputs, messages, strict=True):
+                outputs['pose'].publish(pose_array)
+                outputs['joints'].publish(joint_state)
+                outputs['markers'].publish(markers)
             self.frames_published += 1
 
     def _stamp(self, frame_index: int):
         return Time(nanoseconds=self._start_ns + int(round(frame_index * 1e9 / self.settings.fps))).to_msg()
 
-    def _control_text(self, horizon) -> str:
-        if horizon.labels[0] is not None:
-            return horizon.labels[0]
-        weights = horizon.controls[0]
+    def _control_text(self, horizon, stream: int) -> str:
+        if horizon.labels[stream] is not None:
+            return horizon.labels[stream]
+        weights = horizon.controls[stream]
         order = np.argsort(weights)[::-1]
         names = self.synthesizer.label_names
         return ' + '.join(f'{names[i]} {weights[i]:.2f}' for i in order if weights[i] > 0)
 
     # -- inputs ---------------------------------------------------------------------------------------
-    def _on_seed_pose_array(self, message: PoseArray):
-        self._take_seed('seed/pose_array', message.header, lambda: ros_convert.pose_array_to_positions(
-            message, self.synthesizer.predictor.skeleton.num_joints))
+    def _on_seed_pose_array(self, stream: int, message: PoseArray):
+        self._take_seed(stream, 'seed_pose_array_topic', message.header,
+                        lambda: ros_convert.pose_array_to_positions(
+                            message, self.synthesizer.predictor.skeleton.num_joints))
 
-    def _on_seed_joint_state(self, message: JointState):
-        self._take_seed('seed/joint_states', message.header, lambda: ros_convert.joint_state_to_positions(
-            message, self.synthesizer.predictor.skeleton))
+    def _on_seed_joint_state(self, stream: int, message: JointState):
+        self._take_seed(stream, 'seed_joint_states_topic', message.header,
+                        lambda: ros_convert.joint_state_to_positions(
+                            message, self.synthesizer.predictor.skeleton))
 
-    def _take_seed(self, topic: str, header, convert):
+    def _take_seed(self, stream: int, topic_parameter: str, header, convert):
         synthesizer, settings = self.synthesizer, self.settings
         if synthesizer is None:
             return
+        topic = settings.topic(stream, topic_parameter)
         if header.frame_id and header.frame_id != settings.frame_id:
             self._drop('frame_id', f'{topic}: seed in frame {header.frame_id!r}, expected '
                                    f'{settings.frame_id!r} (set frame_id or transform the seed)')
@@ -457,7 +510,8 @@ class MotionSynthNode(LifecycleNode):
         try:
             positions = convert()
         except ValueError as error:
-            reason = 'empty' if 'empty' in str(error) else 'joint_count' if 'pose' in topic else 'joint_names'
+            reason = ('empty' if 'empty' in str(error) else
+                      'joint_count' if topic_parameter == 'seed_pose_array_topic' else 'joint_names')
             self._drop(reason, f'{topic}: {error}')
             return
         if ros_convert.stamp_is_set(header.stamp):
@@ -465,29 +519,34 @@ class MotionSynthNode(LifecycleNode):
         else:
             stamp = self.get_clock().now().nanoseconds * 1e-9
         try:
-            synthesizer.push_seed(positions, stamp)
+            synthesizer.push_seed(positions, stamp, stream=stream)
         except InputRejected as error:
             self._drop(error.reason, f'{topic}: {error}')
 
-    def _on_control_label(self, message: String):
-        synthesizer = self.synthesizer
+    def _on_control_label(self, stream: int, message: String):
+        synthesizer, settings = self.synthesizer, self.settings
         if synthesizer is None:
             return
         label = message.data.strip()
+        topic = settings.topic(stream, 'control_label_topic')
         if label not in synthesizer.label_names:
-            self._drop('unknown_label', f'control_label: unknown label {label!r}; valid labels: '
+            self._drop('unknown_label', f'{topic}: unknown label {label!r}; valid labels: '
                                         f'{", ".join(synthesizer.label_names)}')
             return
-        self.set_parameters([Parameter('label', Parameter.Type.STRING, label)])
+        if synthesizer.num_streams == 1:      # keep the label parameter in step
+            self.set_parameters([Parameter('label', Parameter.Type.STRING, label)])
+        else:
+            synthesizer.set_label(label, stream=stream)
+            self.get_logger().info(f'{settings.streams[stream]}: label -> {label} (from the next horizon)')
 
-    def _on_control_vector(self, message: Float32MultiArray):
+    def _on_control_vector(self, stream: int, message: Float32MultiArray):
         synthesizer = self.synthesizer
         if synthesizer is None:
             return
         try:
-            synthesizer.set_control(np.asarray(message.data, dtype=np.float64))
+            synthesizer.set_control(np.asarray(message.data, dtype=np.float64), stream=stream)
         except InputRejected as error:
-            self._drop(error.reason, f'control_vector: {error}')
+            self._drop(error.reason, f'{self.settings.topic(stream, "control_vector_topic")}: {error}')
 
     # -- warnings -------------------------------------------------------------------------------------
     def _drop(self, reason: str, message: str):

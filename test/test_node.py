@@ -407,3 +407,34 @@ def test_executable_with_no_arguments_streams_and_stops_on_sigint(tmp_path, clie
     assert code == 0
     log = (tmp_path / 'node.log').read_text()
     assert 'Traceback' not in log, log
+
+
+def test_several_streams_share_one_node_each_on_its_own_topics(tmp_path, client, walk):
+    process = start_node(tmp_path / 'streams.log', '-p', 'streams:=[alice, bob]', '-p', 'fps:=20.0')
+    try:
+        alice, bob = [], []
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        subscriptions = [
+            client.node.create_subscription(PoseArray, 'alice/synthesized/pose_array', alice.append, qos),
+            client.node.create_subscription(PoseArray, 'bob/synthesized/pose_array', bob.append, qos)]
+        seed = client.node.create_publisher(PoseArray, 'bob/seed/pose_array', 10)
+        label = client.node.create_publisher(String, 'alice/control_label', 10)
+        deadline = time.monotonic() + 30.0
+        while not (alice and bob) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert alice and bob, (tmp_path / 'streams.log').read_text()
+        label.publish(String(data='run'))
+        frames = ClipLoop(walk)
+        for _ in range(60):                                 # only bob gets seeds, far away
+            seed.publish(pose_array(frames.next() + np.float32([50.0, 0.0, 0.0]), client.now().to_msg()))
+            time.sleep(1.0 / 30)
+        assert np.linalg.norm(positions(bob[-1])[0, :2] - [50.0, 0.0]) < 5.0
+        assert np.linalg.norm(positions(alice[-1])[0, :2] - [50.0, 0.0]) > 20.0
+        steps = np.diff([stamp_seconds(m) for m in alice[-20:]])
+        np.testing.assert_allclose(steps, 1.0 / 20.0, atol=2e-6)          # fps parameter honoured
+        log = (tmp_path / 'streams.log').read_text()
+        assert '2 stream(s)' in log and 'alice: label -> run' in log and 'bob: seeding from real input' in log
+        for subscription in subscriptions:
+            client.node.destroy_subscription(subscription)
+    finally:
+        assert stop(process) == 0
