@@ -91,6 +91,8 @@ def test_bad_bags_name_the_bag_and_problem(tmp_path, walk):
         load_rosbag(bag)
     with pytest.raises(MotionDataError, match="no PoseArray or JointState topic '/other'"):
         load_rosbag(bag, topic='/other')
+    with pytest.raises(MotionDataError, match="topic '/other'"):
+        load_clips([bag], rosbag_topic='/other')
     odd = tmp_path / 'odd_names'
     state = _joint_state(walk.positions[0], 1.0, ['tail'] + list(walk.skeleton.joint_names[1:]))
     _write_bag(odd, '/js', 'sensor_msgs/msg/JointState', [state])

@@ -6,6 +6,7 @@ sources:
   - ~/mocap                # folders (recursive), files, globs (~/mocap/**/*.bvh), rosbag2 folders
 labels: {}                 # take id (file stem) -> label, where file names do not say the action
 bvh_scale: null            # metres per BVH unit; null guesses (cm for a 170-unit skeleton)
+rosbag_topic: null         # skeleton topic of rosbag2 sources; null: the only PoseArray/JointState one
 fps: 30
 seed_frames: 30
 future_frames: 30

@@ -3,6 +3,7 @@
 sources: [pybullet]        # files, folders, globs, or the word pybullet
 labels: {}                 # take id (file stem) -> label, overriding the file-name rule
 bvh_scale: null            # metres per BVH unit; null guesses from the skeleton size
+rosbag_topic: null         # skeleton topic of rosbag2 sources; null: the only PoseArray/JointState one
 fps: 30                    # every clip is resampled to this rate
 seed_frames: 30            # 1 s of seed
 future_frames: 30          # 1 s generated per step

@@ -20,6 +20,7 @@ def register(subparsers) -> None:
     inspect.add_argument('paths', nargs='+', metavar='PATH', help='file, folder, glob, or pybullet')
     inspect.add_argument('--bvh-scale', type=float, default=None, metavar='M',
                          help='metres per BVH unit (default: guessed from the skeleton size)')
+    inspect.add_argument('--topic', default=None, help='skeleton topic of rosbag2 recordings')
     inspect.add_argument('--joints', action='store_true', help='list every joint with its parent')
     inspect.add_argument('--json', action='store_true', help='print one JSON list of per-file facts instead')
     inspect.set_defaults(func=run_inspect)
@@ -78,7 +79,7 @@ def run_inspect(args) -> int:
     clips, entries, failures, shown = [], [], 0, None
     for path in files:
         try:
-            clip = load_clip(path, bvh_scale=args.bvh_scale)
+            clip = load_clip(path, bvh_scale=args.bvh_scale, rosbag_topic=args.topic)
         except MotionDataError as error:
             entries.append({'path': str(path), 'error': str(error)})
             print(f'{path}\n  error: {error}', file=sys.stderr)

@@ -11,6 +11,7 @@ DEFAULTS = {
     'sources': ['pybullet'],   # files, folders, globs, or 'pybullet'
     'labels': {},              # take id (file stem) -> label, overriding the file-name rule
     'bvh_scale': None,         # metres per BVH unit; None guesses from the skeleton size
+    'rosbag_topic': None,      # skeleton topic of rosbag2 sources; None: the only PoseArray/JointState one
     'fps': 30,                 # every clip is resampled to this rate
     'seed_frames': 30,
     'future_frames': 30,

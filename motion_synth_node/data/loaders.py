@@ -67,12 +67,13 @@ def _is_motion_file(path: Path) -> bool:
     return True
 
 
-def load_clip(path: str | Path, label: str | None = None, bvh_scale: float | None = None) -> Clip:
+def load_clip(path: str | Path, label: str | None = None, bvh_scale: float | None = None,
+              rosbag_topic: str | None = None) -> Clip:
     """Load one motion file by its format (DeepMimic .txt/.json, .bvh, .csv/.npz + skeleton JSON, rosbag2)."""
     path = Path(path)
     if bag_folder(path) is not None:
         from motion_synth_node.data.rosbag import load_rosbag
-        return load_rosbag(path, label=label)
+        return load_rosbag(path, topic=rosbag_topic, label=label)
     if not path.is_file():
         raise MotionDataError(f'{path}: no such file')
     suffix = path.suffix.lower()
@@ -90,13 +91,14 @@ def load_clip(path: str | Path, label: str | None = None, bvh_scale: float | Non
 
 
 def load_clips(paths: Iterable[str | Path], labels: dict[str, str] | None = None,
-               bvh_scale: float | None = None) -> list[Clip]:
+               bvh_scale: float | None = None, rosbag_topic: str | None = None) -> list[Clip]:
     """Load motion files (or ``pybullet`` / directories / globs) as clips.
 
     Args:
         paths: files, directories, glob patterns or the word ``pybullet``.
         labels: optional take id (file stem) -> label overrides.
         bvh_scale: metres per BVH unit (None: guessed from the skeleton's size).
+        rosbag_topic: skeleton topic of rosbag2 recordings (None: their only one).
 
     Take ids are file stems; where two files share a stem, their parent folder
     names are prefixed (``walk/01`` and ``run/01``).
@@ -104,7 +106,8 @@ def load_clips(paths: Iterable[str | Path], labels: dict[str, str] | None = None
     """
     labels = labels or {}
     files = expand_sources(paths)
-    clips = [load_clip(path, label=labels.get(path.stem), bvh_scale=bvh_scale) for path in files]
+    clips = [load_clip(path, label=labels.get(path.stem), bvh_scale=bvh_scale, rosbag_topic=rosbag_topic)
+             for path in files]
     stems = [clip.take for clip in clips]
     for clip, path in zip(clips, files, strict=True):
         if stems.count(clip.take) > 1:

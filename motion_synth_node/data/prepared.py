@@ -180,7 +180,8 @@ def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] |
     from motion_synth_node.data.loaders import load_clips
     config = load_data_config(config)
     if clips is None:
-        clips = load_clips(config['sources'], labels=config['labels'], bvh_scale=config['bvh_scale'])
+        clips = load_clips(config['sources'], labels=config['labels'], bvh_scale=config['bvh_scale'],
+                           rosbag_topic=config['rosbag_topic'])
     skeleton = check_same_skeleton(clips)
     label_names = sorted({clip.label for clip in clips})
     takes = sorted({clip.take for clip in clips})
