@@ -2,6 +2,7 @@
 # Used by launch/motion_synth.launch.py; pass another file with config:=/path/to/file.yaml.
 /**:
   ros__parameters:
+    autostart: true             # configure + activate on start-up (false: drive it with ros2 lifecycle)
     # model (read on configure)
     checkpoint: ''              # '' = the shipped default model; a .safetensors path; 'zero_velocity' baseline
     device: cpu                 # cpu, cuda, cuda:N or mps
