@@ -1,6 +1,9 @@
 """``motion-synth evaluate``, ``motion-synth report`` and ``motion-synth compare``."""
 from __future__ import annotations
 
+import argparse
+import shlex
+import sys
 from pathlib import Path
 
 from motion_synth_node.errors import CheckpointError, ConfigError
@@ -35,6 +38,7 @@ def register(subparsers):
     evaluate.add_argument('--out', required=True, metavar='DIR', help='results directory')
     evaluate.add_argument('--threads', type=int, default=1, help='torch threads (default 1)')
     evaluate.add_argument('--no-progress', action='store_true', help='no progress bars')
+    evaluate.add_argument('--command-line', help=argparse.SUPPRESS)  # what regenerates the results
     evaluate.set_defaults(func=run_evaluate)
 
     report = subparsers.add_parser(
@@ -190,7 +194,9 @@ def run_evaluate(args) -> int:
             progress.set_description(f'evaluate {run_name}')
             result = evaluate_predictor(predictor, data, recognizer, references, config, progress=progress)
             runs.append({'group': group, 'name': run_name, 'kind': kind, 'source': source, **result})
-    path = write_results(out, runs, data, references, config, extra={'recognizer_file': str(recognizer_path)})
+    command = args.command_line or 'motion-synth ' + ' '.join(shlex.quote(arg) for arg in sys.argv[1:])
+    path = write_results(out, runs, data, references, config,
+                         extra={'recognizer_file': str(recognizer_path), 'command': command})
     print(f'results: {path}')
     _print_summary(runs, f'{max(config.long_seconds):g}s')
     return 0

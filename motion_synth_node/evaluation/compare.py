@@ -112,6 +112,7 @@ def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: 
             '--data', str(config['data']), '--out', str(results)]
     if evaluation.get('config'):
         argv += ['--config', str(evaluation['config'])]
+    argv += ['--command-line', f'motion-synth compare {config_path}']
     for key, value in (evaluation.get('set') or {}).items():
         argv += ['--set', f'{key}={json.dumps(value)}']
     report = config.get('report') or {}
