@@ -14,18 +14,19 @@ loss:
   adversarial: 1.0
   skeleton: 10.0
   skeleton_form: length
-  blend: 1.0
+  blend: 10.0
   class: 0.1
   reconstruction: 100.0
   reconstruction_final: 10.0
   reconstruction_decay_steps: 1000
 training:
-  steps: 2000
-  warmup_steps: 500
+  steps: 2800                 # about 20 min on the shared 2-core machine
+  warmup_steps: 2000
   batch_size: 64
   n_critic: 1
   n_generator: 1
-  lr_generator: 2.0e-4
+  lr_generator: 1.0e-3
+  lr_generator_final: 1.0e-4
   lr_critic: 8.0e-4
   lr_classifier: 1.0e-3
   betas: [0.0, 0.9]

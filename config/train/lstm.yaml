@@ -10,7 +10,8 @@ loss:
   blend: 0.0
   reconstruction: 100.0
 training:
-  steps: 1500
+  steps: 1000
+  lr_generator_final: 1.0e-4
   batch_size: 64
   lr_generator: 1.0e-3
   betas: [0.9, 0.999]

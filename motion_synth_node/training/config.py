@@ -22,20 +22,20 @@ DEFAULTS = {
         'adversarial': 1.0,              # weight of -E[D(f)] in the generator loss
         'skeleton': 10.0,                # w_skel (metres^2)
         'skeleton_form': 'length',       # length | vector (eq. 9 as printed)
-        'blend': 1.0,                    # w_blend (metres^2)
+        'blend': 10.0,                   # w_blend (metres^2)
         'class': 0.1,                    # w_class
         'reconstruction': 100.0,         # MSE to the real future (metres^2), during and after warm-up
         'reconstruction_final': 10.0,    # ... decayed linearly to this after warm-up
         'reconstruction_decay_steps': 1000,
     },
     'training': {
-        'steps': 2000,                   # steps (each: n_critic, 1 classifier, n_generator updates)
-        'warmup_steps': 500,             # first steps: generator on reconstruction/skeleton/blend only
+        'steps': 2800,                   # steps (each: n_critic, 1 classifier, n_generator updates)
+        'warmup_steps': 2000,            # first steps: generator on reconstruction/skeleton/blend only
         'batch_size': 64,                # per process
         'n_critic': 1,
         'n_generator': 1,
-        'lr_generator': 2.0e-4,
-        'lr_generator_final': 2.0e-4,    # ... decayed linearly to this over the run
+        'lr_generator': 1.0e-3,
+        'lr_generator_final': 1.0e-4,    # ... decayed linearly to this over the run
         'lr_critic': 8.0e-4,
         'lr_classifier': 1.0e-3,
         'betas': [0.0, 0.9],
