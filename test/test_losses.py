@@ -105,7 +105,7 @@ def test_gradient_penalty_matches_finite_differences():
     fake = torch.randn(3, 6, 2, 3, dtype=torch.float64)
 
     def score(m):
-        return critic.forward_motion(m, control)
+        return critic(m, control)
 
     penalty = gradient_penalty(score, real, fake, generator=torch.Generator().manual_seed(9))
     eps = torch.rand(3, 1, 1, 1, generator=torch.Generator().manual_seed(9), dtype=torch.float64)
@@ -131,7 +131,7 @@ def test_gradient_penalty_weight_gradient_matches_finite_differences():
     fake = torch.randn(2, 6, 2, 3, dtype=torch.float64)
 
     def penalty():
-        return gradient_penalty(lambda m: critic.forward_motion(m, control), real, fake,
+        return gradient_penalty(lambda m: critic(m, control), real, fake,
                                 generator=torch.Generator().manual_seed(1))
 
     weight = critic.features[0][0].weight

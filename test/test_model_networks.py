@@ -33,7 +33,7 @@ def test_shapes_for_any_joint_count(joints, attention):
     future = generator(seed, control)
     assert future.shape == (batch, future_frames, joints, 3)
     critic = Critic(CriticConfig(joints, labels, hidden=16, attention=attention))
-    assert critic(seed, future, control).shape == (batch,)
+    assert critic(torch.cat([seed, future], 1), control).shape == (batch,)
     classifier = Classifier(ClassifierConfig(joints, labels, hidden=16))
     assert classifier(future).shape == (batch, labels)
     lstm = LSTMForecaster(LSTMConfig(joints, labels, seed_frames, future_frames, hidden=16))
