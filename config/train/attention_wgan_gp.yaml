@@ -20,8 +20,8 @@ loss:
   reconstruction_final: 10.0
   reconstruction_decay_steps: 1000
 training:
-  steps: 2800                 # about 20 min on the shared 2-core machine
-  warmup_steps: 2000
+  steps: 4500                 # about 20 min on the shared 2-core machine
+  warmup_steps: 3000
   batch_size: 64
   n_critic: 1
   n_generator: 1
@@ -32,7 +32,7 @@ training:
   betas: [0.0, 0.9]
   rollout_windows: 2
   seed: 0
-  num_threads: 2
+  num_threads: 1              # 2 threads thrash when the 2 cores are shared (measured 15x slower)
   checkpoint_every: 250
   sample_every: 500
 predictor:

@@ -29,8 +29,8 @@ DEFAULTS = {
         'reconstruction_decay_steps': 1000,
     },
     'training': {
-        'steps': 2800,                   # steps (each: n_critic, 1 classifier, n_generator updates)
-        'warmup_steps': 2000,            # first steps: generator on reconstruction/skeleton/blend only
+        'steps': 4500,                   # steps (each: n_critic, 1 classifier, n_generator updates)
+        'warmup_steps': 3000,            # first steps: generator on reconstruction/skeleton/blend only
         'batch_size': 64,                # per process
         'n_critic': 1,
         'n_generator': 1,
@@ -42,7 +42,7 @@ DEFAULTS = {
         'rollout_windows': 2,            # k windows generated autoregressively per sample (<= dataset K)
         'detach_rollout': False,         # cut gradients between rollout windows
         'seed': 0,
-        'num_threads': 2,                # torch threads per process
+        'num_threads': 1,                # torch threads per process
         'log_every': 10,                 # steps between CSV / event-log rows
         'checkpoint_every': 250,         # steps between checkpoints (model + resume state)
         'sample_every': 500,             # steps between sample rollouts (NPZ + PNG); 0 = off
