@@ -1,5 +1,7 @@
 """The trainer under torchrun: 2 CPU processes (gloo) train a few steps and their replicas stay identical."""
 import json
+import os
+import signal
 import subprocess
 import sys
 import textwrap
@@ -8,6 +10,20 @@ from pathlib import Path
 from safetensors.torch import load_file
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def run_torchrun(command, timeout=120):
+    """Run torchrun in its own process group; on timeout kill the whole group (workers included)."""
+    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    try:
+        stdout, stderr = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        stdout, stderr = process.communicate()
+        tail = stdout[-2000:] + stderr[-2000:]
+        raise AssertionError(f'torchrun timed out after {timeout} s\n{tail}') from None
+    return process.returncode, stdout, stderr
 
 SCRIPT = textwrap.dedent("""
     import sys
@@ -41,8 +57,8 @@ def test_two_process_ddp_replicas_stay_identical(tmp_path):
                  'model.generator.hidden=16', 'model.critic.hidden=16', 'model.classifier.hidden=16']
     command = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node', '2',
                str(script), str(tmp_path), str(REPO / 'config/train/attention_wgan_gp.yaml'), *overrides]
-    result = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    code, stdout, stderr = run_torchrun(command)
+    assert code == 0, stdout[-3000:] + stderr[-3000:]
     for name in ('network', 'critic', 'classifier'):
         rank0 = load_file(str(tmp_path / f'{name}.rank0.safetensors'))
         rank1 = load_file(str(tmp_path / f'{name}.rank1.safetensors'))
@@ -61,7 +77,7 @@ def test_the_train_command_runs_under_torchrun(tmp_path):
     command = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node', '2',
                '-m', 'motion_synth_node.cli', 'train', str(REPO / 'config/train/lstm.yaml'),
                '--out', str(out), '--no-progress', *[part for item in overrides for part in ('--set', item)]]
-    result = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    code, stdout, stderr = run_torchrun(command)
+    assert code == 0, stdout[-3000:] + stderr[-3000:]
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['processes'] == 2 and summary['replicas_identical'] is True and summary['step'] == 3
