@@ -7,6 +7,7 @@
     checkpoint: ''              # '' = the shipped default model; a .safetensors path; 'zero_velocity' baseline
     device: cpu                 # cpu, cuda, cuda:N or mps
     num_threads: 1              # torch CPU threads (0 = torch default)
+    random_seed: -1             # seed of the model's noise for reproducible output (-1 = random)
     # timing (read on configure)
     fps: 30.0                   # output frame rate, Hz (interpolated if it differs from the model's)
     horizon_s: 1.0              # seconds of each prediction played (<= the model's horizon)
@@ -17,6 +18,7 @@
     default_label: walk         # label on start-up ('' = walk if the model has it, else its first label)
     label: ''                   # run-time label (also via the control_label topic); '' = default_label
     max_abs_position_m: 100.0   # seed coordinates beyond this are rejected
+    max_joint_speed_m_s: 20.0   # a faster jump between seed frames starts a new seed track
     streams: ['']               # skeletons served by one batched model call; [a, b] = topics under a/ and b/
     marker_namespace: motion_synth
     warning_throttle_s: 2.0     # at most one warning per kind of bad message per this many seconds

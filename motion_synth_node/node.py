@@ -99,6 +99,8 @@ PARAMETERS = {
                                   'read on configure')),
     'num_threads': (1, _descriptor('torch CPU threads for inference (0 = torch default)', low=0, high=256,
                                    constraints='read on configure')),
+    'random_seed': (-1, _descriptor("seed of the model's noise (GAN), for reproducible output; -1 = random",
+                                    low=-1, high=2**31 - 1, constraints='read on configure')),
     'fps': (30.0, _descriptor('output frame rate (Hz); frames are interpolated if it differs from the '
                               "model's", low=1.0, high=240.0, constraints='read on configure')),
     'horizon_s': (1.0, _descriptor('seconds of each prediction played before the next one is generated; '
@@ -119,6 +121,9 @@ PARAMETERS = {
                                         constraints='read on configure')),
     'max_abs_position_m': (100.0, _descriptor('seed coordinates beyond this are rejected', low=0.1,
                                               high=1.0e6, constraints='read on configure')),
+    'max_joint_speed_m_s': (20.0, _descriptor('a seed whose joints moved faster than this since the previous '
+                                              'one starts a new seed track (tracker reset, new person)',
+                                              low=0.1, high=1.0e4, constraints='read on configure')),
     'seed_qos_depth': (1, _descriptor('queue depth of the seed subscriptions', low=1, high=1000)),
     'seed_qos_reliability': ('best_effort', _descriptor('seed subscription reliability (best_effort also '
                                                         'accepts reliable publishers)',
@@ -164,6 +169,7 @@ class NodeSettings:
     checkpoint: str
     device: str
     num_threads: int
+    random_seed: int
     fps: float
     horizon_s: float
     generation_lead_s: float
@@ -171,6 +177,7 @@ class NodeSettings:
     default_label: str
     seed_timeout_s: float
     max_abs_position_m: float
+    max_joint_speed_m_s: float
     seed_qos_depth: int
     seed_qos_reliability: str
     control_qos_depth: int
@@ -246,7 +253,9 @@ class MotionSynthNode(LifecycleNode):
             synthesizer = Synthesizer(predictor, num_streams=len(settings.streams),
                                       horizon_frames=horizon_frames, seed_timeout_s=settings.seed_timeout_s,
                                       default_label=default_label,
-                                      max_abs_position_m=settings.max_abs_position_m)
+                                      max_abs_position_m=settings.max_abs_position_m,
+                                      max_joint_speed_m_s=settings.max_joint_speed_m_s,
+                                      random_seed=settings.random_seed if settings.random_seed >= 0 else None)
             label = self.get_parameter('label').value
             if label:
                 synthesizer.set_label(label)
@@ -378,22 +387,22 @@ class MotionSynthNode(LifecycleNode):
             self._active_entities += [
                 *outputs.values(),
                 self.create_subscription(PoseArray, topic('seed_pose_array_topic'),
-                                         partial(self._on_seed_pose_array, stream), seed_qos,
+                                         self._guarded(partial(self._on_seed_pose_array, stream)), seed_qos,
                                          callback_group=inputs),
                 self.create_subscription(JointState, topic('seed_joint_states_topic'),
-                                         partial(self._on_seed_joint_state, stream), seed_qos,
+                                         self._guarded(partial(self._on_seed_joint_state, stream)), seed_qos,
                                          callback_group=inputs),
                 self.create_subscription(String, topic('control_label_topic'),
-                                         partial(self._on_control_label, stream), control_qos,
+                                         self._guarded(partial(self._on_control_label, stream)), control_qos,
                                          callback_group=inputs),
                 self.create_subscription(Float32MultiArray, topic('control_vector_topic'),
-                                         partial(self._on_control_vector, stream), control_qos,
+                                         self._guarded(partial(self._on_control_vector, stream)), control_qos,
                                          callback_group=inputs),
             ]
         self._active_entities += [
-            self.create_timer(1.0 / settings.fps, self._on_frame_timer,
+            self.create_timer(1.0 / settings.fps, self._guarded(self._on_frame_timer),
                               callback_group=MutuallyExclusiveCallbackGroup()),
-            self.create_timer(1.0 / settings.fps, self._on_horizon_timer,
+            self.create_timer(1.0 / settings.fps, self._guarded(self._on_horizon_timer),
                               callback_group=MutuallyExclusiveCallbackGroup()),
         ]
 
@@ -419,7 +428,8 @@ class MotionSynthNode(LifecycleNode):
         try:
             self._generate()
         except Exception as error:  # noqa: BLE001 - a model failure must not stop the frame stream
-            self._warn('inference', f'generating a horizon failed: {error!r}; holding the last frame')
+            self._warn('inference', f'generating a horizon failed: {error!r}; holding the last frame',
+                       level='error')
 
     def _generate(self):
         with self._generate_lock:
@@ -518,10 +528,15 @@ class MotionSynthNode(LifecycleNode):
             stamp = ros_convert.time_to_seconds(header.stamp)
         else:
             stamp = self.get_clock().now().nanoseconds * 1e-9
+        restarts = synthesizer.seed_restarts(stream)
         try:
             synthesizer.push_seed(positions, stamp, stream=stream)
         except InputRejected as error:
             self._drop(error.reason, f'{topic}: {error}')
+            return
+        if synthesizer.seed_restarts(stream) != restarts:
+            self._warn('seed_restart', f'{topic}: a gap or a jump in the input: the seed starts afresh',
+                       level='info')
 
     def _on_control_label(self, stream: int, message: String):
         synthesizer, settings = self.synthesizer, self.settings
@@ -556,7 +571,7 @@ class MotionSynthNode(LifecycleNode):
         self._warn(reason, f'dropped bad message ({reason}): {message} [{self.dropped[reason]} {reason}, '
                            f'{total} dropped in all]')
 
-    def _warn(self, key: str, message: str):
+    def _warn(self, key: str, message: str, level: str = 'warning'):
         now = time.monotonic()
         throttle = self.settings.warning_throttle_s if self.settings else 2.0
         last = self._last_warning.get(key)
@@ -566,7 +581,23 @@ class MotionSynthNode(LifecycleNode):
         suppressed = self._suppressed.pop(key, 0)
         suffix = f' ({suppressed} similar warnings suppressed)' if suppressed else ''
         self._last_warning[key] = now
-        self.get_logger().warning(message + suffix)
+        # one call site per severity: rclpy refuses a site whose severity changes between calls
+        if level == 'info':
+            self.get_logger().info(message + suffix)
+        elif level == 'error':
+            self.get_logger().error(message + suffix)
+        else:
+            self.get_logger().warning(message + suffix)
+
+    def _guarded(self, callback):
+        """Return ``callback`` unable to crash the node: an exception is logged (throttled), not raised."""
+        def guarded(*args):
+            try:
+                callback(*args)
+            except Exception as error:  # noqa: BLE001 - nothing a peer sends may stop the node
+                name = getattr(callback, '__name__', None) or getattr(callback.func, '__name__', 'callback')
+                self._warn(f'error:{name}', f'{name} failed: {error!r}', level='error')
+        return guarded
 
 
 def main(argv=None) -> int:

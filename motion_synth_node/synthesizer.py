@@ -40,16 +40,21 @@ class SeedBuffer:
     """Ring buffer of one stream's real frames (J, 3) with stamps in seconds.
 
     Frames must come with strictly increasing stamps. A gap longer than
-    ``gap_reset_s`` starts the buffer afresh, so a window never interpolates
-    across an outage.
+    ``gap_reset_s``, or a jump faster than ``max_joint_speed_m_s`` (a new
+    track, a tracker reset, a teleport), starts the buffer afresh, so a window
+    never interpolates across an outage or a jump.
     """
 
     def __init__(self, num_joints: int, span_s: float, gap_reset_s: float,
-                 max_abs_position_m: float = 100.0, capacity: int = 512):
+                 max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = 20.0,
+                 capacity: int = 512, min_step_s: float = 1.0 / 30.0):
         self.num_joints = int(num_joints)
         self.span_s = float(span_s)
         self.gap_reset_s = float(gap_reset_s)
         self.max_abs_position_m = float(max_abs_position_m)
+        self.max_joint_speed_m_s = float(max_joint_speed_m_s)
+        self.min_step_s = float(min_step_s)      # speeds are judged over at least this step (noise)
+        self.restarts = 0                         # times a gap or a jump restarted the buffer
         self._stamps: deque[float] = deque(maxlen=capacity)
         self._frames: deque[np.ndarray] = deque(maxlen=capacity)
         self.latest_received: float | None = None
@@ -97,8 +102,12 @@ class SeedBuffer:
         """Append a frame (J, 3) stamped ``stamp`` (s), received at ``received`` (s, local clock)."""
         frame = self.check(positions, float(stamp))
         latest = self.latest_stamp
-        if latest is not None and stamp - latest > self.gap_reset_s:
-            self.clear()
+        if latest is not None:
+            step = stamp - latest
+            jump = float(np.linalg.norm(frame - self._frames[-1], axis=-1).max())
+            if step > self.gap_reset_s or jump > self.max_joint_speed_m_s * max(step, self.min_step_s):
+                self.clear()
+                self.restarts += 1
         self._stamps.append(float(stamp))
         self._frames.append(frame)
         self.latest_received = float(received)
@@ -166,7 +175,8 @@ class Synthesizer:
 
     def __init__(self, predictor: MotionPredictor, num_streams: int = 1, horizon_frames: int | None = None,
                  seed_timeout_s: float = 0.5, default_label: str | None = None,
-                 max_abs_position_m: float = 100.0, clock=time.monotonic, generator=None):
+                 max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = 20.0,
+                 clock=time.monotonic, generator=None, random_seed: int | None = None):
         """Wrap ``predictor``.
 
         Args:
@@ -179,8 +189,12 @@ class Synthesizer:
             default_label: initial label of every stream (default: the first label with
                 a stored seed window).
             max_abs_position_m: seed coordinates beyond this are rejected.
+            max_joint_speed_m_s: a seed frame whose joints moved faster than this
+                since the previous one starts a new seed track (the buffer restarts).
             clock: monotonic clock (s) for freshness, injectable for tests.
             generator: optional torch.Generator passed to ``predict``.
+            random_seed: if given (and no ``generator``), a torch.Generator on the
+                predictor's device seeded with it: a model's noise is reproducible.
 
         """
         if num_streams < 1:
@@ -197,6 +211,11 @@ class Synthesizer:
         self.horizon_frames = horizon_frames
         self.seed_timeout_s = float(seed_timeout_s)
         self.clock = clock
+        if generator is None and random_seed is not None:
+            import torch
+
+            generator = torch.Generator(device=getattr(predictor, 'device', 'cpu'))
+            generator.manual_seed(int(random_seed))
         self.generator = generator
         self._lock = threading.Lock()
         if default_label is None:
@@ -206,7 +225,8 @@ class Synthesizer:
         span_s = (predictor.seed_frames + 1) / predictor.fps
         joints = predictor.skeleton.num_joints
         self._streams = [
-            _Stream(SeedBuffer(joints, span_s, self.seed_timeout_s, max_abs_position_m),
+            _Stream(SeedBuffer(joints, span_s, self.seed_timeout_s, max_abs_position_m, max_joint_speed_m_s,
+                               min_step_s=1.0 / predictor.fps),
                     control.copy(), default_label, self._stored_window(default_label))
             for _ in range(num_streams)]
 
@@ -274,6 +294,11 @@ class Synthesizer:
         """Return the current label of ``stream``, or None for a blend."""
         with self._lock:
             return self._stream(stream).label
+
+    def seed_restarts(self, stream: int = 0) -> int:
+        """Return how often a gap or a jump restarted the seed buffer of ``stream``."""
+        with self._lock:
+            return self._stream(stream).seeds.restarts
 
     def seed_is_fresh(self, stream: int = 0, now: float | None = None) -> bool:
         """Whether ``stream`` has real input received within ``seed_timeout_s``."""

@@ -292,3 +292,17 @@ def test_playback_underrun_holds_the_last_frame_and_resumes_in_order():
     playback.append(window[None, 30:])
     np.testing.assert_allclose(playback.next_frame()[0], window[30])
     assert playback.frames_out == 32
+
+
+def test_a_jump_in_the_input_starts_a_new_seed_track():
+    synth, _, _ = make()
+    for index, frame in enumerate(walk_window(start_x=0.0)):
+        synth.push_seed(frame, stamp=index / FPS)
+    assert synth.seed_restarts() == 0
+    teleported = walk_window(start_x=40.0)
+    for index, frame in enumerate(teleported[:5]):        # 40 m in one frame: a new track
+        synth.push_seed(frame, stamp=(T + index) / FPS)
+    assert synth.seed_restarts() == 1
+    window = synth.next_horizon().seeds[0]
+    assert window[:, 0, 0].min() >= 40.0 - 1e-5          # nothing of the old track is interpolated in
+    np.testing.assert_allclose(window[-1], teleported[4], atol=1e-5)
