@@ -102,8 +102,9 @@ class SeedPublisher(Node):
                                                             '.csv/.npz); empty = the pybullet clip of label'))
         declare('label', DEFAULT_LABEL, ParameterDescriptor(description='which pybullet clip (when clip is '
                                                                         'empty), else the clip label'))
-        declare('fps', 0.0, ParameterDescriptor(description="publish rate; 0 = the clip's own frame rate",
-                                                floating_point_range=_float_range(0.0, 1000.0)))
+        declare('fps', 0.0, ParameterDescriptor(
+            description="publish rate; the clip is resampled to it (real speed kept); 0 = the clip's rate",
+            floating_point_range=_float_range(0.0, 1000.0)))
         declare('loop', True, ParameterDescriptor(description='loop the clip'))
         declare('seed_duration_s', 0.0, ParameterDescriptor(
             description='stop publishing seeds after this many seconds (0 = never)',
@@ -125,6 +126,10 @@ class SeedPublisher(Node):
             'publish_joint_states', 'pose_array_topic', 'joint_states_topic', 'control_labels',
             'control_period_s', 'control_topic')}
         self.clip = find_clip(value['clip'], value['label'])
+        if value['fps'] and abs(value['fps'] - self.clip.fps) > 1e-6:
+            from motion_synth_node.data.timeline import resample
+
+            self.clip = resample(self.clip, value['fps'])
         self.frames = ClipLoop(self.clip, loop=value['loop'])
         self.frame_id = value['frame_id']
         self.seed_duration_s = value['seed_duration_s']
@@ -136,7 +141,7 @@ class SeedPublisher(Node):
                                 if value['publish_joint_states'] else None)
         self.published = 0
         self._start = self.get_clock().now()
-        fps = value['fps'] or self.clip.fps
+        fps = self.clip.fps
         self.seed_timer = self.create_timer(1.0 / fps, self._publish_seed)
         self.control_labels = [label for label in value['control_labels'] if label]
         self._control_index = 0
@@ -144,8 +149,8 @@ class SeedPublisher(Node):
             self.control_publisher = self.create_publisher(String, value['control_topic'], 10)
             self.control_timer = self.create_timer(value['control_period_s'], self._publish_control)
         self.get_logger().info(
-            f'replaying {self.clip.source} ({self.clip.label}, {self.clip.num_frames} frames at '
-            f'{self.clip.fps:g} fps, published at {fps:g} Hz'
+            f'replaying {self.clip.source} ({self.clip.label}, {self.clip.num_frames} frames, '
+            f'published at {fps:g} Hz'
             + (f', for {self.seed_duration_s:g} s' if self.seed_duration_s else '') + ')'
             + (f'; labels {", ".join(self.control_labels)} every {value["control_period_s"]:g} s'
                if self.control_labels else ''))

@@ -90,3 +90,17 @@ def test_publishes_the_clip_at_its_rate_and_labels_on_schedule(walk):
         listener.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_a_different_rate_resamples_the_clip_keeping_its_speed(walk):
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        publisher = SeedPublisher(context=context, parameter_overrides=[Parameter('fps', value=60.0)])
+        assert publisher.clip.fps == 60.0
+        assert publisher.clip.num_frames == pytest.approx(2 * walk.num_frames, abs=2)
+        duration = (publisher.clip.num_frames - 1) / publisher.clip.fps
+        assert duration == pytest.approx((walk.num_frames - 1) / walk.fps, abs=0.02)
+        publisher.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
