@@ -280,6 +280,7 @@ class MotionSynthNode(LifecycleNode):
             self.horizons = self.frames_published = 0
             self._texts.clear()
             self._text = ('',) * self.synthesizer.num_streams
+            self._last_source = None
             self._start_ns = self.get_clock().now().nanoseconds
             self._generate()
         except Exception as error:  # noqa: BLE001 - any failure here must leave the node inactive
