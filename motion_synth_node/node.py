@@ -116,6 +116,9 @@ PARAMETERS = {
                                       constraints='read on configure')),
     'label': ('', _descriptor('current action label, changeable at run time (empty = default_label); '
                               'takes effect at the next horizon')),
+    'blend_s': (0.2, _descriptor('a horizon seeded from real input that does not start where the output '
+                                 'is eases in over this long (0 = off; jumps over 0.5 m are kept)',
+                                 low=0.0, high=10.0, constraints='read on configure')),
     'seed_timeout_s': (0.5, _descriptor('real input older than this is stale; the node then continues '
                                         'from its own output', low=0.01, high=60.0,
                                         constraints='read on configure')),
@@ -175,6 +178,7 @@ class NodeSettings:
     generation_lead_s: float
     frame_id: str
     default_label: str
+    blend_s: float
     seed_timeout_s: float
     max_abs_position_m: float
     max_joint_speed_m_s: float
@@ -255,6 +259,7 @@ class MotionSynthNode(LifecycleNode):
                                       default_label=default_label,
                                       max_abs_position_m=settings.max_abs_position_m,
                                       max_joint_speed_m_s=settings.max_joint_speed_m_s,
+                                      blend_frames=int(round(settings.blend_s * predictor.fps)),
                                       random_seed=settings.random_seed if settings.random_seed >= 0 else None)
             label = self.get_parameter('label').value
             if label:

@@ -176,6 +176,7 @@ class Synthesizer:
     def __init__(self, predictor: MotionPredictor, num_streams: int = 1, horizon_frames: int | None = None,
                  seed_timeout_s: float = 0.5, default_label: str | None = None,
                  max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = 20.0,
+                 blend_frames: int = 6, max_blend_m: float = 0.5,
                  clock=time.monotonic, generator=None, random_seed: int | None = None):
         """Wrap ``predictor``.
 
@@ -191,6 +192,10 @@ class Synthesizer:
             max_abs_position_m: seed coordinates beyond this are rejected.
             max_joint_speed_m_s: a seed frame whose joints moved faster than this
                 since the previous one starts a new seed track (the buffer restarts).
+            blend_frames: when a horizon seeded from real input does not start where the
+                previous output ended, its first frames take the difference out gradually
+                over this many frames (0 = off), so the motion stays continuous.
+            max_blend_m: a larger difference (any joint) is a real jump: not blended.
             clock: monotonic clock (s) for freshness, injectable for tests.
             generator: optional torch.Generator passed to ``predict``.
             random_seed: if given (and no ``generator``), a torch.Generator on the
@@ -210,6 +215,8 @@ class Synthesizer:
         self.predictor = predictor
         self.horizon_frames = horizon_frames
         self.seed_timeout_s = float(seed_timeout_s)
+        self.blend_frames = max(0, min(int(blend_frames), horizon_frames))
+        self.max_blend_m = float(max_blend_m)
         self.clock = clock
         if generator is None and random_seed is not None:
             import torch
@@ -321,6 +328,7 @@ class Synthesizer:
         predictor = self.predictor
         with self._lock:
             seeds, sources = [], []
+            previous = np.stack([state.history[-2:] for state in self._streams])   # (N, 2, J, 3) output end
             for state in self._streams:
                 if self._is_fresh(state, now):
                     seeds.append(state.seeds.window(predictor.seed_frames, predictor.fps))
@@ -337,7 +345,10 @@ class Synthesizer:
         expected = (self.num_streams, predictor.future_frames, predictor.skeleton.num_joints, 3)
         if future.shape != expected:
             raise RuntimeError(f'predictor {predictor.name!r} returned {future.shape}, expected {expected}')
-        frames = future[:, :self.horizon_frames]                        # (N, H, J, 3)
+        frames = future[:, :self.horizon_frames].copy()                 # (N, H, J, 3)
+        for index, source in enumerate(sources):
+            if source == SOURCE_INPUT and self.blend_frames and self._streams[index].started:
+                self._blend(frames[index], previous[index])
         with self._lock:
             for index, state in enumerate(self._streams):
                 timeline = np.concatenate([seed[index], frames[index]], axis=0)
@@ -347,6 +358,15 @@ class Synthesizer:
                        seeds=seed, inference_s=inference_s)
 
     # -- helpers ------------------------------------------------------------------------------------
+    def _blend(self, frames: np.ndarray, previous: np.ndarray):
+        """Ease (H, J, 3) ``frames`` in from the previous output's end (2, J, 3), in place."""
+        expected = 2.0 * previous[-1] - previous[-2]              # the previous motion, one frame on
+        offset = expected - frames[0]                             # (J, 3)
+        if np.linalg.norm(offset, axis=-1).max() > self.max_blend_m:
+            return
+        weights = 1.0 - np.arange(self.blend_frames, dtype=np.float32) / self.blend_frames   # 1 ... 1/B
+        frames[:self.blend_frames] += weights[:, None, None] * offset[None]
+
     def _label_control(self, label) -> np.ndarray:
         if not isinstance(label, str) or label not in self.predictor.label_names:
             raise InputRejected('unknown_label', f'unknown label {label!r}; valid labels: '

@@ -306,3 +306,28 @@ def test_a_jump_in_the_input_starts_a_new_seed_track():
     window = synth.next_horizon().seeds[0]
     assert window[:, 0, 0].min() >= 40.0 - 1e-5          # nothing of the old track is interpolated in
     np.testing.assert_allclose(window[-1], teleported[4], atol=1e-5)
+
+
+def test_a_small_mismatch_at_the_start_of_an_input_horizon_is_eased_in():
+    synth, _, _ = make(blend_frames=6)
+    previous = synth.next_horizon().frames[0]              # feedback output ends at x = x_end
+    x_end = previous[-1, 0, 0]
+    real = walk_window(start_x=x_end - 0.2 - 29 / FPS)       # real input ends 0.2 m behind the output
+    for index, frame in enumerate(real):
+        synth.push_seed(frame, stamp=50.0 + index / FPS)
+    frames = synth.next_horizon().frames[0]
+    steps = np.diff(np.concatenate([previous[-1:, 0, 0], frames[:, 0, 0]]))
+    assert steps[0] == pytest.approx(1.0 / FPS, abs=1e-5)    # no jump where the horizons meet
+    raw_first = real[-1, 0, 0] + 1.0 / FPS
+    assert frames[6:, 0, 0] == pytest.approx(raw_first + np.arange(6, 30) / FPS, abs=1e-5)  # the model's
+    assert np.all(np.abs(steps) < 0.2)
+
+
+def test_a_large_mismatch_is_a_real_jump_and_not_blended():
+    synth, _, _ = make(blend_frames=6, max_blend_m=0.5)
+    synth.next_horizon()
+    real = walk_window(start_x=10.0)
+    for index, frame in enumerate(real):
+        synth.push_seed(frame, stamp=50.0 + index / FPS)
+    frames = synth.next_horizon().frames[0]
+    assert frames[0, 0, 0] == pytest.approx(real[-1, 0, 0] + 1.0 / FPS, abs=1e-5)
