@@ -13,7 +13,8 @@
     horizon_s: 1.0              # seconds of each prediction played (<= the model's horizon)
     generation_lead_s: 0.25     # generate the next horizon when this much queued motion is left
     seed_timeout_s: 0.5         # input older than this is stale: continue from own output
-    blend_s: 0.2                # ease a horizon seeded from input in from where the output is (0 = off)
+    blend_s: 0.3                # ease a horizon seeded from input in from where the output is (0 = off)
+    max_blend_m: 2.0            # a larger mismatch is a real jump: not blended
     # frames and control
     frame_id: world             # output frame; seeds must carry it (or an empty frame_id)
     default_label: walk         # label on start-up ('' = walk if the model has it, else its first label)

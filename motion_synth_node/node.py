@@ -116,9 +116,11 @@ PARAMETERS = {
                                       constraints='read on configure')),
     'label': ('', _descriptor('current action label, changeable at run time (empty = default_label); '
                               'takes effect at the next horizon')),
-    'blend_s': (0.2, _descriptor('a horizon seeded from real input that does not start where the output '
-                                 'is eases in over this long (0 = off; jumps over 0.5 m are kept)',
-                                 low=0.0, high=10.0, constraints='read on configure')),
+    'blend_s': (0.3, _descriptor('a horizon seeded from real input that does not start where the output '
+                                 'is eases in over this long (0 = off)', low=0.0, high=10.0,
+                                 constraints='read on configure')),
+    'max_blend_m': (2.0, _descriptor('a larger mismatch (any joint) is a real jump and is not blended',
+                                     low=0.0, high=1000.0, constraints='read on configure')),
     'seed_timeout_s': (0.5, _descriptor('real input older than this is stale; the node then continues '
                                         'from its own output', low=0.01, high=60.0,
                                         constraints='read on configure')),
@@ -179,6 +181,7 @@ class NodeSettings:
     frame_id: str
     default_label: str
     blend_s: float
+    max_blend_m: float
     seed_timeout_s: float
     max_abs_position_m: float
     max_joint_speed_m_s: float
@@ -260,6 +263,7 @@ class MotionSynthNode(LifecycleNode):
                                       max_abs_position_m=settings.max_abs_position_m,
                                       max_joint_speed_m_s=settings.max_joint_speed_m_s,
                                       blend_frames=int(round(settings.blend_s * predictor.fps)),
+                                      max_blend_m=settings.max_blend_m,
                                       random_seed=settings.random_seed if settings.random_seed >= 0 else None)
             label = self.get_parameter('label').value
             if label:

@@ -176,7 +176,7 @@ class Synthesizer:
     def __init__(self, predictor: MotionPredictor, num_streams: int = 1, horizon_frames: int | None = None,
                  seed_timeout_s: float = 0.5, default_label: str | None = None,
                  max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = 20.0,
-                 blend_frames: int = 6, max_blend_m: float = 0.5,
+                 blend_frames: int = 9, max_blend_m: float = 2.0,
                  clock=time.monotonic, generator=None, random_seed: int | None = None):
         """Wrap ``predictor``.
 
