@@ -13,6 +13,7 @@
     horizon_s: 1.0              # seconds of each prediction played (<= the model's horizon)
     generation_lead_s: 0.25     # generate the next horizon when this much queued motion is left
     seed_timeout_s: 0.5         # input older than this is stale: continue from own output
+    latency_compensation: true  # skip the predicted past of input horizons (needs horizon_s < model horizon)
     blend_s: 0.3                # ease a horizon seeded from input in from where the output is (0 = off)
     max_blend_m: 2.0            # a larger mismatch is a real jump: not blended
     # frames and control

@@ -121,6 +121,9 @@ PARAMETERS = {
                                  constraints='read on configure')),
     'max_blend_m': (2.0, _descriptor('a larger mismatch (any joint) is a real jump and is not blended',
                                      low=0.0, high=1000.0, constraints='read on configure')),
+    'latency_compensation': (True, _descriptor(
+        'skip the predicted past: a horizon seeded from input starts at the moment it is shown (needs '
+        "horizon_s below the model's horizon, e.g. 0.5)", constraints='read on configure')),
     'seed_timeout_s': (0.5, _descriptor('real input older than this is stale; the node then continues '
                                         'from its own output', low=0.01, high=60.0,
                                         constraints='read on configure')),
@@ -181,6 +184,7 @@ class NodeSettings:
     frame_id: str
     default_label: str
     blend_s: float
+    latency_compensation: bool
     max_blend_m: float
     seed_timeout_s: float
     max_abs_position_m: float
@@ -446,8 +450,10 @@ class MotionSynthNode(LifecycleNode):
             synthesizer, playback, settings = self.synthesizer, self.playback, self.settings
             if synthesizer is None or playback is None:
                 return
-            horizon = synthesizer.next_horizon()
-            start_frame = self.frames_published + int(round(playback.remaining_s * settings.fps))
+            remaining_s = playback.remaining_s
+            play_at = time.monotonic() + remaining_s if settings.latency_compensation else None
+            horizon = synthesizer.next_horizon(play_at=play_at)
+            start_frame = self.frames_published + int(round(remaining_s * settings.fps))
             playback.append(horizon.frames)
             self.horizons += 1
             self.last_horizon = horizon

@@ -146,6 +146,7 @@ class Horizon:
         labels: N label names, or None for a blended control.
         seeds: (N, T_s, J, 3) the seed windows given to the predictor.
         inference_s: wall time of the batched predict call.
+        skipped: N prediction frames skipped to compensate latency (input streams).
 
     """
 
@@ -155,6 +156,7 @@ class Horizon:
     labels: tuple[str | None, ...]
     seeds: np.ndarray
     inference_s: float
+    skipped: tuple[int, ...] = ()
 
 
 class _Stream:
@@ -322,11 +324,27 @@ class Synthesizer:
                 state.started = False
 
     # -- generation ---------------------------------------------------------------------------------
-    def next_horizon(self, now: float | None = None) -> Horizon:
-        """Generate the next H frames of every stream in one batched predict call."""
+    def next_horizon(self, now: float | None = None, play_at: float | None = None) -> Horizon:
+        """Generate the next H frames of every stream in one batched predict call.
+
+        Args:
+            now: the clock's time (default: ``clock()``), for input freshness.
+            play_at: when (same clock) the first frame will be shown. For a stream
+                seeded from real input, prediction frames for moments already past
+                by then are skipped (as far as the model's T_f - H spare frames
+                allow), so the output shows the predicted present, not the past.
+
+        """
         now = self.clock() if now is None else now
         predictor = self.predictor
+        spare = predictor.future_frames - self.horizon_frames
         with self._lock:
+            skips = [0] * self.num_streams
+            if play_at is not None and spare:
+                for index, state in enumerate(self._streams):
+                    if self._is_fresh(state, now):
+                        late = int(round((play_at - state.seeds.latest_received) * predictor.fps)) - 1
+                        skips[index] = min(max(late, 0), spare)
             seeds, sources = [], []
             previous = np.stack([state.history[-2:] for state in self._streams])   # (N, 2, J, 3) output end
             for state in self._streams:
@@ -345,17 +363,18 @@ class Synthesizer:
         expected = (self.num_streams, predictor.future_frames, predictor.skeleton.num_joints, 3)
         if future.shape != expected:
             raise RuntimeError(f'predictor {predictor.name!r} returned {future.shape}, expected {expected}')
-        frames = future[:, :self.horizon_frames].copy()                 # (N, H, J, 3)
+        frames = np.stack([future[index, skip:skip + self.horizon_frames]
+                           for index, skip in enumerate(skips)])                 # (N, H, J, 3)
         for index, source in enumerate(sources):
             if source == SOURCE_INPUT and self.blend_frames and self._streams[index].started:
                 self._blend(frames[index], previous[index])
         with self._lock:
             for index, state in enumerate(self._streams):
-                timeline = np.concatenate([seed[index], frames[index]], axis=0)
+                timeline = np.concatenate([seed[index], future[index, :skips[index]], frames[index]], axis=0)
                 state.history = timeline[-predictor.seed_frames:].copy()
                 state.started = True
         return Horizon(frames=frames, sources=tuple(sources), controls=controls, labels=labels,
-                       seeds=seed, inference_s=inference_s)
+                       seeds=seed, inference_s=inference_s, skipped=tuple(skips))
 
     # -- helpers ------------------------------------------------------------------------------------
     def _blend(self, frames: np.ndarray, previous: np.ndarray):

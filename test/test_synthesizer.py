@@ -331,3 +331,19 @@ def test_a_large_mismatch_is_a_real_jump_and_not_blended():
         synth.push_seed(frame, stamp=50.0 + index / FPS)
     frames = synth.next_horizon().frames[0]
     assert frames[0, 0, 0] == pytest.approx(real[-1, 0, 0] + 1.0 / FPS, abs=1e-5)
+
+
+def test_latency_compensation_skips_the_predicted_past_of_an_input_horizon():
+    synth, _, clock = make(horizon_frames=20)
+    real = walk_window(start_x=0.0)                         # 1 m/s
+    for index, frame in enumerate(real):
+        synth.push_seed(frame, stamp=index / FPS, received=clock.now)
+    horizon = synth.next_horizon(play_at=clock.now + 0.3)  # shown 0.3 s after the last input arrived
+    assert horizon.skipped == (8,)
+    assert horizon.frames[0, 0, 0, 0] == pytest.approx(real[-1, 0, 0] + 9 / FPS, abs=1e-5)
+    assert horizon.frames.shape[1] == 20
+    late = synth.next_horizon(play_at=clock.now + 5.0)     # at most the T_f - H spare frames
+    assert late.skipped == (10,)
+    synth.reset()
+    clock.now += 10.0                                       # stale input: feedback is never skipped
+    assert synth.next_horizon(play_at=clock.now + 0.3).skipped == (0,)
