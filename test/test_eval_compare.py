@@ -63,4 +63,6 @@ def test_one_command_trains_evaluates_and_reports(tmp_path, capsys):
     assert main(['compare', str(path), '--skip-existing']) == 0
     assert 'lstm seed 0: ' in capsys.readouterr().out
     steps = json.loads((out / 'compare.json').read_text())['steps']
-    assert [step['what'] for step in steps] == ['evaluate', 'report']
+    assert [step['what'] for step in steps] == [step['what'] for step in log['steps']]
+    assert [step.get('reused', False) for step in steps] == [True, True, False, False]
+    assert steps[0]['seconds'] == log['steps'][0]['seconds']  # the measured training time is kept

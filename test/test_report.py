@@ -34,7 +34,8 @@ def _paper_like():
 def test_verdicts_agree_when_the_numbers_say_so():
     verdicts = report.check_claims(_paper_like())
     assert len(verdicts) == 6
-    assert [v.verdict for v in verdicts] == ['agrees'] * 6
+    assert all(v.verdict.startswith('agrees') for v in verdicts), [v.verdict for v in verdicts]
+    assert verdicts[2].verdict == 'agrees; 5 of 5 differences beyond the seed spread'
     assert 'energy ratio after 30 s: 0.05' in verdicts[1].markdown()
 
 

@@ -86,11 +86,13 @@ def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: 
     out = Path(out or config['out'])
     log = {'config': str(config_path), 'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
            'steps': []}
+    previous = _read_log(out)
     checkpoints = list(config.get('checkpoints') or [])  # already trained: evaluated as they are
     for name, seed, checkpoint, command in train_commands(config, out):
         checkpoints.append(f'{name}={checkpoint}')
         if skip_existing and checkpoint.is_file():
             print(f'[compare] {name} seed {seed}: {checkpoint} exists, not retrained')
+            log['steps'].append(_reused_step(previous, f'train {name} seed {seed}', command, checkpoint))
             continue
         print('[compare] ' + ' '.join(command[1:]))
         if dry_run:
@@ -100,6 +102,7 @@ def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: 
         seconds = time.perf_counter() - start
         log['steps'].append({'what': f'train {name} seed {seed}', 'command': command[1:], 'seconds': seconds,
                              'returncode': finished.returncode})
+        _write_log(out, log)
         if finished.returncode != 0:
             print(f'[compare] training {name} seed {seed} failed (exit {finished.returncode})',
                   file=sys.stderr)
@@ -129,13 +132,36 @@ def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: 
         code = cli_main(arguments)
         log['steps'].append({'what': what, 'command': ['motion-synth', *arguments],
                              'seconds': time.perf_counter() - start, 'returncode': code})
+        _write_log(out, log)
         if code:
             _write_log(out, log)
             return code
     if not dry_run:
-        log['total_seconds'] = sum(step['seconds'] for step in log['steps'])
+        log['total_seconds'] = sum(step['seconds'] or 0.0 for step in log['steps'])
         _write_log(out, log)
     return 0
+
+
+def _reused_step(previous: list, what: str, command: list, checkpoint: Path) -> dict:
+    """Return the log entry of a training that is reused: its earlier measured time if known."""
+    for step in reversed(previous):
+        if step.get('what') == what and step.get('returncode') == 0:
+            return {**step, 'reused': True}
+    step = {'what': what, 'command': command[1:], 'seconds': None, 'returncode': 0, 'reused': True}
+    try:  # the trainer's own record of its wall time
+        step['seconds'] = float(json.loads((checkpoint.parent / 'summary.json').read_text())['wall_s'])
+        step['seconds_from'] = 'summary.json'
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return step
+
+
+def _read_log(out: Path) -> list:
+    """Return the steps of an earlier run's compare.json (reused trainings keep their time)."""
+    try:
+        return list(json.loads((out / 'compare.json').read_text()).get('steps', []))
+    except (OSError, ValueError, AttributeError):
+        return []
 
 
 def _write_log(out: Path, log: dict):

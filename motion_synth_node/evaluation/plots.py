@@ -121,9 +121,11 @@ def pose_strip_figure(path, rows: dict, skeleton: Skeleton, fps: float, seconds:
             _draw_pose(axis, motion[frame], skeleton, column * spacing, colour)
             axis.text(column * spacing, -0.12, f'{frame / fps:.1f}s', ha='center', va='top', fontsize=7)
         axis.set_ylabel(name, fontsize=8, rotation=0, ha='right', va='center')
+        axis.axhline(0.0, color='lightgrey', linewidth=0.8, zorder=0)  # the ground
+        low, high = _height_range(motion[picks])
         axis.set_aspect('equal')
         axis.set_xlim(-0.6, (poses - 1) * spacing + 0.6)
-        axis.set_ylim(-0.25, 2.0)
+        axis.set_ylim(low - 0.15, high)
         axis.set_xticks([])
         axis.set_yticks([])
         for spine in axis.spines.values():
@@ -145,6 +147,7 @@ def animation_gif(path, motion: np.ndarray, skeleton: Skeleton, fps: float, titl
     plt = _pyplot()
     figure, axis = plt.subplots(figsize=(3.2 if truth is None else 4.8, 3.2), dpi=60)
     frames = list(range(0, len(motion), every))
+    low, high = _height_range(motion if truth is None else np.concatenate([motion, truth]))
 
     def draw(index):
         axis.clear()
@@ -153,7 +156,7 @@ def animation_gif(path, motion: np.ndarray, skeleton: Skeleton, fps: float, titl
             _draw_pose(axis, truth[frames[index] % len(truth)], skeleton, 1.2, 'grey', linewidth=2.5)
         axis.axhline(0.0, color='lightgrey', linewidth=1)
         axis.set_xlim(-0.9, 0.9 if truth is None else 2.1)
-        axis.set_ylim(-0.1, 1.9)
+        axis.set_ylim(low - 0.1, high)
         axis.set_aspect('equal')
         axis.set_xticks([])
         axis.set_yticks([])
@@ -165,6 +168,13 @@ def animation_gif(path, motion: np.ndarray, skeleton: Skeleton, fps: float, titl
     animation.save(str(path), writer=PillowWriter(fps=max(1, int(round(fps / every)))))
     plt.close(figure)
     return path
+
+
+def _height_range(poses: np.ndarray) -> tuple[float, float]:
+    """Return (low, high) z limits covering poses (..., J, 3) and the ground, at least 2 m tall."""
+    low = min(0.0, float(np.min(poses[..., 2])))
+    high = max(low + 2.0, float(np.max(poses[..., 2])) + 0.1)
+    return low, high
 
 
 def _save(figure, path) -> Path:

@@ -155,44 +155,50 @@ class Verdict:
     def markdown(self) -> str:
         """Return the claim as a Markdown list item."""
         evidence = ''.join(f'\n  - {line}' for line in self.evidence)
-        return f'- **{self.verdict.upper()}** — {self.claim}{evidence}'
+        head, _, detail = self.verdict.partition(';')
+        detail = f' ({detail.strip()})' if detail else ''
+        return f'- **{head.upper()}**{detail} — {self.claim}{evidence}'
 
 
-def _versus(groups: dict, model: str, other: str, key: str, better: str) -> tuple[bool | None, str]:
-    """Compare ``model`` with ``other`` on one metric: (model better?, evidence line)."""
+def _versus(groups: dict, model: str, other: str, key: str,
+            better: str) -> tuple[bool | None, bool, str]:
+    """Compare ``model`` with ``other`` on one metric: (model better?, beyond the seed spread?, evidence)."""
     mean_a, std_a = _stat(groups[model], key)
     mean_b, std_b = _stat(groups[other], key)
     if mean_a is None or mean_b is None:
-        return None, f'{key}: not measured'
+        return None, False, f'{key}: not measured'
     wins = _score(mean_a, better) < _score(mean_b, better)
     spread = (std_a or 0.0) + (std_b or 0.0)
+    clear = std_a is not None and std_b is not None and abs(mean_a - mean_b) > spread
     if std_a is None and std_b is None:
         note = 'single runs, no seed spread'
-    elif abs(mean_a - mean_b) > spread:
-        note = 'difference larger than the seed spread'
     else:
-        note = 'within the seed spread'
-    return wins, (f'{key}: {display(model)} {format_stat(mean_a, std_a)} vs {display(other)} '
-                  f'{format_stat(mean_b, std_b)} ({"better" if wins else "worse"}; {note})')
+        note = 'difference larger than the seed spread' if clear else 'within the seed spread'
+    return wins, clear, (f'{key}: {display(model)} {format_stat(mean_a, std_a)} vs {display(other)} '
+                         f'{format_stat(mean_b, std_b)} ({"better" if wins else "worse"}; {note})')
 
 
 def _majority(groups, model, other, checks) -> tuple[str, list[str]]:
     results = [_versus(groups, model, other, key, better) for key, better in checks]
-    wins = [win for win, _ in results if win is not None]
-    evidence = [line for _, line in results]
-    if not wins:
+    measured = [(win, clear) for win, clear, _ in results if win is not None]
+    evidence = [line for _, _, line in results]
+    if not measured:
         return 'not tested', evidence
-    share = sum(wins) / len(wins)
+    share = sum(win for win, _ in measured) / len(measured)
     verdict = 'agrees' if share > 0.5 else 'disagrees' if share < 0.5 else 'mixed'
     if 0 < share < 1 and verdict != 'mixed':
         verdict += ' (mostly)'
+    clear = sum(c for _, c in measured)
+    verdict += f'; {clear} of {len(measured)} differences beyond the seed spread'
     return verdict, evidence
 
 
 def check_claims(groups: dict) -> list[Verdict]:
     """Check the paper's claims (Section III-C, Figs. 1-2) against aggregated results."""
     verdicts = []
-    learned = [name for name in groups if name != ZERO_VELOCITY]
+    # claims compare the model kinds trained alike; other groups (e.g. the shipped default, trained
+    # with another budget) are shown in the tables but not ranked here
+    learned = [name for name in groups if name in (PAPER_MODEL, NO_ATTENTION, NO_SKEL_BLEND, LSTM)]
 
     def missing(*names):
         absent = [display(n) for n in names if n not in groups]
@@ -417,7 +423,18 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         'Each verdict below is computed from the table above (see `motion_synth_node/evaluation/report.py`).',
         '',
     ]
-    lines += [verdict.markdown() for verdict in check_claims(groups)]
+    others = [display(g) for g in groups if g not in DISPLAY_NAMES or g == 'default']
+    if others:
+        lines += [f'Ranked among the model kinds trained alike; not ranked: {", ".join(others)}.', '']
+    verdicts = check_claims(groups)
+    counts = {}
+    for verdict in verdicts:
+        key = verdict.verdict.split(';')[0].replace(' (mostly)', '')
+        counts[key] = counts.get(key, 0) + 1
+    lines += [f'In short: of {len(verdicts)} claims, our numbers '
+              + ', '.join(f'{kind[:-1]} with {n}' if kind in ('agrees', 'disagrees') else f'{n} {kind}'
+                          for kind, n in counts.items()) + '.', '']
+    lines += [verdict.markdown() for verdict in verdicts]
     lines += ['', '## Figures', '', '### Mean joint angle over 70 frames (style of Fig. 2)', '',
               '![mean angle](mean_angle.png)', '', '### Motion energy over 30 s', '',
               '![energy](energy.png)', '']
