@@ -296,6 +296,21 @@ def test_label_change_changes_the_motion_within_one_horizon(node, client, walk):
     client.label.publish(String(data='walk'))
 
 
+def test_a_control_vector_blends_labels_from_the_next_horizon(node, client):
+    from motion_synth_node.synthesizer import load_synthesis_predictor
+
+    labels = load_synthesis_predictor(CHECKPOINT).label_names
+    weights = [0.0] * len(labels)
+    weights[labels.index('walk')], weights[labels.index('run')] = 1.0, 3.0
+    sent = time.monotonic()
+    client.vector.publish(Float32MultiArray(data=weights))
+    trajectory_time = client.wait_for('synthesized/trajectory', since=sent, timeout=3.0)[0][0]
+    markers = client.wait_for('synthesized/markers', since=trajectory_time + 0.5)[-1][1].markers
+    assert markers[2].text == 'run 0.75 + walk 0.25'
+    client.label.publish(String(data='walk'))
+    client.wait_for('synthesized/trajectory', since=time.monotonic(), timeout=3.0)
+
+
 def test_bad_messages_are_dropped_with_throttled_warnings_and_output_stays_on_time(node, client, walk):
     joints = walk.skeleton.num_joints
     names = ros_convert.joint_state_names(walk.skeleton)
@@ -446,5 +461,24 @@ def test_several_streams_share_one_node_each_on_its_own_topics(tmp_path, client,
         assert '2 stream(s)' in log and 'alice: label -> run' in log and 'bob: seeding from real input' in log
         for subscription in subscriptions:
             client.node.destroy_subscription(subscription)
+    finally:
+        assert stop(process) == 0
+
+
+def test_without_autostart_the_node_waits_for_a_lifecycle_manager(tmp_path, client):
+    process = start_node(tmp_path / 'manual.log', '-p', 'autostart:=false')
+    try:
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            try:
+                state = lifecycle_state(client)
+                break
+            except AssertionError:
+                continue
+        assert state == State.PRIMARY_STATE_UNCONFIGURED
+        assert not client.collect('synthesized/pose_array', 0.5)
+        change_state(client, Transition.TRANSITION_CONFIGURE)
+        change_state(client, Transition.TRANSITION_ACTIVATE)
+        client.wait_for('synthesized/pose_array', since=time.monotonic(), timeout=10.0)
     finally:
         assert stop(process) == 0
