@@ -193,13 +193,33 @@ def run_evaluate(args) -> int:
             check_compatible(predictor, data, source)
             progress.set_description(f'evaluate {run_name}')
             result = evaluate_predictor(predictor, data, recognizer, references, config, progress=progress)
-            runs.append({'group': group, 'name': run_name, 'kind': kind, 'source': source, **result})
+            runs.append({'group': group, 'name': run_name, 'kind': kind, 'source': source,
+                         'checkpoint': checkpoint_info(predictor, source), **result})
     command = args.command_line or 'motion-synth ' + ' '.join(shlex.quote(arg) for arg in sys.argv[1:])
     path = write_results(out, runs, data, references, config,
                          extra={'recognizer_file': str(recognizer_path), 'command': command})
     print(f'results: {path}')
     _print_summary(runs, f'{max(config.long_seconds):g}s')
     return 0
+
+
+def checkpoint_info(predictor, source: str) -> dict:
+    """Return what identifies an evaluated checkpoint: file digest, training steps and seed, code revision."""
+    import hashlib
+    meta = getattr(predictor, 'metadata', None)
+    if not isinstance(meta, dict) or source.startswith('baseline:'):
+        return {}
+    training = (meta.get('train_config') or {}).get('training') or {}
+    info = {'kind': meta.get('kind'), 'code_revision': meta.get('code_revision'),
+            'steps': training.get('steps'), 'seed': training.get('seed')}
+    if source == 'default':
+        from motion_synth_node.checkpoint import default_checkpoint_path
+        source = str(default_checkpoint_path())
+    try:
+        info['sha256'] = hashlib.sha256(Path(source).read_bytes()).hexdigest()[:16]
+    except OSError:
+        pass
+    return info
 
 
 def _run_label(path: Path) -> str:

@@ -443,9 +443,13 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
                   f'![{seconds} s poses]({name})', '']
     lines += ['### Animations (10 s generation, real clip in grey)', '']
     lines += [f'- {display(group)}: ![{group}]({name})' for group, name in animations]
-    lines += ['', '## Runs', '', '| model | run | source |', '|---|---|---|']
-    lines += [f'| {display(run["group"])} | {run["name"]} | `{run.get("source", "")}` |'
-              for run in document['runs']]
+    lines += ['', '## Runs', '', '| model | run | source | training steps | seed | code revision | sha256 |',
+              '|---|---|---|---|---|---|---|']
+    for run in document['runs']:
+        info = run.get('checkpoint') or {}
+        cells = [info.get(key) for key in ('steps', 'seed', 'code_revision', 'sha256')]
+        lines.append(f'| {display(run["group"])} | {run["name"]} | `{run.get("source", "")}` | '
+                     + ' | '.join('–' if cell is None else str(cell) for cell in cells) + ' |')
     lines.append('')
     path = out_dir / 'report.md'
     path.write_text('\n'.join(lines))
