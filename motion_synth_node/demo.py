@@ -267,7 +267,8 @@ def write_gif(path: Path, frames, schedule, skeleton, fps: float = 10.0, stream_
     start = frames[0][0]
     figure = plt.figure(figsize=(4.0, 4.0), dpi=72)
     axes = figure.add_subplot(projection='3d')
-    axes.set_box_aspect((1, 1, 1))
+    figure.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.92)
+    axes.set_box_aspect((1, 1, 1), zoom=1.25)
     left = {pair[0] for pair in skeleton.mirror_pairs}
     right = {pair[1] for pair in skeleton.mirror_pairs}
     colors = ['tab:blue' if child in left else 'tab:orange' if child in right else '0.25'
