@@ -191,3 +191,15 @@ def test_evaluate_command_refuses_bad_input_clearly(tmp_path, capsys):
     assert main(['evaluate', '--baseline', 'zero_velocity', '--data', DATA, '--config', str(bad),
                  '--out', str(tmp_path / 'r')]) == 1
     assert 'max_windows must be a positive integer' in capsys.readouterr().err
+
+
+def test_evaluate_reads_a_prepared_dataset_directory(tmp_path):
+    from motion_synth_node.data.prepared import prepare_dataset
+    prepare_dataset(DATA, progress=False).save(tmp_path / 'prepared')  # K = 2: 60 future frames
+    out = tmp_path / 'results'
+    assert main(['evaluate', '--baseline', 'zero_velocity', '--dataset', str(tmp_path / 'prepared'),
+                 '--config', QUICK, '--out', str(out), '--no-progress']) == 0
+    document = json.loads((out / 'results.json').read_text())
+    assert document['data']['window_frames'] == 90
+    # the Fig. 2 curve stops where the ground truth does
+    assert len(document['groups']['zero_velocity']['curves']['mean_angle_truth']) == 60

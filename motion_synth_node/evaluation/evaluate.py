@@ -276,7 +276,7 @@ def _sample_label(data: EvalData, config: EvalConfig) -> int:
     present = [data.label_names[k] for k in np.unique(data.reference_labels)]
     if config.sample_label is not None:
         if config.sample_label not in present:
-            raise ConfigError(f'sample_label {config.sample_label!r} has no held-out windows; '
+            raise ConfigError(f'sample_label {config.sample_label!r} has no reference windows; '
                               f'labels there: {present}')
         return data.label_names.index(config.sample_label)
     return data.label_names.index('walk' if 'walk' in present else present[0])
