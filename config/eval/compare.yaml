@@ -30,5 +30,4 @@ evaluation:
   config: config/eval/default.yaml
   set: {}
 report:
-  out: results/compare/report
   title: 'Comparison: Attention WGAN-GP, ablations, LSTM and zero-velocity (3 seeds each)'
