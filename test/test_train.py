@@ -200,3 +200,22 @@ def test_bad_configs_are_refused_with_the_key_named(tmp_path, capsys):
     assert main(['train', str(DEFAULT), '--out', str(tmp_path / 'none'), '--resume', '--no-progress',
                  *_sets(*TINY)]) == 1
     assert 'no ' in capsys.readouterr().err
+
+
+def test_event_files_are_valid_tfrecords(tmp_path):
+    from motion_synth_node.training.events import EventWriter, crc32c, encode_event
+
+    assert crc32c(b'123456789') == 0xE3069283            # the CRC-32C check value
+    writer = EventWriter(tmp_path)
+    writer.add_scalars(7, {'loss/x': 1.5})
+    writer.close()
+    records = read_records(writer.path)
+    assert len(records) == 2 and b'brain.Event:2' in records[0]
+    # step 7 as varint field 2, tag and float 1.5 inside the summary
+    assert b'\x10\x07' in records[1] and b'loss/x' in records[1] and b'\x15\x00\x00\xc0\x3f' in records[1]
+    assert encode_event(0.0, 300)[9:12] == b'\x10\xac\x02'
+    damaged = bytearray(writer.path.read_bytes())
+    damaged[-6] ^= 1
+    writer.path.write_bytes(bytes(damaged))
+    with pytest.raises(ValueError, match='checksum'):
+        read_records(writer.path)
