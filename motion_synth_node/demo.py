@@ -149,7 +149,9 @@ def run_demo(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     labels = [label.strip() for label in args.labels.split(',') if label.strip()]
     node_args = ['--ros-args', '-p', f'checkpoint:={args.checkpoint}'] if args.checkpoint else []
-    seed_args = ['--ros-args', '-p', 'label:=walk', '-p', f'seed_duration_s:={args.seed_seconds}']
+    # start the clip once both the node and this client are matched (DDS drops earlier messages)
+    seed_args = ['--ros-args', '-p', 'label:=walk', '-p', f'seed_duration_s:={args.seed_seconds}',
+                 '-p', 'min_subscribers:=2']
     listener = StreamListener()
     node = _start(executable('motion_synth_node') + node_args, out / 'node.log')
     seeder = None

@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseArray
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -120,11 +120,15 @@ class SeedPublisher(Node):
         declare('control_period_s', 5.0, ParameterDescriptor(
             description='seconds between control labels', floating_point_range=_float_range(0.1, 1e6)))
         declare('control_topic', 'control_label', ParameterDescriptor(description='control label topic'))
+        declare('min_subscribers', 1, ParameterDescriptor(
+            description='start the clip (and the seed_duration_s clock) once this many subscribers listen '
+                        '(0 = at once); DDS drops what is published before a subscriber is matched',
+            integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]))
 
         value = {name: self.get_parameter(name).value for name in (
             'clip', 'label', 'fps', 'loop', 'seed_duration_s', 'frame_id', 'publish_pose_array',
             'publish_joint_states', 'pose_array_topic', 'joint_states_topic', 'control_labels',
-            'control_period_s', 'control_topic')}
+            'control_period_s', 'control_topic', 'min_subscribers')}
         self.clip = find_clip(value['clip'], value['label'])
         if value['fps'] and abs(value['fps'] - self.clip.fps) > 1e-6:
             from motion_synth_node.data.timeline import resample
@@ -140,7 +144,8 @@ class SeedPublisher(Node):
         self.joint_publisher = (self.create_publisher(JointState, value['joint_states_topic'], qos)
                                 if value['publish_joint_states'] else None)
         self.published = 0
-        self._start = self.get_clock().now()
+        self.min_subscribers = value['min_subscribers']
+        self._start = None                       # when the first seed went out
         fps = self.clip.fps
         self.seed_timer = self.create_timer(1.0 / fps, self._publish_seed)
         self.control_labels = [label for label in value['control_labels'] if label]
@@ -155,8 +160,17 @@ class SeedPublisher(Node):
             + (f'; labels {", ".join(self.control_labels)} every {value["control_period_s"]:g} s'
                if self.control_labels else ''))
 
+    def _subscribers(self) -> int:
+        return min(publisher.get_subscription_count()
+                   for publisher in (self.pose_publisher, self.joint_publisher) if publisher is not None)
+
     def _publish_seed(self):
         now = self.get_clock().now()
+        if self._start is None:
+            if (self.pose_publisher or self.joint_publisher) and self._subscribers() < self.min_subscribers:
+                self.get_logger().info(f'waiting for {self.min_subscribers} subscriber(s)', once=True)
+                return
+            self._start = now
         if self.seed_duration_s and (now - self._start).nanoseconds * 1e-9 > self.seed_duration_s:
             self.get_logger().info(f'seed duration over after {self.published} frames; seeds stop')
             self.seed_timer.cancel()
