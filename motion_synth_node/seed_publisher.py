@@ -189,6 +189,8 @@ class SeedPublisher(Node):
         self.published += 1
 
     def _publish_control(self):
+        if self.control_publisher.get_subscription_count() < min(self.min_subscribers, 1):
+            return                                  # nobody listens yet: the schedule waits
         label = self.control_labels[self._control_index % len(self.control_labels)]
         self._control_index += 1
         self.control_publisher.publish(String(data=label))

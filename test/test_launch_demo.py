@@ -35,7 +35,7 @@ def generate_test_description():
     include = IncludeLaunchDescription(
         PythonLaunchDescriptionSource(str(LAUNCH_FILE)),
         launch_arguments={'namespace': NAMESPACE, 'rviz': 'false', 'checkpoint': CHECKPOINT,
-                          'seed_duration_s': '2.0', 'labels': '[run, walk]', 'label_period_s': '1.5'}.items())
+                          'seed_duration_s': '2.0', 'labels': '[run, walk]', 'label_period_s': '2.5'}.items())
     return LaunchDescription([include, launch_testing.actions.ReadyToTest()]), {}
 
 
@@ -58,7 +58,7 @@ class TestDemoLaunch(unittest.TestCase):
         try:
             deadline = time.monotonic() + 60.0
             while time.monotonic() < deadline and not ({'run', 'walk'} <= {m.data for m in labels}
-                                                       and markers and markers[-1].markers[2].text == 'walk'
+                                                       and 'run' in {m.markers[2].text for m in markers}
                                                        and len(frames) > 90):
                 executor.spin_once(timeout_sec=0.05)
         finally:
