@@ -129,6 +129,14 @@ class Client:
     def now(self):
         return self.node.get_clock().now()
 
+    @staticmethod
+    def wait_matched(*publishers, timeout=10.0):
+        """Wait until every publisher has a subscriber (DDS drops what is published before)."""
+        deadline = time.monotonic() + timeout
+        while any(p.get_subscription_count() < 1 for p in publishers) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert all(p.get_subscription_count() >= 1 for p in publishers), 'the node did not subscribe'
+
     def call(self, kind, name, request, timeout=10.0):
         client = self.node.create_client(kind, name)
         try:
@@ -190,6 +198,7 @@ def node(tmp_path_factory, client):
     except AssertionError:
         stop(process)
         raise AssertionError('no output from the node; its log:\n' + log_path.read_text()) from None
+    client.wait_matched(client.seed_pose, client.seed_joints, client.label, client.vector)
     process.log_path = log_path
     yield process
     if process.poll() is None:
@@ -447,6 +456,7 @@ def test_several_streams_share_one_node_each_on_its_own_topics(tmp_path, client,
         while not (alice and bob) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert alice and bob, (tmp_path / 'streams.log').read_text()
+        client.wait_matched(seed, label)
         label.publish(String(data='run'))
         frames = ClipLoop(walk)
         for _ in range(60):                                 # only bob gets seeds, far away
