@@ -52,6 +52,14 @@ def test_residual_networks_start_as_zero_velocity():
         assert torch.equal(future, seed[:, -1:].expand(-1, 6, -1, -1))
 
 
+def test_extrapolating_generator_starts_as_constant_velocity():
+    seed = torch.randn(2, 10, 4, 3)
+    net = Generator(GeneratorConfig(4, 2, 10, 6, hidden=8, extrapolate=True))
+    future = net(seed, torch.eye(2))
+    steps = torch.arange(1, 7, dtype=seed.dtype)[None, :, None, None]
+    torch.testing.assert_close(future, seed[:, -1:] + steps * (seed[:, -1:] - seed[:, -2:-1]))
+
+
 def test_generator_noise_is_reproducible_with_a_torch_generator():
     net = Generator(GeneratorConfig(4, 2, 8, 8, hidden=8, residual=False))
     seed, control = torch.randn(2, 8, 4, 3), torch.eye(2)

@@ -31,6 +31,8 @@ class GeneratorConfig:
         residual: predict the change from the last seed frame (else the poses).
         velocity: with ``residual``, the network outputs per-frame velocities that are
             integrated (cumulative sum) from the last seed frame.
+        extrapolate: with ``velocity``, the velocities are corrections to the seed's last
+            velocity (the network starts as constant-velocity extrapolation, not zero velocity).
 
     """
 
@@ -45,6 +47,7 @@ class GeneratorConfig:
     noise_dim: int = 8
     residual: bool = True
     velocity: bool = True
+    extrapolate: bool = False
 
 
 class Generator(nn.Module):
@@ -57,6 +60,8 @@ class Generator(nn.Module):
         super().__init__()
         self.config = config
         c = config
+        if c.extrapolate and c.seed_frames < 2:
+            raise ValueError('extrapolate needs at least 2 seed frames')
         condition = c.num_labels + c.noise_dim
         encoder = []
         for i in range(c.layers):
@@ -92,4 +97,6 @@ class Generator(nn.Module):
         out = channels_to_motion(self.head(x), c.num_joints)                         # (B, T_f, J, 3)
         if not c.residual:
             return out
+        if c.velocity and c.extrapolate:
+            out = out + (seed[:, -1:] - seed[:, -2:-1])               # + the seed's last velocity
         return seed[:, -1:] + (out.cumsum(dim=1) if c.velocity else out)

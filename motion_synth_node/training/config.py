@@ -12,7 +12,7 @@ DEFAULTS = {
     'model': {
         'kind': 'gan',                   # gan | lstm
         'generator': {'hidden': 128, 'layers': 2, 'kernel_size': 5, 'attention': True, 'noise_dim': 8,
-                      'residual': True, 'velocity': True},
+                      'residual': True, 'velocity': True, 'extrapolate': False},
         'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
