@@ -123,16 +123,23 @@ def classification_loss(logits: torch.Tensor, control: torch.Tensor) -> torch.Te
     return -(control * F.log_softmax(logits, dim=1)).sum(dim=1).mean()
 
 
-def reconstruction_loss(prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Return the mean squared error over every coordinate (metres^2)."""
-    return ((prediction - target) ** 2).mean()
+def reconstruction_loss(prediction: torch.Tensor, target: torch.Tensor,
+                        sample_weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Return the mean squared error over every coordinate (metres^2).
+
+    ``sample_weight`` (B,) weights the per-sample means (e.g. 0 for rows without a ground truth).
+    """
+    if sample_weight is None:
+        return ((prediction - target) ** 2).mean()
+    per_sample = ((prediction - target) ** 2).flatten(1).mean(dim=1)
+    return (per_sample * sample_weight).sum() / sample_weight.sum().clamp_min(1e-12)
 
 
 def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future: torch.Tensor,
                    skeleton: Skeleton, weights: dict, logits: torch.Tensor | None = None,
                    control: torch.Tensor | None = None, target: torch.Tensor | None = None,
                    skeleton_form: str = 'length', reference: torch.Tensor | None = None,
-                   ) -> tuple[torch.Tensor, dict]:
+                   target_weight: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
     """Return L_gen = -w_adv E[D(f)] + w_skel L_skel + w_blend L_blend + w_class L_class + w_mse MSE (eq. 8).
 
     Terms whose weight is 0 (or whose input is None) are skipped.
@@ -148,6 +155,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         target: (B, T_f, J, 3) metres, the real future (for the reconstruction term), or None.
         skeleton_form: 'length' or 'vector'.
         reference: (B, 1, J, 3) metres, the skeleton-loss reference pose; default the first seed frame.
+        target_weight: (B,) per-sample weights of the reconstruction term (default all 1).
 
     Returns:
         (loss, {term name: float}).
@@ -164,6 +172,6 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
     if logits is not None and weights.get('class', 0):
         terms['class'] = classification_loss(logits, control)
     if target is not None and weights.get('reconstruction', 0):
-        terms['reconstruction'] = reconstruction_loss(future, target)
+        terms['reconstruction'] = reconstruction_loss(future, target, target_weight)
     loss = sum((weights[name] * value for name, value in terms.items()), future.new_zeros(()))
     return loss, {name: value.item() for name, value in terms.items()}

@@ -146,3 +146,10 @@ def test_gradient_penalty_weight_gradient_matches_finite_differences():
         weight[1, 2, 0] -= 2 * h
     down = penalty().item()
     assert analytic == pytest.approx((up - down) / (2 * h), rel=1e-5, abs=1e-9)
+
+
+def test_weighted_reconstruction_ignores_rows_without_ground_truth():
+    prediction = torch.zeros(3, 2, 1, 3)
+    target = torch.stack([torch.full((2, 1, 3), v) for v in (1.0, 2.0, 100.0)])
+    weight = torch.tensor([1.0, 1.0, 0.0])
+    assert reconstruction_loss(prediction, target, weight).item() == pytest.approx((1 + 4) / 2)

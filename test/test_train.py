@@ -219,3 +219,15 @@ def test_event_files_are_valid_tfrecords(tmp_path):
     writer.path.write_bytes(bytes(damaged))
     with pytest.raises(ValueError, match='checksum'):
         read_records(writer.path)
+
+
+def test_label_swapping_changes_labels_and_drops_their_reconstruction():
+    from motion_synth_node.training.objectives import swap_labels
+
+    torch.manual_seed(0)
+    control = torch.eye(5)[torch.randint(0, 5, (400,))]
+    swapped_control, swapped = swap_labels(control, 0.25)
+    assert 0.15 < swapped.float().mean() < 0.35
+    assert (swapped_control[swapped].argmax(1) != control[swapped].argmax(1)).all()
+    assert torch.equal(swapped_control[~swapped], control[~swapped])
+    assert torch.equal(swapped_control.sum(1), torch.ones(400))

@@ -41,6 +41,7 @@ DEFAULTS = {
         'betas': [0.0, 0.9],
         'rollout_windows': 2,            # k windows generated autoregressively per sample (<= dataset K)
         'detach_rollout': False,         # cut gradients between rollout windows
+        'control_swap_fraction': 0.0,    # generator rows given another label (no MSE; critic + class only)
         'seed': 0,
         'num_threads': 1,                # torch threads per process
         'log_every': 10,                 # steps between CSV / event-log rows
@@ -149,6 +150,8 @@ def _check(config: dict, where: str) -> None:
                 'checkpoint_every', 'num_threads'):
         if training[key] < 1:
             raise ConfigError(f'{where}: training.{key} must be >= 1, got {training[key]}')
+    if not 0 <= training['control_swap_fraction'] <= 1:
+        raise ConfigError(f'{where}: training.control_swap_fraction must be in [0, 1]')
     if training['warmup_steps'] < 0 or training['sample_every'] < 0:
         raise ConfigError(f'{where}: training.warmup_steps and sample_every must be >= 0')
     if len(training['betas']) != 2:

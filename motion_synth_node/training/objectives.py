@@ -81,11 +81,21 @@ class GeneratorObjective(nn.Module):
         self.skeleton_form = skeleton_form
 
     def forward(self, windows: torch.Tensor, control: torch.Tensor, weights: dict, num_windows: int,
-                detach: bool = False):
-        """Return (loss, terms) for data windows (B, T_s + k T_f, J, 3) metres and control (B, L)."""
+                detach: bool = False, swap_fraction: float = 0.0):
+        """Return (loss, terms, rollout) for data windows (B, T_s + k T_f, J, 3) metres and control (B, L).
+
+        ``swap_fraction`` of the rows (when the critic or classifier is in use) get another,
+        random label: they have no ground truth (no reconstruction term) and learn the
+        requested action from the critic and the classifier alone, so the label cannot be
+        ignored in favour of the seed.
+        """
         critic, classifier = self._others
         use_critic = critic is not None and weights.get('adversarial', 0) > 0
         use_classifier = classifier is not None and weights.get('class', 0) > 0
+        target_weight = None
+        if swap_fraction > 0 and (use_critic or use_classifier):
+            control, swapped = swap_labels(control, swap_fraction)
+            target_weight = (~swapped).to(windows.dtype).repeat(num_windows)
         with frozen(critic, classifier):
             roll = rollout(self.network, windows, control, self.normalizer, self.skeleton, self.seed_frames,
                            self.future_frames, num_windows, detach)
@@ -96,5 +106,21 @@ class GeneratorObjective(nn.Module):
             # the skeleton loss compares every window with the real first seed frame of the data window
             loss, terms = generator_loss(scores, roll.seed, roll.future, self.skeleton, weights,
                                          logits=logits, control=roll.control, target=roll.target,
-                                         skeleton_form=self.skeleton_form, reference=roll.reference)
+                                         skeleton_form=self.skeleton_form, reference=roll.reference,
+                                         target_weight=target_weight)
         return loss, terms, roll
+
+
+def swap_labels(control: torch.Tensor, fraction: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Give a random ``fraction`` of the rows of one-hot ``control`` (B, L) another random label.
+
+    Returns (new control (B, L), swapped (B,) bool). Uses the global torch RNG.
+    """
+    batch, labels = control.shape
+    swapped = torch.rand(batch, device=control.device) < fraction
+    if labels < 2:
+        return control, torch.zeros_like(swapped)
+    shift = torch.randint(1, labels, (batch,), device=control.device)
+    new = (control.argmax(dim=1) + shift) % labels
+    swapped_control = torch.nn.functional.one_hot(new, labels).to(control.dtype)
+    return torch.where(swapped[:, None], swapped_control, control), swapped

@@ -194,7 +194,8 @@ class Trainer:
         for _ in range(self.config['training']['n_generator']):
             windows, control = self.sample_batch()
             loss, terms, _ = self.generator_objective(windows, control, weights, self.num_windows,
-                                                      self.config['training']['detach_rollout'])
+                                                      self.config['training']['detach_rollout'],
+                                                      self.config['training']['control_swap_fraction'])
             self.optimizers['network'].zero_grad(set_to_none=True)
             loss.backward()
             self.optimizers['network'].step()
