@@ -276,7 +276,10 @@ class Trainer:
         tensors, meta = ckpt.read_container(path)
         if meta.get('kind') != 'train_state':
             raise CheckpointError(f'{path}: not a training state file')
-        ours, theirs = _flatten(self.config), _flatten(meta['config'])
+        from motion_synth_node.training.config import DEFAULTS
+
+        # options added after the state was written count as their (behaviour-preserving) defaults
+        ours, theirs = _flatten(self.config), {**_flatten(DEFAULTS), **_flatten(meta['config'])}
         changed = sorted(key for key in set(ours) | set(theirs)
                          if ours.get(key) != theirs.get(key) and key not in RESUMABLE_CHANGES)
         if changed:
