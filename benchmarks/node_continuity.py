@@ -23,7 +23,7 @@ HERE = Path(__file__).resolve().parent
 
 def run(predictor, blend_frames, max_blend_m, seconds=20, random_seed=0):
     clock = {'now': 0.0}
-    synth = Synthesizer(predictor, blend_frames=blend_frames, max_blend_m=max_blend_m,
+    synth = Synthesizer(predictor, blend_frames=blend_frames, max_blend_m=max_blend_m, default_label='walk',
                         clock=lambda: clock['now'], random_seed=random_seed)
     frames = ClipLoop(find_clip('', 'walk'))
     fps = predictor.fps
