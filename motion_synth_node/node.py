@@ -68,7 +68,6 @@ TOPIC_PARAMETERS = {
     'markers_topic': 'synthesized/markers',
 }
 RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT, 'reliable': ReliabilityPolicy.RELIABLE}
-PREFERRED_LABEL = 'walk'   # default_label '' picks it when the model has it
 SOURCE_MESSAGES = {
     SOURCE_INPUT: 'seeding from real input',
     SOURCE_FEEDBACK: 'no fresh input: continuing from own output',
@@ -259,8 +258,7 @@ class MotionSynthNode(LifecycleNode):
             if not 1 <= horizon_frames <= predictor.future_frames:
                 raise MotionSynthError(f'horizon_s {settings.horizon_s} is beyond the model horizon of '
                                        f'{predictor.future_frames / predictor.fps:g} s')
-            default_label = settings.default_label or (PREFERRED_LABEL if PREFERRED_LABEL in
-                                                       predictor.seed_windows else None)
+            default_label = settings.default_label or None       # None: walk, else the first label
             synthesizer = Synthesizer(predictor, num_streams=len(settings.streams),
                                       horizon_frames=horizon_frames, seed_timeout_s=settings.seed_timeout_s,
                                       default_label=default_label,

@@ -26,6 +26,7 @@ from motion_synth_node.predictor import MotionPredictor
 SOURCE_INPUT = 'input'            # the latest second of real input
 SOURCE_FEEDBACK = 'feedback'      # the synthesizer's own previous output
 SOURCE_STORED = 'stored_seed'     # the predictor's stored real seed window (nothing else yet)
+PREFERRED_LABEL = 'walk'          # the default label where a model has it
 
 
 class InputRejected(ValueError):
@@ -189,8 +190,8 @@ class Synthesizer:
                 next horizon starts where these end.
             seed_timeout_s: real input older than this (by receive time) is stale and
                 the synthesizer continues from its own output.
-            default_label: initial label of every stream (default: the first label with
-                a stored seed window).
+            default_label: initial label of every stream (default: ``walk`` if the model
+                has it, else its first label with a stored seed window).
             max_abs_position_m: seed coordinates beyond this are rejected.
             max_joint_speed_m_s: a seed frame whose joints moved faster than this
                 since the previous one starts a new seed track (the buffer restarts).
@@ -228,7 +229,8 @@ class Synthesizer:
         self.generator = generator
         self._lock = threading.Lock()
         if default_label is None:
-            default_label = next(label for label in predictor.label_names if label in predictor.seed_windows)
+            default_label = PREFERRED_LABEL if PREFERRED_LABEL in predictor.seed_windows else next(
+                label for label in predictor.label_names if label in predictor.seed_windows)
         control = self._label_control(default_label)
         self.default_label = default_label
         span_s = (predictor.seed_frames + 1) / predictor.fps

@@ -249,7 +249,9 @@ def test_zero_velocity_predictor_runs_end_to_end():
     window = walk_window()
     predictor = ZeroVelocityPredictor(SKELETON, LABELS, FPS, T, T, seed_windows={'walk': window})
     synth = Synthesizer(predictor)
-    assert synth.default_label == 'walk'                 # the first label with a stored window
+    assert synth.default_label == 'walk'                 # walk where the model has it
+    other = ZeroVelocityPredictor(SKELETON, LABELS, FPS, T, T, seed_windows={'run': window})
+    assert Synthesizer(other).default_label == 'run'     # else the first label with a stored window
     horizon = synth.next_horizon()
     assert np.allclose(horizon.frames[0], window[-1])
 
