@@ -231,3 +231,21 @@ def test_label_swapping_changes_labels_and_drops_their_reconstruction():
     assert (swapped_control[swapped].argmax(1) != control[swapped].argmax(1)).all()
     assert torch.equal(swapped_control[~swapped], control[~swapped])
     assert torch.equal(swapped_control.sum(1), torch.ones(400))
+
+
+@pytest.mark.slow
+def test_default_config_reproduces_the_shipped_model(tmp_path):
+    """The issue's 'done when': the default command on a fresh checkout (about 20 min on 2 cores)."""
+    from motion_synth_node.checkpoint import default_checkpoint_path
+
+    out = tmp_path / 'default'
+    code = main(['train', str(DEFAULT), '--out', str(out), '--set', 'training.sample_every=0'])
+    assert code == 0
+    shipped = read_container(default_checkpoint_path())[1]['extra']
+    ours = read_container(out / 'model.safetensors')[1]['extra']
+    assert ours['step'] == shipped['step']
+    for key in ('val_mm_mean', 'test_mm_mean'):
+        assert ours['eval'][key] == pytest.approx(shipped['eval'][key], rel=0.2), key
+    rows = _rows(out / 'losses.csv')[-100:]
+    reconstruction = np.mean([float(r['reconstruction']) for r in rows])
+    assert reconstruction < 2 * shipped['losses']['reconstruction'] + 1e-3
