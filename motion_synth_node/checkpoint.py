@@ -189,7 +189,7 @@ def load_predictor(path=None, device: str = 'cpu', num_threads: int | None = Non
     import torch
 
     from motion_synth_node.data.normalization import Normalizer
-    from motion_synth_node.predictor import NetworkPredictor
+    from motion_synth_node.predictor import GANPredictor, LSTMPredictor
     from motion_synth_node.skeleton import Skeleton
 
     path = Path(path) if path is not None else default_checkpoint_path()
@@ -205,8 +205,9 @@ def load_predictor(path=None, device: str = 'cpu', num_threads: int | None = Non
         network.load_state_dict(weights, strict=True)
         windows = tensors['seed_windows'].numpy()
         labels = meta['label_names']
-        predictor = NetworkPredictor(
-            network, kind=kind, skeleton=skeleton, normalizer=normalizer, label_names=labels,
+        predictor_class = {'gan': GANPredictor, 'lstm': LSTMPredictor}[kind]
+        predictor = predictor_class(
+            network, skeleton=skeleton, normalizer=normalizer, label_names=labels,
             fps=meta['fps'], seed_frames=meta['seed_frames'], future_frames=meta['future_frames'],
             seed_windows=dict(zip(labels, windows, strict=True)), device=device,
             **meta.get('predictor_options', {}))

@@ -130,3 +130,17 @@ class NetworkPredictor(MotionPredictor):
             future = self.predict_tensor(torch.from_numpy(seed).to(self.device),
                                          torch.from_numpy(control).to(self.device), generator)
         return future.cpu().numpy().astype(np.float32)
+
+
+class GANPredictor(NetworkPredictor):
+    """The Attention WGAN-GP generator (or an ablation) behind the predictor interface."""
+
+    def __init__(self, network, **kwargs):
+        super().__init__(network, kind='gan', **kwargs)
+
+
+class LSTMPredictor(NetworkPredictor):
+    """The single-layer LSTM baseline behind the predictor interface (frame-by-frame rollout)."""
+
+    def __init__(self, network, **kwargs):
+        super().__init__(network, kind='lstm', **kwargs)

@@ -23,7 +23,7 @@ from motion_synth_node.data.normalization import Normalizer
 from motion_synth_node.errors import CheckpointError
 from motion_synth_node.models import Generator, GeneratorConfig, LSTMConfig, LSTMForecaster
 from motion_synth_node.models.bones import bone_lengths
-from motion_synth_node.predictor import NetworkPredictor
+from motion_synth_node.predictor import GANPredictor, LSTMPredictor, NetworkPredictor
 
 LABELS = ['jump', 'run', 'walk']
 SEED_FRAMES, FUTURE_FRAMES = 10, 8
@@ -84,6 +84,7 @@ def test_round_trip_reproduces_outputs_exactly(tmp_path, skeleton, kind):
     assert meta['kind'] == kind and meta['data_summary'] == {'sources': ['test']}
     assert meta['code_revision'] and meta['network_config']['hidden'] == 16
     assert loaded.name == ('attention_wgan_gp' if kind == 'gan' else 'lstm')
+    assert isinstance(loaded, GANPredictor if kind == 'gan' else LSTMPredictor)
 
 
 def test_predictor_works_in_the_seed_frame_and_keeps_bone_lengths(tmp_path, skeleton):
