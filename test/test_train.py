@@ -249,3 +249,16 @@ def test_default_config_reproduces_the_shipped_model(tmp_path):
     rows = _rows(out / 'losses.csv')[-100:]
     reconstruction = np.mean([float(r['reconstruction']) for r in rows])
     assert reconstruction < 2 * shipped['losses']['reconstruction'] + 1e-3
+
+
+def test_training_reads_a_prepared_dataset_directory(dataset, tmp_path):
+    prepared = tmp_path / 'prepared'
+    dataset.save(prepared)
+    out = tmp_path / 'run'
+    assert main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
+                 *_sets(f'data={prepared}', 'training.steps=2', 'training.warmup_steps=1', *TINY)]) == 0
+    meta = read_container(out / 'model.safetensors')[1]
+    expected = {name: len(dataset.split(name)) for name in ('train', 'val', 'test')}
+    assert meta['data_summary']['windows'] == expected
+    with pytest.raises(ConfigError, match='neither a data config'):
+        load_dataset(str(tmp_path / 'missing'))
