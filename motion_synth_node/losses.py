@@ -135,12 +135,23 @@ def reconstruction_loss(prediction: torch.Tensor, target: torch.Tensor,
     return (per_sample * sample_weight).sum() / sample_weight.sum().clamp_min(1e-12)
 
 
+def velocity_loss(prediction: torch.Tensor, target: torch.Tensor,
+                  sample_weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Return the MSE of frame-to-frame velocities (B, T - 1, J, 3) of prediction vs target (metres^2).
+
+    Penalises jitter that a position MSE barely sees. ``sample_weight`` as in reconstruction_loss.
+    """
+    return reconstruction_loss(prediction.diff(dim=1), target.diff(dim=1), sample_weight)
+
+
 def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future: torch.Tensor,
                    skeleton: Skeleton, weights: dict, logits: torch.Tensor | None = None,
                    control: torch.Tensor | None = None, target: torch.Tensor | None = None,
                    skeleton_form: str = 'length', reference: torch.Tensor | None = None,
                    target_weight: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
     """Return L_gen = -w_adv E[D(f)] + w_skel L_skel + w_blend L_blend + w_class L_class + w_mse MSE (eq. 8).
+
+    Plus w_vel times the velocity MSE when ``weights['velocity']`` is set.
 
     Terms whose weight is 0 (or whose input is None) are skipped.
 
@@ -149,7 +160,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         seed: (B, T_s, J, 3) metres, the seed each future continues.
         future: (B, T_f, J, 3) metres, generated.
         skeleton: bone set of L_skel.
-        weights: {'adversarial', 'skeleton', 'blend', 'class', 'reconstruction'} -> float.
+        weights: {'adversarial', 'skeleton', 'blend', 'class', 'reconstruction', 'velocity'} -> float.
         logits: (B, L) frozen classifier logits of the generated motion, or None.
         control: (B, L) the requested labels.
         target: (B, T_f, J, 3) metres, the real future (for the reconstruction term), or None.
@@ -173,5 +184,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         terms['class'] = classification_loss(logits, control)
     if target is not None and weights.get('reconstruction', 0):
         terms['reconstruction'] = reconstruction_loss(future, target, target_weight)
+    if target is not None and weights.get('velocity', 0):
+        terms['velocity'] = velocity_loss(future, target, target_weight)
     loss = sum((weights[name] * value for name, value in terms.items()), future.new_zeros(()))
     return loss, {name: value.item() for name, value in terms.items()}

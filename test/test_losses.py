@@ -153,3 +153,14 @@ def test_weighted_reconstruction_ignores_rows_without_ground_truth():
     target = torch.stack([torch.full((2, 1, 3), v) for v in (1.0, 2.0, 100.0)])
     weight = torch.tensor([1.0, 1.0, 0.0])
     assert reconstruction_loss(prediction, target, weight).item() == pytest.approx((1 + 4) / 2)
+
+
+def test_velocity_loss_by_hand():
+    from motion_synth_node.losses import velocity_loss
+
+    target = two_joint_motion([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]])        # tip moves 1 per frame in x
+    jitter = two_joint_motion([[0.0, 0, 0], [1.5, 0, 0], [2.0, 0, 0]])        # same end, uneven steps
+    assert velocity_loss(target, target).item() == 0.0
+    # velocities (1.5, 0.5) vs (1, 1) on one of 6 coordinates per frame: (0.25 + 0.25) / (2 * 6)
+    assert velocity_loss(jitter, target).item() == pytest.approx(0.5 / 12)
+    assert velocity_loss(jitter + 3.0, target).item() == pytest.approx(0.5 / 12)   # offsets do not count

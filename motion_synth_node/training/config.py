@@ -27,6 +27,7 @@ DEFAULTS = {
         'reconstruction': 100.0,         # MSE to the real future (metres^2), during and after warm-up
         'reconstruction_final': 10.0,    # ... decayed linearly to this after warm-up
         'reconstruction_decay_steps': 1000,
+        'velocity': 0.0,                 # MSE of frame-to-frame velocities (metres^2), against jitter
     },
     'training': {
         'steps': 4500,                   # steps (each: n_critic, 1 classifier, n_generator updates)
@@ -159,6 +160,6 @@ def _check(config: dict, where: str) -> None:
     if training['device'] not in ('auto', 'cpu', 'cuda'):
         raise ConfigError(f'{where}: training.device must be auto, cpu or cuda')
     for key in ('gp_weight', 'adversarial', 'skeleton', 'blend', 'class', 'reconstruction',
-                'reconstruction_final'):
+                'reconstruction_final', 'velocity'):
         if loss[key] < 0:
             raise ConfigError(f'{where}: loss.{key} must be >= 0, got {loss[key]}')
