@@ -2,8 +2,9 @@
 #   motion-synth compare config/eval/compare.yaml          (or: bash benchmarks/eval_compare.sh)
 # Every model kind is trained once per seed with `motion-synth train` on the same data and splits,
 # then all checkpoints and the baselines are evaluated together and reported (mean ± std over seeds).
-# Sized for < 2 hours on 2 CPU cores: 4 kinds x 3 seeds x 800 steps (about 0.3-0.6 s per step on 2
-# cores, measured times land in OUT/compare.json), about 5 minutes of evaluation.
+# Sized for < 2 hours on 2 CPU cores: 4 kinds x 3 seeds x 800 steps. Measured here (results/reduced/
+# compare.json, 1 thread on a busy shared 2-core machine): 400 steps took 107-185 s per run, 31 min for
+# all 12, evaluation 40 s; so this config needs about 65 minutes (measured times land in OUT/compare.json).
 out: results/compare
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]

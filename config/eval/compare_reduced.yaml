@@ -1,10 +1,10 @@
-# A REDUCED comparison that fits a busy shared 2-core machine in about 25 minutes: 2 seeds per model
-# kind, 200 training steps each (the full comparison, config/eval/compare.yaml, trains 3 seeds x 800).
+# A REDUCED comparison that fits a busy shared 2-core machine in about 33 minutes (measured): 3 seeds per model
+# kind, 400 training steps each (the full comparison, config/eval/compare.yaml, trains 3 seeds x 800).
 #   motion-synth compare config/eval/compare_reduced.yaml
 # Its numbers show the pipeline and early-training behaviour, not what fully trained models reach.
 out: results/reduced
 data: config/data/pybullet.yaml
-seeds: [0, 1]
+seeds: [0, 1, 2]
 train_set:
   training.num_threads: 1
   training.sample_every: 0
@@ -12,23 +12,22 @@ train_set:
 models:
   attention_wgan_gp:
     config: config/train/attention_wgan_gp.yaml
-    set: {training.steps: 200, training.warmup_steps: 100}
+    set: {training.steps: 400, training.warmup_steps: 150}
   wgan_gp:
     config: config/train/wgan_gp_no_attention.yaml
-    set: {training.steps: 200, training.warmup_steps: 100}
+    set: {training.steps: 400, training.warmup_steps: 150}
   attention_wgan_gp_no_skel_blend:
     config: config/train/attention_wgan_gp_no_skel_blend.yaml
-    set: {training.steps: 200, training.warmup_steps: 100}
+    set: {training.steps: 400, training.warmup_steps: 150}
   lstm:
     config: config/train/lstm.yaml
-    set: {training.steps: 200}
+    set: {training.steps: 400}
 checkpoints: [default=default]     # also evaluate the shipped model as it is (its own group)
 baselines: [zero_velocity]
 evaluation:
   config: config/eval/default.yaml
   set: {}
 report:
-  out: results/reduced/report
-  title: 'REDUCED comparison (2 seeds x 200 training steps per model kind)'
+  title: 'REDUCED comparison (3 seeds x 400 training steps per model kind)'
   notes:
-    - 'REDUCED RUN: every model was trained for only 200 steps (2 seeds each) on a shared 2-core machine; the full comparison is `motion-synth compare config/eval/compare.yaml` (3 seeds x 800 steps, < 2 h on 2 cores). Read the verdicts as the state of short training, not as the final answer.'
+    - 'REDUCED RUN: every model was trained for only 400 steps (3 seeds each) on a shared 2-core machine; the full comparison is `motion-synth compare config/eval/compare.yaml` (3 seeds x 800 steps, < 2 h on 2 cores). Read the verdicts as the state of short training, not as the final answer.'
