@@ -29,6 +29,9 @@ import numpy as np
 from motion_synth_node.errors import MotionSynthError
 
 DEFAULT_LABELS = 'walk,run,jump'
+# A frame whose root velocity is this far off the phase's median root velocity is a jump: the output
+# re-anchoring onto a new input track (the seed's own world placement), at once or eased in fast.
+JUMP_SPEED_M_S = 5.0
 
 
 def register(subparsers):
@@ -213,12 +216,19 @@ def _phase(schedule, received: float) -> str:
 
 
 def summarize(frames, schedule, predictor, exit_codes, args) -> dict:
-    """Return rate, jitter, stamp regularity and per-label motion statistics of the received frames."""
+    """Return rate, jitter, stamp regularity and per-label motion statistics of the received frames.
+
+    Per phase, ``root_travel_m`` (net ground displacement of the root) and
+    ``mean_joint_speed_m_s`` leave out jumps (``jumps`` frames, ``jump_m`` metres
+    of root displacement): frames whose root velocity is over JUMP_SPEED_M_S
+    off the phase's median, where the output re-anchors onto the seed's placement.
+    """
     received = np.array([f[0] for f in frames])
     stamps = np.array([f[1] for f in frames])
     positions = np.stack([f[2] for f in frames])                        # (F, J, 3)
     intervals = np.diff(received)
     stamp_steps = np.diff(stamps)
+    stream_fps = float(np.median(1.0 / stamp_steps))
     phases = []
     for index, (label, start) in enumerate(schedule):
         stop = schedule[index + 1][1] if index + 1 < len(schedule) else received[-1] + 1e-9
@@ -227,14 +237,20 @@ def summarize(frames, schedule, predictor, exit_codes, args) -> dict:
         if len(chunk) < 2:
             phases.append({'label': label, 'frames': int(mask.sum())})
             continue
-        speed = np.linalg.norm(np.diff(chunk, axis=0), axis=-1).mean(axis=1)      # (F-1,) m/frame
+        steps = np.diff(chunk, axis=0)                                            # (F-1, J, 3) m/frame
+        root_steps = steps[:, 0, :2]                                              # (F-1, 2)
+        off = np.linalg.norm(root_steps - np.median(root_steps, axis=0), axis=-1) * stream_fps
+        moving = off <= JUMP_SPEED_M_S                                            # (F-1,) not a jump
+        speed = np.linalg.norm(steps[moving], axis=-1).mean(axis=1)               # (F',) m/frame
         phases.append({
             'label': label,
             'start_s': round(float(start - received[0]), 3),
             'frames': int(mask.sum()),
-            'root_travel_m': round(float(np.linalg.norm(chunk[-1, 0, :2] - chunk[0, 0, :2])), 3),
-            'mean_joint_speed_m_s': round(float(speed.mean() * np.median(1.0 / stamp_steps)), 3),
+            'root_travel_m': round(float(np.linalg.norm(root_steps[moving].sum(axis=0))), 3),
+            'mean_joint_speed_m_s': round(float(speed.mean() * stream_fps), 3) if speed.size else 0.0,
             'root_height_m': round(float(chunk[:, 0, 2].mean()), 3),
+            'jumps': int((~moving).sum()),
+            'jump_m': round(float(np.linalg.norm(root_steps[~moving], axis=-1).sum()), 3),
         })
     return {
         'frames': int(len(frames)),

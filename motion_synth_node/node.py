@@ -70,7 +70,7 @@ TOPIC_PARAMETERS = {
 RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT, 'reliable': ReliabilityPolicy.RELIABLE}
 SOURCE_MESSAGES = {
     SOURCE_INPUT: 'seeding from real input',
-    SOURCE_FEEDBACK: 'no fresh input: continuing from own output',
+    SOURCE_FEEDBACK: 'no fresh second of input: continuing from own output',
     SOURCE_STORED: "starting from the model's stored seed window",
 }
 DEVICE_PATTERN = re.compile(r'^(cpu|cuda(:\d+)?|mps)$')

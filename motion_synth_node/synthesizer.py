@@ -4,9 +4,10 @@ The :class:`Synthesizer` keeps, for each of N streams (skeletons), a ring
 buffer of real seed frames with their stamps, the current control (a label or
 a soft vector of label weights) and the history of its own output. Each call
 of :meth:`Synthesizer.next_horizon` builds one seed window per stream — the
-latest second of real input while it is fresh, its own output otherwise, the
-predictor's stored seed window before anything else — and runs every stream in
-ONE batched ``predict`` call. Outputs stay in the frame of their seed.
+latest second of real input while it is fresh and a whole seed window of it has
+arrived since the track (re)started, its own output otherwise, the predictor's
+stored seed window before anything else — and runs every stream in ONE batched
+``predict`` call. Outputs stay in the frame of their seed.
 
 :class:`Playback` turns horizons (at the model's fps) into a steady stream of
 frames at the output fps, interpolating when the two rates differ.
@@ -43,7 +44,8 @@ class SeedBuffer:
     Frames must come with strictly increasing stamps. A gap longer than
     ``gap_reset_s``, or a jump faster than ``max_joint_speed_m_s`` (a new
     track, a tracker reset, a teleport), starts the buffer afresh, so a window
-    never interpolates across an outage or a jump.
+    never interpolates across an outage or a jump. ``track_start`` is the stamp
+    of the first frame of the current track (kept while old frames are trimmed).
     """
 
     def __init__(self, num_joints: int, span_s: float, gap_reset_s: float,
@@ -59,6 +61,7 @@ class SeedBuffer:
         self._stamps: deque[float] = deque(maxlen=capacity)
         self._frames: deque[np.ndarray] = deque(maxlen=capacity)
         self.latest_received: float | None = None
+        self.track_start: float | None = None
 
     def __len__(self) -> int:
         return len(self._frames)
@@ -69,10 +72,18 @@ class SeedBuffer:
         return self._stamps[-1] if self._stamps else None
 
     def clear(self):
-        """Drop every frame."""
+        """Drop every frame (the next one starts a new track)."""
         self._stamps.clear()
         self._frames.clear()
         self.latest_received = None
+        self.track_start = None
+
+    def covers(self, frames: int, fps: float) -> bool:
+        """Whether the current track spans a whole window of ``frames`` at ``fps`` (half a frame of slack)."""
+        latest = self.latest_stamp
+        if latest is None or self.track_start is None:
+            return False
+        return latest - self.track_start >= (frames - 1.5) / fps
 
     def check(self, positions, stamp: float) -> np.ndarray:
         """Return ``positions`` as float32 (J, 3); InputRejected says why a frame is unusable."""
@@ -109,6 +120,8 @@ class SeedBuffer:
             if step > self.gap_reset_s or jump > self.max_joint_speed_m_s * max(step, self.min_step_s):
                 self.clear()
                 self.restarts += 1
+        if self.track_start is None:
+            self.track_start = float(stamp)
         self._stamps.append(float(stamp))
         self._frames.append(frame)
         self.latest_received = float(received)
@@ -189,7 +202,10 @@ class Synthesizer:
             horizon_frames: H frames of each prediction used (1..T_f; default T_f); the
                 next horizon starts where these end.
             seed_timeout_s: real input older than this (by receive time) is stale and
-                the synthesizer continues from its own output.
+                the synthesizer continues from its own output. Fresh input seeds a
+                horizon only once a whole seed window (T_s frames at the model fps) of
+                it has arrived since its track (re)started; until then the roll-out
+                continues from its own output, never from a half-frozen window.
             default_label: initial label of every stream (default: ``walk`` if the model
                 has it, else its first label with a stored seed window).
             max_abs_position_m: seed coordinates beyond this are rejected.
@@ -317,6 +333,12 @@ class Synthesizer:
         with self._lock:
             return self._is_fresh(self._stream(stream), now)
 
+    def seed_is_ready(self, stream: int = 0, now: float | None = None) -> bool:
+        """Whether the next horizon of ``stream`` is seeded from real input (fresh, a whole window of it)."""
+        now = self.clock() if now is None else now
+        with self._lock:
+            return self._has_input_window(self._stream(stream), now)
+
     def reset(self, stream: int | None = None):
         """Forget input and output: restart from the stored seed window of the current label."""
         with self._lock:
@@ -344,13 +366,13 @@ class Synthesizer:
             skips = [0] * self.num_streams
             if play_at is not None and spare:
                 for index, state in enumerate(self._streams):
-                    if self._is_fresh(state, now):
+                    if self._has_input_window(state, now):
                         late = int(round((play_at - state.seeds.latest_received) * predictor.fps)) - 1
                         skips[index] = min(max(late, 0), spare)
             seeds, sources = [], []
             previous = np.stack([state.history[-2:] for state in self._streams])   # (N, 2, J, 3) output end
             for state in self._streams:
-                if self._is_fresh(state, now):
+                if self._has_input_window(state, now):
                     seeds.append(state.seeds.window(predictor.seed_frames, predictor.fps))
                     sources.append(SOURCE_INPUT)
                 else:
@@ -416,6 +438,11 @@ class Synthesizer:
     def _is_fresh(self, state: _Stream, now: float) -> bool:
         received = state.seeds.latest_received
         return received is not None and len(state.seeds) > 0 and now - received <= self.seed_timeout_s
+
+    def _has_input_window(self, state: _Stream, now: float) -> bool:
+        """Fresh input covering a whole seed window since its track (re)started: seed from it."""
+        predictor = self.predictor
+        return self._is_fresh(state, now) and state.seeds.covers(predictor.seed_frames, predictor.fps)
 
 
 class Playback:

@@ -31,6 +31,7 @@ def test_demo_streams_switches_labels_and_writes_a_gif_and_summary(tmp_path):
     assert summary['frames'] >= 30 * 6, shown
     seeded = summary['labels'][1]
     assert seeded['root_travel_m'] > 0.5, shown             # the node followed the walking seed
+    assert 0.5 < seeded['mean_joint_speed_m_s'] < 1.6, shown  # at the real walk's ~1 m/s, no frozen horizons
     gif = Image.open(out / 'motion.gif')
     assert gif.n_frames >= summary['frames'] // 3 - 1
     assert 'label -> run' in result.stdout and '"rate_hz_received"' in result.stdout

@@ -262,7 +262,7 @@ def test_joint_state_seeds_in_any_name_order_are_used(node, client, walk):
 
 
 def test_when_input_stops_the_output_continues(node, client, walk):
-    last_seed = publish_walk(client, walk, 1.0)
+    last_seed = publish_walk(client, walk, 2.0)          # a whole seed window, then a horizon from it
     time.sleep(1.0)                                       # input is now stale (seed_timeout_s 0.5)
     records = client.collect('synthesized/pose_array', 2.0)
     assert_on_time(records, 2.0)

@@ -116,13 +116,52 @@ def test_stale_input_falls_back_to_own_output_so_motion_continues():
 
 def test_seed_window_is_resampled_by_stamp():
     synth, _, _ = make()
-    for index in range(40):                              # 60 Hz input, x = t
+    for index in range(70):                              # 60 Hz input, x = t, more than a window
         synth.push_seed(pose(x=index / 60.0), stamp=index / 60.0)
-    window = synth.next_horizon().seeds[0]
-    latest = 39 / 60.0
+    horizon = synth.next_horizon()
+    assert horizon.sources == (SOURCE_INPUT,)
+    latest = 69 / 60.0
     expected_x = latest - (T - 1 - np.arange(T)) / FPS
-    expected_x = np.maximum(expected_x, 0.0)             # before the oldest frame: hold it
-    np.testing.assert_allclose(window[:, 0, 0], expected_x, atol=1e-5)
+    np.testing.assert_allclose(horizon.seeds[0, :, 0, 0], expected_x, atol=1e-5)
+
+
+def test_a_partial_window_of_real_input_does_not_seed():
+    synth, predictor, clock = make()
+    real = walk_window(start_x=5.0)
+    for index, frame in enumerate(real[:10]):            # a third of a second of input
+        synth.push_seed(frame, stamp=index / FPS)
+    assert synth.seed_is_fresh() and not synth.seed_is_ready()
+    first = synth.next_horizon(play_at=clock.now + 0.3)
+    assert first.sources == (SOURCE_STORED,)             # not a mostly frozen window of the input
+    np.testing.assert_allclose(first.seeds[0], predictor.seed_windows['walk'])
+    assert first.skipped == (0,)
+    for index in range(10, T - 1):                       # one frame short of a window
+        synth.push_seed(real[index], stamp=index / FPS)
+    second = synth.next_horizon()
+    assert second.sources == (SOURCE_FEEDBACK,)
+    np.testing.assert_allclose(second.seeds[0, -1], first.frames[0, -1])   # rolls out on its own output
+    synth.push_seed(real[T - 1], stamp=(T - 1) / FPS)    # a whole window of real input: it seeds
+    assert synth.seed_is_ready()
+    third = synth.next_horizon()
+    assert third.sources == (SOURCE_INPUT,)
+    np.testing.assert_allclose(third.seeds[0], real, atol=1e-5)
+
+
+def test_after_a_restart_the_input_seeds_again_only_with_a_whole_new_window():
+    synth, _, clock = make(seed_timeout_s=0.5)
+    for index, frame in enumerate(walk_window(start_x=0.0)):
+        synth.push_seed(frame, stamp=index / FPS)
+    assert synth.next_horizon().sources == (SOURCE_INPUT,)
+    later = walk_window(start_x=2.0)
+    for index, frame in enumerate(later[:15]):           # after a 1 s gap: a new track, half a window
+        synth.push_seed(frame, stamp=2.0 + index / FPS)
+    assert synth.seed_restarts() == 1 and synth.seed_is_fresh()
+    assert synth.next_horizon().sources == (SOURCE_FEEDBACK,)
+    for index, frame in enumerate(later[15:], start=15):
+        synth.push_seed(frame, stamp=2.0 + index / FPS)
+    horizon = synth.next_horizon()
+    assert horizon.sources == (SOURCE_INPUT,)
+    np.testing.assert_allclose(horizon.seeds[0], later, atol=1e-5)
 
 
 def test_a_short_buffer_holds_its_oldest_frame():
@@ -164,12 +203,15 @@ def test_buffer_keeps_about_one_second():
 ])
 def test_bad_seed_frames_are_rejected_with_a_reason(frame, stamp, reason):
     synth, _, _ = make()
-    synth.push_seed(pose(), stamp=1.0)
+    for index in range(T):                               # a whole window of good frames, the last at 1 s
+        synth.push_seed(pose(), stamp=1.0 - (T - 1 - index) / FPS)
     with pytest.raises(InputRejected) as caught:
         synth.push_seed(frame, stamp=stamp)
     assert caught.value.reason == reason
     assert str(caught.value)
-    assert synth.next_horizon().seeds[0, -1] == pytest.approx(pose())   # the good frame is still there
+    horizon = synth.next_horizon()
+    assert horizon.sources == (SOURCE_INPUT,)
+    assert horizon.seeds[0, -1] == pytest.approx(pose())   # the good frames are still there
 
 
 def test_label_change_takes_effect_at_the_next_horizon():
@@ -305,9 +347,14 @@ def test_a_jump_in_the_input_starts_a_new_seed_track():
     for index, frame in enumerate(teleported[:5]):        # 40 m in one frame: a new track
         synth.push_seed(frame, stamp=(T + index) / FPS)
     assert synth.seed_restarts() == 1
-    window = synth.next_horizon().seeds[0]
+    assert synth.next_horizon().sources == (SOURCE_STORED,)   # 5 frames of the new track do not seed
+    for index, frame in enumerate(teleported[5:], start=5):
+        synth.push_seed(frame, stamp=(T + index) / FPS)
+    horizon = synth.next_horizon()
+    assert horizon.sources == (SOURCE_INPUT,)
+    window = horizon.seeds[0]
     assert window[:, 0, 0].min() >= 40.0 - 1e-5          # nothing of the old track is interpolated in
-    np.testing.assert_allclose(window[-1], teleported[4], atol=1e-5)
+    np.testing.assert_allclose(window, teleported, atol=1e-5)
 
 
 def test_a_small_mismatch_at_the_start_of_an_input_horizon_is_eased_in():
