@@ -19,6 +19,7 @@ loss:
   reconstruction: 100.0
   reconstruction_final: 10.0
   reconstruction_decay_steps: 1000
+  velocity: 1000.0            # velocity MSE: keeps frame-to-frame motion as smooth as real motion
 training:
   steps: 4500                 # about 20 min on the shared 2-core machine
   warmup_steps: 3000

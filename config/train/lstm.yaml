@@ -9,6 +9,7 @@ loss:
   skeleton: 0.0
   blend: 0.0
   reconstruction: 100.0
+  velocity: 0.0              # plain MSE on positions, as in the paper's baseline
 training:
   steps: 1000
   lr_generator_final: 1.0e-4

@@ -27,7 +27,7 @@ DEFAULTS = {
         'reconstruction': 100.0,         # MSE to the real future (metres^2), during and after warm-up
         'reconstruction_final': 10.0,    # ... decayed linearly to this after warm-up
         'reconstruction_decay_steps': 1000,
-        'velocity': 0.0,                 # MSE of frame-to-frame velocities (metres^2), against jitter
+        'velocity': 1000.0,              # MSE of frame-to-frame velocities (metres^2), against jitter
     },
     'training': {
         'steps': 4500,                   # steps (each: n_critic, 1 classifier, n_generator updates)
