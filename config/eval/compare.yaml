@@ -9,7 +9,7 @@ out: results/compare
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]
 train_set:                         # applied to every training run
-  training.num_threads: 2
+  training.num_threads: 1
   training.sample_every: 0
   training.checkpoint_every: 400
 models:                            # group name (as the report knows it) -> training config + overrides
