@@ -256,7 +256,8 @@ def test_seed_input_moves_the_output_to_the_seed(node, client, walk):
 def test_joint_state_seeds_in_any_name_order_are_used(node, client, walk):
     offset = (40.0, -30.0, 0.0)
     names = ros_convert.joint_state_names(walk.skeleton)
-    last_seed = publish_walk(client, walk, 2.0, offset, as_joint_state=True, names=names)
+    # a new track seeds after a whole window (1 s) + up to one horizon (1 s) + generation_lead_s
+    last_seed = publish_walk(client, walk, 2.5, offset, as_joint_state=True, names=names)
     after = positions(client.messages('synthesized/pose_array')[-1][1])
     assert np.linalg.norm(after[0, :2] - last_seed[0, :2]) < 1.0
 
