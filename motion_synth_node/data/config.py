@@ -4,6 +4,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+from motion_synth_node.config_file import read_yaml_mapping
 from motion_synth_node.errors import ConfigError
 
 #: every key of a data config, with its default
@@ -50,15 +51,7 @@ def load_data_config(config: dict | str | Path | None) -> dict:
     elif not isinstance(config, dict):
         path = Path(config)
         where = str(path)
-        import yaml
-        try:
-            config = yaml.safe_load(path.read_text()) or {}
-        except OSError as error:
-            raise ConfigError(f'{path}: cannot read: {error}') from None
-        except yaml.YAMLError as error:
-            raise ConfigError(f'{path}: not valid YAML: {error}') from None
-        if not isinstance(config, dict):
-            raise ConfigError(f'{path}: expected a mapping of data options')
+        config = read_yaml_mapping(path, 'data options')
         config = config.get('data', config)
         config = {**config, 'sources': _relative_to(path.parent, config.get('sources', DEFAULTS['sources']))}
     merged = _merge(DEFAULTS, config, where)

@@ -6,6 +6,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from motion_synth_node.config_file import read_yaml_mapping
 from motion_synth_node.errors import CheckpointError, ConfigError
 
 BASELINES = ('zero_velocity',)
@@ -82,20 +83,11 @@ def parse_overrides(items) -> dict:
 
 def load_eval_config(path=None, overrides=None):
     """Return the EvalConfig from a YAML file (optional) plus overrides."""
-    import yaml
-
     from motion_synth_node.evaluation.evaluate import EvalConfig
     data, source = {}, 'evaluation config'
     if path:
         source = str(path)
-        try:
-            data = yaml.safe_load(Path(path).read_text()) or {}
-        except OSError as error:
-            raise ConfigError(f'{path}: cannot read: {error}') from None
-        except yaml.YAMLError as error:
-            raise ConfigError(f'{path}: not valid YAML: {error}') from None
-        if not isinstance(data, dict):
-            raise ConfigError(f'{path}: expected a mapping of evaluation options')
+        data = read_yaml_mapping(path, 'evaluation options')
         data = data.get('evaluation', data)
     data.update(overrides or {})
     return EvalConfig.from_dict(data, source)

@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from motion_synth_node.config_file import read_yaml_mapping
 from motion_synth_node.errors import ConfigError
 
 KNOWN_KEYS = {'out', 'data', 'seeds', 'train_set', 'models', 'checkpoints', 'baselines', 'evaluation',
@@ -24,16 +25,8 @@ CHECKPOINT_NAME = 'model.safetensors'
 
 def load_compare_config(path) -> dict:
     """Read and check a comparison config; ConfigError names the problem."""
-    import yaml
     path = Path(path)
-    try:
-        config = yaml.safe_load(path.read_text()) or {}
-    except OSError as error:
-        raise ConfigError(f'{path}: cannot read: {error}') from None
-    except yaml.YAMLError as error:
-        raise ConfigError(f'{path}: not valid YAML: {error}') from None
-    if not isinstance(config, dict):
-        raise ConfigError(f'{path}: expected a mapping')
+    config = read_yaml_mapping(path, 'comparison options')
     unknown = sorted(set(config) - KNOWN_KEYS)
     if unknown:
         raise ConfigError(f'{path}: unknown key(s) {unknown}; known: {sorted(KNOWN_KEYS)}')

@@ -4,6 +4,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+from motion_synth_node.config_file import read_yaml_mapping
 from motion_synth_node.errors import ConfigError
 
 #: every key of a training config, with its default (the default model's values)
@@ -117,20 +118,11 @@ def load_train_config(path: str | Path | None, overrides=()) -> dict:
     The ``data`` path is resolved relative to the config file. ConfigError
     names the file or override and the problem.
     """
-    import yaml
-
     given, where, base = {}, 'train config', Path(__file__).resolve().parents[2] / 'config' / 'train'
     if path is not None:
         path = Path(path)
         where, base = str(path), path.resolve().parent
-        try:
-            given = yaml.safe_load(path.read_text()) or {}
-        except OSError as error:
-            raise ConfigError(f'{path}: cannot read: {error}') from None
-        except yaml.YAMLError as error:
-            raise ConfigError(f'{path}: not valid YAML: {error}') from None
-        if not isinstance(given, dict):
-            raise ConfigError(f'{path}: expected a mapping of training options')
+        given = read_yaml_mapping(path, 'training options')
     config = _merge(DEFAULTS, given, where)
     for text in overrides:
         keys, value = parse_override(text)
