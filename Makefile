@@ -12,8 +12,10 @@ setup:
 demo: setup
 	$(VENV)/bin/motion-synth demo --out out/demo
 
+# pytest's exit code passes through; 5 (no test collected) is a failure too, said plainly.
 test: setup
-	$(VENV)/bin/python -m pytest -q $(PYTEST_ARGS)
+	@$(VENV)/bin/python -m pytest -q $(PYTEST_ARGS) || { rc=$$?; \
+	  [ $$rc -eq 5 ] && echo "make test: pytest collected no tests (exit 5)" >&2; exit $$rc; }
 
 test-all: setup
 	$(VENV)/bin/python -m pytest -q --run-slow $(PYTEST_ARGS)

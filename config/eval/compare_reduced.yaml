@@ -31,3 +31,4 @@ report:
   title: 'REDUCED comparison (3 seeds x 400 training steps per model kind)'
   notes:
     - 'REDUCED RUN: every model was trained for only 400 steps (3 seeds each) on a shared 2-core machine; the full comparison is `motion-synth compare config/eval/compare.yaml` (3 seeds x 800 steps, < 2 h on 2 cores). Read the verdicts as the state of short training, not as the final answer.'
+    - 'The three GAN kinds in the committed results/reduced were trained at revision 03892bb, before the velocity-matching loss (loss.velocity 1000) became the training default; re-running this config retrains them with it. The LSTM config is unchanged, and the shipped-default row is the current shipped model (evaluated with --skip-existing).'
