@@ -16,9 +16,11 @@ def test_shipped_comparison_configs_train_every_kind_of_the_paper(tmp_path):
     assert config['baselines'] == ['zero_velocity'] and len(config['seeds']) >= 3
     commands = train_commands(config, tmp_path)
     assert len(commands) == 4 * len(config['seeds'])
-    name, seed, checkpoint, command = commands[1]
-    assert (name, seed) == ('attention_wgan_gp', 1)
-    assert checkpoint == tmp_path / 'runs' / 'attention_wgan_gp_seed1' / 'model.safetensors'
+    run = commands[1]
+    command = run.command
+    assert (run.name, run.seed) == ('attention_wgan_gp', 1)
+    assert run.checkpoint == tmp_path / 'runs' / 'attention_wgan_gp_seed1' / 'model.safetensors'
+    assert run.stale_reason() == 'no checkpoint'
     assert command[2:5] == ['motion_synth_node.cli', 'train', 'config/train/attention_wgan_gp.yaml']
     assert 'training.seed=1' in command and 'training.steps=800' in command
     assert load_compare_config('config/eval/compare_reduced.yaml')['out'] == 'results/reduced'
@@ -50,19 +52,32 @@ def test_one_command_trains_evaluates_and_reports(tmp_path, capsys):
     }
     path = tmp_path / 'compare.yaml'
     path.write_text(yaml.safe_dump(config))
-    assert main(['compare', str(path)]) == 0
+    assert main(['compare', str(path), '--jobs', '2']) == 0
     document = json.loads((out / 'results' / 'results.json').read_text())
     assert document['groups']['lstm']['runs'] == ['lstm_seed0', 'lstm_seed1']
     assert document['groups']['lstm']['metrics']['mpjpe_mm@80ms']['n'] == 2
     report = (out / 'report' / 'report.md').read_text()
     assert report.startswith('# tiny') and '> REDUCED' in report and '| LSTM baseline | 2 |' in report
     log = json.loads((out / 'compare.json').read_text())
-    assert [step['what'] for step in log['steps']] == ['train lstm seed 0', 'train lstm seed 1', 'evaluate',
-                                                       'report']
+    assert log['jobs'] == 2 and (out / 'runs' / 'lstm_seed1' / 'train.log').is_file()
+    assert sorted(step['what'] for step in log['steps'][:2]) == ['train lstm seed 0', 'train lstm seed 1']
+    assert [step['what'] for step in log['steps'][2:]] == ['evaluate', 'report']
     # a second call with --skip-existing only evaluates and reports
     assert main(['compare', str(path), '--skip-existing']) == 0
     assert 'lstm seed 0: ' in capsys.readouterr().out
     steps = json.loads((out / 'compare.json').read_text())['steps']
-    assert [step['what'] for step in steps] == [step['what'] for step in log['steps']]
+    assert sorted(step['what'] for step in steps) == sorted(step['what'] for step in log['steps'])
     assert [step.get('reused', False) for step in steps] == [True, True, False, False]
-    assert steps[0]['seconds'] == log['steps'][0]['seconds']  # the measured training time is kept
+    measured = {step['what']: step['seconds'] for step in log['steps']}
+    assert steps[0]['seconds'] == measured[steps[0]['what']]  # the measured training time is kept
+    # a run trained with another config, or one that did not finish, is retrained and says why
+    config['models']['lstm']['set']['model.lstm.hidden'] = 16
+    path.write_text(yaml.safe_dump(config))
+    (out / 'runs' / 'lstm_seed1' / 'summary.json').unlink()
+    assert main(['compare', str(path), '--skip-existing']) == 0
+    printed = capsys.readouterr().out
+    assert 'lstm seed 0: trained with a different config: model.lstm.hidden' in printed
+    assert 'lstm seed 1: unfinished or unreadable run' in printed
+    steps = json.loads((out / 'compare.json').read_text())['steps']
+    assert [step.get('reused', False) for step in steps] == [False, False, False, False]
+    assert all(step['returncode'] == 0 for step in steps)

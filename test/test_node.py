@@ -460,10 +460,19 @@ def test_several_streams_share_one_node_each_on_its_own_topics(tmp_path, client,
         client.wait_matched(seed, label)
         label.publish(String(data='run'))
         frames = ClipLoop(walk)
-        for _ in range(60):                                 # only bob gets seeds, far away
+
+        def bob_follows_its_seed():
+            return np.linalg.norm(positions(bob[-1])[0, :2] - [50.0, 0.0]) < 5.0
+
+        # Only bob gets seeds, far away. It follows them once a whole seed window has arrived and the
+        # next horizon has played out; on a loaded machine that takes longer than 2 s, so keep seeding.
+        deadline = time.monotonic() + 15.0
+        sent = 0
+        while (sent < 60 or not bob_follows_its_seed()) and time.monotonic() < deadline:
             seed.publish(pose_array(frames.next() + np.float32([50.0, 0.0, 0.0]), client.now().to_msg()))
+            sent += 1
             time.sleep(1.0 / 30)
-        assert np.linalg.norm(positions(bob[-1])[0, :2] - [50.0, 0.0]) < 5.0
+        assert bob_follows_its_seed(), (sent, positions(bob[-1])[0], (tmp_path / 'streams.log').read_text())
         assert np.linalg.norm(positions(alice[-1])[0, :2] - [50.0, 0.0]) > 20.0
         assert trajectories and all(len(t.points) == 15 for t in trajectories)    # horizon_s 0.5 at 30 fps
         steps = np.diff([stamp_seconds(m) for m in alice[-20:]])

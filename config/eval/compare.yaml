@@ -8,6 +8,7 @@
 out: results/compare
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]
+jobs: 2                            # trainings at once: one per core (each uses 1 thread)
 train_set:                         # applied to every training run
   training.num_threads: 1
   training.sample_every: 0

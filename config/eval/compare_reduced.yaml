@@ -5,6 +5,7 @@
 out: results/reduced
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]
+jobs: 2                            # trainings at once: one per core (each uses 1 thread)
 train_set:
   training.num_threads: 1
   training.sample_every: 0

@@ -61,7 +61,9 @@ def register(subparsers):
     compare.add_argument('config', metavar='CONFIG')
     compare.add_argument('--out', metavar='DIR', help="output directory (default: the config's out)")
     compare.add_argument('--skip-existing', action='store_true',
-                         help='do not retrain a model whose checkpoint already exists')
+                         help='reuse a finished run trained with the same config (others are retrained)')
+    compare.add_argument('--jobs', type=int, metavar='N',
+                         help="trainings to run at once (default: the config's jobs, else 1)")
     compare.add_argument('--dry-run', action='store_true', help='print the commands only')
     compare.set_defaults(func=run_compare)
 
@@ -273,4 +275,5 @@ def run_report(args) -> int:
 def run_compare(args) -> int:
     """Handle ``motion-synth compare``."""
     from motion_synth_node.evaluation.compare import run_comparison
-    return run_comparison(args.config, out=args.out, skip_existing=args.skip_existing, dry_run=args.dry_run)
+    return run_comparison(args.config, out=args.out, skip_existing=args.skip_existing, dry_run=args.dry_run,
+                          jobs=args.jobs)

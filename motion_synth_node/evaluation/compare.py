@@ -4,8 +4,9 @@ The config (``config/eval/compare.yaml``) names, per model kind (the group
 name the report uses), a training config and ``--set`` overrides; each is
 trained once per seed with ``motion-synth train`` in a subprocess, then all
 checkpoints and the baselines are evaluated together on the same data and the
-report is written. ``compare.json`` in the output records every command with
-its wall time.
+report is written. ``jobs`` trainings run at once (one per core with
+``training.num_threads: 1``). ``compare.json`` in the output records every
+command with its wall time.
 """
 from __future__ import annotations
 
@@ -13,12 +14,13 @@ import json
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from motion_synth_node.config_file import read_yaml_mapping
 from motion_synth_node.errors import ConfigError
 
-KNOWN_KEYS = {'out', 'data', 'seeds', 'train_set', 'models', 'checkpoints', 'baselines', 'evaluation',
+KNOWN_KEYS = {'out', 'data', 'seeds', 'jobs', 'train_set', 'models', 'checkpoints', 'baselines', 'evaluation',
               'report'}
 CHECKPOINT_NAME = 'model.safetensors'
 
@@ -53,54 +55,156 @@ def load_compare_config(path) -> dict:
 
 
 def _set_args(overrides: dict) -> list[str]:
-    args = []
-    for key, value in overrides.items():
-        args += ['--set', f'{key}={json.dumps(value)}']
-    return args
+    return [f'{key}={json.dumps(value)}' for key, value in overrides.items()]
 
 
-def train_commands(config: dict, out: Path) -> list[tuple[str, int, Path, list[str]]]:
-    """Return (model, seed, checkpoint path, command) for every training run."""
-    commands = []
+@dataclass
+class TrainRun:
+    """One ``motion-synth train`` run of a comparison: a model kind at one seed."""
+
+    name: str
+    seed: int
+    config: str
+    overrides: list[str]        # KEY=VALUE, as given to --set
+    run_dir: Path
+
+    @property
+    def checkpoint(self) -> Path:
+        """The model checkpoint the run writes."""
+        return self.run_dir / CHECKPOINT_NAME
+
+    @property
+    def command(self) -> list[str]:
+        """The ``motion-synth train`` command line (this Python, as a module)."""
+        return [sys.executable, '-m', 'motion_synth_node.cli', 'train', self.config,
+                *[arg for text in self.overrides for arg in ('--set', text)],
+                '--out', str(self.run_dir), '--no-progress']
+
+    def stale_reason(self) -> str | None:
+        """Why the run's existing result cannot be reused (None: it can).
+
+        A result is reusable when training finished (``summary.json`` at the
+        configured step) with exactly the config this run would train with.
+        """
+        from motion_synth_node.training.config import load_train_config
+        from motion_synth_node.training.trainer import _flatten
+        if not self.checkpoint.is_file():
+            return 'no checkpoint'
+        try:
+            used = json.loads((self.run_dir / 'config.json').read_text())
+            summary = json.loads((self.run_dir / 'summary.json').read_text())
+        except (OSError, ValueError) as error:
+            return f'unfinished or unreadable run ({error.__class__.__name__}: {error})'
+        wanted = _flatten(load_train_config(self.config, self.overrides))
+        # strict: an option the run did not know (added later) counts as a difference, since a new
+        # default need not reproduce the old behaviour (loss.velocity did not)
+        used = _flatten(used) if isinstance(used, dict) else {}
+        changed = sorted(key for key in set(wanted) | set(used) if wanted.get(key) != used.get(key))
+        if changed:
+            details = [f'{key} {used.get(key, "(unset)")!r} -> {wanted.get(key, "(unset)")!r}'
+                       for key in changed[:6]]
+            more = f' and {len(changed) - 6} more' if len(changed) > 6 else ''
+            return 'trained with a different config: ' + ', '.join(details) + more
+        if summary.get('step') != wanted['training.steps']:
+            return f'stopped at step {summary.get("step")} of {wanted["training.steps"]}'
+        return None
+
+
+def train_commands(config: dict, out: Path) -> list[TrainRun]:
+    """Return every training run of the comparison, in config order (model, then seed)."""
+    runs = []
     for name, model in (config.get('models') or {}).items():
         for seed in model.get('seeds', config['seeds']):
-            run_dir = out / 'runs' / f'{name}_seed{seed}'
             overrides = {**(config.get('train_set') or {}), **(model.get('set') or {}), 'training.seed': seed}
-            command = [sys.executable, '-m', 'motion_synth_node.cli', 'train', str(model['config']),
-                       *_set_args(overrides), '--out', str(run_dir), '--no-progress']
-            commands.append((name, seed, run_dir / CHECKPOINT_NAME, command))
-    return commands
+            runs.append(TrainRun(name, seed, str(model['config']), _set_args(overrides),
+                                 out / 'runs' / f'{name}_seed{seed}'))
+    return runs
 
 
-def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: bool = False) -> int:
-    """Train, evaluate and report as ``config_path`` says; return an exit code."""
+def _train_all(runs: list[TrainRun], jobs: int, log: dict, out: Path) -> int:
+    """Run the trainings, ``jobs`` at a time; return the first failing exit code (0: all passed).
+
+    With several jobs each training's output goes to ``RUN_DIR/train.log``
+    (its tail is printed if it fails), so progress lines do not interleave.
+    """
+    pending, running, failed = list(runs), [], 0
+    while pending or running:
+        while pending and len(running) < jobs and not failed:
+            run = pending.pop(0)
+            print('[compare] ' + ' '.join(run.command[1:]), flush=True)
+            stream = None
+            if jobs > 1:
+                run.run_dir.mkdir(parents=True, exist_ok=True)
+                stream = open(run.run_dir / 'train.log', 'w')
+            process = subprocess.Popen(run.command, stdout=stream,
+                                       stderr=subprocess.STDOUT if stream else None)
+            running.append((run, process, stream, time.perf_counter()))
+        if not running:
+            break
+        time.sleep(0.5)
+        for entry in list(running):
+            run, process, stream, start = entry
+            if process.poll() is None:
+                continue
+            running.remove(entry)
+            seconds = time.perf_counter() - start
+            if stream:
+                stream.close()
+            log['steps'].append({'what': f'train {run.name} seed {run.seed}', 'command': run.command[1:],
+                                 'seconds': seconds, 'returncode': process.returncode})
+            _write_log(out, log)
+            print(f'[compare] trained {run.name} seed {run.seed} in {seconds:.0f} s '
+                  f'(exit {process.returncode})', flush=True)
+            if process.returncode != 0:
+                if stream:
+                    tail = (run.run_dir / 'train.log').read_text(errors='replace').splitlines()[-20:]
+                    print('\n'.join(tail), file=sys.stderr)
+                print(f'[compare] training {run.name} seed {run.seed} failed (exit {process.returncode})',
+                      file=sys.stderr)
+                failed = failed or process.returncode
+    return failed
+
+
+def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: bool = False,
+                   jobs: int | None = None) -> int:
+    """Train, evaluate and report as ``config_path`` says; return an exit code.
+
+    ``skip_existing`` reuses a finished run trained with the same config
+    (any other is retrained, saying why); ``jobs`` trainings run at once
+    (default: the config's ``jobs``, else 1).
+    """
     from motion_synth_node.cli import main as cli_main
     config = load_compare_config(config_path)
     out = Path(out or config['out'])
+    jobs = int(jobs or config.get('jobs', 1))
+    if jobs < 1:
+        raise ConfigError(f'jobs must be >= 1, got {jobs}')
+    began = time.perf_counter()
     log = {'config': str(config_path), 'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
-           'steps': []}
+           'jobs': jobs, 'steps': []}
     previous = _read_log(out)
     checkpoints = list(config.get('checkpoints') or [])  # already trained: evaluated as they are
-    for name, seed, checkpoint, command in train_commands(config, out):
-        checkpoints.append(f'{name}={checkpoint}')
-        if skip_existing and checkpoint.is_file():
-            print(f'[compare] {name} seed {seed}: {checkpoint} exists, not retrained')
-            log['steps'].append(_reused_step(previous, f'train {name} seed {seed}', command, checkpoint))
-            continue
-        print('[compare] ' + ' '.join(command[1:]))
-        if dry_run:
-            continue
+    to_train = []
+    for run in train_commands(config, out):
+        checkpoints.append(f'{run.name}={run.checkpoint}')
+        reason = run.stale_reason() if skip_existing else 'retraining'
+        if reason is None:
+            print(f'[compare] {run.name} seed {run.seed}: {run.checkpoint} is up to date, not retrained')
+            log['steps'].append(_reused_step(previous, f'train {run.name} seed {run.seed}', run.command,
+                                             run.checkpoint))
+        elif dry_run:
+            print('[compare] ' + ' '.join(run.command[1:]))
+        else:
+            if skip_existing:
+                print(f'[compare] {run.name} seed {run.seed}: {reason}; training')
+            to_train.append(run)
+    if to_train:
         start = time.perf_counter()
-        finished = subprocess.run(command)
-        seconds = time.perf_counter() - start
-        log['steps'].append({'what': f'train {name} seed {seed}', 'command': command[1:], 'seconds': seconds,
-                             'returncode': finished.returncode})
+        code = _train_all(to_train, jobs, log, out)
+        log['training_wall_seconds'] = time.perf_counter() - start
         _write_log(out, log)
-        if finished.returncode != 0:
-            print(f'[compare] training {name} seed {seed} failed (exit {finished.returncode})',
-                  file=sys.stderr)
-            _write_log(out, log)
-            return finished.returncode
+        if code:
+            return code
     evaluation = config.get('evaluation') or {}
     results = out / 'results'
     argv = ['evaluate', *[arg for spec in checkpoints for arg in ('--checkpoint', spec)],
@@ -130,7 +234,8 @@ def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: 
             _write_log(out, log)
             return code
     if not dry_run:
-        log['total_seconds'] = sum(step['seconds'] or 0.0 for step in log['steps'])
+        log['total_seconds'] = sum(step['seconds'] or 0.0 for step in log['steps'])  # of every step
+        log['wall_seconds'] = time.perf_counter() - began                               # of this call
         _write_log(out, log)
     return 0
 
