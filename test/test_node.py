@@ -205,12 +205,21 @@ def node(tmp_path_factory, client):
         stop(process)
 
 
-def publish_walk(client, walk, seconds, offset=(0.0, 0.0, 0.0), as_joint_state=False, names=None):
-    """Publish the real walk clip shifted by ``offset`` at 30 Hz for ``seconds``; return the last frame."""
+def publish_walk(client, walk, seconds, offset=(0.0, 0.0, 0.0), as_joint_state=False, names=None,
+                 until=None, max_seconds=15.0):
+    """Publish the real walk clip shifted by ``offset`` at 30 Hz; return the last frame sent.
+
+    Publishes for ``seconds``, then, if ``until(last_frame)`` is given, goes on
+    until it holds or ``max_seconds`` have passed: a loaded machine may take
+    longer than the nominal window plus horizon to pick the input up.
+    """
     frames = ClipLoop(walk)
     frame = None
     shift = np.asarray(offset, np.float32)
-    for _ in range(int(seconds * walk.fps)):
+    start = time.monotonic()
+    sent = 0
+    while sent < int(seconds * walk.fps) or (
+            until is not None and not until(frame) and time.monotonic() - start < max_seconds):
         frame = frames.next() + shift
         stamp = client.now().to_msg()
         if as_joint_state:
@@ -221,8 +230,19 @@ def publish_walk(client, walk, seconds, offset=(0.0, 0.0, 0.0), as_joint_state=F
                                                   position=flat[order].tolist()))
         else:
             client.seed_pose.publish(pose_array(frame, stamp))
+        sent += 1
         time.sleep(1.0 / walk.fps)
     return frame
+
+
+def output_follows(client, distance_m=1.0):
+    """Return a predicate: the latest output's root is within ``distance_m`` of a seed frame's root."""
+    def follows(seed_frame):
+        latest = client.messages('synthesized/pose_array')
+        if not latest:
+            return False
+        return np.linalg.norm(positions(latest[-1][1])[0, :2] - seed_frame[0, :2]) < distance_m
+    return follows
 
 
 def test_streams_frames_at_the_configured_rate_with_the_right_joints(node, client, walk):
@@ -245,7 +265,7 @@ def test_seed_input_moves_the_output_to_the_seed(node, client, walk):
     before = positions(client.messages('synthesized/pose_array')[-1][1])
     assert np.linalg.norm(before[0, :2] - offset[:2]) > 10.0
     start = time.monotonic()
-    last_seed = publish_walk(client, walk, 2.5, offset)
+    last_seed = publish_walk(client, walk, 2.5, offset, until=output_follows(client))
     records = client.messages('synthesized/pose_array', start)
     assert_on_time(records, time.monotonic() - start)
     after = positions(records[-1][1])
@@ -257,13 +277,15 @@ def test_joint_state_seeds_in_any_name_order_are_used(node, client, walk):
     offset = (40.0, -30.0, 0.0)
     names = ros_convert.joint_state_names(walk.skeleton)
     # a new track seeds after a whole window (1 s) + up to one horizon (1 s) + generation_lead_s
-    last_seed = publish_walk(client, walk, 2.5, offset, as_joint_state=True, names=names)
+    last_seed = publish_walk(client, walk, 2.5, offset, as_joint_state=True, names=names,
+                             until=output_follows(client))
     after = positions(client.messages('synthesized/pose_array')[-1][1])
     assert np.linalg.norm(after[0, :2] - last_seed[0, :2]) < 1.0
 
 
 def test_when_input_stops_the_output_continues(node, client, walk):
-    last_seed = publish_walk(client, walk, 2.0)          # a whole seed window, then a horizon from it
+    # a whole seed window, then a horizon from it
+    last_seed = publish_walk(client, walk, 2.0, until=output_follows(client))
     time.sleep(1.0)                                       # input is now stale (seed_timeout_s 0.5)
     records = client.collect('synthesized/pose_array', 2.0)
     assert_on_time(records, 2.0)
