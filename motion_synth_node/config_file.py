@@ -1,4 +1,4 @@
-"""Reading YAML config files with errors a user can act on."""
+"""Reading YAML config files and ``--set KEY=VALUE`` overrides, with errors a user can act on."""
 from pathlib import Path
 
 from motion_synth_node.errors import ConfigError
@@ -18,3 +18,17 @@ def read_yaml_mapping(path, what: str = 'options') -> dict:
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: expected a mapping of {what}')
     return data
+
+
+def parse_override(text: str, example: str = 'training.steps=100') -> tuple[list[str], object]:
+    """Parse ``--set`` text ``key.sub=value`` (value in YAML syntax) into (['key', 'sub'], value)."""
+    import yaml
+
+    key, sep, raw = text.partition('=')
+    if not sep or not key.strip():
+        raise ConfigError(f'--set {text!r}: expected KEY=VALUE, e.g. {example}')
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as error:
+        raise ConfigError(f'--set {text!r}: value is not valid YAML: {error}') from None
+    return key.strip().split('.'), value

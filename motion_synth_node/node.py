@@ -469,8 +469,8 @@ class MotionSynthNode(LifecycleNode):
                     horizon.frames[stream], self.joint_names, synthesizer.fps, stamp, settings.frame_id))
 
     def _on_frame_timer(self):
-        """Publish the next frame with stamp start + k / fps."""
-        playback, settings, synthesizer = self.playback, self.settings, self.synthesizer
+        """Publish the next frame with stamp start + k / fps (only on outputs that have subscribers)."""
+        playback, synthesizer = self.playback, self.synthesizer
         if not self._active or playback is None or synthesizer is None:
             return
         underruns = playback.underruns
@@ -482,23 +482,28 @@ class MotionSynthNode(LifecycleNode):
         stamp = self._stamp(self.frames_published)
         while self._texts and self._texts[0][0] <= self.frames_published:
             self._text = self._texts.popleft()[1]
-        messages = []
-        for stream, frame in enumerate(frames):
-            name = settings.streams[stream]
-            namespace = f'{settings.marker_namespace}/{name}' if name else settings.marker_namespace
-            messages.append((
-                ros_convert.positions_to_pose_array(frame, stamp, settings.frame_id),
-                ros_convert.positions_to_joint_state(frame, self.joint_names, stamp, settings.frame_id),
-                ros_convert.skeleton_markers(frame, synthesizer.predictor.skeleton, stamp, settings.frame_id,
-                                             namespace, text=self._text[stream])))
         with self._publish_lock:
             if not self._outputs:          # deactivated meanwhile
                 return
-            for outputs, (pose_array, joint_state, markers) in zip(self._outputs, messages, strict=True):
-                outputs['pose'].publish(pose_array)
-                outputs['joints'].publish(joint_state)
-                outputs['markers'].publish(markers)
+            for stream, (frame, outputs) in enumerate(zip(frames, self._outputs, strict=True)):
+                for publisher, message in self._frame_messages(stream, frame, outputs, stamp):
+                    publisher.publish(message)
             self.frames_published += 1
+
+    def _frame_messages(self, stream: int, frame: np.ndarray, outputs: dict, stamp):
+        """Yield (publisher, message) for the outputs of ``stream`` that someone listens to."""
+        settings = self.settings
+        if outputs['pose'].get_subscription_count():
+            yield outputs['pose'], ros_convert.positions_to_pose_array(frame, stamp, settings.frame_id)
+        if outputs['joints'].get_subscription_count():
+            yield outputs['joints'], ros_convert.positions_to_joint_state(frame, self.joint_names, stamp,
+                                                                          settings.frame_id)
+        if outputs['markers'].get_subscription_count():
+            name = settings.streams[stream]
+            namespace = f'{settings.marker_namespace}/{name}' if name else settings.marker_namespace
+            yield outputs['markers'], ros_convert.skeleton_markers(
+                frame, self.synthesizer.predictor.skeleton, stamp, settings.frame_id, namespace,
+                text=self._text[stream])
 
     def _stamp(self, frame_index: int):
         return Time(nanoseconds=self._start_ns + int(round(frame_index * 1e9 / self.settings.fps))).to_msg()

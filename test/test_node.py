@@ -418,9 +418,10 @@ def test_parameters_have_ranges_and_the_label_parameter_is_validated(node, clien
                 SetParameters.Request(parameters=[parameter('label', 'walk')]))
 
 
-def change_state(client, transition):
+def change_state(client, transition, timeout=30.0):
+    # configure loads the model: on a loaded 2-core machine that can take several seconds
     response = client.call(ChangeState, 'motion_synth/change_state',
-                           ChangeState.Request(transition=Transition(id=transition)))
+                           ChangeState.Request(transition=Transition(id=transition)), timeout=timeout)
     assert response.success, f'transition {transition} failed'
 
 
@@ -508,19 +509,22 @@ def test_several_streams_share_one_node_each_on_its_own_topics(tmp_path, client,
 
 
 def test_without_autostart_the_node_waits_for_a_lifecycle_manager(tmp_path, client):
-    process = start_node(tmp_path / 'manual.log', '-p', 'autostart:=false')
+    log_path = tmp_path / 'manual.log'
+    process = start_node(log_path, '-p', 'autostart:=false')
     try:
-        deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline:
-            try:
+        state, deadline = None, time.monotonic() + 30.0
+        while state is None and time.monotonic() < deadline:
+            try:  # a stopped node's services can linger in the DDS graph for a moment: ask again
                 state = lifecycle_state(client)
-                break
             except AssertionError:
                 continue
-        assert state == State.PRIMARY_STATE_UNCONFIGURED
+        assert state == State.PRIMARY_STATE_UNCONFIGURED, (state, log_path.read_text())
         assert not client.collect('synthesized/pose_array', 0.5)
         change_state(client, Transition.TRANSITION_CONFIGURE)
         change_state(client, Transition.TRANSITION_ACTIVATE)
-        client.wait_for('synthesized/pose_array', since=time.monotonic(), timeout=10.0)
+        try:
+            client.wait_for('synthesized/pose_array', since=time.monotonic(), timeout=10.0)
+        except AssertionError as error:
+            raise AssertionError(f'{error}; node log:\n{log_path.read_text()}') from None
     finally:
         assert stop(process) == 0

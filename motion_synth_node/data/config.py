@@ -4,7 +4,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
-from motion_synth_node.config_file import read_yaml_mapping
+from motion_synth_node.config_file import parse_override, read_yaml_mapping
 from motion_synth_node.errors import ConfigError
 
 #: every key of a data config, with its default
@@ -112,17 +112,10 @@ def _check(config: dict, where: str):
 
 def apply_overrides(config: dict, overrides: list[str]) -> dict:
     """Return ``config`` with ``KEY=VALUE`` overrides (dotted keys, YAML values) applied and checked."""
-    import yaml
     config = copy.deepcopy(config)
     for item in overrides or []:
-        key, sep, text = item.partition('=')
-        if not sep or not key:
-            raise ConfigError(f'--set {item!r}: expected KEY=VALUE, e.g. stride=2 or split.seed=1')
-        try:
-            value = yaml.safe_load(text)
-        except yaml.YAMLError as error:
-            raise ConfigError(f'--set {item!r}: value is not valid YAML: {error}') from None
-        target, parts = config, key.split('.')
+        parts, value = parse_override(item, example='stride=2 or split.seed=1')
+        target = config
         for part in parts[:-1]:
             if not isinstance(target.get(part), dict):
                 raise ConfigError(f'--set {item!r}: {part!r} is not a section of the data config')

@@ -16,7 +16,6 @@ origin, so ``neck`` is the base of the head and the wrists are end effectors.
 """
 from __future__ import annotations
 
-import json
 from functools import lru_cache
 from pathlib import Path
 
@@ -28,6 +27,7 @@ from motion_synth_node.data.labels import label_from_path, take_from_path
 from motion_synth_node.data.timeline import nominal_fps
 from motion_synth_node.data.urdf import JOINT_DOFS, UrdfModel
 from motion_synth_node.errors import MotionDataError
+from motion_synth_node.json_file import read_json
 from motion_synth_node.skeleton import Skeleton
 
 #: pybullet's globalScaling for the DeepMimic humanoid (URDF units -> metres)
@@ -93,12 +93,7 @@ def humanoid_skeleton(urdf_path: str | Path | None = None, scale: float = HUMANO
 def read_deepmimic(path: str | Path) -> tuple[np.ndarray, bool]:
     """Return the raw frames (N, D) float64 and whether the motion loops; MotionDataError on bad files."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError) as error:
-        raise MotionDataError(f'{path}: cannot read: {error}') from None
-    except json.JSONDecodeError as error:
-        raise MotionDataError(f'{path}: not valid DeepMimic JSON (truncated?): {error}') from None
+    data = read_json(path, 'DeepMimic JSON')
     if not isinstance(data, dict) or 'Frames' not in data:
         raise MotionDataError(f'{path}: not a DeepMimic motion (no "Frames" list)')
     frames = data['Frames']

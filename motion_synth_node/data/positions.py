@@ -33,6 +33,7 @@ from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.labels import label_from_path, take_from_path
 from motion_synth_node.data.timeline import interpolate, nominal_fps
 from motion_synth_node.errors import MotionDataError
+from motion_synth_node.json_file import read_json
 from motion_synth_node.skeleton import Skeleton, heading_joints_from_names, mirror_pairs_from_names
 
 _SKELETON_KEYS = {'joint_names', 'parents', 'mirror_pairs', 'heading_joints', 'fps', 'scale', 'up',
@@ -64,12 +65,7 @@ def _indices(value, names, where, what):
 
 def read_skeleton_json(path: Path) -> tuple[Skeleton, dict]:
     """Return the Skeleton and the other fields (fps, scale, axes, label, cyclic) of a skeleton JSON."""
-    try:
-        data = json.loads(path.read_text())
-    except OSError as error:
-        raise MotionDataError(f'{path}: cannot read: {error}') from None
-    except json.JSONDecodeError as error:
-        raise MotionDataError(f'{path}: not valid JSON: {error}') from None
+    data = read_json(path, 'skeleton JSON')
     if not isinstance(data, dict) or 'joint_names' not in data or 'parents' not in data:
         raise MotionDataError(f'{path}: a skeleton JSON needs "joint_names" and "parents"')
     unknown = set(data) - _SKELETON_KEYS

@@ -19,6 +19,7 @@ from motion_synth_node.data.normalization import Normalizer
 from motion_synth_node.data.splits import SPLITS, describe_splits, plan_splits
 from motion_synth_node.data.windows import canonical_windows, clip_windows
 from motion_synth_node.errors import MotionDataError
+from motion_synth_node.json_file import read_json
 from motion_synth_node.skeleton import Skeleton
 
 FORMAT_VERSION = 1
@@ -99,12 +100,8 @@ class PreparedDataset:
         from safetensors.numpy import load_file
         directory = Path(directory)
         meta_path, weights_path = directory / META_FILE, directory / WEIGHTS_FILE
-        try:
-            header = json.loads(meta_path.read_text())
-        except OSError as error:
-            raise MotionDataError(f'{meta_path}: cannot read the prepared dataset: {error}') from None
-        except json.JSONDecodeError as error:
-            raise MotionDataError(f'{meta_path}: not valid JSON: {error}') from None
+        header = read_json(meta_path, 'the prepared dataset',
+                           hint='; write it with `motion-synth data prepare CONFIG`')
         if header.get('format_version') != FORMAT_VERSION:
             raise MotionDataError(f'{meta_path}: format_version {header.get("format_version")!r}, '
                                   f'expected {FORMAT_VERSION}; prepare the dataset again')

@@ -70,17 +70,9 @@ def register(subparsers):
 
 def parse_overrides(items) -> dict:
     """Parse ``KEY=VALUE`` strings (VALUE as YAML) into a dict; ConfigError on bad items."""
-    import yaml
-    overrides = {}
-    for item in items:
-        key, sep, value = item.partition('=')
-        if not sep or not key:
-            raise ConfigError(f'--set {item!r}: expected KEY=VALUE')
-        try:
-            overrides[key.strip()] = yaml.safe_load(value)
-        except yaml.YAMLError as error:
-            raise ConfigError(f'--set {item!r}: VALUE is not valid YAML ({error})') from None
-    return overrides
+    from motion_synth_node.config_file import parse_override
+    return {'.'.join(keys): value
+            for keys, value in (parse_override(item, example='horizons_ms=[80,160]') for item in items)}
 
 
 def load_eval_config(path=None, overrides=None):

@@ -15,6 +15,7 @@ import numpy as np
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.evaluation import plots
 from motion_synth_node.evaluation.evaluate import RESULTS_FORMAT
+from motion_synth_node.json_file import read_json
 from motion_synth_node.skeleton import Skeleton
 
 # Group names the claims refer to, with the names the report shows.
@@ -80,13 +81,8 @@ def load_results(results_dir) -> tuple[dict, dict]:
     from safetensors import SafetensorError, safe_open
     results_dir = Path(results_dir)
     path = results_dir / 'results.json'
-    try:
-        document = json.loads(path.read_text())
-    except OSError as error:
-        raise MotionSynthError(f'{path}: cannot read results ({error}); run `motion-synth evaluate` first') \
-            from None
-    except json.JSONDecodeError as error:
-        raise MotionSynthError(f'{path}: not valid JSON ({error})') from None
+    document = read_json(path, 'evaluation results', MotionSynthError,
+                         hint='; run `motion-synth evaluate` first')
     if document.get('format') != RESULTS_FORMAT:
         raise MotionSynthError(f'{path}: not evaluation results (format {document.get("format")!r})')
     samples = {}

@@ -4,7 +4,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
-from motion_synth_node.config_file import read_yaml_mapping
+from motion_synth_node.config_file import parse_override, read_yaml_mapping
 from motion_synth_node.errors import ConfigError
 
 #: every key of a training config, with its default (the default model's values)
@@ -90,20 +90,6 @@ def _check_type(default, value, where: str):
     elif isinstance(default, list) and not isinstance(value, list):
         raise ConfigError(f'{where}: expected a list, got {value!r}')
     return value
-
-
-def parse_override(text: str) -> tuple[list[str], object]:
-    """Parse ``key.sub=value`` (value in YAML syntax) into (['key', 'sub'], value)."""
-    import yaml
-
-    if '=' not in text:
-        raise ConfigError(f'--set {text!r}: expected KEY=VALUE, e.g. training.steps=100')
-    key, raw = text.split('=', 1)
-    try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError as error:
-        raise ConfigError(f'--set {text!r}: value is not valid YAML: {error}') from None
-    return key.strip().split('.'), value
 
 
 def _nest(keys: list[str], value) -> dict:
