@@ -16,10 +16,6 @@ stopped, and writes what was streamed:
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -27,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from motion_synth_node.errors import MotionSynthError
+from motion_synth_node.ros_client import BackgroundNode, executable, start_process_group, stop_process_group
 
 DEFAULT_LABELS = 'walk,run,jump'
 # A frame whose root velocity is this far off the phase's median root velocity is a jump: the output
@@ -55,48 +52,16 @@ def register(subparsers):
     parser.set_defaults(func=run_demo)
 
 
-def executable(name: str) -> list[str]:
-    """Return the command of an installed executable of this package (lib/motion_synth_node/<name>)."""
-    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p] + [sys.prefix]
-    for prefix in prefixes:
-        path = Path(prefix) / 'lib' / 'motion_synth_node' / name
-        if path.is_file() and os.access(path, os.X_OK):
-            return [str(path)]
-    module = {'motion_synth_node': 'motion_synth_node.node',
-              'seed_publisher': 'motion_synth_node.seed_publisher'}
-    return [sys.executable, '-m', module[name]]
-
-
-def _start(command: list[str], log_path: Path) -> subprocess.Popen:
-    log = open(log_path, 'w')
-    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                            env={**os.environ, 'PYTHONUNBUFFERED': '1', 'RCUTILS_COLORIZED_OUTPUT': '0'})
-
-
-def _stop(process: subprocess.Popen, timeout: float = 10.0) -> int:
-    if process.poll() is None:
-        os.killpg(process.pid, signal.SIGINT)
-    try:
-        return process.wait(timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        return process.wait()
-
-
-class StreamListener:
+class StreamListener(BackgroundNode):
     """An rclpy client: records synthesized/pose_array, publishes control labels."""
 
     def __init__(self):
-        import rclpy
         from geometry_msgs.msg import PoseArray
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
 
-        self._rclpy, self._string = rclpy, String
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('motion_synth_demo', context=self.context)
+        super().__init__('motion_synth_demo')
+        self._string = String
         self._lock = threading.Lock()
         self.frames: list[tuple[float, float, np.ndarray]] = []     # (receive time, stamp, (J, 3))
         self.seed_times: list[float] = []                           # receive times of seed frames
@@ -105,17 +70,6 @@ class StreamListener:
         self.node.create_subscription(PoseArray, 'seed/pose_array', self._on_seed,
                                       QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.label_publisher = self.node.create_publisher(String, 'control_label', 10)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - the context was shut down
-                return
 
     def _on_frame(self, message):
         stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
@@ -136,13 +90,6 @@ class StreamListener:
         """Publish ``label`` on control_label."""
         self.label_publisher.publish(self._string(data=label))
 
-    def close(self):
-        """Stop spinning and shut the client down."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self._rclpy.shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
-
 
 def run_demo(args) -> int:
     """Handle ``motion-synth demo``."""
@@ -156,7 +103,7 @@ def run_demo(args) -> int:
     seed_args = ['--ros-args', '-p', 'label:=walk', '-p', f'seed_duration_s:={args.seed_seconds}',
                  '-p', 'min_subscribers:=2']
     listener = StreamListener()
-    node = _start(executable('motion_synth_node') + node_args, out / 'node.log')
+    node = start_process_group(executable('motion_synth_node') + node_args, out / 'node.log')
     seeder = None
     schedule = []                      # (phase name, start receive time)
     try:
@@ -173,7 +120,7 @@ def run_demo(args) -> int:
             time.sleep(0.05)
         schedule.append(('start (stored seed window)', listener.frames[0][0]))
         print(f'node streaming; seeding it with the walk clip for {args.seed_seconds:g} s', flush=True)
-        seeder = _start(executable('seed_publisher') + seed_args, out / 'seed_publisher.log')
+        seeder = start_process_group(executable('seed_publisher') + seed_args, out / 'seed_publisher.log')
         deadline = time.monotonic() + args.startup_timeout
         while not listener.seed_times:
             if seeder.poll() is not None or time.monotonic() > deadline:
@@ -189,7 +136,8 @@ def run_demo(args) -> int:
             time.sleep(args.label_seconds)
         end = time.monotonic()
     finally:
-        codes = {'seed_publisher': _stop(seeder) if seeder else None, 'motion_synth_node': _stop(node)}
+        codes = {'seed_publisher': stop_process_group(seeder) if seeder else None,
+                 'motion_synth_node': stop_process_group(node)}
         listener.close()
     frames = [frame for frame in listener.frames if frame[0] <= end]
     if len(frames) < 2:

@@ -5,7 +5,6 @@ model) serves the tests in file order; the lifecycle test ends it with the
 shutdown transition. A second process checks SIGINT.
 """
 import os
-import signal
 import subprocess
 import threading
 import time
@@ -21,7 +20,6 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, SetParameters
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, String
@@ -29,6 +27,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from motion_synth_node import ros_convert
+from motion_synth_node.ros_client import BackgroundNode, executable, start_process_group, stop_process_group
 from motion_synth_node.seed_publisher import ClipLoop, find_clip
 
 FPS = 30.0
@@ -42,43 +41,25 @@ OUTPUTS = {
 CHECKPOINT = os.environ.get('MOTION_SYNTH_TEST_CHECKPOINT', '')
 
 
-def executable() -> Path:
-    prefix = Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0])
-    return prefix / 'lib' / 'motion_synth_node' / 'motion_synth_node'
-
-
 def start_node(log_path: Path, *ros_args: str) -> subprocess.Popen:
     """Start the installed executable in its own process group, stderr+stdout to ``log_path``."""
-    args = [str(executable())]
+    command = executable('motion_synth_node')
+    assert command[0].endswith('lib/motion_synth_node/motion_synth_node'), command   # installed, not -m
     if CHECKPOINT:
         ros_args = ('-p', f'checkpoint:={CHECKPOINT}', *ros_args)
     if ros_args:
-        args += ['--ros-args', *ros_args]
-    log = open(log_path, 'w')
-    return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                            env={**os.environ, 'RCUTILS_LOGGING_BUFFERED_STREAM': '0',
-                                 'PYTHONUNBUFFERED': '1'})
+        command += ['--ros-args', *ros_args]
+    return start_process_group(command, log_path)
 
 
-def stop(process: subprocess.Popen, timeout: float = 10.0) -> int:
-    """SIGINT the process group; return the exit code (kill after ``timeout``)."""
-    if process.poll() is None:
-        os.killpg(process.pid, signal.SIGINT)
-    try:
-        return process.wait(timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        process.wait()
-        raise
+stop = stop_process_group
 
 
-class Client:
+class Client(BackgroundNode):
     """A plain rclpy client of the node: records every output, publishes seeds and controls."""
 
     def __init__(self):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('motion_synth_test_client', context=self.context)
+        super().__init__('motion_synth_test_client')
         self._lock = threading.Lock()
         self.records = defaultdict(list)            # topic -> [(receive time, message)]
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -89,17 +70,6 @@ class Client:
             JointState, 'seed/joint_states', QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.label = self.node.create_publisher(String, 'control_label', 10)
         self.vector = self.node.create_publisher(Float32MultiArray, 'control_vector', 10)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - context shut down under us
-                return
 
     def _recorder(self, topic):
         def record(message):
@@ -149,12 +119,6 @@ class Client:
             return future.result()
         finally:
             self.node.destroy_client(client)
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
 
 
 def pose_array(positions, stamp, frame_id='world'):

@@ -1,0 +1,80 @@
+"""Client-side helpers: an rclpy node spinning in a background thread, and ROS executables as processes.
+
+Used by ``motion-synth demo`` and by the tests that talk to the node over DDS.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+PACKAGE = 'motion_synth_node'
+EXECUTABLE_MODULES = {'motion_synth_node': 'motion_synth_node.node',
+                      'seed_publisher': 'motion_synth_node.seed_publisher'}
+
+
+class BackgroundNode:
+    """An rclpy node in its own context, spun by a daemon thread until :meth:`close`."""
+
+    def __init__(self, name: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - the context was shut down under us
+                return
+
+    def close(self):
+        """Stop spinning and shut the node and its context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.context)
+        self._thread.join(timeout=2.0)
+
+
+def executable(name: str) -> list[str]:
+    """Return the command of an installed executable of this package (``lib/motion_synth_node/<name>``).
+
+    Looks in every AMENT_PREFIX_PATH prefix, then this Python's prefix; falls
+    back to running the module with this Python.
+    """
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p] + [sys.prefix]
+    for prefix in prefixes:
+        path = Path(prefix) / 'lib' / PACKAGE / name
+        if path.is_file() and os.access(path, os.X_OK):
+            return [str(path)]
+    return [sys.executable, '-m', EXECUTABLE_MODULES[name]]
+
+
+def start_process_group(command: list[str], log_path: Path) -> subprocess.Popen:
+    """Start ``command`` in a new process group, stdout and stderr (unbuffered) to ``log_path``."""
+    log = open(log_path, 'w')
+    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                            env={**os.environ, 'PYTHONUNBUFFERED': '1', 'RCUTILS_COLORIZED_OUTPUT': '0',
+                                 'RCUTILS_LOGGING_BUFFERED_STREAM': '0'})
+
+
+def stop_process_group(process: subprocess.Popen, timeout: float = 10.0) -> int:
+    """SIGINT the process group (as ``ros2 launch`` does), SIGKILL after ``timeout``; return the exit code."""
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGINT)
+    try:
+        return process.wait(timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        return process.wait()
