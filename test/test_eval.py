@@ -170,6 +170,10 @@ def test_evaluate_command_writes_results_and_reuses_the_recognizer(tmp_path, tra
     model = document['groups']['attention_wgan_gp']['metrics']
     assert model['energy_ratio@1s']['mean'] > 0.0  # it moves (a little, after 4 steps), unlike the baseline
     assert model['mpjpe_mm@1000ms']['mean'] > 0
+    # served bones are re-projected onto the seed's lengths; the network's own output (4 steps) is not
+    assert model['bone_error_pct@1s']['mean'] < 0.01 < model['bone_error_raw_pct@1s']['mean']
+    zero = document['groups']['zero_velocity']['metrics']
+    assert zero['bone_error_raw_pct@1s']['mean'] == zero['bone_error_pct@1s']['mean']   # nothing to undo
     rows = (out / 'results.csv').read_text().splitlines()
     assert rows[0].startswith('group,n,angle_deviation_deg_mean,angle_deviation_deg_std')
     assert len(rows) == 3 and len((out / 'runs.csv').read_text().splitlines()) == 3

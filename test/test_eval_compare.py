@@ -70,6 +70,8 @@ def test_one_command_trains_evaluates_and_reports(tmp_path, capsys):
     assert [step.get('reused', False) for step in steps] == [True, True, False, False]
     measured = {step['what']: step['seconds'] for step in log['steps']}
     assert steps[0]['seconds'] == measured[steps[0]['what']]  # the measured training time is kept
+    reused_log = json.loads((out / 'compare.json').read_text())
+    assert reused_log['training_wall_seconds'] == log['training_wall_seconds']
     # a run trained with another config, or one that did not finish, is retrained and says why
     config['models']['lstm']['set']['model.lstm.hidden'] = 16
     path.write_text(yaml.safe_dump(config))

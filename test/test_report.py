@@ -22,7 +22,8 @@ def _paper_like():
     """Results in which the paper's claims hold."""
     best = {'angle_deviation_deg': 1.0, 'angle_deviation_paired_deg': 2.0, 'mpjpe_mm@1000ms': 150.0,
             'npss@10s': 0.5, 'npss@30s': 0.6, 'energy_ratio@10s': 0.95, 'energy_ratio@30s': 0.9,
-            'bone_error_pct@30s': 1.0, 'blend_discontinuity': 1.1, 'angle_error_deg@80ms': 2.0}
+            'bone_error_raw_pct@1s': 0.5, 'bone_error_raw_pct@30s': 1.0, 'blend_discontinuity': 1.1,
+            'angle_error_deg@80ms': 2.0}
     worse = {k: v * 2 for k, v in best.items()}
     worse.update({'energy_ratio@10s': 0.5, 'energy_ratio@30s': 0.4, 'blend_discontinuity': 4.0})
     lstm = dict(worse, **{'energy_ratio@30s': 0.05, 'angle_error_deg@80ms': 1.0})

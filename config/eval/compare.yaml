@@ -2,9 +2,8 @@
 #   motion-synth compare config/eval/compare.yaml          (or: bash benchmarks/eval_compare.sh)
 # Every model kind is trained once per seed with `motion-synth train` on the same data and splits,
 # then all checkpoints and the baselines are evaluated together and reported (mean ± std over seeds).
-# Sized for < 2 hours on 2 CPU cores: 4 kinds x 3 seeds x 800 steps. Measured here (results/reduced/
-# compare.json, 1 thread on a busy shared 2-core machine): 400 steps took 107-185 s per run, 31 min for
-# all 12, evaluation 40 s; so this config needs about 65 minutes (measured times land in OUT/compare.json).
+# Sized for < 2 hours on 2 CPU cores: 4 kinds x 3 seeds x 800 steps, 2 trainings at once. Measured here
+# (results/compare, 2026-12-13): 220-420 s per training, 33 min of wall time for all 12, evaluation 1 min.
 out: results/compare
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]

@@ -1,5 +1,6 @@
-# A REDUCED comparison that fits a busy shared 2-core machine in about 33 minutes (measured): 3 seeds per model
-# kind, 400 training steps each (the full comparison, config/eval/compare.yaml, trains 3 seeds x 800).
+# A REDUCED comparison, about half the full one's time (about 17 min on 2 cores, 2 trainings at once, by the
+# full run's timings): 3 seeds per model kind, 400 training steps each (config/eval/compare.yaml trains
+# 3 seeds x 800; its report is the committed one, results/compare). Not committed.
 #   motion-synth compare config/eval/compare_reduced.yaml
 # Its numbers show the pipeline and early-training behaviour, not what fully trained models reach.
 out: results/reduced
@@ -32,4 +33,3 @@ report:
   title: 'REDUCED comparison (3 seeds x 400 training steps per model kind)'
   notes:
     - 'REDUCED RUN: every model was trained for only 400 steps (3 seeds each) on a shared 2-core machine; the full comparison is `motion-synth compare config/eval/compare.yaml` (3 seeds x 800 steps, < 2 h on 2 cores). Read the verdicts as the state of short training, not as the final answer.'
-    - 'The three GAN kinds in the committed results/reduced were trained at revision 03892bb, before the velocity-matching loss (loss.velocity 1000) became the training default; re-running this config retrains them with it. The LSTM config is unchanged, and the shipped-default row is the current shipped model (evaluated with --skip-existing).'

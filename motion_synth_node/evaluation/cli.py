@@ -248,7 +248,7 @@ def obtain_recognizer(path: Path, data, config, progress: bool = True):
 
 
 def _print_summary(runs, longest: str):
-    keys = ('angle_deviation_paired_deg', 'mpjpe_mm@1000ms', f'bone_error_pct@{longest}',
+    keys = ('angle_deviation_paired_deg', 'mpjpe_mm@1000ms', f'bone_error_raw_pct@{longest}',
             f'energy_ratio@{longest}', 'control_accuracy')
     print('run'.ljust(28) + ''.join(k.rjust(22) for k in keys))
     for run in runs:

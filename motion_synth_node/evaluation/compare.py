@@ -182,7 +182,8 @@ def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: 
     began = time.perf_counter()
     log = {'config': str(config_path), 'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
            'jobs': jobs, 'steps': []}
-    previous = _read_log(out)
+    previous_log = _read_log(out)
+    previous = list(previous_log.get('steps') or [])
     checkpoints = list(config.get('checkpoints') or [])  # already trained: evaluated as they are
     to_train = []
     for run in train_commands(config, out):
@@ -205,6 +206,9 @@ def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: 
         _write_log(out, log)
         if code:
             return code
+    elif previous_log.get('training_wall_seconds') is not None:  # every training reused: keep its wall time
+        log['training_wall_seconds'] = previous_log['training_wall_seconds']
+        log['training_wall_seconds_from'] = previous_log.get('started')
     evaluation = config.get('evaluation') or {}
     results = out / 'results'
     argv = ['evaluate', *[arg for spec in checkpoints for arg in ('--checkpoint', spec)],
@@ -254,12 +258,13 @@ def _reused_step(previous: list, what: str, command: list, checkpoint: Path) -> 
     return step
 
 
-def _read_log(out: Path) -> list:
-    """Return the steps of an earlier run's compare.json (reused trainings keep their time)."""
+def _read_log(out: Path) -> dict:
+    """Return an earlier run's compare.json ({} if none): reused trainings keep their measured time."""
     try:
-        return list(json.loads((out / 'compare.json').read_text()).get('steps', []))
-    except (OSError, ValueError, AttributeError):
-        return []
+        log = json.loads((out / 'compare.json').read_text())
+    except (OSError, ValueError):
+        return {}
+    return log if isinstance(log, dict) else {}
 
 
 def _write_log(out: Path, log: dict):

@@ -329,6 +329,8 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
     horizon = int(round(max(config.long_seconds) * fps))
     long_generated = rollout(predictor, long_seed, _controls(predictor, data, long_labels), horizon,
                              generator=_generator(config.seed + 2), batch_size=config.batch_size)
+    raw_generated = _raw_rollout(predictor, long_seed, _controls(predictor, data, long_labels), horizon,
+                                 config, long_generated)
     tick('long rollouts')
     second = int(round(fps))
     continued = np.concatenate([long_seed[:, -1:], long_generated], axis=1)  # generated frame i at i + 1
@@ -337,6 +339,8 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
         prefix = long_generated[:, :frames]
         out_metrics[f'bone_error_pct@{_s(seconds)}'] = metrics.bone_length_error(prefix, long_seed[:, 0],
                                                                                   skeleton)
+        out_metrics[f'bone_error_raw_pct@{_s(seconds)}'] = metrics.bone_length_error(
+            raw_generated[:, :frames], long_seed[:, 0], skeleton)
         last = long_generated[:, max(0, frames - second):frames]
         with_seed = continued[:, max(0, frames - second):frames + 1]  # the final second and the frame before
         ratios, spectra = [], []
@@ -383,6 +387,24 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
               'truth': data.reference_windows[long_index[row]], 'label': data.label_names[sample_label]}
     return {'metrics': out_metrics, 'curves': {k: np.asarray(v).tolist() for k, v in curves.items()},
             'per_label': per_label, 'sample': sample}
+
+
+def _raw_rollout(predictor, seed, controls, horizon: int, config: EvalConfig,
+                 served: np.ndarray) -> np.ndarray:
+    """Return the rollout of the network's own output: bone re-projection off (same noise as ``served``).
+
+    The predictor re-projects every bone onto the seed's lengths by default,
+    which makes the served bone error ~0 for every model; the skeleton loss
+    can only be judged on what the network itself generates.
+    """
+    if not getattr(predictor, 'reproject_bones', False):
+        return served
+    predictor.reproject_bones = False
+    try:
+        return rollout(predictor, seed, controls, horizon, generator=_generator(config.seed + 2),
+                       batch_size=config.batch_size)
+    finally:
+        predictor.reproject_bones = True
 
 
 def _label_switch(predictor, data: EvalData, recognizer: ActionRecognizer, config: EvalConfig) -> dict:

@@ -51,9 +51,10 @@ SHORT_TABLE = [
     ('blend_discontinuity', 'blend jump / real step', 'one'),
 ]
 LONG_TABLE = [
-    ('bone_error_pct@1s', 'bone err. 1 s (%)', 'lower'),
-    ('bone_error_pct@10s', 'bone err. 10 s (%)', 'lower'),
-    ('bone_error_pct@30s', 'bone err. 30 s (%)', 'lower'),
+    ('bone_error_raw_pct@1s', 'network bone err. 1 s (%)', 'lower'),
+    ('bone_error_raw_pct@10s', 'network bone err. 10 s (%)', 'lower'),
+    ('bone_error_raw_pct@30s', 'network bone err. 30 s (%)', 'lower'),
+    ('bone_error_pct@30s', 'served bone err. 30 s (%)', 'lower'),
     ('energy_ratio@1s', 'energy ratio 1 s', 'one'),
     ('energy_ratio@10s', 'energy ratio 10 s', 'one'),
     ('energy_ratio@30s', 'energy ratio 30 s', 'one'),
@@ -257,7 +258,8 @@ def check_claims(groups: dict) -> list[Verdict]:
         verdicts.append(Verdict(claim, 'not tested', [why]))
     else:
         verdicts.append(Verdict(claim, *_majority(groups, PAPER_MODEL, NO_SKEL_BLEND, [
-            ('bone_error_pct@30s', 'lower'), ('blend_discontinuity', 'one'),
+            ('bone_error_raw_pct@1s', 'lower'),          # one generated window: what L_skel trains
+            ('blend_discontinuity', 'one'),
             ('angle_deviation_paired_deg', 'lower'), ('mpjpe_mm@1000ms', 'lower')])))
 
     # only the Attention WGAN-GP stays realistic over 10 s and 30 s
@@ -267,7 +269,7 @@ def check_claims(groups: dict) -> list[Verdict]:
     else:
         evidence, wins = [], []
         for key, better in (('energy_ratio@10s', 'one'), ('energy_ratio@30s', 'one'), ('npss@30s', 'lower'),
-                            ('bone_error_pct@30s', 'lower')):
+                            ('bone_error_raw_pct@30s', 'lower')):
             ranked = sorted((_score(m, better), name) for name in learned
                             if (m := _stat(groups[name], key)[0]) is not None)
             if ranked:
@@ -285,7 +287,7 @@ def check_claims(groups: dict) -> list[Verdict]:
     else:
         verdicts.append(Verdict(claim, *_majority(groups, PAPER_MODEL, LSTM, [
             ('angle_deviation_paired_deg', 'lower'), ('mpjpe_mm@1000ms', 'lower'),
-            ('energy_ratio@30s', 'one'), ('npss@30s', 'lower'), ('bone_error_pct@30s', 'lower')])))
+            ('energy_ratio@30s', 'one'), ('npss@30s', 'lower'), ('bone_error_raw_pct@30s', 'lower')])))
     return verdicts
 
 
