@@ -22,7 +22,7 @@ def test_shipped_comparison_configs_train_every_kind_of_the_paper(tmp_path):
     assert run.checkpoint == tmp_path / 'runs' / 'attention_wgan_gp_seed1' / 'model.safetensors'
     assert run.stale_reason() == 'no checkpoint'
     assert command[2:5] == ['motion_synth_node.cli', 'train', 'config/train/attention_wgan_gp.yaml']
-    assert 'training.seed=1' in command and 'training.steps=800' in command
+    assert 'training.seed=1' in command and 'training.steps=2250' in command
     assert load_compare_config('config/eval/compare_reduced.yaml')['out'] == 'results/reduced'
 
 

@@ -36,8 +36,18 @@ def test_verdicts_agree_when_the_numbers_say_so():
     verdicts = report.check_claims(_paper_like())
     assert len(verdicts) == 6
     assert all(v.verdict.startswith('agrees') for v in verdicts), [v.verdict for v in verdicts]
-    assert verdicts[2].verdict == 'agrees; 5 of 5 differences beyond the seed spread'
+    assert verdicts[2].verdict == 'agrees; 5 of 5 differences beyond the seed spread, 5 of them for the claim'
     assert 'energy ratio after 30 s: 0.05' in verdicts[1].markdown()
+
+
+def test_differences_within_the_seed_spread_are_inconclusive():
+    groups = _paper_like()
+    for metric in groups[report.NO_ATTENTION]['metrics'].values():
+        metric['std'] = 10.0 * abs(metric['mean'])       # huge spread over seeds: nothing is resolved
+    attention = next(v for v in report.check_claims(groups) if 'attention' in v.claim)
+    assert attention.verdict == ('inconclusive; 0 of 5 differences beyond the seed spread, '
+                                 '5 of 5 lean towards the claim')
+    assert attention.markdown().startswith('- **INCONCLUSIVE**')
 
 
 def test_verdicts_disagree_when_the_lstm_wins():

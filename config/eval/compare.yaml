@@ -2,8 +2,10 @@
 #   motion-synth compare config/eval/compare.yaml          (or: bash benchmarks/eval_compare.sh)
 # Every model kind is trained once per seed with `motion-synth train` on the same data and splits,
 # then all checkpoints and the baselines are evaluated together and reported (mean ± std over seeds).
-# Sized for < 2 hours on 2 CPU cores: 4 kinds x 3 seeds x 800 steps, 2 trainings at once. Measured here
-# (results/compare, 2026-12-13): 220-420 s per training, 33 min of wall time for all 12, evaluation 1 min.
+# Sized for < 2 hours on 2 CPU cores: 4 kinds x 3 seeds x 2250 steps (the GANs with the default model's
+# schedule at half length: 1500 warm-up steps, then adversarial), 2 trainings at once. Measured here
+# (results/compare, 2026-12-13): 490-1070 s per training, 80 min of wall time for all 12 (the first
+# 40 min beside a CI run on the same 2 cores), evaluation 1 min.
 out: results/compare
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]
@@ -11,20 +13,20 @@ jobs: 2                            # trainings at once: one per core (each uses 
 train_set:                         # applied to every training run
   training.num_threads: 1
   training.sample_every: 0
-  training.checkpoint_every: 400
+  training.checkpoint_every: 750
 models:                            # group name (as the report knows it) -> training config + overrides
   attention_wgan_gp:
     config: config/train/attention_wgan_gp.yaml
-    set: {training.steps: 800, training.warmup_steps: 250}
+    set: {training.steps: 2250, training.warmup_steps: 1500}
   wgan_gp:
     config: config/train/wgan_gp_no_attention.yaml
-    set: {training.steps: 800, training.warmup_steps: 250}
+    set: {training.steps: 2250, training.warmup_steps: 1500}
   attention_wgan_gp_no_skel_blend:
     config: config/train/attention_wgan_gp_no_skel_blend.yaml
-    set: {training.steps: 800, training.warmup_steps: 250}
+    set: {training.steps: 2250, training.warmup_steps: 1500}
   lstm:
     config: config/train/lstm.yaml
-    set: {training.steps: 800}
+    set: {training.steps: 2250}
 checkpoints: [default=default]     # also evaluate the shipped model as it is (its own group)
 baselines: [zero_velocity]
 evaluation:

@@ -1,6 +1,6 @@
-# A REDUCED comparison, about half the full one's time (about 17 min on 2 cores, 2 trainings at once, by the
-# full run's timings): 3 seeds per model kind, 400 training steps each (config/eval/compare.yaml trains
-# 3 seeds x 800; its report is the committed one, results/compare). Not committed.
+# A REDUCED comparison, about 17 min on 2 cores with 2 trainings at once (an 800-step run of all 12 took
+# 33 min here): 3 seeds per model kind, 400 training steps each (config/eval/compare.yaml trains 3 seeds
+# x 2250; its report is the committed one, results/compare). Not committed.
 #   motion-synth compare config/eval/compare_reduced.yaml
 # Its numbers show the pipeline and early-training behaviour, not what fully trained models reach.
 out: results/reduced
@@ -32,4 +32,4 @@ evaluation:
 report:
   title: 'REDUCED comparison (3 seeds x 400 training steps per model kind)'
   notes:
-    - 'REDUCED RUN: every model was trained for only 400 steps (3 seeds each) on a shared 2-core machine; the full comparison is `motion-synth compare config/eval/compare.yaml` (3 seeds x 800 steps, < 2 h on 2 cores). Read the verdicts as the state of short training, not as the final answer.'
+    - 'REDUCED RUN: every model was trained for only 400 steps (3 seeds each) on a shared 2-core machine; the full comparison is `motion-synth compare config/eval/compare.yaml` (3 seeds x 2250 steps, < 2 h on 2 cores). Read the verdicts as the state of short training, not as the final answer.'

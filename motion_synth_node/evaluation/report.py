@@ -176,18 +176,25 @@ def _versus(groups: dict, model: str, other: str, key: str,
 
 
 def _majority(groups, model, other, checks) -> tuple[str, list[str]]:
+    """Judge ``model`` against ``other`` on ``checks``, counting only differences beyond the seed spread.
+
+    No such difference: 'inconclusive' (how many lean towards the claim is
+    said); otherwise 'agrees' / 'disagrees' / 'mixed' by the resolved ones.
+    """
     results = [_versus(groups, model, other, key, better) for key, better in checks]
     measured = [(win, clear) for win, clear, _ in results if win is not None]
     evidence = [line for _, _, line in results]
     if not measured:
         return 'not tested', evidence
-    share = sum(win for win, _ in measured) / len(measured)
-    verdict = 'agrees' if share > 0.5 else 'disagrees' if share < 0.5 else 'mixed'
-    if 0 < share < 1 and verdict != 'mixed':
-        verdict += ' (mostly)'
-    clear = sum(c for _, c in measured)
-    verdict += f'; {clear} of {len(measured)} differences beyond the seed spread'
-    return verdict, evidence
+    resolved = [win for win, clear in measured if clear]
+    if not resolved:
+        leaning = sum(win for win, _ in measured)
+        return (f'inconclusive; 0 of {len(measured)} differences beyond the seed spread, '
+                f'{leaning} of {len(measured)} lean towards the claim'), evidence
+    share = sum(resolved) / len(resolved)
+    verdict = 'agrees' if share == 1 else 'disagrees' if share == 0 else 'mixed'
+    return (f'{verdict}; {len(resolved)} of {len(measured)} differences beyond the seed spread, '
+            f'{sum(resolved)} of them for the claim'), evidence
 
 
 def check_claims(groups: dict) -> list[Verdict]:
@@ -419,6 +426,8 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         "## How our numbers compare with the paper's claims",
         '',
         'Each verdict below is computed from the table above (see `motion_synth_node/evaluation/report.py`).',
+        'Where two model kinds are compared metric by metric, only differences larger than the seed spread '
+        'count; with none, the verdict is inconclusive.',
         '',
     ]
     others = [display(g) for g in groups if g not in DISPLAY_NAMES or g == 'default']
