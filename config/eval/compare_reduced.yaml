@@ -1,6 +1,6 @@
-# A REDUCED comparison, about 17 min on 2 cores with 2 trainings at once (an 800-step run of all 12 took
-# 33 min here): 3 seeds per model kind, 400 training steps each (config/eval/compare.yaml trains 3 seeds
-# x 2250; its report is the committed one, results/compare). Not committed.
+# A REDUCED comparison: 3 seeds per model kind, 400 training steps each (config/eval/compare.yaml trains
+# 3 seeds x 2250; its report is the committed one, results/compare). Its time was not measured at this
+# revision; compare.json in its output records it. Not committed.
 #   motion-synth compare config/eval/compare_reduced.yaml
 # Its numbers show the pipeline and early-training behaviour, not what fully trained models reach.
 out: results/reduced

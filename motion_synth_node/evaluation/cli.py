@@ -6,7 +6,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from motion_synth_node.config_file import read_yaml_mapping
+from motion_synth_node.config_file import parse_override, read_yaml_mapping
 from motion_synth_node.errors import CheckpointError, ConfigError
 
 BASELINES = ('zero_velocity',)
@@ -70,7 +70,6 @@ def register(subparsers):
 
 def parse_overrides(items) -> dict:
     """Parse ``KEY=VALUE`` strings (VALUE as YAML) into a dict; ConfigError on bad items."""
-    from motion_synth_node.config_file import parse_override
     return {'.'.join(keys): value
             for keys, value in (parse_override(item, example='horizons_ms=[80,160]') for item in items)}
 

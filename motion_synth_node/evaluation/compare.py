@@ -86,8 +86,7 @@ class TrainRun:
         A result is reusable when training finished (``summary.json`` at the
         configured step) with exactly the config this run would train with.
         """
-        from motion_synth_node.training.config import load_train_config
-        from motion_synth_node.training.trainer import _flatten
+        from motion_synth_node.training.config import flatten_config, load_train_config
         if not self.checkpoint.is_file():
             return 'no checkpoint'
         try:
@@ -95,10 +94,10 @@ class TrainRun:
             summary = json.loads((self.run_dir / 'summary.json').read_text())
         except (OSError, ValueError) as error:
             return f'unfinished or unreadable run ({error.__class__.__name__}: {error})'
-        wanted = _flatten(load_train_config(self.config, self.overrides))
+        wanted = flatten_config(load_train_config(self.config, self.overrides))
         # strict: an option the run did not know (added later) counts as a difference, since a new
         # default need not reproduce the old behaviour (loss.velocity did not)
-        used = _flatten(used) if isinstance(used, dict) else {}
+        used = flatten_config(used) if isinstance(used, dict) else {}
         changed = sorted(key for key in set(wanted) | set(used) if wanted.get(key) != used.get(key))
         if changed:
             details = [f'{key} {used.get(key, "(unset)")!r} -> {wanted.get(key, "(unset)")!r}'

@@ -92,6 +92,17 @@ def _check_type(default, value, where: str):
     return value
 
 
+def flatten_config(config: dict, prefix: str = '') -> dict:
+    """Return a nested config as {'section.key': value} (for comparing two configs key by key)."""
+    flat = {}
+    for key, value in config.items():
+        if isinstance(value, dict):
+            flat.update(flatten_config(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
 def _nest(keys: list[str], value) -> dict:
     for key in reversed(keys):
         value = {key: value}

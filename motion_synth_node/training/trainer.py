@@ -53,16 +53,6 @@ def load_dataset(data: str, progress: bool = True):
     return prepare_dataset(path, progress=progress)
 
 
-def _flatten(config: dict, prefix: str = '') -> dict:
-    flat = {}
-    for key, value in config.items():
-        if isinstance(value, dict):
-            flat.update(_flatten(value, f'{prefix}{key}.'))
-        else:
-            flat[f'{prefix}{key}'] = value
-    return flat
-
-
 class Trainer:
     """Builds the networks and optimisers of a config and runs the staged loop on a PreparedDataset."""
 
@@ -276,10 +266,11 @@ class Trainer:
         tensors, meta = ckpt.read_container(path)
         if meta.get('kind') != 'train_state':
             raise CheckpointError(f'{path}: not a training state file')
-        from motion_synth_node.training.config import DEFAULTS
+        from motion_synth_node.training.config import DEFAULTS, flatten_config
 
         # options added after the state was written count as their (behaviour-preserving) defaults
-        ours, theirs = _flatten(self.config), {**_flatten(DEFAULTS), **_flatten(meta['config'])}
+        ours = flatten_config(self.config)
+        theirs = {**flatten_config(DEFAULTS), **flatten_config(meta['config'])}
         changed = sorted(key for key in set(ours) | set(theirs)
                          if ours.get(key) != theirs.get(key) and key not in RESUMABLE_CHANGES)
         if changed:
