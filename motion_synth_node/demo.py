@@ -166,6 +166,10 @@ def _phase(schedule, received: float) -> str:
 def summarize(frames, schedule, predictor, exit_codes, args) -> dict:
     """Return rate, jitter, stamp regularity and per-label motion statistics of the received frames.
 
+    ``stamp_step_max_error`` is the largest distance of a stamp step from the
+    1/fps grid; ``frames_missing`` counts grid slots with no frame (the node
+    skips the frames whose time has passed when it got no CPU for a while).
+
     Per phase, ``root_travel_m`` (net ground displacement of the root) and
     ``mean_joint_speed_m_s`` leave out jumps (``jumps`` frames, ``jump_m`` metres
     of root displacement): frames whose root velocity is over JUMP_SPEED_M_S
@@ -177,6 +181,8 @@ def summarize(frames, schedule, predictor, exit_codes, args) -> dict:
     intervals = np.diff(received)
     stamp_steps = np.diff(stamps)
     stream_fps = float(np.median(1.0 / stamp_steps))
+    grid_steps = np.maximum(np.round(stamp_steps * stream_fps), 1.0)              # frames per step
+    grid_error = np.abs(stamp_steps - grid_steps / stream_fps)                   # s off the 1/fps grid
     phases = []
     for index, (label, start) in enumerate(schedule):
         stop = schedule[index + 1][1] if index + 1 < len(schedule) else received[-1] + 1e-9
@@ -210,8 +216,9 @@ def summarize(frames, schedule, predictor, exit_codes, args) -> dict:
             'receive_interval_std': round(float(intervals.std() * 1e3), 3),
             'receive_interval_p95': round(float(np.percentile(intervals, 95) * 1e3), 3),
             'receive_interval_max': round(float(intervals.max() * 1e3), 3),
-            'stamp_step_max_error': round(float(np.abs(stamp_steps - np.median(stamp_steps)).max() * 1e3), 6),
+            'stamp_step_max_error': round(float(grid_error.max() * 1e3), 6),
         },
+        'frames_missing': int((grid_steps - 1).sum()),
         'labels': phases,
         'model': {'name': getattr(predictor, 'name', type(predictor).__name__),
                   'checkpoint': args.checkpoint or 'shipped default',

@@ -11,10 +11,17 @@ and generates the first horizon from the model's stored seed window;
 ``deactivate`` frees them; ``cleanup`` frees the model. With ``autostart``
 (default) the node configures and activates itself.
 
-Threads: the horizon timer (its own callback group) runs the generator once
-the queued motion drops below ``generation_lead_s``; the frame timer (another
-group) only samples the queue and publishes, so inference never blocks it.
-Output stamps are ``start + k / fps``.
+Threads: ROS callbacks (the frame timer, inputs, services) run on one
+SingleThreadedExecutor and are all short: the frame timer only samples the
+queue and publishes. Inference runs on a generation thread of its own, which
+makes the next horizon once the queued motion drops below
+``generation_lead_s``, so it never blocks the frame timer. (rclpy's
+MultiThreadedExecutor re-queues waiting callbacks in a busy loop that can
+starve its own workers of the GIL for a second under bursts of input.)
+Output stamps are ``start + k / fps``. When the frame timer falls more than
+``max_frame_lag_s`` behind the clock (a starved CPU, a paused process), the
+frames whose time has passed are skipped (k jumps, with a warning), so the
+output stays on time instead of lagging for good.
 """
 from __future__ import annotations
 
@@ -31,8 +38,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -108,6 +114,10 @@ PARAMETERS = {
     'generation_lead_s': (0.25, _descriptor('generate the next horizon when this much queued motion is '
                                             'left (latency vs. safety margin)', low=0.0, high=10.0,
                                             constraints='read on configure')),
+    'max_frame_lag_s': (0.1, _descriptor('when the frame timer falls further behind the clock than this '
+                                         '(starved CPU), the frames whose time has passed are skipped so the '
+                                         'output stays on time (0 = never skip: the output lags)',
+                                         low=0.0, high=10.0, constraints='read on configure')),
     'frame_id': ('world', _descriptor('frame of the output and of accepted seeds (seeds with an empty '
                                       'frame_id are taken as this frame)', constraints='read on configure')),
     'default_label': ('', _descriptor("label on start-up; empty = walk if the model has it, else the model's "
@@ -180,6 +190,7 @@ class NodeSettings:
     fps: float
     horizon_s: float
     generation_lead_s: float
+    max_frame_lag_s: float
     frame_id: str
     default_label: str
     blend_s: float
@@ -218,7 +229,8 @@ class MotionSynthNode(LifecycleNode):
         self.playback: Playback | None = None
         self.dropped: dict[str, int] = {}            # reason -> count of bad messages dropped
         self.horizons = 0                             # horizons generated since activation
-        self.frames_published = 0
+        self.frame_index = 0                          # stamp-grid index of the next output frame
+        self.frames_skipped = 0                       # frames skipped because the timer ran late
         self.last_horizon = None
         self._texts = deque()                         # (first output frame, marker text per stream)
         self._text: tuple[str, ...] = ()
@@ -229,8 +241,11 @@ class MotionSynthNode(LifecycleNode):
         self.joint_names: list[str] = []
         self._generate_lock = threading.Lock()        # one horizon at a time; no teardown mid-horizon
         self._publish_lock = threading.Lock()         # no teardown mid-frame
+        self._generation_thread: threading.Thread | None = None
+        self._stop_generation = threading.Event()
         self._active = False
         self._start_ns = 0
+        self._first_frame_ns = None                   # clock time of frame 0, the reference for lateness
         self._last_source = None
         self.autostart_failed = False
         if self.get_parameter('autostart').value:
@@ -286,26 +301,29 @@ class MotionSynthNode(LifecycleNode):
         """Create publishers, subscriptions and timers; queue the first horizon."""
         settings = self.settings
         try:
-            self._create_entities(settings)
             self.playback = Playback(self.synthesizer.fps, settings.fps)
-            self.horizons = self.frames_published = 0
+            self.horizons = self.frame_index = self.frames_skipped = 0
             self._texts.clear()
             self._text = ('',) * self.synthesizer.num_streams
             self._last_source = None
             self._start_ns = self.get_clock().now().nanoseconds
+            self._first_frame_ns = None
+            self._create_entities(settings)
             self._generate()
         except Exception as error:  # noqa: BLE001 - any failure here must leave the node inactive
             self.get_logger().error(f'activate failed: {error}')
             self._destroy_entities()
             return TransitionCallbackReturn.FAILURE
         self._active = True
+        self._start_generation_thread()
         topics = ', '.join(outputs['pose'].topic_name for outputs in self._outputs)
         self.get_logger().info(f'active: streaming {settings.fps:g} Hz on {topics}')
         return super().on_activate(state)
 
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:
-        """Stop timers and free publishers and subscriptions (the model stays loaded)."""
+        """Stop the timer and the generation thread; free publishers, subscriptions (the model stays)."""
         self._active = False
+        self._stop_generation_thread()
         self._destroy_entities()
         self.playback = None
         self.get_logger().info('inactive')
@@ -320,6 +338,7 @@ class MotionSynthNode(LifecycleNode):
     def on_shutdown(self, state: State) -> TransitionCallbackReturn:
         """Free everything."""
         self._active = False
+        self._stop_generation_thread()
         self._destroy_entities()
         self._free_model()
         return TransitionCallbackReturn.SUCCESS
@@ -385,7 +404,6 @@ class MotionSynthNode(LifecycleNode):
                               reliability=RELIABILITY[settings.seed_qos_reliability])
         control_qos = QoSProfile(depth=settings.control_qos_depth, history=HistoryPolicy.KEEP_LAST,
                                  reliability=ReliabilityPolicy.RELIABLE)
-        inputs = MutuallyExclusiveCallbackGroup()
         self._outputs, self._active_entities = [], []
         for stream in range(len(settings.streams)):
             topic = partial(settings.topic, stream)
@@ -399,24 +417,17 @@ class MotionSynthNode(LifecycleNode):
             self._active_entities += [
                 *outputs.values(),
                 self.create_subscription(PoseArray, topic('seed_pose_array_topic'),
-                                         self._guarded(partial(self._on_seed_pose_array, stream)), seed_qos,
-                                         callback_group=inputs),
+                                         self._guarded(partial(self._on_seed_pose_array, stream)), seed_qos),
                 self.create_subscription(JointState, topic('seed_joint_states_topic'),
-                                         self._guarded(partial(self._on_seed_joint_state, stream)), seed_qos,
-                                         callback_group=inputs),
+                                         self._guarded(partial(self._on_seed_joint_state, stream)), seed_qos),
                 self.create_subscription(String, topic('control_label_topic'),
-                                         self._guarded(partial(self._on_control_label, stream)), control_qos,
-                                         callback_group=inputs),
+                                         self._guarded(partial(self._on_control_label, stream)), control_qos),
                 self.create_subscription(Float32MultiArray, topic('control_vector_topic'),
-                                         self._guarded(partial(self._on_control_vector, stream)), control_qos,
-                                         callback_group=inputs),
+                                         self._guarded(partial(self._on_control_vector, stream)),
+                                         control_qos),
             ]
-        self._active_entities += [
-            self.create_timer(1.0 / settings.fps, self._guarded(self._on_frame_timer),
-                              callback_group=MutuallyExclusiveCallbackGroup()),
-            self.create_timer(1.0 / settings.fps, self._guarded(self._on_horizon_timer),
-                              callback_group=MutuallyExclusiveCallbackGroup()),
-        ]
+        frame_timer = self.create_timer(1.0 / settings.fps, self._guarded(self._on_frame_timer))
+        self._active_entities.append(frame_timer)
 
     def _destroy_entities(self):
         with self._generate_lock, self._publish_lock:
@@ -431,17 +442,31 @@ class MotionSynthNode(LifecycleNode):
                     self.destroy_publisher(entity)
             self._active_entities, self._outputs = [], []
 
-    # -- timers ---------------------------------------------------------------------------------------
-    def _on_horizon_timer(self):
-        """Generate the next horizon once the queued motion is down to ``generation_lead_s``."""
-        playback, settings = self.playback, self.settings
-        if not self._active or playback is None or playback.remaining_s > settings.generation_lead_s:
-            return
-        try:
-            self._generate()
-        except Exception as error:  # noqa: BLE001 - a model failure must not stop the frame stream
-            self._warn('inference', f'generating a horizon failed: {error!r}; holding the last frame',
-                       level='error')
+    # -- generation thread and frame timer -------------------------------------------------------------
+    def _start_generation_thread(self):
+        self._stop_generation.clear()
+        self._generation_thread = threading.Thread(target=self._generation_loop, daemon=True,
+                                                   name='motion_synth_generation')
+        self._generation_thread.start()
+
+    def _stop_generation_thread(self):
+        thread, self._generation_thread = self._generation_thread, None
+        if thread is not None:
+            self._stop_generation.set()
+            thread.join()
+
+    def _generation_loop(self):
+        """Every 1/fps: generate the next horizon once the queued motion is down to ``generation_lead_s``."""
+        period = 1.0 / self.settings.fps
+        while not self._stop_generation.wait(period):
+            playback, settings = self.playback, self.settings
+            if not self._active or playback is None or playback.remaining_s > settings.generation_lead_s:
+                continue
+            try:
+                self._generate()
+            except Exception as error:  # noqa: BLE001 - a model failure must not stop the frame stream
+                self._warn('inference', f'generating a horizon failed: {error!r}; holding the last frame',
+                           level='error')
 
     def _generate(self):
         with self._generate_lock:
@@ -451,7 +476,7 @@ class MotionSynthNode(LifecycleNode):
             remaining_s = playback.remaining_s
             play_at = time.monotonic() + remaining_s if settings.latency_compensation else None
             horizon = synthesizer.next_horizon(play_at=play_at)
-            start_frame = self.frames_published + int(round(remaining_s * settings.fps))
+            start_frame = self.frame_index + int(round(remaining_s * settings.fps))
             playback.append(horizon.frames)
             self.horizons += 1
             self.last_horizon = horizon
@@ -473,14 +498,15 @@ class MotionSynthNode(LifecycleNode):
         playback, synthesizer = self.playback, self.synthesizer
         if not self._active or playback is None or synthesizer is None:
             return
+        self._skip_late_frames(playback)
         underruns = playback.underruns
         frames = playback.next_frame()
         if frames is None:
             return
         if playback.underruns != underruns:
             self._warn('underrun', 'no new horizon in time; holding the last frame')
-        stamp = self._stamp(self.frames_published)
-        while self._texts and self._texts[0][0] <= self.frames_published:
+        stamp = self._stamp(self.frame_index)
+        while self._texts and self._texts[0][0] <= self.frame_index:
             self._text = self._texts.popleft()[1]
         with self._publish_lock:
             if not self._outputs:          # deactivated meanwhile
@@ -488,7 +514,29 @@ class MotionSynthNode(LifecycleNode):
             for stream, (frame, outputs) in enumerate(zip(frames, self._outputs, strict=True)):
                 for publisher, message in self._frame_messages(stream, frame, outputs, stamp):
                     publisher.publish(message)
-            self.frames_published += 1
+            self.frame_index += 1
+
+    def _skip_late_frames(self, playback: Playback):
+        """Skip the frames whose time has passed when the timer is over ``max_frame_lag_s`` late.
+
+        Lateness is measured from the first frame's publication (not from
+        activation, which may take a while before the timer first runs).
+        """
+        settings = self.settings
+        now_ns = self.get_clock().now().nanoseconds
+        if self._first_frame_ns is None:
+            self._first_frame_ns = now_ns
+        if not settings.max_frame_lag_s:
+            return
+        late = round((now_ns - self._first_frame_ns) * settings.fps / 1e9) - self.frame_index   # 0 on time
+        if late <= settings.max_frame_lag_s * settings.fps:
+            return
+        playback.skip(late)
+        self.frame_index += late
+        self.frames_skipped += late
+        self._warn('late', f'the frame timer ran {late / settings.fps * 1e3:.0f} ms late (CPU starved or '
+                           f'process paused): skipped {late} frames to stay on time '
+                           f'[{self.frames_skipped} skipped in all]')
 
     def _frame_messages(self, stream: int, frame: np.ndarray, outputs: dict, stamp):
         """Yield (publisher, message) for the outputs of ``stream`` that someone listens to."""
@@ -631,7 +679,7 @@ def main(argv=None) -> int:
         if node.autostart_failed:
             code = 1
         else:
-            executor = MultiThreadedExecutor(num_threads=4)
+            executor = SingleThreadedExecutor()
             executor.add_node(node)
             while rclpy.ok() and node.lifecycle_state() != 'finalized':   # shutdown transition ends it
                 executor.spin_once(timeout_sec=0.1)

@@ -505,6 +505,13 @@ class Playback:
             self._last = np.asarray(frame, dtype=np.float32)
             return self._last.copy()
 
+    def skip(self, count: int):
+        """Skip ``count`` output frames (their time has passed); past the end, the last frame is held."""
+        with self._lock:
+            if self._frames is None or count <= 0:
+                return
+            self._position = min(self._position + count * self.step, self._frames.shape[1] - 1 + self.step)
+
     def clear(self):
         """Drop every queued frame."""
         with self._lock:

@@ -8,22 +8,33 @@ from PIL import Image
 
 # Set MOTION_SYNTH_TEST_CHECKPOINT=zero_velocity to try the plumbing without the shipped model.
 CHECKPOINT = os.environ.get('MOTION_SYNTH_TEST_CHECKPOINT', '')
+STARVED = 'frames to stay on time'          # the node's warning when its frame timer got no CPU
 
 
-def test_demo_streams_switches_labels_and_writes_a_gif_and_summary(tmp_path):
-    out = tmp_path / 'demo'
+def run_demo(out):
     command = [sys.executable, '-m', 'motion_synth_node.cli', 'demo', '--out', str(out),
                '--seed-seconds', '2', '--label-seconds', '2', '--labels', 'walk,run']
     if CHECKPOINT:
         command += ['--checkpoint', CHECKPOINT]
     result = subprocess.run(command, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout + result.stderr
-    summary = json.loads((out / 'summary.json').read_text())
-    shown = json.dumps(summary, indent=1)
+    return result, json.loads((out / 'summary.json').read_text())
+
+
+def test_demo_streams_switches_labels_and_writes_a_gif_and_summary(tmp_path):
+    out = tmp_path / 'demo'
+    result, summary = run_demo(out)
+    if STARVED in (out / 'node.log').read_text():
+        # the node itself saw its process get no CPU for a while (a loaded machine): once more
+        print('first run starved:\n' + (out / 'node.log').read_text() + json.dumps(summary, indent=1))
+        out = tmp_path / 'demo-again'
+        result, summary = run_demo(out)
+    shown = json.dumps(summary, indent=1) + '\nnode log:\n' + (out / 'node.log').read_text()
     assert summary['exit_codes'] == {'seed_publisher': 0, 'motion_synth_node': 0}, shown
     assert 25.0 <= summary['rate_hz_received'] <= 35.0, shown
     assert abs(summary['rate_hz_stamps'] - 30.0) < 0.01, shown
     assert summary['jitter_ms']['stamp_step_max_error'] < 0.01, shown
+    assert summary['frames_missing'] <= 15, shown
     assert summary['seed_frames_sent'] > 30, shown
     phases = [phase['label'] for phase in summary['labels']]
     assert phases == ['start (stored seed window)', 'walk (seed input)', 'walk', 'run'], shown

@@ -5,6 +5,7 @@ model) serves the tests in file order; the lifecycle test ends it with the
 shutdown transition. A second process checks SIGINT.
 """
 import os
+import signal
 import subprocess
 import threading
 import time
@@ -134,11 +135,16 @@ def stamp_seconds(message):
 
 
 def assert_on_time(records, seconds, fps=FPS):
-    """~fps messages over ``seconds``, stamps exactly 1/fps apart."""
+    """~fps messages over ``seconds``; stamps on the 1/fps grid, consecutive but for frames skipped.
+
+    A node that got no CPU for over max_frame_lag_s skips the frames whose
+    time has passed (stamps jump by whole frames); any other step is a bug.
+    """
     assert len(records) >= 0.8 * fps * seconds, f'{len(records)} frames in {seconds} s at {fps} Hz'
     assert len(records) <= 1.2 * fps * seconds + 2
-    steps = np.diff([stamp_seconds(m) for _, m in records])
-    np.testing.assert_allclose(steps, 1.0 / fps, atol=2e-6)
+    steps = np.diff([stamp_seconds(m) for _, m in records]) * fps             # in frames
+    np.testing.assert_allclose(steps, np.round(steps), atol=2e-6 * fps)
+    assert np.all(np.round(steps) >= 1), steps
 
 
 @pytest.fixture(scope='module')
@@ -348,6 +354,31 @@ def test_bad_messages_are_dropped_with_throttled_warnings_and_output_stays_on_ti
     assert 'valid labels: ' in log and 'walk' in log
     markers = client.wait_for('synthesized/markers', since=time.monotonic())[-1][1].markers
     assert markers[2].text == 'walk'                     # the unknown label changed nothing
+
+
+def test_a_stalled_node_skips_the_frames_it_missed_and_stays_on_time(node, client):
+    """SIGSTOP for 0.6 s: the frames whose time passed are skipped, not played late."""
+    def stamp_lag(records):             # receive time - stamp, constant while the stream is on time
+        return np.median([received - stamp_seconds(m) for received, m in records])
+
+    before = client.wait_for('synthesized/pose_array', count=15, since=time.monotonic())
+    os.kill(node.pid, signal.SIGSTOP)
+    try:
+        time.sleep(0.6)
+    finally:
+        os.kill(node.pid, signal.SIGCONT)
+    resumed = time.monotonic()
+    after = client.wait_for('synthesized/pose_array', count=15, since=resumed + 0.3)
+    # without skipping, every later frame would arrive 0.6 s behind its stamp
+    assert abs(stamp_lag(after) - stamp_lag(before)) < 0.2, (stamp_lag(before), stamp_lag(after))
+    across = client.messages('synthesized/pose_array', before[-1][0])
+    steps = np.round(np.diff([stamp_seconds(m) for _, m in across]) * FPS)
+    assert steps.max() >= 12, steps                  # ~18 frames skipped at once, stamps on the grid
+    assert_on_time(after[:15], 0.5)
+    deadline = time.monotonic() + 5.0
+    while 'frames to stay on time' not in node.log_path.read_text() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert 'frames to stay on time' in node.log_path.read_text(), node.log_path.read_text()
 
 
 def parameter(name, value):

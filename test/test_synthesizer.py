@@ -338,6 +338,21 @@ def test_playback_underrun_holds_the_last_frame_and_resumes_in_order():
     assert playback.frames_out == 32
 
 
+def test_playback_skip_jumps_over_frames_whose_time_has_passed():
+    playback = Playback(model_fps=30, output_fps=60)            # 2 output frames per model frame
+    window = walk_window(frames=60)
+    playback.append(window[None, :30])
+    for _ in range(4):
+        playback.next_frame()                                   # model frames 0 .. 1.5
+    playback.skip(10)                                           # 5 model frames
+    np.testing.assert_allclose(playback.next_frame()[0], window[7])
+    playback.skip(1000)                                         # past the end: the last frame is held
+    np.testing.assert_allclose(playback.next_frame()[0], window[29])
+    assert playback.underruns == 1
+    playback.append(window[None, 30:])                          # the next horizon goes on in order
+    np.testing.assert_allclose(playback.next_frame()[0], window[29] * 0.5 + window[30] * 0.5, atol=1e-6)
+
+
 def test_a_jump_in_the_input_starts_a_new_seed_track():
     synth, _, _ = make()
     for index, frame in enumerate(walk_window(start_x=0.0)):
