@@ -61,10 +61,10 @@ def executable(name: str) -> list[str]:
     return [sys.executable, '-m', EXECUTABLE_MODULES[name]]
 
 
-def start_process_group(command: list[str], log_path: Path) -> subprocess.Popen:
+def start_process_group(command: list[str], log_path: Path, cwd: str | None = None) -> subprocess.Popen:
     """Start ``command`` in a new process group, stdout and stderr (unbuffered) to ``log_path``."""
     log = open(log_path, 'w')
-    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, cwd=cwd,
                             env={**os.environ, 'PYTHONUNBUFFERED': '1', 'RCUTILS_COLORIZED_OUTPUT': '0',
                                  'RCUTILS_LOGGING_BUFFERED_STREAM': '0'})
 
