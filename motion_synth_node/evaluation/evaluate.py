@@ -9,6 +9,7 @@ curves and a stored sample; :func:`aggregate` groups runs of one model kind
 """
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import math
@@ -399,12 +400,10 @@ def _raw_rollout(predictor, seed, controls, horizon: int, config: EvalConfig,
     """
     if not getattr(predictor, 'reproject_bones', False):
         return served
-    predictor.reproject_bones = False
-    try:
-        return rollout(predictor, seed, controls, horizon, generator=_generator(config.seed + 2),
-                       batch_size=config.batch_size)
-    finally:
-        predictor.reproject_bones = True
+    raw = copy.copy(predictor)                 # shares the network; the caller's predictor is untouched
+    raw.reproject_bones = False
+    return rollout(raw, seed, controls, horizon, generator=_generator(config.seed + 2),
+                   batch_size=config.batch_size)
 
 
 def _label_switch(predictor, data: EvalData, recognizer: ActionRecognizer, config: EvalConfig) -> dict:
