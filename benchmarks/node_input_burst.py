@@ -25,6 +25,7 @@ HERE = Path(__file__).resolve().parent
 
 def one_run(source: str, seconds: float, log_path: Path) -> dict:
     from geometry_msgs.msg import PoseArray
+    from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float32MultiArray, String
@@ -58,7 +59,7 @@ def one_run(source: str, seconds: float, log_path: Path) -> dict:
         sent = 0
         while time.monotonic() < start + seconds:
             now = client.node.get_clock().now()
-            stamp, earlier = now.to_msg(), (now - rclpy_duration(1.0)).to_msg()
+            stamp, earlier = now.to_msg(), (now - Duration(seconds=1.0)).to_msg()
             burst = [
                 (pose, ros_convert.positions_to_pose_array(good[:count - 3], stamp, 'world')),
                 (pose, ros_convert.positions_to_pose_array(np.full((count, 3), np.nan), stamp, 'world')),
@@ -87,12 +88,6 @@ def one_run(source: str, seconds: float, log_path: Path) -> dict:
             'frames_during_burst': int(len(during)), 'frames_expected': int(round((end - start) * 30)),
             'receive_interval_max_ms': round(float(intervals.max() * 1e3), 1),
             'frames_missing': int((np.maximum(np.round(np.diff(stamps) * 30), 1) - 1).sum())}
-
-
-def rclpy_duration(seconds):
-    from rclpy.duration import Duration
-
-    return Duration(seconds=seconds)
 
 
 def main():

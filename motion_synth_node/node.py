@@ -17,7 +17,7 @@ queue and publishes. Inference runs on a generation thread of its own, which
 makes the next horizon once the queued motion drops below
 ``generation_lead_s``, so it never blocks the frame timer. (rclpy's
 MultiThreadedExecutor re-queues waiting callbacks in a busy loop that can
-starve its own workers of the GIL for a second under bursts of input.)
+starve its own workers of the GIL for up to 2 s under bursts of input.)
 Output stamps are ``start + k / fps``. When the frame timer falls more than
 ``max_frame_lag_s`` behind the clock (a starved CPU, a paused process), the
 frames whose time has passed are skipped (k jumps, with a warning), so the
@@ -239,6 +239,8 @@ class MotionSynthNode(LifecycleNode):
         self._active_entities = []                    # publishers, subscriptions, timers while active
         self._outputs: list[dict] = []                # per stream: role -> publisher
         self.joint_names: list[str] = []
+        self._joint_colors = []                       # marker colour per joint (set on configure)
+        self._marker_namespaces: list[str] = []       # marker namespace per stream (set on configure)
         self._generate_lock = threading.Lock()        # one horizon at a time; no teardown mid-horizon
         self._publish_lock = threading.Lock()         # no teardown mid-frame
         self._generation_thread: threading.Thread | None = None
@@ -290,6 +292,9 @@ class MotionSynthNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self.settings, self.predictor, self.synthesizer = settings, predictor, synthesizer
         self.joint_names = ros_convert.joint_state_names(predictor.skeleton)
+        self._joint_colors = ros_convert.joint_colors(predictor.skeleton)
+        namespace = settings.marker_namespace
+        self._marker_namespaces = [f'{namespace}/{name}' if name else namespace for name in settings.streams]
         self.get_logger().info(
             f'configured: {getattr(predictor, "name", type(predictor).__name__)} model '
             f'({settings.checkpoint or "shipped default"}), {predictor.skeleton.num_joints} joints, '
@@ -547,11 +552,9 @@ class MotionSynthNode(LifecycleNode):
             yield outputs['joints'], ros_convert.positions_to_joint_state(frame, self.joint_names, stamp,
                                                                           settings.frame_id)
         if outputs['markers'].get_subscription_count():
-            name = settings.streams[stream]
-            namespace = f'{settings.marker_namespace}/{name}' if name else settings.marker_namespace
             yield outputs['markers'], ros_convert.skeleton_markers(
-                frame, self.synthesizer.predictor.skeleton, stamp, settings.frame_id, namespace,
-                text=self._text[stream])
+                frame, self.synthesizer.predictor.skeleton, stamp, settings.frame_id,
+                self._marker_namespaces[stream], text=self._text[stream], colors=self._joint_colors)
 
     def _stamp(self, frame_index: int):
         return Time(nanoseconds=self._start_ns + int(round(frame_index * 1e9 / self.settings.fps))).to_msg()

@@ -140,20 +140,25 @@ def trajectory_to_frames(message: JointTrajectory, skeleton: Skeleton) -> np.nda
 
 
 # -- MarkerArray -------------------------------------------------------------------------------------
+def joint_colors(skeleton: Skeleton) -> list[ColorRGBA]:
+    """Return a colour per joint: left (first of each mirror pair) blue, right orange, others grey."""
+    left = {pair[0] for pair in skeleton.mirror_pairs}
+    right = {pair[1] for pair in skeleton.mirror_pairs}
+    return [LEFT_COLOR if i in left else RIGHT_COLOR if i in right else CENTER_COLOR
+            for i in range(skeleton.num_joints)]
+
+
 def skeleton_markers(positions: np.ndarray, skeleton: Skeleton, stamp: Time, frame_id: str,
                      namespace: str = 'motion_synth', text: str = '', joint_diameter: float = 0.06,
-                     bone_width: float = 0.025) -> MarkerArray:
+                     bone_width: float = 0.025, colors: list[ColorRGBA] | None = None) -> MarkerArray:
     """Return joint spheres (id 0), bones (id 1) and a text above the head (id 2) for (J, 3) positions.
 
-    Left joints (first of each mirror pair) are blue, right ones orange.
+    ``colors``: :func:`joint_colors` of ``skeleton``, if the caller keeps them (computed otherwise).
     """
     positions = np.asarray(positions, dtype=np.float64)
     header = Header(stamp=stamp, frame_id=frame_id)
     points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in positions]
-    left = {pair[0] for pair in skeleton.mirror_pairs}
-    right = {pair[1] for pair in skeleton.mirror_pairs}
-    colors = [LEFT_COLOR if i in left else RIGHT_COLOR if i in right else CENTER_COLOR
-              for i in range(skeleton.num_joints)]
+    colors = joint_colors(skeleton) if colors is None else colors
 
     joints = Marker(header=header, ns=namespace, id=JOINTS_ID, type=Marker.SPHERE_LIST, action=Marker.ADD)
     joints.pose.orientation.w = 1.0
