@@ -54,13 +54,17 @@ def joint_state_names(skeleton: Skeleton) -> list[str]:
 
 
 # -- PoseArray ---------------------------------------------------------------------------------------
-def pose_array_to_positions(message: PoseArray, num_joints: int) -> np.ndarray:
-    """Return (J, 3) float64 joint positions of a PoseArray; ValueError on a wrong joint count."""
-    count = len(message.poses)
+def check_pose_count(count: int, num_joints: int):
+    """ValueError unless a PoseArray of ``count`` poses is a skeleton of ``num_joints`` joints."""
     if count == 0:
         raise ValueError('PoseArray is empty')
     if count != num_joints:
         raise ValueError(f'PoseArray has {count} poses; the model expects {num_joints} joints')
+
+
+def pose_array_to_positions(message: PoseArray, num_joints: int) -> np.ndarray:
+    """Return (J, 3) float64 joint positions of a PoseArray; ValueError on a wrong joint count."""
+    check_pose_count(len(message.poses), num_joints)
     return np.array([(pose.position.x, pose.position.y, pose.position.z) for pose in message.poses],
                     dtype=np.float64)
 
@@ -79,11 +83,23 @@ def joint_state_to_positions(message: JointState, skeleton: Skeleton) -> np.ndar
 
     ValueError for missing, unknown or duplicate names, or a length mismatch.
     """
-    names, values = list(message.name), list(message.position)
+    return named_positions(list(message.name), list(message.position), skeleton)
+
+
+def check_joint_state_size(count: int):
+    """ValueError for a JointState of ``count`` names that no skeleton has (checked before decoding)."""
+    if count > 3 * MAX_JOINTS:
+        raise ValueError(f'JointState has {count} names: absurd size')
+
+
+def named_positions(names: list[str], values, skeleton: Skeleton) -> np.ndarray:
+    """Return (J, 3) positions from ``names`` ``<joint>/x|y|z`` and their ``values``, in any order.
+
+    The JointState rules: ValueError for missing, unknown or duplicate names or a length mismatch.
+    """
     if not names:
         raise ValueError('JointState is empty')
-    if len(names) > 3 * MAX_JOINTS:
-        raise ValueError(f'JointState has {len(names)} names: absurd size')
+    check_joint_state_size(len(names))
     if len(values) != len(names):
         raise ValueError(f'JointState has {len(names)} names but {len(values)} positions')
     if len(set(names)) != len(names):

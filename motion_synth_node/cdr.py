@@ -1,0 +1,175 @@
+"""numpy codec of the skeleton messages' serialized CDR payload (no rclpy; no Python object per pose).
+
+The node subscribes its seeds raw (serialized bytes, ``raw=True``) so that a
+message is size-checked before anything is decoded and a 2 MB PoseArray costs a
+bounds check, not 37,000 Python objects. Decoders read the XCDR1 payload
+(encapsulation CDR_LE or CDR_BE, the one Fast DDS and Cyclone DDS use for ROS
+messages) of geometry_msgs/PoseArray and sensor_msgs/JointState and apply the
+joint rules of :mod:`motion_synth_node.ros_convert`. Any malformed payload
+(truncated, lengths out of bounds, another encapsulation) is a ValueError.
+
+Encoders keep one serialized message per output (preallocated: header,
+frame_id, names and orientations written once) and only overwrite the stamp and
+the positions per frame; ``Publisher.publish`` takes the bytes as they are.
+"""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+from motion_synth_node import ros_convert
+from motion_synth_node.skeleton import Skeleton
+
+HEADER_BYTES = 4                                   # encapsulation id (2 bytes) + options (2 bytes)
+ENDIANNESS = {b'\x00\x00': '>', b'\x00\x01': '<'}  # CDR_BE, CDR_LE (XCDR1: 8-byte alignment of float64)
+MAX_FRAME_ID_BYTES = 256                           # longer frame ids are refused unread
+POSE_DOUBLES = 7                                   # position x, y, z + orientation x, y, z, w
+
+
+class CdrReader:
+    """Sequential reader of one XCDR1 payload; alignment counts from the end of the encapsulation."""
+
+    def __init__(self, data: bytes):
+        if len(data) < HEADER_BYTES:
+            raise ValueError(f'serialized message of {len(data)} bytes has no CDR header')
+        endian = ENDIANNESS.get(bytes(data[:2]))
+        if endian is None:
+            raise ValueError(f'unsupported CDR encapsulation 0x{bytes(data[:2]).hex()} (expected XCDR1)')
+        self.data = data
+        self.endian = endian
+        self.offset = HEADER_BYTES
+
+    def _align(self, size: int):
+        self.offset = HEADER_BYTES + -(-(self.offset - HEADER_BYTES) // size) * size
+
+    def _need(self, size: int):
+        if size < 0 or self.offset + size > len(self.data):
+            raise ValueError(f'truncated message: {size} bytes needed at offset {self.offset}, '
+                             f'{len(self.data)} in all')
+
+    def uint32(self) -> int:
+        self._align(4)
+        self._need(4)
+        (value,) = struct.unpack_from(self.endian + 'I', self.data, self.offset)
+        self.offset += 4
+        return value
+
+    def string(self, max_bytes: int) -> str:
+        """Read a CDR string (length with its NUL, then bytes); ValueError if longer than ``max_bytes``."""
+        length = self.uint32()
+        if length > max_bytes + 1:
+            raise ValueError(f'string of {length - 1} bytes is longer than {max_bytes}')
+        self._need(length)
+        raw = bytes(self.data[self.offset:self.offset + max(length - 1, 0)])
+        self.offset += length
+        return raw.decode('utf-8', errors='replace')
+
+    def float64s(self, count: int) -> np.ndarray:
+        """Read ``count`` float64 as a read-only view of the payload."""
+        if count:
+            self._align(8)
+        self._need(8 * count)
+        values = np.frombuffer(self.data, dtype=self.endian + 'f8', count=count, offset=self.offset)
+        self.offset += 8 * count
+        return values
+
+    def header(self) -> tuple[int, int, str]:
+        """Read a std_msgs/Header: (sec, nanosec, frame_id)."""
+        self._align(4)
+        self._need(8)
+        sec, nanosec = struct.unpack_from(self.endian + 'iI', self.data, self.offset)
+        self.offset += 8
+        return sec, nanosec, self.string(MAX_FRAME_ID_BYTES)
+
+
+def decode_pose_array(data: bytes, num_joints: int) -> tuple[tuple[int, int, str], np.ndarray]:
+    """Return ((sec, nanosec, frame_id), (J, 3) float64 positions) of a serialized PoseArray.
+
+    The pose count is checked (ros_convert's rule) before any pose is read.
+    """
+    reader = CdrReader(data)
+    header = reader.header()
+    count = reader.uint32()
+    ros_convert.check_pose_count(count, num_joints)
+    poses = reader.float64s(POSE_DOUBLES * count).reshape(count, POSE_DOUBLES)
+    return header, poses[:, :3].astype(np.float64)
+
+
+def decode_joint_state(data: bytes, skeleton: Skeleton) -> tuple[tuple[int, int, str], np.ndarray]:
+    """Return ((sec, nanosec, frame_id), (J, 3) positions) of a serialized JointState ``<joint>/x|y|z``."""
+    reader = CdrReader(data)
+    header = reader.header()
+    count = reader.uint32()
+    ros_convert.check_joint_state_size(count)
+    longest = max(len(name) for name in skeleton.joint_names) + 2
+    names = [reader.string(4 * longest) for _ in range(count)]
+    values = reader.float64s(reader.uint32())
+    return header, ros_convert.named_positions(names, values, skeleton)
+
+
+class _Encoder:
+    """A preallocated serialized message: stamp at byte 4, positions behind a numpy view."""
+
+    def __init__(self, payload: bytearray):
+        self._payload = payload
+
+    def _stamp(self, sec: int, nanosec: int):
+        struct.pack_into('<iI', self._payload, HEADER_BYTES, sec, nanosec)
+
+
+def _header_bytes(frame_id: str) -> bytearray:
+    name = frame_id.encode() + b'\x00'
+    payload = bytearray(b'\x00\x01\x00\x00') + struct.pack('<iiI', 0, 0, len(name)) + name
+    return payload
+
+
+def _pad(payload: bytearray, size: int):
+    payload += b'\x00' * ((-(len(payload) - HEADER_BYTES)) % size)
+
+
+class PoseArrayEncoder(_Encoder):
+    """Serialized PoseArray of J joints (identity orientations): ``encode(sec, nanosec, (J, 3))`` -> bytes."""
+
+    def __init__(self, num_joints: int, frame_id: str):
+        payload = _header_bytes(frame_id)
+        _pad(payload, 4)
+        payload += struct.pack('<I', num_joints)
+        _pad(payload, 8)
+        start = len(payload)
+        poses = np.zeros((num_joints, POSE_DOUBLES), '<f8')
+        poses[:, 6] = 1.0
+        payload += poses.tobytes()
+        super().__init__(payload)
+        self._positions = np.frombuffer(self._payload, '<f8', num_joints * POSE_DOUBLES, start).reshape(
+            num_joints, POSE_DOUBLES)[:, :3]
+
+    def encode(self, sec: int, nanosec: int, positions: np.ndarray) -> bytes:
+        self._stamp(sec, nanosec)
+        self._positions[...] = positions
+        return bytes(self._payload)
+
+
+class JointStateEncoder(_Encoder):
+    """Serialized JointState with fixed ``names`` (3J) and no velocities/efforts."""
+
+    def __init__(self, names: list[str], frame_id: str):
+        payload = _header_bytes(frame_id)
+        _pad(payload, 4)
+        payload += struct.pack('<I', len(names))
+        for name in names:
+            _pad(payload, 4)
+            encoded = name.encode() + b'\x00'
+            payload += struct.pack('<I', len(encoded)) + encoded
+        _pad(payload, 4)
+        payload += struct.pack('<I', len(names))
+        _pad(payload, 8)
+        start = len(payload)
+        payload += b'\x00' * (8 * len(names)) + b'\x00' * 8      # positions, then 0 velocities, 0 efforts
+        super().__init__(payload)
+        self._positions = np.frombuffer(self._payload, '<f8', len(names), start)
+
+    def encode(self, sec: int, nanosec: int, positions: np.ndarray) -> bytes:
+        self._stamp(sec, nanosec)
+        self._positions[...] = np.asarray(positions).reshape(-1)
+        return bytes(self._payload)
