@@ -71,6 +71,11 @@ class SeedBuffer:
         """Stamp (s) of the newest frame, or None when empty."""
         return self._stamps[-1] if self._stamps else None
 
+    @property
+    def oldest(self) -> np.ndarray | None:
+        """The oldest frame kept (J, 3) (the first of the track while it is shorter than the span), or None."""
+        return self._frames[0] if self._frames else None
+
     def clear(self):
         """Drop every frame (the next one starts a new track)."""
         self._stamps.clear()
@@ -171,6 +176,7 @@ class Horizon:
     seeds: np.ndarray
     inference_s: float
     skipped: tuple[int, ...] = ()
+    streams: tuple[int, ...] = ()     # the stream of each row of ``frames`` (receding re-plans); () = all
 
 
 class _Stream:
@@ -180,6 +186,7 @@ class _Stream:
         self.label = label
         self.history = history        # (T_s, J, 3) latest output (or the stored seed window)
         self.started = False          # has any horizon been generated yet
+        self.planned_input = None     # receive time of the newest seed a re-plan has used
 
 
 class Synthesizer:
@@ -400,6 +407,85 @@ class Synthesizer:
         return Horizon(frames=frames, sources=tuple(sources), controls=controls, labels=labels,
                        seeds=seed, inference_s=inference_s, skipped=tuple(skips))
 
+    # -- receding horizon ---------------------------------------------------------------------------
+    def has_new_input(self, stream: int = 0, now: float | None = None) -> bool:
+        """Whether ``stream`` has fresh input that no re-plan has used yet."""
+        now = self.clock() if now is None else now
+        with self._lock:
+            return self._has_new_input(self._stream(stream), now)
+
+    def replan(self, recent: np.ndarray | None = None, now: float | None = None, play_at: float | None = None,
+               streams=None) -> Horizon | None:
+        """Re-plan, in one batched predict call, every stream with fresh input that no re-plan has used yet.
+
+        The seed window is the latest second of real input; where the input
+        track is younger than a second (it just started or restarted), the
+        window is padded in front with ``recent`` (N, T_s, J, 3), the output
+        played last (default: the synthesizer's own history), moved so that it
+        ends on the track's first frame. With ``play_at`` (the clock time at
+        which the first frame is shown), prediction frames for moments already
+        past are skipped (up to half the model's horizon). Returns the
+        prediction from the first frame to play on, ``frames`` (n, F, J, 3)
+        with ``streams`` naming the rows, or None when no stream has new input.
+        """
+        now = self.clock() if now is None else now
+        predictor = self.predictor
+        fps, seed_frames = predictor.fps, predictor.seed_frames
+        with self._lock:
+            candidates = range(self.num_streams) if streams is None else streams
+            targets = [index for index in candidates if self._has_new_input(self._streams[index], now)]
+            if not targets:
+                return None
+            seeds, skips = [], []
+            for index in targets:
+                state = self._streams[index]
+                pad = state.history if recent is None else np.asarray(recent[index], dtype=np.float32)
+                seeds.append(self._padded_input_window(state.seeds, pad))
+                late = 0 if play_at is None else int(round((play_at - state.seeds.latest_received) * fps)) - 1
+                skips.append(min(max(late, 0), predictor.future_frames // 2))
+                state.planned_input = state.seeds.latest_received
+            seed = np.stack(seeds).astype(np.float32)                                   # (n, T_s, J, 3)
+            controls = np.stack([self._streams[index].control for index in targets])   # (n, L)
+            labels = tuple(self._streams[index].label for index in targets)
+        start = time.perf_counter()
+        future = np.asarray(predictor.predict(seed, controls, generator=self.generator), dtype=np.float32)
+        inference_s = time.perf_counter() - start
+        expected = (len(targets), predictor.future_frames, predictor.skeleton.num_joints, 3)
+        if future.shape != expected:
+            raise RuntimeError(f'predictor {predictor.name!r} returned {future.shape}, expected {expected}')
+        length = predictor.future_frames - max(skips)
+        frames = np.stack([future[row, skip:skip + length] for row, skip in enumerate(skips)])   # (n, F, J, 3)
+        with self._lock:
+            for row, index in enumerate(targets):
+                state = self._streams[index]
+                timeline = np.concatenate([seed[row], future[row, :skips[row] + length]], axis=0)
+                state.history = timeline[-seed_frames:].copy()
+                state.started = True
+        return Horizon(frames=frames, sources=(SOURCE_INPUT,) * len(targets), controls=controls,
+                       labels=labels, seeds=seed, inference_s=inference_s, skipped=tuple(skips),
+                       streams=tuple(targets))
+
+    def _has_new_input(self, state: _Stream, now: float) -> bool:
+        return self._is_fresh(state, now) and state.seeds.latest_received != state.planned_input
+
+    def _padded_input_window(self, buffer: SeedBuffer, pad: np.ndarray) -> np.ndarray:
+        """(T_s, J, 3) the input window; times before the track started come from ``pad`` (T_s, J, 3).
+
+        ``pad`` is moved (per joint) to end on the track's first frame, so the
+        window joins the node's own recent motion to the new input without a jump.
+        """
+        fps, frames = self.predictor.fps, self.predictor.seed_frames
+        window = buffer.window(frames, fps)
+        if buffer.covers(frames, fps):
+            return window
+        times = buffer.latest_stamp - (frames - 1 - np.arange(frames)) / fps
+        before = times < buffer.track_start - 0.5 / fps
+        if before.any():
+            moved = pad + (buffer.oldest - pad[-1])[None]
+            back = np.round((buffer.track_start - times[before]) * fps).astype(int)     # frames before the track
+            window[before] = moved[np.clip(len(moved) - 1 - back, 0, len(moved) - 1)]
+        return window
+
     # -- helpers ------------------------------------------------------------------------------------
     def _blend(self, frames: np.ndarray, previous: np.ndarray):
         """Ease (H, J, 3) ``frames`` in from the previous output's end (2, J, 3), in place."""
@@ -448,74 +534,155 @@ class Synthesizer:
 class Playback:
     """Frames generated at ``model_fps`` played out at ``output_fps``, one frame per call.
 
-    Horizons are appended to one continuous timeline; :meth:`next_frame`
-    samples it every 1/output_fps (linear interpolation between model frames).
-    When the timeline runs dry the last frame is held and ``underruns`` counts
-    it; playback resumes where it stopped once a new horizon arrives.
+    Each stream has a timeline of its own. Played-horizon mode appends horizons
+    to it (:meth:`append`); receding-horizon mode replaces what is queued from
+    the next frame on with a new prediction blended in from what is playing
+    (:meth:`replace`). :meth:`next_frame` samples every timeline every
+    1/output_fps (linear interpolation between model frames). When a timeline
+    runs dry its last frame is held and ``underruns`` counts it; playback
+    resumes where it stopped once new frames arrive. ``history_frames`` played
+    model frames are kept for :meth:`recent`. ``frame_index`` is the index of
+    the next output frame (frames played + skipped), read and advanced under
+    the same lock as the timelines, so a start index is never stale.
     """
 
-    def __init__(self, model_fps: float, output_fps: float):
+    def __init__(self, model_fps: float, output_fps: float, history_frames: int = 0):
         if model_fps <= 0 or output_fps <= 0:
             raise ValueError(f'frame rates must be > 0, got {model_fps} and {output_fps}')
         self.step = float(model_fps) / float(output_fps)   # model frames per output frame
         self.model_fps = float(model_fps)
-        self._frames: np.ndarray | None = None            # (N, F, J, 3)
-        self._position = 0.0                               # index into _frames of the next output frame
-        self._last: np.ndarray | None = None
+        self.history_frames = int(history_frames)
+        self._frames: list[np.ndarray] | None = None       # per stream (F, J, 3)
+        self._positions: list[float] = []                  # per stream: index of the next output frame
         self.underruns = 0
         self.frames_out = 0
+        self.frame_index = 0
         self._lock = threading.Lock()
 
-    def append(self, frames: np.ndarray):
-        """Append a horizon (N, H, J, 3) after everything queued."""
+    def append(self, frames: np.ndarray) -> list[int]:
+        """Append a horizon (N, H, J, 3) after each stream's queue; return each one's first output frame index."""
         frames = np.asarray(frames, dtype=np.float32)
         with self._lock:
             if self._frames is None:
-                self._frames = frames.copy()
-                return
-            drop = max(int(np.floor(self._position)) - 1, 0)   # keep one frame behind for interpolation
-            self._frames = np.concatenate([self._frames[:, drop:], frames], axis=1)
-            self._position -= drop
+                self._frames = [stream.copy() for stream in frames]
+                self._positions = [0.0] * len(frames)
+                return [self.frame_index] * len(frames)
+            starts = []
+            for stream, horizon in enumerate(frames):
+                starts.append(self.frame_index + self._output_frames_left(stream))
+                timeline = self._trimmed(stream)
+                self._frames[stream] = np.concatenate([timeline, horizon], axis=0)
+            return starts
+
+    def replace(self, frames: np.ndarray, streams, blend_frames: int = 0, max_blend_m: float = np.inf) -> int:
+        """Play (n, F, J, 3) from the next output frame on for ``streams`` (n indices), instead of their queue.
+
+        The first ``blend_frames`` frames cross-fade from what would have
+        played into the new frames (weights (k + 1) / (blend_frames + 1)), so
+        the motion stays continuous; a mismatch over ``max_blend_m`` (any joint)
+        is a real jump and is not blended. Returns the output frame index at
+        which the new frames start.
+        """
+        frames = np.asarray(frames, dtype=np.float32)
+        with self._lock:
+            if self._frames is None:
+                raise RuntimeError('replace() before the first append()')
+            for new, stream in zip(frames, streams, strict=True):
+                new = new.copy()
+                position = self._positions[stream]
+                if blend_frames:
+                    old = np.stack([self._sample(stream, position + k * self.step)
+                                    for k in range(min(blend_frames, len(new)))])
+                    if np.linalg.norm(old[0] - new[0], axis=-1).max() <= max_blend_m:
+                        weights = (np.arange(len(old), dtype=np.float32) + 1.0) / (blend_frames + 1.0)
+                        new[:len(old)] = (1.0 - weights[:, None, None]) * old + weights[:, None, None] * new[:len(old)]
+                timeline = self._frames[stream]
+                played = min(int(np.floor(position)), len(timeline))
+                past = timeline[max(played - self.history_frames - 1, 0):played]
+                self._frames[stream] = np.concatenate([past, new], axis=0)
+                self._positions[stream] = float(len(past))
+            return self.frame_index
 
     @property
     def remaining_s(self) -> float:
-        """Seconds of queued motion from the next output frame on (0 when empty)."""
+        """Seconds of queued motion from the next output frame on, of the stream with the least (0 when empty)."""
         with self._lock:
-            if self._frames is None or self._position > self._frames.shape[1] - 1 + 1e-9:
+            if self._frames is None:
                 return 0.0
-            return (self._frames.shape[1] - self._position) / self.model_fps
+            return min(max(len(timeline) - position, 0.0) if position <= len(timeline) - 1 + 1e-9 else 0.0
+                       for timeline, position in zip(self._frames, self._positions, strict=True)) / self.model_fps
 
     def next_frame(self) -> np.ndarray | None:
         """Return the next (N, J, 3) output frame; None before the first horizon."""
         with self._lock:
             if self._frames is None:
                 return None
-            last_index = self._frames.shape[1] - 1
-            if self._position > last_index + 1e-9:
-                self.underruns += 1
-                frame = self._frames[:, -1]
-            else:
-                lower = int(np.floor(self._position))
-                weight = self._position - lower
-                frame = self._frames[:, lower]
-                if weight > 1e-9 and lower < last_index:
-                    frame = (1.0 - weight) * frame + weight * self._frames[:, lower + 1]
-                self._position += self.step
+            frames = []
+            underrun = False
+            for stream, timeline in enumerate(self._frames):
+                position = self._positions[stream]
+                if position > len(timeline) - 1 + 1e-9:
+                    underrun = True
+                    frames.append(timeline[-1])
+                else:
+                    frames.append(self._sample(stream, position))
+                    self._positions[stream] = position + self.step
+            self.underruns += underrun
             self.frames_out += 1
-            self._last = np.asarray(frame, dtype=np.float32)
-            return self._last.copy()
+            self.frame_index += 1
+            return np.stack(frames).astype(np.float32)
 
     def skip(self, count: int):
         """Skip ``count`` output frames (their time has passed); past the end, the last frame is held."""
         with self._lock:
-            if self._frames is None or count <= 0:
+            if count <= 0:
                 return
-            self._position = min(self._position + count * self.step, self._frames.shape[1] - 1 + self.step)
+            self.frame_index += count
+            if self._frames is None:
+                return
+            for stream, timeline in enumerate(self._frames):
+                self._positions[stream] = min(self._positions[stream] + count * self.step,
+                                              len(timeline) - 1 + self.step)
+
+    def recent(self, count: int) -> np.ndarray | None:
+        """Return (N, count, J, 3): the model frames played last (the oldest held where fewer); None if none."""
+        with self._lock:
+            if self._frames is None:
+                return None
+            windows = []
+            for timeline, position in zip(self._frames, self._positions, strict=True):
+                last = int(np.clip(np.floor(position - self.step + 1e-9), 0, len(timeline) - 1))
+                window = timeline[max(last - count + 1, 0):last + 1]
+                windows.append(np.concatenate([np.repeat(window[:1], count - len(window), axis=0), window]))
+            return np.stack(windows)
 
     def clear(self):
         """Drop every queued frame."""
         with self._lock:
-            self._frames, self._position, self._last = None, 0.0, None
+            self._frames, self._positions = None, []
+
+    def _sample(self, stream: int, position: float) -> np.ndarray:
+        """The (J, 3) frame of ``stream`` at model-frame ``position`` (interpolated; the last held beyond)."""
+        timeline = self._frames[stream]
+        lower = int(np.floor(position))
+        if lower >= len(timeline) - 1:
+            return timeline[-1]
+        weight = position - lower
+        if weight <= 1e-9:
+            return timeline[lower]
+        return (1.0 - weight) * timeline[lower] + weight * timeline[lower + 1]
+
+    def _output_frames_left(self, stream: int) -> int:
+        timeline, position = self._frames[stream], self._positions[stream]
+        if position > len(timeline) - 1 + 1e-9:
+            return 0
+        return int(round((len(timeline) - position) / self.step))
+
+    def _trimmed(self, stream: int) -> np.ndarray:
+        """The timeline of ``stream`` without the frames older than the history (and one for interpolation)."""
+        drop = max(int(np.floor(self._positions[stream])) - 1 - self.history_frames, 0)
+        self._positions[stream] -= drop
+        return self._frames[stream][drop:]
 
 
 ZERO_VELOCITY = 'zero_velocity'
