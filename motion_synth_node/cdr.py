@@ -6,7 +6,7 @@ bounds check, not 37,000 Python objects. Decoders read the XCDR1 payload
 (encapsulation CDR_LE or CDR_BE, the one Fast DDS and Cyclone DDS use for ROS
 messages) of geometry_msgs/PoseArray and sensor_msgs/JointState and apply the
 joint rules of :mod:`motion_synth_node.ros_convert`. Any malformed payload
-(truncated, lengths out of bounds, another encapsulation) is a ValueError.
+(truncated, lengths out of bounds, another encapsulation) is a CdrError (a ValueError).
 
 Encoders keep one serialized message per output (preallocated: header,
 frame_id, names and orientations written once) and only overwrite the stamp and
@@ -27,15 +27,19 @@ MAX_FRAME_ID_BYTES = 256                           # longer frame ids are refuse
 POSE_DOUBLES = 7                                   # position x, y, z + orientation x, y, z, w
 
 
+class CdrError(ValueError):
+    """A payload that is not a well-formed serialized message of the expected type."""
+
+
 class CdrReader:
     """Sequential reader of one XCDR1 payload; alignment counts from the end of the encapsulation."""
 
     def __init__(self, data: bytes):
         if len(data) < HEADER_BYTES:
-            raise ValueError(f'serialized message of {len(data)} bytes has no CDR header')
+            raise CdrError(f'serialized message of {len(data)} bytes has no CDR header')
         endian = ENDIANNESS.get(bytes(data[:2]))
         if endian is None:
-            raise ValueError(f'unsupported CDR encapsulation 0x{bytes(data[:2]).hex()} (expected XCDR1)')
+            raise CdrError(f'unsupported CDR encapsulation 0x{bytes(data[:2]).hex()} (expected XCDR1)')
         self.data = data
         self.endian = endian
         self.offset = HEADER_BYTES
@@ -45,7 +49,7 @@ class CdrReader:
 
     def _need(self, size: int):
         if size < 0 or self.offset + size > len(self.data):
-            raise ValueError(f'truncated message: {size} bytes needed at offset {self.offset}, '
+            raise CdrError(f'truncated message: {size} bytes needed at offset {self.offset}, '
                              f'{len(self.data)} in all')
 
     def uint32(self) -> int:
@@ -59,7 +63,7 @@ class CdrReader:
         """Read a CDR string (length with its NUL, then bytes); ValueError if longer than ``max_bytes``."""
         length = self.uint32()
         if length > max_bytes + 1:
-            raise ValueError(f'string of {length - 1} bytes is longer than {max_bytes}')
+            raise CdrError(f'string of {length - 1} bytes is longer than {max_bytes}')
         self._need(length)
         raw = bytes(self.data[self.offset:self.offset + max(length - 1, 0)])
         self.offset += length

@@ -3,25 +3,30 @@
 Subscribes seed skeletons (``seed/pose_array``, ``seed/joint_states``) and
 controls (``control_label``, ``control_vector``); publishes one synthesised
 frame every 1/fps (``synthesized/pose_array``, ``synthesized/joint_states``,
-``synthesized/markers``) and each whole horizon (``synthesized/trajectory``).
+``synthesized/markers``), each new plan (``synthesized/trajectory``) and, once
+a second, ``/diagnostics``.
 
-Lifecycle: parameters are declared in ``__init__``; ``configure`` reads them
-and loads the model; ``activate`` creates publishers, subscriptions and timers
-and generates the first horizon from the model's stored seed window;
-``deactivate`` frees them; ``cleanup`` frees the model. With ``autostart``
-(default) the node configures and activates itself.
+Lifecycle: parameters are declared in ``__init__``; ``configure`` validates
+them (initial overrides too), loads the model and creates the (lifecycle)
+publishers and the subscriptions, so every topic exists while the node is
+inactive; ``activate`` starts the frame and generation threads from the
+model's stored seed window; ``deactivate`` stops them (joined with a timeout);
+``cleanup`` frees everything. With ``autostart`` (default) the node configures
+and activates itself. Inference failing ``max_inference_failures`` times in a
+row deactivates the node, with the reason logged.
 
-Threads: ROS callbacks (the frame timer, inputs, services) run on one
-SingleThreadedExecutor and are all short: the frame timer only samples the
-queue and publishes. Inference runs on a generation thread of its own, which
-makes the next horizon once the queued motion drops below
-``generation_lead_s``, so it never blocks the frame timer. (rclpy's
-MultiThreadedExecutor re-queues waiting callbacks in a busy loop that can
-starve its own workers of the GIL for up to 2 s under bursts of input.)
-Output stamps are ``start + k / fps``. When the frame timer falls more than
-``max_frame_lag_s`` behind the clock (a starved CPU, a paused process), the
-frames whose time has passed are skipped (k jumps, with a warning), so the
-output stays on time instead of lagging for good.
+Threads (docs/node.md): a frame thread publishes frame k at ``start + k / fps``
+of the node's clock (ROS time, so ``use_sim_time`` works) and does nothing
+else; a generation thread runs inference when woken (a new seed frame in
+receding-horizon mode, the queue running low in played-horizon mode); one
+SingleThreadedExecutor runs the input callbacks, services and the diagnostics
+timer. Inputs arrive serialized (``raw=True``): a message is counted against
+a per-topic rate limit and a size limit before a byte is decoded, and seeds
+are decoded by numpy (motion_synth_node/cdr.py), so no input can starve the
+frame stream. (rclpy's MultiThreadedExecutor is not used: it re-queues waiting
+callbacks in a busy loop.) When the frame thread falls more than
+``max_frame_lag_s`` behind the clock, the frames whose time has passed are
+skipped (k jumps, with a warning), so the output stays on time.
 """
 from __future__ import annotations
 
@@ -36,13 +41,16 @@ from functools import partial
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
@@ -50,7 +58,7 @@ from std_msgs.msg import Float32MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from motion_synth_node import ros_convert
+from motion_synth_node import cdr, ros_convert
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.synthesizer import (
     SOURCE_FEEDBACK,
@@ -73,13 +81,17 @@ TOPIC_PARAMETERS = {
     'trajectory_topic': 'synthesized/trajectory',
     'markers_topic': 'synthesized/markers',
 }
+INPUT_TOPICS = ('seed_pose_array_topic', 'seed_joint_states_topic', 'control_label_topic', 'control_vector_topic')
 RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT, 'reliable': ReliabilityPolicy.RELIABLE}
+PLANNING_MODES = ('receding', 'played')
 SOURCE_MESSAGES = {
     SOURCE_INPUT: 'seeding from real input',
     SOURCE_FEEDBACK: 'no fresh second of input: continuing from own output',
     SOURCE_STORED: "starting from the model's stored seed window",
 }
 DEVICE_PATTERN = re.compile(r'^(cpu|cuda(:\d+)?|mps)$')
+THREAD_JOIN_TIMEOUT_S = 2.0
+INFERENCE_WINDOW = 300                           # inference times kept for the diagnostics percentiles
 
 
 def _descriptor(description: str, *, low=None, high=None, step=None, read_only=False, constraints=''):
@@ -100,14 +112,20 @@ PARAMETERS = {
     'checkpoint': ('', _descriptor('model checkpoint (.safetensors); empty = the shipped default model; '
                                    "'zero_velocity' = the baseline on the pybullet clips",
                                    constraints='read on configure')),
-    'device': ('cpu', _descriptor('torch device for inference', constraints='cpu, cuda, cuda:N or mps; '
-                                  'read on configure')),
+    'device': ('cpu', _descriptor('torch device for inference (cuda without a GPU falls back to cpu with a '
+                                  'warning)', constraints='cpu, cuda, cuda:N or mps; read on configure')),
     'num_threads': (1, _descriptor('torch CPU threads for inference (0 = torch default)', low=0, high=256,
                                    constraints='read on configure')),
     'random_seed': (-1, _descriptor("seed of the model's noise (GAN), for reproducible output; -1 = random",
                                     low=-1, high=2**31 - 1, constraints='read on configure')),
     'fps': (30.0, _descriptor('output frame rate (Hz); frames are interpolated if it differs from the '
                               "model's", low=1.0, high=240.0, constraints='read on configure')),
+    'planning': ('receding', _descriptor(
+        'receding: while fresh input flows, every new seed frame re-plans the horizon and the output blends '
+        'into it within replan_blend_s (played horizons otherwise); played: horizons always play whole',
+        constraints='receding or played; read on configure')),
+    'replan_blend_s': (0.1, _descriptor('receding mode: cross-fade from what plays into a new plan over this '
+                                        'long', low=0.0, high=1.0, constraints='read on configure')),
     'horizon_s': (1.0, _descriptor('seconds of each prediction played before the next one is generated; '
                                    "at most the model's horizon", low=0.05, high=10.0,
                                    constraints='read on configure')),
@@ -141,6 +159,16 @@ PARAMETERS = {
     'max_joint_speed_m_s': (20.0, _descriptor('a seed whose joints moved faster than this since the previous '
                                               'one starts a new seed track (tracker reset, new person)',
                                               low=0.1, high=1.0e4, constraints='read on configure')),
+    'max_input_bytes': (65536, _descriptor('serialized input messages larger than this are dropped unread',
+                                           low=64, high=2**31 - 1, constraints='read on configure')),
+    'max_input_rate_hz': (500.0, _descriptor('messages per second accepted per input topic (bursts up to a '
+                                             'tenth of a second of it); more are dropped unread (0 = no limit)',
+                                             low=0.0, high=1.0e6, constraints='read on configure')),
+    'max_inference_failures': (10, _descriptor('inference failing this many times in a row deactivates the '
+                                               'node (the reason is logged)', low=1, high=1000000,
+                                               constraints='read on configure')),
+    'diagnostics_period_s': (1.0, _descriptor('period of the /diagnostics status (0 = none)', low=0.0,
+                                              high=60.0, constraints='read on configure')),
     'seed_qos_depth': (1, _descriptor('queue depth of the seed subscriptions', low=1, high=1000)),
     'seed_qos_reliability': ('best_effort', _descriptor('seed subscription reliability (best_effort also '
                                                         'accepts reliable publishers)',
@@ -157,7 +185,7 @@ PARAMETERS = {
     'warning_throttle_s': (2.0, _descriptor('at most one warning per kind of bad message per this many '
                                             'seconds', low=0.0, high=3600.0)),
     **{name: (topic, _descriptor(f'topic name (relative names follow the namespace); default {topic}',
-                                 constraints='read on activate'))
+                                 constraints='read on configure'))
        for name, topic in TOPIC_PARAMETERS.items()},
 }
 
@@ -188,6 +216,8 @@ class NodeSettings:
     num_threads: int
     random_seed: int
     fps: float
+    planning: str
+    replan_blend_s: float
     horizon_s: float
     generation_lead_s: float
     max_frame_lag_s: float
@@ -199,6 +229,10 @@ class NodeSettings:
     seed_timeout_s: float
     max_abs_position_m: float
     max_joint_speed_m_s: float
+    max_input_bytes: int
+    max_input_rate_hz: float
+    max_inference_failures: int
+    diagnostics_period_s: float
     seed_qos_depth: int
     seed_qos_reliability: str
     control_qos_depth: int
@@ -214,6 +248,43 @@ class NodeSettings:
         return f'{name}/{self.topics[parameter]}' if name else self.topics[parameter]
 
 
+class RateLimit:
+    """Token bucket: ``rate`` messages/s, bursts of up to ``rate * burst_s`` (rate 0 = no limit)."""
+
+    def __init__(self, rate: float, burst_s: float = 0.1, clock=time.monotonic):
+        self.rate = float(rate)
+        self.capacity = max(1.0, self.rate * burst_s)
+        self.tokens = self.capacity
+        self.clock = clock
+        self._last = clock()
+
+    def allow(self) -> bool:
+        if not self.rate:
+            return True
+        now = self.clock()
+        self.tokens = min(self.capacity, self.tokens + (now - self._last) * self.rate)
+        self._last = now
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
+
+
+@dataclass
+class _StreamOutputs:
+    """One stream's publishers and its preallocated serialized frame messages."""
+
+    pose: object
+    joints: object
+    trajectory: object
+    markers: object
+    pose_encoder: cdr.PoseArrayEncoder
+    joints_encoder: cdr.JointStateEncoder
+    marker_namespace: str
+    texts: deque                   # (first output frame index, marker text) of plans not yet playing
+    text: str = ''
+
+
 class MotionSynthNode(LifecycleNode):
     """Managed node ``motion_synth``: seeds + label in, synthesised skeleton motion out."""
 
@@ -227,27 +298,31 @@ class MotionSynthNode(LifecycleNode):
         self.predictor = None
         self.synthesizer: Synthesizer | None = None
         self.playback: Playback | None = None
-        self.dropped: dict[str, int] = {}            # reason -> count of bad messages dropped
-        self.horizons = 0                             # horizons generated since activation
-        self.frame_index = 0                          # stamp-grid index of the next output frame
-        self.frames_skipped = 0                       # frames skipped because the timer ran late
+        self.dropped: dict[str, int] = {}            # reason -> count of bad messages dropped (all streams)
+        self.stream_dropped: list[dict[str, int]] = []   # per stream: reason -> count
+        self.horizons = 0                             # plans generated since activation (played + re-plans)
+        self.replans = 0                              # receding-horizon re-plans since activation
+        self.frames_skipped = 0                       # frames skipped because the frame thread ran late
+        self.inference_failures = 0                   # consecutive failed inference calls
+        self.fault_reason = ''                        # why the node deactivated itself, if it did
         self.last_horizon = None
-        self._texts = deque()                         # (first output frame, marker text per stream)
-        self._text: tuple[str, ...] = ()
+        self.inference_ms: deque[float] = deque(maxlen=INFERENCE_WINDOW)
         self._last_warning: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
-        self._active_entities = []                    # publishers, subscriptions, timers while active
-        self._outputs: list[dict] = []                # per stream: role -> publisher
+        self._configured_entities = []                # publishers, subscriptions, timers of configure
+        self._outputs: list[_StreamOutputs] = []
+        self._limits: dict[tuple[int, str], RateLimit] = {}
+        self._diagnostics = None
+        self._fault_guard = None
         self.joint_names: list[str] = []
         self._joint_colors = []                       # marker colour per joint (set on configure)
-        self._marker_namespaces: list[str] = []       # marker namespace per stream (set on configure)
-        self._generate_lock = threading.Lock()        # one horizon at a time; no teardown mid-horizon
-        self._publish_lock = threading.Lock()         # no teardown mid-frame
+        self._generate_lock = threading.Lock()        # one plan at a time
+        self._frame_thread: threading.Thread | None = None
         self._generation_thread: threading.Thread | None = None
-        self._stop_generation = threading.Event()
+        self._stop = threading.Event()                # ends both threads
+        self._wake = threading.Event()                # wakes the generation thread
         self._active = False
-        self._start_ns = 0
-        self._first_frame_ns = None                   # clock time of frame 0, the reference for lateness
+        self._start_ns = 0                            # clock time of frame 0 (= its stamp)
         self._last_source = None
         self.autostart_failed = False
         if self.get_parameter('autostart').value:
@@ -264,12 +339,10 @@ class MotionSynthNode(LifecycleNode):
         return True
 
     def on_configure(self, state: State) -> TransitionCallbackReturn:
-        """Read the parameters, load the model and build the synthesizer."""
+        """Validate the parameters, load the model, build the synthesizer and create every topic."""
         try:
             settings = self._read_settings()
-            problem = _streams_problem(settings.streams)
-            if problem:
-                raise MotionSynthError(problem)
+            settings.device = self._usable_device(settings.device)
             predictor = load_synthesis_predictor(settings.checkpoint, settings.device, settings.num_threads)
             horizon_frames = int(round(settings.horizon_s * predictor.fps))
             if not 1 <= horizon_frames <= predictor.future_frames:
@@ -287,55 +360,65 @@ class MotionSynthNode(LifecycleNode):
             label = self.get_parameter('label').value
             if label:
                 synthesizer.set_label(label)
-        except (MotionSynthError, ValueError, OSError, RuntimeError) as error:
+        except Exception as error:  # noqa: BLE001 - a missing/corrupt model or bad settings: stay unconfigured
             self.get_logger().error(f'configure failed: {error}')
             return TransitionCallbackReturn.FAILURE
         self.settings, self.predictor, self.synthesizer = settings, predictor, synthesizer
         self.joint_names = ros_convert.joint_state_names(predictor.skeleton)
         self._joint_colors = ros_convert.joint_colors(predictor.skeleton)
-        namespace = settings.marker_namespace
-        self._marker_namespaces = [f'{namespace}/{name}' if name else namespace for name in settings.streams]
+        try:
+            self._create_entities(settings)
+        except Exception as error:  # noqa: BLE001 - e.g. an invalid topic name
+            self.get_logger().error(f'configure failed: {error}')
+            self._destroy_entities()
+            self._free_model()
+            return TransitionCallbackReturn.FAILURE
         self.get_logger().info(
             f'configured: {getattr(predictor, "name", type(predictor).__name__)} model '
-            f'({settings.checkpoint or "shipped default"}), {predictor.skeleton.num_joints} joints, '
-            f'labels {", ".join(predictor.label_names)}; label {synthesizer.label()}, '
-            f'{settings.fps:g} fps, horizon {synthesizer.horizon_s:g} s, {synthesizer.num_streams} stream(s)')
+            f'({settings.checkpoint or "shipped default"}, {settings.device}), '
+            f'{predictor.skeleton.num_joints} joints, labels {", ".join(predictor.label_names)}; label '
+            f'{synthesizer.label()}, {settings.fps:g} fps, horizon {synthesizer.horizon_s:g} s, '
+            f'{settings.planning} planning, {synthesizer.num_streams} stream(s)')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
-        """Create publishers, subscriptions and timers; queue the first horizon."""
+        """Queue the first horizon and start the frame and generation threads."""
         settings = self.settings
         try:
-            self.playback = Playback(self.synthesizer.fps, settings.fps)
-            self.horizons = self.frame_index = self.frames_skipped = 0
-            self._texts.clear()
-            self._text = ('',) * self.synthesizer.num_streams
+            self.playback = Playback(self.synthesizer.fps, settings.fps,
+                                     history_frames=self.synthesizer.predictor.seed_frames)
+            self.horizons = self.replans = self.frames_skipped = self.inference_failures = 0
+            self.inference_ms.clear()
+            self.fault_reason = ''
+            for outputs in self._outputs:
+                outputs.texts.clear()
+                outputs.text = ''
             self._last_source = None
+            result = super().on_activate(state)      # enables the lifecycle publishers
             self._start_ns = self.get_clock().now().nanoseconds
-            self._first_frame_ns = None
-            self._create_entities(settings)
-            self._generate()
+            self._generate_played()
         except Exception as error:  # noqa: BLE001 - any failure here must leave the node inactive
             self.get_logger().error(f'activate failed: {error}')
-            self._destroy_entities()
+            self.playback = None
+            super().on_deactivate(state)
             return TransitionCallbackReturn.FAILURE
         self._active = True
-        self._start_generation_thread()
-        topics = ', '.join(outputs['pose'].topic_name for outputs in self._outputs)
+        self._start_threads()
+        topics = ', '.join(outputs.pose.topic_name for outputs in self._outputs)
         self.get_logger().info(f'active: streaming {settings.fps:g} Hz on {topics}')
-        return super().on_activate(state)
+        return result
 
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:
-        """Stop the timer and the generation thread; free publishers, subscriptions (the model stays)."""
+        """Stop the frame and generation threads (the model and the topics stay)."""
         self._active = False
-        self._stop_generation_thread()
-        self._destroy_entities()
+        self._stop_threads()
         self.playback = None
-        self.get_logger().info('inactive')
+        self.get_logger().info('inactive' + (f' ({self.fault_reason})' if self.fault_reason else ''))
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: State) -> TransitionCallbackReturn:
-        """Free the model."""
+        """Free the topics and the model."""
+        self._destroy_entities()
         self._free_model()
         self.get_logger().info('cleaned up')
         return TransitionCallbackReturn.SUCCESS
@@ -343,7 +426,7 @@ class MotionSynthNode(LifecycleNode):
     def on_shutdown(self, state: State) -> TransitionCallbackReturn:
         """Free everything."""
         self._active = False
-        self._stop_generation_thread()
+        self._stop_threads()
         self._destroy_entities()
         self._free_model()
         return TransitionCallbackReturn.SUCCESS
@@ -361,9 +444,26 @@ class MotionSynthNode(LifecycleNode):
         """Return the current lifecycle state label (unconfigured, inactive, active, finalized)."""
         return self._state_machine.current_state[1]
 
+    def _usable_device(self, device: str) -> str:
+        """``device``, or cpu (with a warning) when it names an accelerator this machine lacks."""
+        import torch
+
+        if device.startswith('cuda') and not torch.cuda.is_available():
+            self.get_logger().warning(f'device {device!r}: no CUDA GPU available; falling back to cpu')
+            return 'cpu'
+        if device == 'mps' and not (hasattr(torch.backends, 'mps') and torch.backends.mps.is_available()):
+            self.get_logger().warning("device 'mps': not available; falling back to cpu")
+            return 'cpu'
+        return device
+
     # -- parameters -----------------------------------------------------------------------------------
     def _read_settings(self) -> NodeSettings:
-        value = {name: self.get_parameter(name).value for name in PARAMETERS}
+        """Return the settings; MotionSynthError if any value (initial overrides included) is unusable."""
+        current = [self.get_parameter(name) for name in PARAMETERS]
+        checked = self._check_parameters(current)
+        if not checked.successful:
+            raise MotionSynthError(f'invalid parameter: {checked.reason}')
+        value = {parameter.name: parameter.value for parameter in current}
         topics = {name: value[name] for name in TOPIC_PARAMETERS}
         fields = {name: value[name] for name in NodeSettings.__dataclass_fields__ if name != 'topics'}
         fields['streams'] = list(fields['streams'])
@@ -380,6 +480,8 @@ class MotionSynthNode(LifecycleNode):
                 problem = f'device {value!r} is not cpu, cuda, cuda:N or mps'
             elif name == 'seed_qos_reliability' and value not in RELIABILITY:
                 problem = f'seed_qos_reliability {value!r} is not best_effort or reliable'
+            elif name == 'planning' and value not in PLANNING_MODES:
+                problem = f'planning {value!r} is not receding or played'
             elif name == 'frame_id' and not value:
                 problem = 'frame_id must not be empty'
             elif name == 'streams':
@@ -403,220 +505,303 @@ class MotionSynthNode(LifecycleNode):
 
     # -- entities -------------------------------------------------------------------------------------
     def _create_entities(self, settings: NodeSettings):
+        """Lifecycle publishers (they publish only while active), raw subscriptions, diagnostics."""
         output_qos = QoSProfile(depth=settings.output_qos_depth, history=HistoryPolicy.KEEP_LAST,
                                 reliability=ReliabilityPolicy.RELIABLE)
         seed_qos = QoSProfile(depth=settings.seed_qos_depth, history=HistoryPolicy.KEEP_LAST,
                               reliability=RELIABILITY[settings.seed_qos_reliability])
         control_qos = QoSProfile(depth=settings.control_qos_depth, history=HistoryPolicy.KEEP_LAST,
                                  reliability=ReliabilityPolicy.RELIABLE)
-        self._outputs, self._active_entities = [], []
-        for stream in range(len(settings.streams)):
+        self._outputs, self._configured_entities, self._limits = [], [], {}
+        self.stream_dropped = [{} for _ in settings.streams]
+        kinds = {'seed_pose_array_topic': (PoseArray, seed_qos), 'seed_joint_states_topic': (JointState, seed_qos),
+                 'control_label_topic': (String, control_qos),
+                 'control_vector_topic': (Float32MultiArray, control_qos)}
+        num_joints = self.predictor.skeleton.num_joints
+        for stream, name in enumerate(settings.streams):
             topic = partial(settings.topic, stream)
-            outputs = {
-                'pose': self.create_publisher(PoseArray, topic('pose_array_topic'), output_qos),
-                'joints': self.create_publisher(JointState, topic('joint_states_topic'), output_qos),
-                'trajectory': self.create_publisher(JointTrajectory, topic('trajectory_topic'), output_qos),
-                'markers': self.create_publisher(MarkerArray, topic('markers_topic'), output_qos),
-            }
+            publisher = partial(self.create_lifecycle_publisher, qos_profile=output_qos)
+            outputs = _StreamOutputs(
+                pose=publisher(PoseArray, topic('pose_array_topic')),
+                joints=publisher(JointState, topic('joint_states_topic')),
+                trajectory=publisher(JointTrajectory, topic('trajectory_topic')),
+                markers=publisher(MarkerArray, topic('markers_topic')),
+                pose_encoder=cdr.PoseArrayEncoder(num_joints, settings.frame_id),
+                joints_encoder=cdr.JointStateEncoder(self.joint_names, settings.frame_id),
+                marker_namespace=f'{settings.marker_namespace}/{name}' if name else settings.marker_namespace,
+                texts=deque())
             self._outputs.append(outputs)
-            self._active_entities += [
-                *outputs.values(),
-                self.create_subscription(PoseArray, topic('seed_pose_array_topic'),
-                                         self._guarded(partial(self._on_seed_pose_array, stream)), seed_qos),
-                self.create_subscription(JointState, topic('seed_joint_states_topic'),
-                                         self._guarded(partial(self._on_seed_joint_state, stream)), seed_qos),
-                self.create_subscription(String, topic('control_label_topic'),
-                                         self._guarded(partial(self._on_control_label, stream)), control_qos),
-                self.create_subscription(Float32MultiArray, topic('control_vector_topic'),
-                                         self._guarded(partial(self._on_control_vector, stream)),
-                                         control_qos),
-            ]
-        frame_timer = self.create_timer(1.0 / settings.fps, self._guarded(self._on_frame_timer))
-        self._active_entities.append(frame_timer)
+            self._configured_entities += [outputs.pose, outputs.joints, outputs.trajectory, outputs.markers]
+            for parameter, (kind, qos) in kinds.items():
+                self._limits[stream, parameter] = RateLimit(settings.max_input_rate_hz)
+                self._configured_entities.append(self.create_subscription(
+                    kind, topic(parameter), self._guarded(partial(self._on_input, stream, parameter)), qos,
+                    raw=True))
+        if settings.diagnostics_period_s:
+            self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+            self._configured_entities += [self._diagnostics, self.create_timer(
+                settings.diagnostics_period_s, self._guarded(self._publish_diagnostics))]
+        self._fault_guard = self.create_guard_condition(self._guarded(self._on_fault))
+        self._configured_entities.append(self._fault_guard)
 
     def _destroy_entities(self):
-        with self._generate_lock, self._publish_lock:
-            for entity in self._active_entities:
-                kind = type(entity).__name__
-                if kind == 'Timer':
-                    entity.cancel()
-                    self.destroy_timer(entity)
-                elif kind == 'Subscription':
-                    self.destroy_subscription(entity)
-                else:
-                    self.destroy_publisher(entity)
-            self._active_entities, self._outputs = [], []
+        for entity in self._configured_entities:
+            kind = type(entity).__name__
+            if kind == 'Timer':
+                entity.cancel()
+                self.destroy_timer(entity)
+            elif kind == 'Subscription':
+                self.destroy_subscription(entity)
+            elif kind == 'GuardCondition':
+                self.destroy_guard_condition(entity)
+            elif kind == 'LifecyclePublisher':
+                self.destroy_lifecycle_publisher(entity)
+            else:
+                self.destroy_publisher(entity)
+        self._configured_entities, self._outputs, self._diagnostics, self._fault_guard = [], [], None, None
 
-    # -- generation thread and frame timer -------------------------------------------------------------
-    def _start_generation_thread(self):
-        self._stop_generation.clear()
-        self._generation_thread = threading.Thread(target=self._generation_loop, daemon=True,
+    # -- threads --------------------------------------------------------------------------------------
+    def _start_threads(self):
+        self._stop.clear()
+        self._wake.clear()
+        self._frame_thread = threading.Thread(target=self._guarded(self._frame_loop), daemon=True,
+                                              name='motion_synth_frames')
+        self._generation_thread = threading.Thread(target=self._guarded(self._generation_loop), daemon=True,
                                                    name='motion_synth_generation')
+        self._frame_thread.start()
         self._generation_thread.start()
 
-    def _stop_generation_thread(self):
-        thread, self._generation_thread = self._generation_thread, None
-        if thread is not None:
-            self._stop_generation.set()
-            thread.join()
-
-    def _generation_loop(self):
-        """Every 1/fps: generate the next horizon once the queued motion is down to ``generation_lead_s``."""
-        period = 1.0 / self.settings.fps
-        while not self._stop_generation.wait(period):
-            playback, settings = self.playback, self.settings
-            if not self._active or playback is None or playback.remaining_s > settings.generation_lead_s:
+    def _stop_threads(self):
+        """Stop both threads; never waits longer than THREAD_JOIN_TIMEOUT_S for each (a hung inference)."""
+        self._stop.set()
+        self._wake.set()
+        for thread in (self._frame_thread, self._generation_thread):
+            if thread is None or thread is threading.current_thread():
                 continue
-            try:
-                self._generate()
-            except Exception as error:  # noqa: BLE001 - a model failure must not stop the frame stream
-                self._warn('inference', f'generating a horizon failed: {error!r}; holding the last frame',
-                           level='error')
+            thread.join(THREAD_JOIN_TIMEOUT_S)
+            if thread.is_alive():
+                self.get_logger().error(f'{thread.name} did not stop within {THREAD_JOIN_TIMEOUT_S:g} s '
+                                        '(inference hung?); left behind, it publishes nothing more')
+        self._frame_thread = self._generation_thread = None
 
-    def _generate(self):
-        with self._generate_lock:
-            synthesizer, playback, settings = self.synthesizer, self.playback, self.settings
-            if synthesizer is None or playback is None:
-                return
-            remaining_s = playback.remaining_s
-            play_at = time.monotonic() + remaining_s if settings.latency_compensation else None
-            horizon = synthesizer.next_horizon(play_at=play_at)
-            start_frame = self.frame_index + int(round(remaining_s * settings.fps))
-            playback.append(horizon.frames)
-            self.horizons += 1
-            self.last_horizon = horizon
-            self._texts.append((start_frame, tuple(self._control_text(horizon, stream)
-                                                   for stream in range(synthesizer.num_streams))))
-            if horizon.sources != self._last_source:
-                for stream, source in enumerate(horizon.sources):
-                    if self._last_source is None or self._last_source[stream] != source:
-                        prefix = f'{settings.streams[stream]}: ' if settings.streams[stream] else ''
-                        self.get_logger().info(prefix + SOURCE_MESSAGES.get(source, source))
-                self._last_source = horizon.sources
-            stamp = self._stamp(start_frame)
-            for stream, outputs in enumerate(self._outputs):
-                outputs['trajectory'].publish(ros_convert.horizon_to_trajectory(
-                    horizon.frames[stream], self.joint_names, synthesizer.fps, stamp, settings.frame_id))
+    def _wait_until(self, deadline_ns: int) -> bool:
+        """Sleep until the node's clock reaches ``deadline_ns`` (ROS time: sim time works); False if stopped."""
+        clock = self.get_clock()
+        simulated = clock.clock_type == ClockType.ROS_TIME and clock.ros_time_is_active
+        while not self._stop.is_set():
+            remaining_s = (deadline_ns - clock.now().nanoseconds) * 1e-9
+            if remaining_s <= 0:
+                return True
+            self._stop.wait(min(remaining_s, 0.005) if simulated else remaining_s)
+        return False
 
-    def _on_frame_timer(self):
-        """Publish the next frame with stamp start + k / fps (only on outputs that have subscribers)."""
-        playback, synthesizer = self.playback, self.synthesizer
-        if not self._active or playback is None or synthesizer is None:
-            return
-        self._skip_late_frames(playback)
+    def _frame_loop(self):
+        """Publish frame k at start + k / fps; skip the frames whose time passed when over max_frame_lag_s late."""
+        settings, playback = self.settings, self.playback
+        period_ns = 1e9 / settings.fps
+        publish = self._guarded(self._publish_frame)
+        while self._wait_until(self._start_ns + int(round(playback.frame_index * period_ns))):
+            late = int((self.get_clock().now().nanoseconds - self._start_ns) // period_ns) - playback.frame_index
+            if settings.max_frame_lag_s and late > settings.max_frame_lag_s * settings.fps:
+                self._skip_frames(playback, late)
+            publish(playback)
+            if playback.remaining_s <= settings.generation_lead_s:
+                self._wake.set()
+
+    def _skip_frames(self, playback: Playback, late: int):
+        playback.skip(late)
+        self.frames_skipped += late
+        self._warn('late', f'the frame timer ran {late / self.settings.fps * 1e3:.0f} ms late (CPU starved or '
+                           f'process paused): skipped {late} frames to stay on time '
+                           f'[{self.frames_skipped} skipped in all]')
+
+    def _publish_frame(self, playback: Playback):
+        """Publish the next frame on every output that has a subscriber (serialized, preallocated)."""
+        index = playback.frame_index
         underruns = playback.underruns
         frames = playback.next_frame()
         if frames is None:
             return
         if playback.underruns != underruns:
             self._warn('underrun', 'no new horizon in time; holding the last frame')
-        stamp = self._stamp(self.frame_index)
-        while self._texts and self._texts[0][0] <= self.frame_index:
-            self._text = self._texts.popleft()[1]
-        with self._publish_lock:
-            if not self._outputs:          # deactivated meanwhile
+        nanoseconds = self._start_ns + int(round(index * 1e9 / self.settings.fps))
+        sec, nanosec = divmod(nanoseconds, 1_000_000_000)
+        for frame, outputs in zip(frames, self._outputs, strict=True):
+            if outputs.pose.get_subscription_count():
+                outputs.pose.publish(outputs.pose_encoder.encode(sec, nanosec, frame))
+            if outputs.joints.get_subscription_count():
+                outputs.joints.publish(outputs.joints_encoder.encode(sec, nanosec, frame))
+            while outputs.texts and outputs.texts[0][0] <= index:
+                outputs.text = outputs.texts.popleft()[1]
+            if outputs.markers.get_subscription_count():
+                outputs.markers.publish(ros_convert.skeleton_markers(
+                    frame, self.synthesizer.predictor.skeleton, Time(nanoseconds=nanoseconds).to_msg(),
+                    self.settings.frame_id, outputs.marker_namespace, text=outputs.text,
+                    colors=self._joint_colors))
+
+    def _generation_loop(self):
+        """Woken by new seeds (receding mode) or a low queue: re-plan or generate the next horizon."""
+        settings = self.settings
+        min_replan_s = 0.5 / settings.fps            # at most two re-plans per output frame
+        last_replan = -np.inf
+        while not self._stop.is_set():
+            self._wake.wait()
+            self._wake.clear()
+            if self._stop.is_set():
                 return
-            for stream, (frame, outputs) in enumerate(zip(frames, self._outputs, strict=True)):
-                for publisher, message in self._frame_messages(stream, frame, outputs, stamp):
-                    publisher.publish(message)
-            self.frame_index += 1
+            try:
+                if settings.planning == 'receding' and self.synthesizer.streams_with_new_input():
+                    wait = last_replan + min_replan_s - time.monotonic()
+                    if wait > 0 and self._stop.wait(wait):
+                        return
+                    last_replan = time.monotonic()
+                    self._replan()
+                if self.playback.remaining_s <= settings.generation_lead_s:
+                    self._generate_played()
+                self.inference_failures = 0
+            except Exception as error:  # noqa: BLE001 - a model failure must not stop the frame stream
+                self.inference_failures += 1
+                self._warn('inference', f'generating a horizon failed ({self.inference_failures} in a row): '
+                                        f'{error!r}', level='error')
+                if self.inference_failures >= settings.max_inference_failures:
+                    self.fault_reason = (f'inference failed {self.inference_failures} times in a row, last: '
+                                         f'{error!r}')
+                    self._fault_guard.trigger()
+                    return
+                self._stop.wait(1.0 / settings.fps)  # no busy loop on a broken model
+                self._wake.set()
 
-    def _skip_late_frames(self, playback: Playback):
-        """Skip the frames whose time has passed when the timer is over ``max_frame_lag_s`` late.
+    def _on_fault(self):
+        """Executor thread: take the node out of active after repeated inference failures."""
+        if self._active and self.fault_reason:
+            self.get_logger().error(f'deactivating: {self.fault_reason}')
+            self.trigger_deactivate()
 
-        Lateness is measured from the first frame's publication (not from
-        activation, which may take a while before the timer first runs).
-        """
-        settings = self.settings
-        now_ns = self.get_clock().now().nanoseconds
-        if self._first_frame_ns is None:
-            self._first_frame_ns = now_ns
-        if not settings.max_frame_lag_s:
-            return
-        late = round((now_ns - self._first_frame_ns) * settings.fps / 1e9) - self.frame_index   # 0 on time
-        if late <= settings.max_frame_lag_s * settings.fps:
-            return
-        playback.skip(late)
-        self.frame_index += late
-        self.frames_skipped += late
-        self._warn('late', f'the frame timer ran {late / settings.fps * 1e3:.0f} ms late (CPU starved or '
-                           f'process paused): skipped {late} frames to stay on time '
-                           f'[{self.frames_skipped} skipped in all]')
+    def _play_at(self, playback: Playback) -> float:
+        """Monotonic time at which the next output frame is due (the synthesizer's clock)."""
+        due_ns = self._start_ns + playback.frame_index * 1e9 / self.settings.fps
+        return time.monotonic() + max(due_ns - self.get_clock().now().nanoseconds, 0.0) * 1e-9
 
-    def _frame_messages(self, stream: int, frame: np.ndarray, outputs: dict, stamp):
-        """Yield (publisher, message) for the outputs of ``stream`` that someone listens to."""
-        settings = self.settings
-        if outputs['pose'].get_subscription_count():
-            yield outputs['pose'], ros_convert.positions_to_pose_array(frame, stamp, settings.frame_id)
-        if outputs['joints'].get_subscription_count():
-            yield outputs['joints'], ros_convert.positions_to_joint_state(frame, self.joint_names, stamp,
-                                                                          settings.frame_id)
-        if outputs['markers'].get_subscription_count():
-            yield outputs['markers'], ros_convert.skeleton_markers(
-                frame, self.synthesizer.predictor.skeleton, stamp, settings.frame_id,
-                self._marker_namespaces[stream], text=self._text[stream], colors=self._joint_colors)
+    def _replan(self):
+        """Receding horizon: re-plan the streams with new seeds; what plays blends into the new plan."""
+        with self._generate_lock:
+            synthesizer, playback, settings = self.synthesizer, self.playback, self.settings
+            if synthesizer is None or playback is None:
+                return
+            horizon = synthesizer.replan(recent=playback.recent(synthesizer.predictor.seed_frames),
+                                         play_at=self._play_at(playback) if settings.latency_compensation
+                                         else None)
+            if horizon is None:
+                return
+            start = playback.replace(horizon.frames, horizon.streams,
+                                     blend_frames=int(round(settings.replan_blend_s * synthesizer.fps)),
+                                     max_blend_m=settings.max_blend_m)
+            self.replans += 1
+            self._published_plan(horizon, [start] * len(horizon.streams))
+
+    def _generate_played(self):
+        """Played horizon: the next horizon of every stream, appended after what is queued."""
+        with self._generate_lock:
+            synthesizer, playback, settings = self.synthesizer, self.playback, self.settings
+            if synthesizer is None or playback is None:
+                return
+            play_at = (time.monotonic() + playback.remaining_s) if settings.latency_compensation else None
+            horizon = synthesizer.next_horizon(play_at=play_at)
+            starts = playback.append(horizon.frames)      # start indices taken under the playback lock
+            self._published_plan(horizon, starts)
+
+    def _published_plan(self, horizon, starts: list[int]):
+        """Record a plan (log, marker texts) and publish it as JointTrajectory from its first frame's stamp."""
+        synthesizer, settings = self.synthesizer, self.settings
+        streams = horizon.streams or tuple(range(synthesizer.num_streams))
+        self.horizons += 1
+        self.last_horizon = horizon
+        self.inference_ms.append(horizon.inference_s * 1e3)
+        for row, (stream, start) in enumerate(zip(streams, starts, strict=True)):
+            outputs = self._outputs[stream]
+            outputs.texts.append((start, self._control_text(horizon, row)))
+            outputs.trajectory.publish(ros_convert.horizon_to_trajectory(
+                horizon.frames[row], self.joint_names, synthesizer.fps, self._stamp(start), settings.frame_id))
+        if not horizon.streams and horizon.sources != self._last_source:
+            for stream, source in enumerate(horizon.sources):
+                if self._last_source is None or self._last_source[stream] != source:
+                    prefix = f'{settings.streams[stream]}: ' if settings.streams[stream] else ''
+                    self.get_logger().info(prefix + SOURCE_MESSAGES.get(source, source))
+            self._last_source = horizon.sources
 
     def _stamp(self, frame_index: int):
         return Time(nanoseconds=self._start_ns + int(round(frame_index * 1e9 / self.settings.fps))).to_msg()
 
-    def _control_text(self, horizon, stream: int) -> str:
-        if horizon.labels[stream] is not None:
-            return horizon.labels[stream]
-        weights = horizon.controls[stream]
+    def _control_text(self, horizon, row: int) -> str:
+        if horizon.labels[row] is not None:
+            return horizon.labels[row]
+        weights = horizon.controls[row]
         order = np.argsort(weights)[::-1]
         names = self.synthesizer.label_names
         return ' + '.join(f'{names[i]} {weights[i]:.2f}' for i in order if weights[i] > 0)
 
-    # -- inputs ---------------------------------------------------------------------------------------
-    def _on_seed_pose_array(self, stream: int, message: PoseArray):
-        self._take_seed(stream, 'seed_pose_array_topic', message.header,
-                        lambda: ros_convert.pose_array_to_positions(
-                            message, self.synthesizer.predictor.skeleton.num_joints))
+    # -- inputs (serialized: limits first, then decoding) ----------------------------------------------
+    def _on_input(self, stream: int, parameter: str, data: bytes):
+        settings, synthesizer = self.settings, self.synthesizer
+        if not self._active or synthesizer is None:
+            return
+        topic = settings.topic(stream, parameter)
+        if not self._limits[stream, parameter].allow():
+            self._drop(stream, 'rate_limit', f'{topic}: more than {settings.max_input_rate_hz:g} messages/s')
+            return
+        if len(data) > settings.max_input_bytes:
+            self._drop(stream, 'too_large', f'{topic}: {len(data)} bytes (max_input_bytes '
+                                            f'{settings.max_input_bytes})')
+            return
+        if parameter == 'seed_pose_array_topic':
+            self._take_seed(stream, parameter, data, lambda: cdr.decode_pose_array(
+                data, synthesizer.predictor.skeleton.num_joints))
+        elif parameter == 'seed_joint_states_topic':
+            self._take_seed(stream, parameter, data, lambda: cdr.decode_joint_state(
+                data, synthesizer.predictor.skeleton))
+        elif parameter == 'control_label_topic':
+            self._on_control_label(stream, topic, deserialize_message(data, String))
+        else:
+            self._on_control_vector(stream, topic, deserialize_message(data, Float32MultiArray))
 
-    def _on_seed_joint_state(self, stream: int, message: JointState):
-        self._take_seed(stream, 'seed_joint_states_topic', message.header,
-                        lambda: ros_convert.joint_state_to_positions(
-                            message, self.synthesizer.predictor.skeleton))
-
-    def _take_seed(self, stream: int, topic_parameter: str, header, convert):
+    def _take_seed(self, stream: int, parameter: str, data: bytes, decode):
         synthesizer, settings = self.synthesizer, self.settings
-        if synthesizer is None:
-            return
-        topic = settings.topic(stream, topic_parameter)
-        if header.frame_id and header.frame_id != settings.frame_id:
-            self._drop('frame_id', f'{topic}: seed in frame {header.frame_id!r}, expected '
-                                   f'{settings.frame_id!r} (set frame_id or transform the seed)')
-            return
+        topic = settings.topic(stream, parameter)
         try:
-            positions = convert()
+            (sec, nanosec, frame_id), positions = decode()
+        except cdr.CdrError as error:
+            self._drop(stream, 'malformed', f'{topic}: {error}')
+            return
         except ValueError as error:
             reason = ('empty' if 'empty' in str(error) else
-                      'joint_count' if topic_parameter == 'seed_pose_array_topic' else 'joint_names')
-            self._drop(reason, f'{topic}: {error}')
+                      'joint_count' if parameter == 'seed_pose_array_topic' else 'joint_names')
+            self._drop(stream, reason, f'{topic}: {error}')
             return
-        if ros_convert.stamp_is_set(header.stamp):
-            stamp = ros_convert.time_to_seconds(header.stamp)
-        else:
-            stamp = self.get_clock().now().nanoseconds * 1e-9
+        if frame_id and frame_id != settings.frame_id:
+            shown = frame_id if len(frame_id) <= 64 else frame_id[:64] + '...'
+            self._drop(stream, 'frame_id', f'{topic}: seed in frame {shown!r}, expected {settings.frame_id!r} '
+                                           '(set frame_id or transform the seed)')
+            return
+        stamp = sec + nanosec * 1e-9 if (sec or nanosec) else self.get_clock().now().nanoseconds * 1e-9
         restarts = synthesizer.seed_restarts(stream)
         try:
             synthesizer.push_seed(positions, stamp, stream=stream)
         except InputRejected as error:
-            self._drop(error.reason, f'{topic}: {error}')
+            self._drop(stream, error.reason, f'{topic}: {error}')
             return
         if synthesizer.seed_restarts(stream) != restarts:
             self._warn('seed_restart', f'{topic}: a gap or a jump in the input: the seed starts afresh',
                        level='info')
+        if settings.planning == 'receding':
+            self._wake.set()
 
-    def _on_control_label(self, stream: int, message: String):
+    def _on_control_label(self, stream: int, topic: str, message: String):
         synthesizer, settings = self.synthesizer, self.settings
-        if synthesizer is None:
-            return
         label = message.data.strip()
-        topic = settings.topic(stream, 'control_label_topic')
         if label not in synthesizer.label_names:
-            self._drop('unknown_label', f'{topic}: unknown label {label!r}; valid labels: '
-                                        f'{", ".join(synthesizer.label_names)}')
+            shown = label if len(label) <= 64 else label[:64] + '...'
+            self._drop(stream, 'unknown_label', f'{topic}: unknown label {shown!r}; valid labels: '
+                                                f'{", ".join(synthesizer.label_names)}')
             return
         if synthesizer.num_streams == 1:      # keep the label parameter in step
             self.set_parameters([Parameter('label', Parameter.Type.STRING, label)])
@@ -624,19 +809,65 @@ class MotionSynthNode(LifecycleNode):
             synthesizer.set_label(label, stream=stream)
             self.get_logger().info(f'{settings.streams[stream]}: label -> {label} (from the next horizon)')
 
-    def _on_control_vector(self, stream: int, message: Float32MultiArray):
-        synthesizer = self.synthesizer
-        if synthesizer is None:
-            return
+    def _on_control_vector(self, stream: int, topic: str, message: Float32MultiArray):
         try:
-            synthesizer.set_control(np.asarray(message.data, dtype=np.float64), stream=stream)
+            self.synthesizer.set_control(np.asarray(message.data, dtype=np.float64), stream=stream)
         except InputRejected as error:
-            self._drop(error.reason, f'{self.settings.topic(stream, "control_vector_topic")}: {error}')
+            self._drop(stream, error.reason, f'{topic}: {error}')
+
+    # -- diagnostics ----------------------------------------------------------------------------------
+    def _publish_diagnostics(self):
+        """One DiagnosticStatus per stream: frames, drops by reason, inference ms, seed freshness, mode."""
+        synthesizer, settings, playback = self.synthesizer, self.settings, self.playback
+        if synthesizer is None or self._diagnostics is None:
+            return
+        times = np.array(self.inference_ms) if self.inference_ms else np.array([np.nan])
+        now = synthesizer.clock()
+        statuses = []
+        for stream, name in enumerate(settings.streams):
+            age = synthesizer.input_age(stream, now)
+            fresh = age is not None and age <= settings.seed_timeout_s
+            if not self._active:
+                mode = 'inactive'
+            elif settings.planning == 'receding' and fresh:
+                mode = 'receding'
+            else:
+                mode = 'played (input)' if synthesizer.seed_is_ready(stream, now) else 'played (own output)'
+            dropped = self.stream_dropped[stream] if stream < len(self.stream_dropped) else {}
+            level, message = DiagnosticStatus.OK, mode
+            if self.fault_reason:
+                level, message = DiagnosticStatus.ERROR, self.fault_reason
+            elif self.inference_failures:
+                level, message = DiagnosticStatus.ERROR, f'inference failing ({self.inference_failures} in a row)'
+            elif not self._active:
+                level = DiagnosticStatus.WARN
+            values = {
+                'mode': mode,
+                'frames_published': playback.frames_out if playback else 0,
+                'frames_skipped': self.frames_skipped,
+                'underruns': playback.underruns if playback else 0,
+                'plans': self.horizons, 'replans': self.replans,
+                'inference_ms_p50': f'{np.percentile(times, 50):.2f}',
+                'inference_ms_p99': f'{np.percentile(times, 99):.2f}',
+                'seed_age_s': 'none' if age is None else f'{age:.3f}',
+                'seed_fresh': str(fresh).lower(),
+                'dropped_total': sum(dropped.values()),
+                **{f'dropped_{reason}': count for reason, count in sorted(dropped.items())},
+            }
+            statuses.append(DiagnosticStatus(
+                level=level, name=f'{self.get_name()}: {name or "stream"}', message=message,
+                hardware_id=self.get_fully_qualified_name(),
+                values=[KeyValue(key=key, value=str(value)) for key, value in values.items()]))
+        array = DiagnosticArray(status=statuses)
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(array)
 
     # -- warnings -------------------------------------------------------------------------------------
-    def _drop(self, reason: str, message: str):
+    def _drop(self, stream: int, reason: str, message: str):
         """Count a dropped message and warn, at most once per ``warning_throttle_s`` per reason."""
         self.dropped[reason] = self.dropped.get(reason, 0) + 1
+        counts = self.stream_dropped[stream]
+        counts[reason] = counts.get(reason, 0) + 1
         total = sum(self.dropped.values())
         self._warn(reason, f'dropped bad message ({reason}): {message} [{self.dropped[reason]} {reason}, '
                            f'{total} dropped in all]')

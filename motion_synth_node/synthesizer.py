@@ -414,6 +414,19 @@ class Synthesizer:
         with self._lock:
             return self._has_new_input(self._stream(stream), now)
 
+    def streams_with_new_input(self, now: float | None = None) -> list[int]:
+        """The streams with fresh input that no re-plan has used yet."""
+        now = self.clock() if now is None else now
+        with self._lock:
+            return [index for index, state in enumerate(self._streams) if self._has_new_input(state, now)]
+
+    def input_age(self, stream: int = 0, now: float | None = None) -> float | None:
+        """Seconds since the newest real seed frame of ``stream`` was received (None: none yet)."""
+        now = self.clock() if now is None else now
+        with self._lock:
+            received = self._stream(stream).seeds.latest_received
+        return None if received is None else now - received
+
     def replan(self, recent: np.ndarray | None = None, now: float | None = None, play_at: float | None = None,
                streams=None) -> Horizon | None:
         """Re-plan, in one batched predict call, every stream with fresh input that no re-plan has used yet.

@@ -462,13 +462,15 @@ def test_several_streams_share_one_node_each_on_its_own_topics(tmp_path, client,
     process = start_node(tmp_path / 'streams.log', '-p', 'streams:=[alice, bob]', '-p', 'fps:=20.0',
                          '-p', 'horizon_s:=0.5')
     try:
-        alice, bob, trajectories = [], [], []
+        alice, bob, trajectories, alice_trajectories = [], [], [], []
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         subscriptions = [
             client.node.create_subscription(PoseArray, 'alice/synthesized/pose_array', alice.append, qos),
             client.node.create_subscription(PoseArray, 'bob/synthesized/pose_array', bob.append, qos),
             client.node.create_subscription(JointTrajectory, 'bob/synthesized/trajectory',
-                                            trajectories.append, qos)]
+                                            trajectories.append, qos),
+            client.node.create_subscription(JointTrajectory, 'alice/synthesized/trajectory',
+                                            alice_trajectories.append, qos)]
         seed = client.node.create_publisher(PoseArray, 'bob/seed/pose_array', 10)
         label = client.node.create_publisher(String, 'alice/control_label', 10)
         deadline = time.monotonic() + 30.0
@@ -492,7 +494,9 @@ def test_several_streams_share_one_node_each_on_its_own_topics(tmp_path, client,
             time.sleep(1.0 / 30)
         assert bob_follows_its_seed(), (sent, positions(bob[-1])[0], (tmp_path / 'streams.log').read_text())
         assert np.linalg.norm(positions(alice[-1])[0, :2] - [50.0, 0.0]) > 20.0
-        assert trajectories and all(len(t.points) == 15 for t in trajectories)    # horizon_s 0.5 at 30 fps
+        # alice plays whole horizons (horizon_s 0.5 at 30 fps); bob's seeds re-plan the whole model horizon
+        assert alice_trajectories and all(len(t.points) == 15 for t in alice_trajectories)
+        assert trajectories and max(len(t.points) for t in trajectories) > 15
         steps = np.diff([stamp_seconds(m) for m in alice[-20:]])
         np.testing.assert_allclose(steps, 1.0 / 20.0, atol=2e-6)          # fps parameter honoured
         log = (tmp_path / 'streams.log').read_text()

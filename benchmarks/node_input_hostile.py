@@ -1,0 +1,247 @@
+"""The node's frame stream under a flood of hostile input, measured from outside (three processes).
+
+    .venv/bin/python benchmarks/node_input_hostile.py [--messages 100000] [--rate 400] [--burst 100]
+        [--source DIR] [--out FILE]
+
+The node (the checkout's, or ``--source DIR``'s, e.g. a ``git worktree`` of
+main) runs with its shipped model. A listener process records
+synthesized/pose_array (receive time, stamp); a sender process serializes a
+pool of hostile messages BEFORE its clock starts and then publishes
+``--messages`` of them on the four input topics in bursts of ``--burst`` at
+1 kHz, paced to ``--rate`` messages/s on average. The pool: PoseArrays of 0 to
+37,000 poses (up to 2 MB), NaN/Inf and 1e30 coordinates, stamps 0 to 2^31,
+wrong and 100 kB frame ids, JointStates up to 10,000 positions, unknown or
+duplicate names, strings up to 2 MB, control vectors up to 500,000 floats and
+a few good seeds. This process samples the node's RSS and writes the summary:
+frames received during the flood / expected, the largest receive interval, the
+node's own skipped frames (stamp jumps), RSS growth, whether the node lived.
+
+The test suite runs a short version (test_node_faults.py).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+FPS = 30.0
+TOPICS = ('seed/pose_array', 'seed/joint_states', 'control_label', 'control_vector')
+
+
+def hostile_pool(seed: int = 0) -> list[tuple[str, bytes]]:
+    """Return [(topic, serialized message)]: every kind of bad input, sizes up to 2 MB."""
+    from geometry_msgs.msg import Pose, PoseArray
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float32MultiArray, Header, String
+
+    from motion_synth_node import ros_convert
+    from motion_synth_node.seed_publisher import find_clip
+
+    walk = find_clip('', 'walk')
+    joints = walk.skeleton.num_joints
+    names = ros_convert.joint_state_names(walk.skeleton)
+    rng = np.random.default_rng(seed)
+    pool = []
+
+    def pose_array(positions, sec=1, frame_id='world'):
+        header = Header(frame_id=frame_id)
+        header.stamp.sec = int(sec)
+        message = PoseArray(header=header)
+        message.poses = [Pose() for _ in range(len(positions))]
+        for pose, (x, y, z) in zip(message.poses, np.asarray(positions, np.float64), strict=True):
+            pose.position.x, pose.position.y, pose.position.z = float(x), float(y), float(z)
+        return ('seed/pose_array', serialize_message(message))
+
+    for count in (0, 1, joints - 1, joints + 1, 100, 1000, 5000, 20000, 37000):
+        pool.append(pose_array(rng.normal(size=(count, 3))))
+    good = walk.positions[0]
+    for bad in (np.nan, np.inf, -np.inf, 1e30):
+        frame = good.copy()
+        frame[int(rng.integers(joints)), int(rng.integers(3))] = bad
+        pool.append(pose_array(frame))
+    for sec in (0, 1, 2**31 - 1, 12345):
+        pool.append(pose_array(good, sec=sec))
+    pool += [pose_array(good, frame_id='camera'), pose_array(good, frame_id='x' * 100_000)]
+    for count, name_list in [(3 * joints - 3, names[:-3]), (10_000, [f'j{i}/x' for i in range(10_000)]),
+                             (3 * joints, ['pelvis/x'] * (3 * joints)), (3 * joints, names)]:
+        values = rng.normal(size=count).tolist() if name_list is not names else [float('nan')] * count
+        pool.append(('seed/joint_states', serialize_message(JointState(name=list(name_list), position=values))))
+    pool.append(('seed/joint_states', serialize_message(JointState(name=names, position=[0.0] * 3))))
+    for size in (0, 10, 1000, 100_000, 2_000_000):
+        pool.append(('control_label', serialize_message(String(data='m' * size))))
+    pool.append(('control_label', serialize_message(String(data='walk\x00run'))))
+    for size in (0, 2, 17 * 3, 500_000):
+        pool.append(('control_vector', serialize_message(Float32MultiArray(data=rng.normal(size=size).tolist()))))
+    pool.append(('control_vector', serialize_message(Float32MultiArray(data=[float('nan')] * 17))))
+    for _ in range(4):                        # a few good seeds between the bad ones (stamp 0: receive time)
+        pool.append(pose_array(good + rng.normal(scale=0.01, size=good.shape), sec=0))
+    return pool
+
+
+def run_sender(args) -> int:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from motion_synth_node.ros_client import BackgroundNode
+
+    pool = hostile_pool()                      # built before the clock starts
+    from geometry_msgs.msg import PoseArray
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float32MultiArray, String
+    kinds = dict(zip(TOPICS, (PoseArray, JointState, String, Float32MultiArray), strict=True))
+    client = BackgroundNode('hostile_sender')
+    qos = {'seed/pose_array': QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT),
+           'seed/joint_states': QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)}
+    publishers = {topic: client.node.create_publisher(kind, topic, qos.get(topic, 10))
+                  for topic, kind in kinds.items()}
+    deadline = time.monotonic() + 30
+    while any(p.get_subscription_count() < 1 for p in publishers.values()) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    order = np.random.default_rng(1).integers(0, len(pool), args.messages)
+    sizes = np.array([len(pool[index][1]) for index in order])
+    Path(args.ready).write_text('go')
+    start = time.monotonic()
+    sent = 0
+    for first in range(0, args.messages, args.burst):
+        burst_start = time.monotonic()
+        for position, index in enumerate(order[first:first + args.burst]):
+            topic, data = pool[index]
+            publishers[topic].publish(data)
+            sent += 1
+            wait = burst_start + (position + 1) * 1e-3 - time.monotonic()     # 1 kHz inside a burst
+            if wait > 0:
+                time.sleep(wait)
+        wait = start + sent / args.rate - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+    elapsed = time.monotonic() - start
+    Path(args.report).write_text(json.dumps({
+        'messages_sent': sent, 'seconds': round(elapsed, 2), 'messages_per_s': round(sent / elapsed, 1),
+        'bytes_sent': int(sizes.sum()), 'largest_message_bytes': int(sizes.max()),
+        'messages_over_1MB': int((sizes > 1_000_000).sum()), 'pool_size': len(pool),
+        'start': start, 'end': start + elapsed}))
+    client.close()
+    return 0
+
+
+def run_listener(args) -> int:
+    from geometry_msgs.msg import PoseArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from motion_synth_node.ros_client import BackgroundNode
+
+    received = []
+    client = BackgroundNode('hostile_listener')
+    client.node.create_subscription(
+        PoseArray, 'synthesized/pose_array',
+        lambda m: received.append((time.monotonic(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)),
+        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    while not Path(args.stop).exists():
+        time.sleep(0.05)
+    client.close()
+    np.save(args.report, np.array(received, dtype=np.float64).reshape(-1, 2))
+    return 0
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024
+    return float('nan')
+
+
+def one_run(args, work: Path) -> dict:
+    from motion_synth_node.ros_client import start_process_group, stop_process_group
+
+    me = [sys.executable, str(Path(__file__).resolve())]
+    files = {name: work / name for name in ('ready', 'stop', 'sender.json', 'listener.npy')}
+    for path in files.values():
+        path.unlink(missing_ok=True)
+    node = start_process_group([sys.executable, '-m', 'motion_synth_node.node'], work / 'node.log',
+                               cwd=args.source or None)
+    listener = subprocess.Popen([*me, '--role', 'listener', '--stop', str(files['stop']),
+                                 '--report', str(files['listener.npy'])])
+    time.sleep(max(args.settle_s, 0.0))         # node start-up (model load) and discovery
+    rss_before = rss_mb(node.pid)
+    sender = subprocess.Popen([*me, '--role', 'sender', '--messages', str(args.messages), '--rate',
+                               str(args.rate), '--burst', str(args.burst), '--ready', str(files['ready']),
+                               '--report', str(files['sender.json'])])
+    rss = [rss_before]
+    while sender.poll() is None:
+        if node.poll() is None:
+            rss.append(rss_mb(node.pid))
+        time.sleep(0.5)
+    time.sleep(1.0)
+    alive = node.poll() is None
+    rss_after = rss_mb(node.pid) if alive else float('nan')
+    files['stop'].write_text('stop')
+    listener.wait(30)
+    code = stop_process_group(node)
+    sent = json.loads(files['sender.json'].read_text())
+    received = np.load(files['listener.npy'])
+    during = received[(received[:, 0] >= sent['start']) & (received[:, 0] <= sent['end'])]
+    intervals = np.diff(during[:, 0]) if len(during) > 1 else np.array([np.inf])
+    steps = np.round(np.diff(during[:, 1]) * FPS) if len(during) > 1 else np.array([0.0])
+    expected = (sent['end'] - sent['start']) * FPS
+    log = (work / 'node.log').read_text(errors='replace')
+    return {**{k: v for k, v in sent.items() if k not in ('start', 'end')},
+            'frames_received': int(len(during)), 'frames_expected': int(round(expected)),
+            'frames_fraction': round(len(during) / expected, 4),
+            'receive_interval_ms': {'max': round(float(intervals.max() * 1e3), 1),
+                                    'p99': round(float(np.percentile(intervals, 99) * 1e3), 1),
+                                    'median': round(float(np.median(intervals) * 1e3), 1),
+                                    'over_2_periods': int((intervals > 2 / FPS).sum())},
+            'frames_skipped_by_node': int(np.maximum(steps - 1, 0).sum()),
+            'rss_mb': {'before': round(rss_before, 1), 'max': round(float(np.nanmax(rss)), 1),
+                       'after': round(rss_after, 1), 'growth': round(rss_after - rss_before, 1)},
+            'node_alive_after': alive, 'node_exit_code': code,
+            'node_tracebacks': log.count('Traceback')}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--role', choices=['run', 'sender', 'listener'], default='run')
+    parser.add_argument('--messages', type=int, default=100_000)
+    parser.add_argument('--rate', type=float, default=400.0, help='average messages/s')
+    parser.add_argument('--burst', type=int, default=100, help='messages per burst (sent at 1 kHz)')
+    parser.add_argument('--source', default='', help='run the node module from this checkout')
+    parser.add_argument('--settle-s', type=float, default=8.0)
+    parser.add_argument('--work', default='/tmp/node_input_hostile')
+    parser.add_argument('--out', default='')
+    parser.add_argument('--ready', default='')
+    parser.add_argument('--stop', default='')
+    parser.add_argument('--report', default='')
+    args = parser.parse_args()
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+    if args.role == 'sender':
+        return run_sender(args)
+    if args.role == 'listener':
+        return run_listener(args)
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    load = os.getloadavg()
+    result = one_run(args, work)
+    summary = {'command': ' '.join(['.venv/bin/python', 'benchmarks/node_input_hostile.py', *sys.argv[1:]]),
+               'source': args.source or 'this checkout',
+               'machine': {'cpu_count': os.cpu_count(), 'platform': platform.platform(),
+                           'load_average_before': [round(x, 2) for x in load],
+                           'load_average_after': [round(x, 2) for x in os.getloadavg()]},
+               **result}
+    text = json.dumps(summary, indent=2) + '\n'
+    if args.out:
+        Path(args.out).write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
