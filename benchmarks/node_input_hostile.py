@@ -165,11 +165,16 @@ def one_run(args, work: Path) -> dict:
     files = {name: work / name for name in ('ready', 'stop', 'sender.json', 'listener.npy')}
     for path in files.values():
         path.unlink(missing_ok=True)
-    node = start_process_group([sys.executable, '-m', 'motion_synth_node.node'], work / 'node.log',
+    node_args = ['--ros-args', *[item for value in args.node_param for item in ('-p', value)]] \
+        if args.node_param else []
+    node = start_process_group([sys.executable, '-m', 'motion_synth_node.node', *node_args], work / 'node.log',
                                cwd=args.source or None)
     listener = subprocess.Popen([*me, '--role', 'listener', '--stop', str(files['stop']),
                                  '--report', str(files['listener.npy'])])
-    time.sleep(max(args.settle_s, 0.0))         # node start-up (model load) and discovery
+    deadline = time.monotonic() + 120
+    while 'active: streaming' not in (work / 'node.log').read_text() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(max(args.settle_s, 0.0))         # discovery, the first horizons
     rss_before = rss_mb(node.pid)
     sender = subprocess.Popen([*me, '--role', 'sender', '--messages', str(args.messages), '--rate',
                                str(args.rate), '--burst', str(args.burst), '--ready', str(files['ready']),
@@ -213,7 +218,8 @@ def main():
     parser.add_argument('--rate', type=float, default=400.0, help='average messages/s')
     parser.add_argument('--burst', type=int, default=100, help='messages per burst (sent at 1 kHz)')
     parser.add_argument('--source', default='', help='run the node module from this checkout')
-    parser.add_argument('--settle-s', type=float, default=8.0)
+    parser.add_argument('--node-param', action='append', default=[], help='NAME:=VALUE for the node')
+    parser.add_argument('--settle-s', type=float, default=4.0)
     parser.add_argument('--work', default='/tmp/node_input_hostile')
     parser.add_argument('--out', default='')
     parser.add_argument('--ready', default='')

@@ -30,6 +30,7 @@ skipped (k jumps, with a warning), so the output stays on time.
 """
 from __future__ import annotations
 
+import os
 import re
 import signal
 import sys
@@ -38,6 +39,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from functools import partial
+from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -91,6 +93,7 @@ SOURCE_MESSAGES = {
 }
 DEVICE_PATTERN = re.compile(r'^(cpu|cuda(:\d+)?|mps)$')
 THREAD_JOIN_TIMEOUT_S = 2.0
+DDS_PROFILE = Path(__file__).with_name('fastdds_dynamic_memory.xml')
 INFERENCE_WINDOW = 300                           # inference times kept for the diagnostics percentiles
 
 
@@ -403,6 +406,8 @@ class MotionSynthNode(LifecycleNode):
             super().on_deactivate(state)
             return TransitionCallbackReturn.FAILURE
         self._active = True
+        # the frame thread waits at most 1 ms for the GIL held by an input callback (default 5 ms)
+        sys.setswitchinterval(min(sys.getswitchinterval(), 0.001))
         self._start_threads()
         topics = ', '.join(outputs.pose.topic_name for outputs in self._outputs)
         self.get_logger().info(f'active: streaming {settings.fps:g} Hz on {topics}')
@@ -803,6 +808,8 @@ class MotionSynthNode(LifecycleNode):
             self._drop(stream, 'unknown_label', f'{topic}: unknown label {shown!r}; valid labels: '
                                                 f'{", ".join(synthesizer.label_names)}')
             return
+        if label == synthesizer.label(stream):
+            return                            # no change (a repeated label costs nothing, logs nothing)
         if synthesizer.num_streams == 1:      # keep the label parameter in step
             self.set_parameters([Parameter('label', Parameter.Type.STRING, label)])
         else:
@@ -901,8 +908,22 @@ class MotionSynthNode(LifecycleNode):
         return guarded
 
 
+def use_dynamic_dds_memory():
+    """Have Fast DDS free every received sample (fastdds_dynamic_memory.xml) unless a profile file is set.
+
+    Must run before rclpy.init. rmw_fastrtps otherwise keeps a buffer per
+    history slot sized to the largest message ever received: 2 MB of hostile
+    input grew the process by ~60 MB for good; with this, by ~6 MB.
+    """
+    if any(name in os.environ for name in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')):
+        return
+    os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = str(DDS_PROFILE)
+    os.environ.setdefault('RMW_FASTRTPS_USE_QOS_FROM_XML', '1')      # ROS QoS set in code still apply
+
+
 def main(argv=None) -> int:
     """Run the node until SIGINT/SIGTERM or the shutdown transition; return 1 if autostart failed."""
+    use_dynamic_dds_memory()
     rclpy.init(args=argv if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
