@@ -399,7 +399,10 @@ class MotionSynthNode(LifecycleNode):
             self._last_source = None
             result = super().on_activate(state)      # enables the lifecycle publishers
             self._start_ns = self.get_clock().now().nanoseconds
-            self._generate_played()
+            if self._start_ns:                       # else sim time before the first /clock: the frame thread
+                self._generate_played()              # waits for the clock, then starts
+            else:
+                self.get_logger().info('use_sim_time: waiting for /clock')
         except Exception as error:  # noqa: BLE001 - any failure here must leave the node inactive
             self.get_logger().error(f'activate failed: {error}')
             self.playback = None
@@ -605,6 +608,11 @@ class MotionSynthNode(LifecycleNode):
         settings, playback = self.settings, self.playback
         period_ns = 1e9 / settings.fps
         publish = self._guarded(self._publish_frame)
+        if not self._start_ns:                       # sim time, no /clock yet: start at the first one
+            while not self._stop.is_set() and not self.get_clock().now().nanoseconds:
+                self._stop.wait(0.01)
+            self._start_ns = self.get_clock().now().nanoseconds
+            self._generate_played()
         while self._wait_until(self._start_ns + int(round(playback.frame_index * period_ns))):
             late = int((self.get_clock().now().nanoseconds - self._start_ns) // period_ns) - playback.frame_index
             if settings.max_frame_lag_s and late > settings.max_frame_lag_s * settings.fps:

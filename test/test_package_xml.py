@@ -15,6 +15,8 @@ IMPORT_TO_DEPENDENCY = {
     'visualization_msgs': 'visualization_msgs',
     'trajectory_msgs': 'trajectory_msgs',
     'lifecycle_msgs': 'lifecycle_msgs',
+    'diagnostic_msgs': 'diagnostic_msgs',
+    'rosgraph_msgs': 'rosgraph_msgs',
     'builtin_interfaces': 'builtin_interfaces',
     'rcl_interfaces': 'rcl_interfaces',
     'ament_index_python': 'ament_index_python',

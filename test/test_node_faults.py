@@ -1,0 +1,275 @@
+"""The node's faults, diagnostics and lifecycle entities: real rclpy nodes in this process, a real client.
+
+Each test builds a MotionSynthNode in a context of its own, spun by a
+SingleThreadedExecutor thread (as main() does); the client is a separate rclpy
+context (BackgroundNode). Faults are injected into the model only (a predictor
+whose predict raises or hangs), never into rclpy. The last test floods the
+installed node with hostile input through benchmarks/node_input_hostile.py
+(three processes) for a few seconds.
+"""
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from motion_synth_node import ros_convert
+from motion_synth_node.node import THREAD_JOIN_TIMEOUT_S, MotionSynthNode, use_dynamic_dds_memory
+from motion_synth_node.ros_client import BackgroundNode
+
+REPO = Path(__file__).resolve().parents[1]
+BASELINE = 'zero_velocity'           # a real predictor without the GAN: fast to load
+
+
+class InProcessNode:
+    """A MotionSynthNode with ``parameters`` in a context of its own, spun by a thread."""
+
+    def __init__(self, **parameters):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+        self.node = MotionSynthNode(context=self.context, parameter_overrides=overrides, enable_rosout=False)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - shut down under us
+                return
+
+    def wait_state(self, label, timeout=10.0):
+        deadline = time.monotonic() + timeout
+        while self.node.lifecycle_state() != label and time.monotonic() < deadline:
+            time.sleep(0.02)
+        return self.node.lifecycle_state()
+
+    def close(self):
+        if self.node.lifecycle_state() not in ('finalized', 'unconfigured'):
+            self.node.trigger_shutdown()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(2.0)
+
+
+@pytest.fixture
+def nodes():
+    made = []
+
+    def make(**parameters):
+        made.append(InProcessNode(**parameters))
+        return made[-1]
+    yield make
+    for node in made:
+        node.close()
+
+
+@pytest.fixture(scope='module')
+def client():
+    client = BackgroundNode('motion_synth_faults_client')
+    yield client
+    client.close()
+
+
+def test_a_bad_initial_override_fails_configure_with_the_reason(nodes, capfd):
+    node = nodes(checkpoint=BASELINE, seed_qos_reliability='sometimes')
+    assert node.node.autostart_failed and node.node.lifecycle_state() == 'unconfigured'
+    log = capfd.readouterr().err
+    assert "configure failed: invalid parameter: seed_qos_reliability 'sometimes' is not best_effort or " \
+           'reliable' in log, log
+
+
+@pytest.mark.parametrize('content', [None, b'\x00' * 10, b'{"not": "a safetensors file"}' * 40])
+def test_a_missing_or_corrupt_checkpoint_leaves_the_node_unconfigured_with_the_reason(nodes, capfd, tmp_path,
+                                                                                       content):
+    path = tmp_path / 'model.safetensors'
+    if content is not None:
+        path.write_bytes(content)
+    node = nodes(checkpoint=str(path))
+    assert node.node.lifecycle_state() == 'unconfigured'
+    log = capfd.readouterr().err
+    reason = 'no such checkpoint file' if content is None else 'not a readable safetensors file'
+    assert 'configure failed' in log and str(path) in log and reason in log, log
+
+
+def test_cuda_without_a_gpu_falls_back_to_the_cpu_with_a_warning(nodes, capfd):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip('this machine has a GPU')
+    node = nodes(device='cuda')                       # the shipped GAN, which runs on the device
+    assert node.node.lifecycle_state() == 'active', capfd.readouterr().err
+    assert node.node.settings.device == 'cpu'
+    assert str(node.node.predictor.device) == 'cpu'
+    assert "device 'cuda': no CUDA GPU available; falling back to cpu" in capfd.readouterr().err
+
+
+def test_inference_that_keeps_failing_deactivates_the_node_with_the_reason(nodes, capfd):
+    node = nodes(checkpoint=BASELINE, planning='played', horizon_s=0.2, max_inference_failures=3)
+    assert node.node.lifecycle_state() == 'active'
+
+    def broken(*args, **kwargs):
+        raise RuntimeError('the accelerator fell off')
+    node.node.synthesizer.predictor.predict = broken
+    assert node.wait_state('inactive') == 'inactive'
+    assert 'inference failed 3 times in a row' in node.node.fault_reason
+    log = capfd.readouterr().err
+    assert 'deactivating: inference failed 3 times in a row' in log and 'the accelerator fell off' in log, log
+
+
+def test_deactivate_never_hangs_on_a_hung_inference(nodes, capfd):
+    node = nodes(checkpoint=BASELINE, planning='played', horizon_s=0.2)
+    release = threading.Event()
+    original = node.node.synthesizer.predictor.predict
+
+    def hung(*args, **kwargs):
+        release.wait(30.0)
+        return original(*args, **kwargs)
+    node.node.synthesizer.predictor.predict = hung
+    time.sleep(0.5)                                   # the generation thread is now stuck in predict
+    start = time.monotonic()
+    node.node.trigger_deactivate()
+    took = time.monotonic() - start
+    release.set()
+    assert node.node.lifecycle_state() == 'inactive'
+    assert took < THREAD_JOIN_TIMEOUT_S + 1.0, took
+    assert 'motion_synth_generation did not stop within' in capfd.readouterr().err
+
+
+def test_topics_exist_while_inactive_and_frames_flow_only_while_active(nodes, client):
+    node = nodes(checkpoint=BASELINE, autostart=False)
+    node.node.trigger_configure()
+    received = []
+    client.node.create_subscription(PoseArray, 'synthesized/pose_array', received.append,
+                                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and not (
+            client.node.count_publishers('synthesized/pose_array') and client.node.count_subscribers(
+                'seed/pose_array')):
+        time.sleep(0.05)
+    assert client.node.count_publishers('synthesized/pose_array') == 1       # lifecycle publisher, inactive
+    assert client.node.count_subscribers('seed/pose_array') == 1
+    time.sleep(0.5)
+    assert not received
+    node.node.trigger_activate()
+    deadline = time.monotonic() + 10.0
+    while len(received) < 30 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert len(received) >= 30
+    # frame k is stamped start + k / fps, and frame 0 is published at the start (no activation offset)
+    stamps = np.array([ros_convert.time_to_seconds(m.header.stamp) for m in received])
+    np.testing.assert_allclose(stamps[0], node.node._start_ns * 1e-9, atol=1e-6)
+    np.testing.assert_allclose(np.diff(stamps[:30]), 1 / 30, atol=2e-6)
+    node.node.trigger_deactivate()
+    assert client.node.count_publishers('synthesized/pose_array') == 1       # still there
+
+
+def test_diagnostics_report_frames_drops_inference_and_mode(nodes, client):
+    arrays = []
+    client.node.create_subscription(DiagnosticArray, '/diagnostics', arrays.append, 10)
+    node = nodes(checkpoint=BASELINE, streams=['alice', 'bob'])
+    seed = client.node.create_publisher(PoseArray, 'bob/seed/pose_array', 10)
+    deadline = time.monotonic() + 10.0
+    while seed.get_subscription_count() < 1 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    bad = ros_convert.positions_to_pose_array(np.zeros((3, 3)), client.node.get_clock().now().to_msg(), 'world')
+    deadline = time.monotonic() + 10.0
+    while not node.node.dropped and time.monotonic() < deadline:   # best effort: until one arrives
+        seed.publish(bad)
+        time.sleep(0.2)
+    since = len(arrays)
+    deadline = time.monotonic() + 5.0
+    while len(arrays) < since + 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert len(arrays) >= since + 2, 'no 1 Hz /diagnostics'
+    statuses = {status.name: status for status in arrays[-1].status}
+    assert set(statuses) == {'motion_synth: alice', 'motion_synth: bob'}
+    bob = {value.key: value.value for value in statuses['motion_synth: bob'].values}
+    alice = {value.key: value.value for value in statuses['motion_synth: alice'].values}
+    assert int(bob['dropped_joint_count']) >= 1 and alice['dropped_total'] == '0'
+    assert int(bob['frames_published']) >= 30 and bob['frames_skipped'] == '0'
+    assert float(bob['inference_ms_p50']) >= 0 and float(bob['inference_ms_p99']) >= float(bob['inference_ms_p50'])
+    assert alice['mode'] == 'played (own output)' and alice['seed_age_s'] == 'none'
+    assert statuses['motion_synth: bob'].level == DiagnosticStatus.OK and statuses['motion_synth: bob'].hardware_id == '/motion_synth'
+    stamps = [ros_convert.time_to_seconds(array.header.stamp) for array in arrays[since:]]
+    np.testing.assert_allclose(np.diff(stamps), 1.0, atol=0.15)
+
+
+def test_with_use_sim_time_frames_follow_the_clock_topic(nodes, client):
+    clock = client.node.create_publisher(Clock, '/clock', 10)
+    received = []
+    client.node.create_subscription(PoseArray, 'synthesized/pose_array', received.append,
+                                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    sim = {'ns': 1000 * 10**9}
+    running = threading.Event()
+
+    def tick():                                       # sim time at half the wall rate, 200 Hz
+        while not running.is_set():
+            clock.publish(Clock(clock=rclpy.time.Time(nanoseconds=sim['ns']).to_msg()))
+            sim['ns'] += 2_500_000
+            time.sleep(0.005)
+    ticker = threading.Thread(target=tick, daemon=True)
+    ticker.start()
+    try:
+        node = nodes(checkpoint=BASELINE, use_sim_time=True)     # waits for the first /clock
+        deadline = time.monotonic() + 10.0
+        while len(received) < 20 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        start = time.monotonic()
+        first = len(received)
+        time.sleep(2.0)
+        count = len(received) - first
+    finally:
+        running.set()
+        ticker.join(1.0)
+    stamps = np.array([ros_convert.time_to_seconds(m.header.stamp) for m in received])
+    assert 999.0 < stamps[0] < 1100.0, stamps[0]      # stamps in sim time
+    np.testing.assert_allclose(np.diff(stamps), 1 / 30, atol=2e-6)
+    # sim time runs at half speed: 15 frames per wall second, not 30
+    assert 10 <= count / (time.monotonic() - start) <= 20, count
+    assert node.node.frames_skipped == 0
+
+
+def test_dds_memory_profile_is_set_for_the_executable_only_when_none_is_given(monkeypatch):
+    for name in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'RMW_FASTRTPS_USE_QOS_FROM_XML'):
+        monkeypatch.delenv(name, raising=False)
+    use_dynamic_dds_memory()
+    profile = Path(os.environ['FASTDDS_DEFAULT_PROFILES_FILE'])
+    assert profile.is_file() and '<historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>' in profile.read_text()
+    assert os.environ['RMW_FASTRTPS_USE_QOS_FROM_XML'] == '1'
+    monkeypatch.setenv('FASTDDS_DEFAULT_PROFILES_FILE', '/mine.xml')
+    use_dynamic_dds_memory()
+    assert os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] == '/mine.xml'
+
+
+def test_hostile_input_never_starves_the_frame_stream(tmp_path):
+    """A short version of benchmarks/node_input_hostile.py: 1,500 hostile messages (up to 2 MB) at 400/s."""
+    out = tmp_path / 'hostile.json'
+    subprocess.run([sys.executable, str(REPO / 'benchmarks' / 'node_input_hostile.py'), '--messages', '1500',
+                    '--work', str(tmp_path), '--out', str(out)], check=True, timeout=180, cwd=REPO)
+    result = json.loads(out.read_text())
+    log = (tmp_path / 'node.log').read_text()
+    assert result['node_alive_after'] and result['node_tracebacks'] == 0, log
+    assert result['messages_over_1MB'] > 0 and result['messages_per_s'] >= 200
+    assert result['frames_fraction'] >= 0.99, result
+    assert result['frames_skipped_by_node'] == 0, result
+    assert result['receive_interval_ms']['max'] <= 2e3 / 30, result
+    assert result['rss_mb']['growth'] <= 20, result
+    for reason in ('joint_count', 'not_finite', 'empty', 'frame_id', 'joint_names', 'too_large'):
+        assert f'dropped bad message ({reason})' in log, reason
