@@ -5,11 +5,13 @@
     autostart: true             # configure + activate on start-up (false: drive it with ros2 lifecycle)
     # model (read on configure)
     checkpoint: ''              # '' = the shipped default model; a .safetensors path; 'zero_velocity' baseline
-    device: cpu                 # cpu, cuda, cuda:N or mps
+    device: cpu                 # cpu, cuda, cuda:N or mps (no GPU: falls back to cpu with a warning)
     num_threads: 1              # torch CPU threads (0 = torch default)
     random_seed: -1             # seed of the model's noise for reproducible output (-1 = random)
     # timing (read on configure)
     fps: 30.0                   # output frame rate, Hz (interpolated if it differs from the model's)
+    planning: receding          # receding: every new seed frame re-plans (while input is fresh); played: whole horizons
+    replan_blend_s: 0.1         # receding: cross-fade from what plays into a new plan over this long
     horizon_s: 1.0              # seconds of each prediction played (<= the model's horizon)
     generation_lead_s: 0.25     # generate the next horizon when this much queued motion is left
     max_frame_lag_s: 0.1        # timer further behind the clock (starved CPU): skip past frames (0 = never)
@@ -23,6 +25,11 @@
     label: ''                   # run-time label (also via the control_label topic); '' = default_label
     max_abs_position_m: 100.0   # seed coordinates beyond this are rejected
     max_joint_speed_m_s: 20.0   # a faster jump between seed frames starts a new seed track
+    # input limits and faults (read on configure)
+    max_input_bytes: 65536      # serialized input messages larger than this are dropped unread
+    max_input_rate_hz: 500.0    # messages/s accepted per input topic (bursts: a tenth of it); 0 = no limit
+    max_inference_failures: 10  # inference failing this many times in a row deactivates the node
+    diagnostics_period_s: 1.0   # /diagnostics (diagnostic_msgs/DiagnosticArray) period; 0 = off
     streams: ['']               # skeletons served by one batched model call; [a, b] = topics under a/ and b/
     marker_namespace: motion_synth
     warning_throttle_s: 2.0     # at most one warning per kind of bad message per this many seconds

@@ -47,6 +47,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
@@ -528,7 +529,10 @@ class MotionSynthNode(LifecycleNode):
         num_joints = self.predictor.skeleton.num_joints
         for stream, name in enumerate(settings.streams):
             topic = partial(settings.topic, stream)
-            publisher = partial(self.create_lifecycle_publisher, qos_profile=output_qos)
+            # no QoS event handlers on outputs (a subscriber reports an incompatible QoS to its own user):
+            # with many streams they would double the executor's wait set
+            publisher = partial(self.create_lifecycle_publisher, qos_profile=output_qos,
+                                event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
             outputs = _StreamOutputs(
                 pose=publisher(PoseArray, topic('pose_array_topic')),
                 joints=publisher(JointState, topic('joint_states_topic')),
@@ -733,8 +737,10 @@ class MotionSynthNode(LifecycleNode):
         for row, (stream, start) in enumerate(zip(streams, starts, strict=True)):
             outputs = self._outputs[stream]
             outputs.texts.append((start, self._control_text(horizon, row)))
-            outputs.trajectory.publish(ros_convert.horizon_to_trajectory(
-                horizon.frames[row], self.joint_names, synthesizer.fps, self._stamp(start), settings.frame_id))
+            if outputs.trajectory.get_subscription_count():
+                outputs.trajectory.publish(ros_convert.horizon_to_trajectory(
+                    horizon.frames[row], self.joint_names, synthesizer.fps, self._stamp(start),
+                    settings.frame_id))
         if not horizon.streams and horizon.sources != self._last_source:
             for stream, source in enumerate(horizon.sources):
                 if self._last_source is None or self._last_source[stream] != source:
