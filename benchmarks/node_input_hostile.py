@@ -74,13 +74,15 @@ def hostile_pool(seed: int = 0) -> list[tuple[str, bytes]]:
     for count, name_list in [(3 * joints - 3, names[:-3]), (10_000, [f'j{i}/x' for i in range(10_000)]),
                              (3 * joints, ['pelvis/x'] * (3 * joints)), (3 * joints, names)]:
         values = rng.normal(size=count).tolist() if name_list is not names else [float('nan')] * count
-        pool.append(('seed/joint_states', serialize_message(JointState(name=list(name_list), position=values))))
+        message = JointState(name=list(name_list), position=values)
+        pool.append(('seed/joint_states', serialize_message(message)))
     pool.append(('seed/joint_states', serialize_message(JointState(name=names, position=[0.0] * 3))))
     for size in (0, 10, 1000, 100_000, 2_000_000):
         pool.append(('control_label', serialize_message(String(data='m' * size))))
     pool.append(('control_label', serialize_message(String(data='walk\x00run'))))
     for size in (0, 2, 17 * 3, 500_000):
-        pool.append(('control_vector', serialize_message(Float32MultiArray(data=rng.normal(size=size).tolist()))))
+        message = Float32MultiArray(data=rng.normal(size=size).tolist())
+        pool.append(('control_vector', serialize_message(message)))
     pool.append(('control_vector', serialize_message(Float32MultiArray(data=[float('nan')] * 17))))
     for _ in range(4):                        # a few good seeds between the bad ones (stamp 0: receive time)
         pool.append(pose_array(good + rng.normal(scale=0.01, size=good.shape), sec=0))
@@ -167,8 +169,8 @@ def one_run(args, work: Path) -> dict:
         path.unlink(missing_ok=True)
     node_args = ['--ros-args', *[item for value in args.node_param for item in ('-p', value)]] \
         if args.node_param else []
-    node = start_process_group([sys.executable, '-m', 'motion_synth_node.node', *node_args], work / 'node.log',
-                               cwd=args.source or None)
+    node = start_process_group([sys.executable, '-m', 'motion_synth_node.node', *node_args],
+                               work / 'node.log', cwd=args.source or None)
     listener = subprocess.Popen([*me, '--role', 'listener', '--stop', str(files['stop']),
                                  '--report', str(files['listener.npy'])])
     deadline = time.monotonic() + 120

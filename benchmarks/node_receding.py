@@ -38,7 +38,12 @@ def one_mode(planning: str, args, log_path: Path) -> dict:
     from trajectory_msgs.msg import JointTrajectory
 
     from motion_synth_node import ros_convert
-    from motion_synth_node.ros_client import BackgroundNode, executable, start_process_group, stop_process_group
+    from motion_synth_node.ros_client import (
+        BackgroundNode,
+        executable,
+        start_process_group,
+        stop_process_group,
+    )
     from motion_synth_node.seed_publisher import ClipLoop, find_clip
 
     walk = find_clip('', 'walk')
@@ -69,8 +74,8 @@ def one_mode(planning: str, args, log_path: Path) -> dict:
     client.node.create_subscription(PoseArray, 'synthesized/pose_array', on_frame, reliable)
     client.node.create_subscription(JointTrajectory, 'synthesized/trajectory', on_trajectory, reliable)
     seed = client.node.create_publisher(PoseArray, 'seed/pose_array', 10)
-    node = start_process_group([*executable('motion_synth_node'), '--ros-args', '-p', f'planning:={planning}'],
-                               log_path)
+    command = [*executable('motion_synth_node'), '--ros-args', '-p', f'planning:={planning}']
+    node = start_process_group(command, log_path)
     sent = np.zeros(total)
     try:
         deadline = time.monotonic() + 60
@@ -107,7 +112,8 @@ def one_mode(planning: str, args, log_path: Path) -> dict:
         results['frame_latency_ms'].append((frame_t[moved[0]] - t0) * 1e3 if len(moved) else np.inf)
         after_t = (trajectory_t >= t0) & (trajectory_t < end)
         moved_t = np.flatnonzero(after_t & (direction * (trajectory_y - base) > 0.1))
-        results['trajectory_latency_ms'].append((trajectory_t[moved_t[0]] - t0) * 1e3 if len(moved_t) else np.inf)
+        results['trajectory_latency_ms'].append(
+            (trajectory_t[moved_t[0]] - t0) * 1e3 if len(moved_t) else np.inf)
         # the seed's y at each frame's receive time (the latest seed sent before it)
         latest = np.clip(np.searchsorted(sent, frame_t, side='right') - 1, 0, total - 1)
         close = after & (np.abs(frame_y - seed_y[latest]) <= 0.1)
@@ -124,7 +130,8 @@ def one_mode(planning: str, args, log_path: Path) -> dict:
         if not len(finite):
             return {'n': int(len(values)), 'missed': int(len(values))}
         return {'n': int(len(values)), 'missed': int((~np.isfinite(values)).sum()),
-                'p50': round(float(np.percentile(finite, 50)), 1), 'p99': round(float(np.percentile(finite, 99)), 1),
+                'p50': round(float(np.percentile(finite, 50)), 1),
+                'p99': round(float(np.percentile(finite, 99)), 1),
                 'max': round(float(finite.max()), 1)}
     summary = {name: spread(values) for name, values in results.items()}
     follow = np.asarray(results['follow_ms'])

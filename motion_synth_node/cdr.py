@@ -53,6 +53,7 @@ class CdrReader:
                              f'{len(self.data)} in all')
 
     def uint32(self) -> int:
+        """Read an (aligned) uint32."""
         self._align(4)
         self._need(4)
         (value,) = struct.unpack_from(self.endian + 'I', self.data, self.offset)
@@ -149,6 +150,7 @@ class PoseArrayEncoder(_Encoder):
             num_joints, POSE_DOUBLES)[:, :3]
 
     def encode(self, sec: int, nanosec: int, positions: np.ndarray) -> bytes:
+        """Return the message stamped (sec, nanosec) with (J, 3) ``positions``."""
         self._stamp(sec, nanosec)
         self._positions[...] = positions
         return bytes(self._payload)
@@ -174,6 +176,7 @@ class JointStateEncoder(_Encoder):
         self._positions = np.frombuffer(self._payload, '<f8', len(names), start)
 
     def encode(self, sec: int, nanosec: int, positions: np.ndarray) -> bytes:
+        """Return the message stamped (sec, nanosec) with (J, 3) ``positions`` in name order."""
         self._stamp(sec, nanosec)
         self._positions[...] = np.asarray(positions).reshape(-1)
         return bytes(self._payload)

@@ -84,7 +84,6 @@ TOPIC_PARAMETERS = {
     'trajectory_topic': 'synthesized/trajectory',
     'markers_topic': 'synthesized/markers',
 }
-INPUT_TOPICS = ('seed_pose_array_topic', 'seed_joint_states_topic', 'control_label_topic', 'control_vector_topic')
 RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT, 'reliable': ReliabilityPolicy.RELIABLE}
 PLANNING_MODES = ('receding', 'played')
 SOURCE_MESSAGES = {
@@ -166,7 +165,8 @@ PARAMETERS = {
     'max_input_bytes': (65536, _descriptor('serialized input messages larger than this are dropped unread',
                                            low=64, high=2**31 - 1, constraints='read on configure')),
     'max_input_rate_hz': (500.0, _descriptor('messages per second accepted per input topic (bursts up to a '
-                                             'tenth of a second of it); more are dropped unread (0 = no limit)',
+                                             'tenth of a second of it); more are dropped unread '
+                                             '(0 = no limit)',
                                              low=0.0, high=1.0e6, constraints='read on configure')),
     'max_inference_failures': (10, _descriptor('inference failing this many times in a row deactivates the '
                                                'node (the reason is logged)', low=1, high=1000000,
@@ -263,6 +263,7 @@ class RateLimit:
         self._last = clock()
 
     def allow(self) -> bool:
+        """Take a token: whether one more message may pass now."""
         if not self.rate:
             return True
         now = self.clock()
@@ -523,7 +524,8 @@ class MotionSynthNode(LifecycleNode):
                                  reliability=ReliabilityPolicy.RELIABLE)
         self._outputs, self._configured_entities, self._limits = [], [], {}
         self.stream_dropped = [{} for _ in settings.streams]
-        kinds = {'seed_pose_array_topic': (PoseArray, seed_qos), 'seed_joint_states_topic': (JointState, seed_qos),
+        kinds = {'seed_pose_array_topic': (PoseArray, seed_qos),
+                 'seed_joint_states_topic': (JointState, seed_qos),
                  'control_label_topic': (String, control_qos),
                  'control_vector_topic': (Float32MultiArray, control_qos)}
         num_joints = self.predictor.skeleton.num_joints
@@ -597,7 +599,7 @@ class MotionSynthNode(LifecycleNode):
         self._frame_thread = self._generation_thread = None
 
     def _wait_until(self, deadline_ns: int) -> bool:
-        """Sleep until the node's clock reaches ``deadline_ns`` (ROS time: sim time works); False if stopped."""
+        """Sleep until the node's clock reaches ``deadline_ns``; False if stopped."""
         clock = self.get_clock()
         simulated = clock.clock_type == ClockType.ROS_TIME and clock.ros_time_is_active
         while not self._stop.is_set():
@@ -608,7 +610,7 @@ class MotionSynthNode(LifecycleNode):
         return False
 
     def _frame_loop(self):
-        """Publish frame k at start + k / fps; skip the frames whose time passed when over max_frame_lag_s late."""
+        """Publish frame k at start + k / fps; over max_frame_lag_s late, skip the frames now past."""
         settings, playback = self.settings, self.playback
         period_ns = 1e9 / settings.fps
         publish = self._guarded(self._publish_frame)
@@ -618,7 +620,8 @@ class MotionSynthNode(LifecycleNode):
             self._start_ns = self.get_clock().now().nanoseconds
             self._generate_played()
         while self._wait_until(self._start_ns + int(round(playback.frame_index * period_ns))):
-            late = int((self.get_clock().now().nanoseconds - self._start_ns) // period_ns) - playback.frame_index
+            now_ns = self.get_clock().now().nanoseconds
+            late = int((now_ns - self._start_ns) // period_ns) - playback.frame_index
             if settings.max_frame_lag_s and late > settings.max_frame_lag_s * settings.fps:
                 self._skip_frames(playback, late)
             publish(playback)
@@ -628,8 +631,8 @@ class MotionSynthNode(LifecycleNode):
     def _skip_frames(self, playback: Playback, late: int):
         playback.skip(late)
         self.frames_skipped += late
-        self._warn('late', f'the frame timer ran {late / self.settings.fps * 1e3:.0f} ms late (CPU starved or '
-                           f'process paused): skipped {late} frames to stay on time '
+        self._warn('late', f'the frame timer ran {late / self.settings.fps * 1e3:.0f} ms late (CPU starved '
+                           f'or process paused): skipped {late} frames to stay on time '
                            f'[{self.frames_skipped} skipped in all]')
 
     def _publish_frame(self, playback: Playback):
@@ -728,7 +731,7 @@ class MotionSynthNode(LifecycleNode):
             self._published_plan(horizon, starts)
 
     def _published_plan(self, horizon, starts: list[int]):
-        """Record a plan (log, marker texts) and publish it as JointTrajectory from its first frame's stamp."""
+        """Record a plan (log, marker texts); publish it as JointTrajectory stamped at its first frame."""
         synthesizer, settings = self.synthesizer, self.settings
         streams = horizon.streams or tuple(range(synthesizer.num_streams))
         self.horizons += 1
@@ -798,8 +801,8 @@ class MotionSynthNode(LifecycleNode):
             return
         if frame_id and frame_id != settings.frame_id:
             shown = frame_id if len(frame_id) <= 64 else frame_id[:64] + '...'
-            self._drop(stream, 'frame_id', f'{topic}: seed in frame {shown!r}, expected {settings.frame_id!r} '
-                                           '(set frame_id or transform the seed)')
+            self._drop(stream, 'frame_id', f'{topic}: seed in frame {shown!r}, expected '
+                                           f'{settings.frame_id!r} (set frame_id or transform the seed)')
             return
         stamp = sec + nanosec * 1e-9 if (sec or nanosec) else self.get_clock().now().nanoseconds * 1e-9
         restarts = synthesizer.seed_restarts(stream)
@@ -859,7 +862,8 @@ class MotionSynthNode(LifecycleNode):
             if self.fault_reason:
                 level, message = DiagnosticStatus.ERROR, self.fault_reason
             elif self.inference_failures:
-                level, message = DiagnosticStatus.ERROR, f'inference failing ({self.inference_failures} in a row)'
+                level = DiagnosticStatus.ERROR
+                message = f'inference failing ({self.inference_failures} in a row)'
             elif not self._active:
                 level = DiagnosticStatus.WARN
             values = {
@@ -929,7 +933,7 @@ def use_dynamic_dds_memory():
     history slot sized to the largest message ever received: 2 MB of hostile
     input grew the process by ~60 MB for good; with this, by ~6 MB.
     """
-    if any(name in os.environ for name in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')):
+    if os.environ.get('FASTDDS_DEFAULT_PROFILES_FILE') or os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
         return
     os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = str(DDS_PROFILE)
     os.environ.setdefault('RMW_FASTRTPS_USE_QOS_FROM_XML', '1')      # ROS QoS set in code still apply

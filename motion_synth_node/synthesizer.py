@@ -73,7 +73,7 @@ class SeedBuffer:
 
     @property
     def oldest(self) -> np.ndarray | None:
-        """The oldest frame kept (J, 3) (the first of the track while it is shorter than the span), or None."""
+        """Oldest frame kept (J, 3) (the track's first while it is shorter than the span), or None."""
         return self._frames[0] if self._frames else None
 
     def clear(self):
@@ -415,7 +415,7 @@ class Synthesizer:
             return self._has_new_input(self._stream(stream), now)
 
     def streams_with_new_input(self, now: float | None = None) -> list[int]:
-        """The streams with fresh input that no re-plan has used yet."""
+        """Return the streams with fresh input that no re-plan has used yet."""
         now = self.clock() if now is None else now
         with self._lock:
             return [index for index, state in enumerate(self._streams) if self._has_new_input(state, now)]
@@ -467,7 +467,7 @@ class Synthesizer:
         if future.shape != expected:
             raise RuntimeError(f'predictor {predictor.name!r} returned {future.shape}, expected {expected}')
         length = predictor.future_frames - max(skips)
-        frames = np.stack([future[row, skip:skip + length] for row, skip in enumerate(skips)])   # (n, F, J, 3)
+        frames = np.stack([future[row, skip:skip + length] for row, skip in enumerate(skips)])   # n, F, J, 3
         with self._lock:
             for row, index in enumerate(targets):
                 state = self._streams[index]
@@ -495,7 +495,7 @@ class Synthesizer:
         before = times < buffer.track_start - 0.5 / fps
         if before.any():
             moved = pad + (buffer.oldest - pad[-1])[None]
-            back = np.round((buffer.track_start - times[before]) * fps).astype(int)     # frames before the track
+            back = np.round((buffer.track_start - times[before]) * fps).astype(int)   # frames before track
             window[before] = moved[np.clip(len(moved) - 1 - back, 0, len(moved) - 1)]
         return window
 
@@ -573,7 +573,7 @@ class Playback:
         self._lock = threading.Lock()
 
     def append(self, frames: np.ndarray) -> list[int]:
-        """Append a horizon (N, H, J, 3) after each stream's queue; return each one's first output frame index."""
+        """Append (N, H, J, 3) after each stream's queue; return each one's first output frame index."""
         frames = np.asarray(frames, dtype=np.float32)
         with self._lock:
             if self._frames is None:
@@ -588,7 +588,7 @@ class Playback:
             return starts
 
     def replace(self, frames: np.ndarray, streams, blend_frames: int = 0, max_blend_m: float = np.inf) -> int:
-        """Play (n, F, J, 3) from the next output frame on for ``streams`` (n indices), instead of their queue.
+        """Play (n, F, J, 3) from the next output frame on for ``streams`` (n indices), not their queue.
 
         The first ``blend_frames`` frames cross-fade from what would have
         played into the new frames (weights (k + 1) / (blend_frames + 1)), so
@@ -608,7 +608,8 @@ class Playback:
                                     for k in range(min(blend_frames, len(new)))])
                     if np.linalg.norm(old[0] - new[0], axis=-1).max() <= max_blend_m:
                         weights = (np.arange(len(old), dtype=np.float32) + 1.0) / (blend_frames + 1.0)
-                        new[:len(old)] = (1.0 - weights[:, None, None]) * old + weights[:, None, None] * new[:len(old)]
+                        weights = weights[:, None, None]
+                        new[:len(old)] = (1.0 - weights) * old + weights * new[:len(old)]
                 timeline = self._frames[stream]
                 played = min(int(np.floor(position)), len(timeline))
                 past = timeline[max(played - self.history_frames - 1, 0):played]
@@ -618,12 +619,13 @@ class Playback:
 
     @property
     def remaining_s(self) -> float:
-        """Seconds of queued motion from the next output frame on, of the stream with the least (0 when empty)."""
+        """Seconds of queued motion from the next output frame on, of the stream with least (0: empty)."""
         with self._lock:
             if self._frames is None:
                 return 0.0
-            return min(max(len(timeline) - position, 0.0) if position <= len(timeline) - 1 + 1e-9 else 0.0
-                       for timeline, position in zip(self._frames, self._positions, strict=True)) / self.model_fps
+            left = [len(timeline) - position if position <= len(timeline) - 1 + 1e-9 else 0.0
+                    for timeline, position in zip(self._frames, self._positions, strict=True)]
+            return max(min(left), 0.0) / self.model_fps
 
     def next_frame(self) -> np.ndarray | None:
         """Return the next (N, J, 3) output frame; None before the first horizon."""
@@ -658,7 +660,7 @@ class Playback:
                                               len(timeline) - 1 + self.step)
 
     def recent(self, count: int) -> np.ndarray | None:
-        """Return (N, count, J, 3): the model frames played last (the oldest held where fewer); None if none."""
+        """Return (N, count, J, 3), the model frames played last (the oldest held where fewer), or None."""
         with self._lock:
             if self._frames is None:
                 return None
@@ -675,7 +677,7 @@ class Playback:
             self._frames, self._positions = None, []
 
     def _sample(self, stream: int, position: float) -> np.ndarray:
-        """The (J, 3) frame of ``stream`` at model-frame ``position`` (interpolated; the last held beyond)."""
+        """Return the (J, 3) frame of ``stream`` at model-frame ``position`` (interpolated; last held)."""
         timeline = self._frames[stream]
         lower = int(np.floor(position))
         if lower >= len(timeline) - 1:
@@ -692,7 +694,7 @@ class Playback:
         return int(round((len(timeline) - position) / self.step))
 
     def _trimmed(self, stream: int) -> np.ndarray:
-        """The timeline of ``stream`` without the frames older than the history (and one for interpolation)."""
+        """Return the timeline of ``stream`` without frames older than the history (+1 to interpolate)."""
         drop = max(int(np.floor(self._positions[stream])) - 1 - self.history_frames, 0)
         self._positions[stream] -= drop
         return self._frames[stream][drop:]

@@ -49,7 +49,8 @@ def test_hostile_payloads_are_value_errors_never_crashes():
     with pytest.raises(ValueError, match='empty'):
         cdr.decode_pose_array(serialize_message(PoseArray()), J)
     with pytest.raises(ValueError, match='poses'):
-        cdr.decode_pose_array(serialize_message(ros_convert.positions_to_pose_array(frame()[:3], STAMP, 'w')), J)
+        short = ros_convert.positions_to_pose_array(frame()[:3], STAMP, 'w')
+        cdr.decode_pose_array(serialize_message(short), J)
     for cut in (0, 3, 10, 30, len(good) - 1):
         with pytest.raises(ValueError):
             cdr.decode_pose_array(good[:cut], J)
@@ -61,7 +62,8 @@ def test_hostile_payloads_are_value_errors_never_crashes():
         cdr.decode_pose_array(bytes(lying), J)
     rng = np.random.default_rng(3)
     for _ in range(200):                                      # random bytes: ValueError or a clean decode
-        noise = bytes([0, 1, 0, 0]) + rng.integers(0, 256, int(rng.integers(0, 2000))).astype(np.uint8).tobytes()
+        size = int(rng.integers(0, 2000))
+        noise = bytes([0, 1, 0, 0]) + rng.integers(0, 256, size).astype(np.uint8).tobytes()
         try:
             cdr.decode_joint_state(noise, SKELETON)
         except ValueError:

@@ -188,7 +188,8 @@ def test_diagnostics_report_frames_drops_inference_and_mode(nodes, client):
     deadline = time.monotonic() + 10.0
     while seed.get_subscription_count() < 1 and time.monotonic() < deadline:
         time.sleep(0.05)
-    bad = ros_convert.positions_to_pose_array(np.zeros((3, 3)), client.node.get_clock().now().to_msg(), 'world')
+    now = client.node.get_clock().now().to_msg()
+    bad = ros_convert.positions_to_pose_array(np.zeros((3, 3)), now, 'world')
     deadline = time.monotonic() + 10.0
     while not node.node.dropped and time.monotonic() < deadline:   # best effort: until one arrives
         seed.publish(bad)
@@ -204,9 +205,10 @@ def test_diagnostics_report_frames_drops_inference_and_mode(nodes, client):
     alice = {value.key: value.value for value in statuses['motion_synth: alice'].values}
     assert int(bob['dropped_joint_count']) >= 1 and alice['dropped_total'] == '0'
     assert int(bob['frames_published']) >= 30 and bob['frames_skipped'] == '0'
-    assert float(bob['inference_ms_p50']) >= 0 and float(bob['inference_ms_p99']) >= float(bob['inference_ms_p50'])
+    assert 0 <= float(bob['inference_ms_p50']) <= float(bob['inference_ms_p99'])
     assert alice['mode'] == 'played (own output)' and alice['seed_age_s'] == 'none'
-    assert statuses['motion_synth: bob'].level == DiagnosticStatus.OK and statuses['motion_synth: bob'].hardware_id == '/motion_synth'
+    assert statuses['motion_synth: bob'].level == DiagnosticStatus.OK
+    assert statuses['motion_synth: bob'].hardware_id == '/motion_synth'
     stamps = [ros_convert.time_to_seconds(array.header.stamp) for array in arrays[since:]]
     np.testing.assert_allclose(np.diff(stamps), 1.0, atol=0.15)
 
@@ -247,7 +249,8 @@ def test_with_use_sim_time_frames_follow_the_clock_topic(nodes, client):
 
 
 def test_dds_memory_profile_is_set_for_the_executable_only_when_none_is_given(monkeypatch):
-    for name in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'RMW_FASTRTPS_USE_QOS_FROM_XML'):
+    for name in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE',
+                 'RMW_FASTRTPS_USE_QOS_FROM_XML'):
         monkeypatch.delenv(name, raising=False)
     use_dynamic_dds_memory()
     profile = Path(os.environ['FASTDDS_DEFAULT_PROFILES_FILE'])
