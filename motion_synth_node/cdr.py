@@ -180,3 +180,62 @@ class JointStateEncoder(_Encoder):
         self._stamp(sec, nanosec)
         self._positions[...] = np.asarray(positions).reshape(-1)
         return bytes(self._payload)
+
+
+class _Writer:
+    """Little-endian XCDR1 writer (alignment from the end of the encapsulation header)."""
+
+    def __init__(self):
+        self.parts = [b'\x00\x01\x00\x00']
+        self.size = 0                                  # bytes after the encapsulation header
+
+    def _align(self, size: int):
+        pad = -self.size % size
+        if pad:
+            self.parts.append(b'\x00' * pad)
+            self.size += pad
+
+    def raw(self, data: bytes, align: int):
+        self._align(align)
+        self.parts.append(data)
+        self.size += len(data)
+
+    def uint32(self, value: int):
+        self.raw(struct.pack('<I', value), 4)
+
+    def string(self, text: str):
+        encoded = text.encode() + b'\x00'
+        self.uint32(len(encoded))
+        self.raw(encoded, 1)
+
+    def float64s(self, values: np.ndarray):
+        self.uint32(len(values))
+        if len(values):
+            self.raw(np.ascontiguousarray(values, '<f8').tobytes(), 8)
+
+    def bytes(self) -> bytes:
+        return b''.join(self.parts)
+
+
+def encode_joint_trajectory(sec: int, nanosec: int, frame_id: str, names: list[str], frames: np.ndarray,
+                            fps: float) -> bytes:
+    """Return serialized the JointTrajectory ros_convert.horizon_to_trajectory builds of (H, J, 3) frames.
+
+    Point k: positions of frame k, finite-difference velocities, ``time_from_start`` k / fps.
+    """
+    positions, velocities = ros_convert.horizon_positions_velocities(frames, fps)
+    writer = _Writer()
+    writer.raw(struct.pack('<iI', sec, nanosec), 4)
+    writer.string(frame_id)
+    writer.uint32(len(names))
+    for name in names:
+        writer.string(name)
+    writer.uint32(len(positions))
+    for index, (position, velocity) in enumerate(zip(positions, velocities, strict=True)):
+        writer.float64s(position)
+        writer.float64s(velocity)
+        writer.uint32(0)                               # accelerations
+        writer.uint32(0)                               # effort
+        duration = ros_convert.seconds_to_duration(index / fps)
+        writer.raw(struct.pack('<iI', duration.sec, duration.nanosec), 4)
+    return writer.bytes()

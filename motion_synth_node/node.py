@@ -644,7 +644,7 @@ class MotionSynthNode(LifecycleNode):
             return
         if playback.underruns != underruns:
             self._warn('underrun', 'no new horizon in time; holding the last frame')
-        nanoseconds = self._start_ns + int(round(index * 1e9 / self.settings.fps))
+        nanoseconds = self._stamp_ns(index)
         sec, nanosec = divmod(nanoseconds, 1_000_000_000)
         for frame, outputs in zip(frames, self._outputs, strict=True):
             if outputs.pose.get_subscription_count():
@@ -741,9 +741,9 @@ class MotionSynthNode(LifecycleNode):
             outputs = self._outputs[stream]
             outputs.texts.append((start, self._control_text(horizon, row)))
             if outputs.trajectory.get_subscription_count():
-                outputs.trajectory.publish(ros_convert.horizon_to_trajectory(
-                    horizon.frames[row], self.joint_names, synthesizer.fps, self._stamp(start),
-                    settings.frame_id))
+                sec, nanosec = divmod(self._stamp_ns(start), 1_000_000_000)
+                outputs.trajectory.publish(cdr.encode_joint_trajectory(
+                    sec, nanosec, settings.frame_id, self.joint_names, horizon.frames[row], synthesizer.fps))
         if not horizon.streams and horizon.sources != self._last_source:
             for stream, source in enumerate(horizon.sources):
                 if self._last_source is None or self._last_source[stream] != source:
@@ -751,8 +751,9 @@ class MotionSynthNode(LifecycleNode):
                     self.get_logger().info(prefix + SOURCE_MESSAGES.get(source, source))
             self._last_source = horizon.sources
 
-    def _stamp(self, frame_index: int):
-        return Time(nanoseconds=self._start_ns + int(round(frame_index * 1e9 / self.settings.fps))).to_msg()
+    def _stamp_ns(self, frame_index: int) -> int:
+        """Stamp (ns) of output frame ``frame_index``: start + k / fps."""
+        return self._start_ns + int(round(frame_index * 1e9 / self.settings.fps))
 
     def _control_text(self, horizon, row: int) -> str:
         if horizon.labels[row] is not None:

@@ -134,14 +134,20 @@ def horizon_to_trajectory(frames: np.ndarray, names: list[str], fps: float, stam
     Point k has ``time_from_start`` = k / fps, positions of frame k and
     velocities (m/s) by finite differences.
     """
-    frames = np.asarray(frames, dtype=np.float64).reshape(len(frames), -1)     # (H, 3J)
-    velocities = np.gradient(frames, 1.0 / fps, axis=0) if len(frames) > 1 else np.zeros_like(frames)
+    frames, velocities = horizon_positions_velocities(frames, fps)
     message = JointTrajectory(header=Header(stamp=stamp, frame_id=frame_id), joint_names=list(names))
     message.points = [
         JointTrajectoryPoint(positions=frame.tolist(), velocities=velocity.tolist(),
                              time_from_start=seconds_to_duration(index / fps))
         for index, (frame, velocity) in enumerate(zip(frames, velocities, strict=True))]
     return message
+
+
+def horizon_positions_velocities(frames: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return (H, 3J) positions and (H, 3J) velocities (m/s, finite differences) of (H, J, 3) frames."""
+    frames = np.asarray(frames, dtype=np.float64).reshape(len(frames), -1)     # (H, 3J)
+    velocities = np.gradient(frames, 1.0 / fps, axis=0) if len(frames) > 1 else np.zeros_like(frames)
+    return frames, velocities
 
 
 def trajectory_to_frames(message: JointTrajectory, skeleton: Skeleton) -> np.ndarray:

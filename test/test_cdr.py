@@ -83,3 +83,12 @@ def test_encoders_write_what_rclpy_reads():
     assert list(joint_state.name) == NAMES and joint_state.header.stamp == STAMP
     np.testing.assert_array_equal(ros_convert.joint_state_to_positions(joint_state, SKELETON), positions)
     assert not joint_state.velocity and not joint_state.effort
+
+
+def test_the_trajectory_encoder_writes_what_horizon_to_trajectory_builds():
+    from trajectory_msgs.msg import JointTrajectory
+
+    frames = np.random.default_rng(4).normal(size=(7, J, 3))
+    expected = ros_convert.horizon_to_trajectory(frames, NAMES, 30.0, STAMP, 'world')
+    data = cdr.encode_joint_trajectory(12, 250_000_000, 'world', NAMES, frames, 30.0)
+    assert deserialize_message(data, JointTrajectory) == expected
