@@ -253,6 +253,28 @@ def test_joint_state_seeds_in_any_name_order_are_used(node, client, walk):
     assert np.linalg.norm(after[0, :2] - last_seed[0, :2]) < 1.0
 
 
+def test_receding_horizon_follows_a_1_m_step_in_the_seed_within_half_a_second(node, client, walk):
+    """Every seed frame re-plans: the output joins a track that jumps 1 m sideways within 0.5 s."""
+    loop = ClipLoop(walk)
+    sent = []
+    for index in range(int(2.5 * walk.fps)):              # 1 s walking, then the same walk moved 1 m in y
+        frame = loop.next() + np.float32([0.0, 1.0 if index >= walk.fps else 0.0, 0.0])
+        client.seed_pose.publish(pose_array(frame, client.now().to_msg()))
+        sent.append((time.monotonic(), frame[0, 1]))
+        time.sleep(1.0 / walk.fps)
+    step_time = sent[int(walk.fps)][0]
+    frames = [(t, positions(m)[0, 1]) for t, m in client.messages('synthesized/pose_array', step_time)]
+    seed_times = np.array([t for t, _ in sent])
+    seed_y = np.array([y for _, y in sent])
+
+    def seed_at(t):
+        return seed_y[max(np.searchsorted(seed_times, t, side='right') - 1, 0)]
+    close = [abs(y - seed_at(t)) <= 0.1 for t, y in frames]
+    followed = next((frames[i][0] for i in range(len(frames) - 4) if all(close[i:i + 5])), None)  # 5 in a row
+    took = None if followed is None else followed - step_time
+    assert took is not None and took <= 0.5, (took, frames[:20])
+
+
 def test_when_input_stops_the_output_continues(node, client, walk):
     # a whole seed window, then a horizon from it
     last_seed = publish_walk(client, walk, 2.0, until=output_follows(client))
