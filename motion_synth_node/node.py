@@ -275,6 +275,19 @@ class RateLimit:
         return True
 
 
+class _Held:
+    """Context manager releasing an already acquired lock."""
+
+    def __init__(self, lock):
+        self._lock = lock
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._lock.release()
+
+
 @dataclass
 class _StreamOutputs:
     """One stream's publishers and its preallocated serialized frame messages."""
@@ -576,8 +589,7 @@ class MotionSynthNode(LifecycleNode):
 
     # -- threads --------------------------------------------------------------------------------------
     def _start_threads(self):
-        self._stop.clear()
-        self._wake.clear()
+        self._stop, self._wake = threading.Event(), threading.Event()     # fresh: a thread left behind
         self._frame_thread = threading.Thread(target=self._guarded(self._frame_loop), daemon=True,
                                               name='motion_synth_frames')
         self._generation_thread = threading.Thread(target=self._guarded(self._generation_loop), daemon=True,
@@ -661,18 +673,18 @@ class MotionSynthNode(LifecycleNode):
 
     def _generation_loop(self):
         """Woken by new seeds (receding mode) or a low queue: re-plan or generate the next horizon."""
-        settings = self.settings
+        settings, stop, wake = self.settings, self._stop, self._wake   # this activation's only
         min_replan_s = 0.5 / settings.fps            # at most two re-plans per output frame
         last_replan = -np.inf
-        while not self._stop.is_set():
-            self._wake.wait()
-            self._wake.clear()
-            if self._stop.is_set():
+        while not stop.is_set():
+            wake.wait()
+            wake.clear()
+            if stop.is_set():
                 return
             try:
                 if settings.planning == 'receding' and self.synthesizer.streams_with_new_input():
                     wait = last_replan + min_replan_s - time.monotonic()
-                    if wait > 0 and self._stop.wait(wait):
+                    if wait > 0 and stop.wait(wait):
                         return
                     last_replan = time.monotonic()
                     self._replan()
@@ -688,8 +700,8 @@ class MotionSynthNode(LifecycleNode):
                                          f'{error!r}')
                     self._fault_guard.trigger()
                     return
-                self._stop.wait(1.0 / settings.fps)  # no busy loop on a broken model
-                self._wake.set()
+                stop.wait(1.0 / settings.fps)  # no busy loop on a broken model
+                wake.set()
 
     def _on_fault(self):
         """Executor thread: take the node out of active after repeated inference failures."""
@@ -702,9 +714,15 @@ class MotionSynthNode(LifecycleNode):
         due_ns = self._start_ns + playback.frame_index * 1e9 / self.settings.fps
         return time.monotonic() + max(due_ns - self.get_clock().now().nanoseconds, 0.0) * 1e-9
 
+    def _plan_lock(self):
+        """Acquire the generation lock; RuntimeError instead of blocking behind an inference left hung."""
+        if not self._generate_lock.acquire(timeout=THREAD_JOIN_TIMEOUT_S):
+            raise RuntimeError(f'a previous inference has not returned for {THREAD_JOIN_TIMEOUT_S:g} s')
+        return _Held(self._generate_lock)
+
     def _replan(self):
         """Receding horizon: re-plan the streams with new seeds; what plays blends into the new plan."""
-        with self._generate_lock:
+        with self._plan_lock():
             synthesizer, playback, settings = self.synthesizer, self.playback, self.settings
             if synthesizer is None or playback is None:
                 return
@@ -721,7 +739,7 @@ class MotionSynthNode(LifecycleNode):
 
     def _generate_played(self):
         """Played horizon: the next horizon of every stream, appended after what is queued."""
-        with self._generate_lock:
+        with self._plan_lock():
             synthesizer, playback, settings = self.synthesizer, self.playback, self.settings
             if synthesizer is None or playback is None:
                 return

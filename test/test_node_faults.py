@@ -146,10 +146,20 @@ def test_deactivate_never_hangs_on_a_hung_inference(nodes, capfd):
     start = time.monotonic()
     node.node.trigger_deactivate()
     took = time.monotonic() - start
-    release.set()
     assert node.node.lifecycle_state() == 'inactive'
     assert took < THREAD_JOIN_TIMEOUT_S + 1.0, took
-    assert 'motion_synth_generation did not stop within' in capfd.readouterr().err
+    # activating again while that inference still hangs fails with the reason, and does not hang either
+    start = time.monotonic()
+    node.node.trigger_activate()
+    assert node.node.lifecycle_state() == 'inactive'
+    assert time.monotonic() - start < THREAD_JOIN_TIMEOUT_S + 1.0
+    release.set()
+    log = capfd.readouterr().err
+    assert 'motion_synth_generation did not stop within' in log
+    assert 'activate failed: a previous inference has not returned' in log, log
+    time.sleep(0.2)
+    node.node.trigger_activate()                      # once it returned, the node activates normally
+    assert node.node.lifecycle_state() == 'active'
 
 
 def test_topics_exist_while_inactive_and_frames_flow_only_while_active(nodes, client):
