@@ -90,6 +90,7 @@ def hostile_pool(seed: int = 0) -> list[tuple[str, bytes]]:
 
 
 def run_sender(args) -> int:
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from motion_synth_node.ros_client import BackgroundNode
@@ -111,22 +112,26 @@ def run_sender(args) -> int:
     sizes = np.array([len(pool[index][1]) for index in order])
     Path(args.ready).write_text('go')
     start = time.monotonic()
-    sent = 0
+    sent = failed = 0
     for first in range(0, args.messages, args.burst):
         burst_start = time.monotonic()
         for position, index in enumerate(order[first:first + args.burst]):
             topic, data = pool[index]
-            publishers[topic].publish(data)
-            sent += 1
+            try:
+                publishers[topic].publish(data)
+                sent += 1
+            except RCLError:                  # a reliable writer whose history is full times out: go on
+                failed += 1
             wait = burst_start + (position + 1) * 1e-3 - time.monotonic()     # 1 kHz inside a burst
             if wait > 0:
                 time.sleep(wait)
-        wait = start + sent / args.rate - time.monotonic()
+        wait = start + (sent + failed) / args.rate - time.monotonic()
         if wait > 0:
             time.sleep(wait)
     elapsed = time.monotonic() - start
     Path(args.report).write_text(json.dumps({
-        'messages_sent': sent, 'seconds': round(elapsed, 2), 'messages_per_s': round(sent / elapsed, 1),
+        'messages_sent': sent, 'publish_timeouts': failed, 'seconds': round(elapsed, 2),
+        'messages_per_s': round(sent / elapsed, 1),
         'bytes_sent': int(sizes.sum()), 'largest_message_bytes': int(sizes.max()),
         'messages_over_1MB': int((sizes > 1_000_000).sum()), 'pool_size': len(pool),
         'start': start, 'end': start + elapsed}))
