@@ -8,8 +8,9 @@ frames); a listener process (it does nothing else) subscribes all N
 ``sI/synthesized/pose_array`` topics raw and records receive time and stamp.
 Over ``--seconds`` after every stream has delivered, per N: the frames received
 against N x 30 x seconds, the node's skipped frames (stamp jumps), the receive
-interval and receive-minus-stamp lag spreads. "On time" = every frame arrived,
-none skipped, no receive interval over 2 frame periods.
+interval and receive-minus-stamp lag spreads, and the node's CPU time (all
+threads) per second. "On time" = every frame arrived, none skipped, no receive
+interval over 2 frame periods.
 """
 from __future__ import annotations
 
@@ -49,6 +50,12 @@ def run_listener(args) -> int:
     return 0
 
 
+def cpu_seconds(pid: int) -> float:
+    """CPU time (user + system, all threads) of process ``pid`` so far."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 def one_count(count: int, args, work: Path) -> dict:
     from motion_synth_node.ros_client import executable, start_process_group, stop_process_group
 
@@ -63,9 +70,11 @@ def one_count(count: int, args, work: Path) -> dict:
     while 'active: streaming' not in (work / f'node{count}.log').read_text() and time.monotonic() < deadline:
         time.sleep(0.2)
     time.sleep(args.settle_s)                  # discovery of N x 8 endpoints
+    cpu_before = cpu_seconds(node.pid)
     start = time.monotonic()
     time.sleep(args.seconds)
     end = time.monotonic()
+    cpu = (cpu_seconds(node.pid) - cpu_before) / (end - start)
     stop.write_text('stop')
     listener.wait(60)
     alive = node.poll() is None
@@ -93,6 +102,7 @@ def one_count(count: int, args, work: Path) -> dict:
             'lag_spread_ms': {'p50': round(float(np.percentile(lag, 50)) * 1e3, 1),
                               'p99': round(float(np.percentile(lag, 99)) * 1e3, 1),
                               'max': round(float(lag.max()) * 1e3, 1)},
+            'node_cpu_percent_of_one_core': round(cpu * 100, 1),
             'node_alive': alive, 'every_frame_on_time': bool(on_time)}
 
 
