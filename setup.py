@@ -1,4 +1,5 @@
 """ament_python build for motion_synth_node (colcon build, or pip install into a venv)."""
+import sys
 from pathlib import Path
 
 from setuptools import find_packages, setup
@@ -18,16 +19,36 @@ def tree(folder, pattern='*'):
     return list(entries.items())
 
 
+# The executables `ros2 run` and launch_ros start (<prefix>/lib/<package>/<name>).
+ROS_EXECUTABLES = {
+    'motion_synth_node': 'motion_synth_node.node:main',
+    'seed_publisher': 'motion_synth_node.seed_publisher:main',
+}
+
+
 class EditableWheelWithDataFiles(editable_wheel):
-    """`pip install -e .` that also installs data_files (launch/, config/, lib/ wrappers).
+    """`pip install -e .`: also install data_files and lib/<package>/ executables.
 
     setuptools' editable wheel asks the distribution for ``has_data()``, which
     does not exist (it is ``has_data_files()``), so data_files are silently
     skipped; ROS look-ups (ament index, share/, lib/<package>/) need them.
+    A wheel puts console scripts in bin/ only, so this route also writes the
+    same console scripts into lib/<package>/, run by this interpreter. colcon
+    (either build mode) installs them there itself, through setup.cfg.
     """
 
     def _run_install(self, category):
         if category == 'data' and self.distribution.has_data_files():
+            lib = HERE.resolve() / 'build' / 'lib_executables'
+            lib.mkdir(parents=True, exist_ok=True)
+            for name, target in ROS_EXECUTABLES.items():
+                module, function = target.split(':')
+                (lib / name).write_text(f'#!{sys.executable}\n'
+                                        f'import sys\nfrom {module} import {function}\n'
+                                        f"if __name__ == '__main__':\n    sys.exit({function}())\n")
+                (lib / name).chmod(0o755)
+            self.distribution.data_files.append(
+                ('lib/' + PACKAGE, [str(lib / name) for name in ROS_EXECUTABLES]))
             self.run_command('install_data')
             return
         super()._run_install(category)
@@ -44,12 +65,10 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         *tree('launch'),
         *tree('config'),
-        # Executables where `ros2 run` and launch_ros look: lib/<package>/ under
-        # the prefix. colcon also writes the console scripts there (setup.cfg);
-        # a pip install into a venv gets these interpreter-locating wrappers.
-        ('lib/' + PACKAGE, ['scripts/motion_synth_node', 'scripts/seed_publisher']),
     ],
     install_requires=['setuptools'],
+    # colcon test runs pytest (not unittest) only when pytest is a test dependency
+    extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='motion_synth_node developers',
     maintainer_email='dev@motion-synth.local',
@@ -57,8 +76,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'motion_synth_node = motion_synth_node.node:main',
-            'seed_publisher = motion_synth_node.seed_publisher:main',
+            *(f'{name} = {target}' for name, target in ROS_EXECUTABLES.items()),
             'motion-synth = motion_synth_node.cli:main',
         ],
     },

@@ -24,6 +24,7 @@ import numpy as np
 
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.ros_client import BackgroundNode, executable, start_process_group, stop_process_group
+from motion_synth_node.shutdown_signal import ShutdownSignal
 
 DEFAULT_LABELS = 'walk,run,jump'
 # A frame whose root velocity is this far off the phase's median root velocity is a jump: the output
@@ -102,6 +103,8 @@ def run_demo(args) -> int:
     # start the clip once both the node and this client are matched (DDS drops earlier messages)
     seed_args = ['--ros-args', '-p', 'label:=walk', '-p', f'seed_duration_s:={args.seed_seconds}',
                  '-p', 'min_subscribers:=2']
+    # Ctrl-C (once or twice) ends the schedule early; what was received is still written
+    ShutdownSignal(interrupt=True)
     listener = StreamListener()
     node = start_process_group(executable('motion_synth_node') + node_args, out / 'node.log')
     seeder = None
@@ -135,6 +138,11 @@ def run_demo(args) -> int:
             schedule.append((label, time.monotonic()))
             time.sleep(args.label_seconds)
         end = time.monotonic()
+    except KeyboardInterrupt:
+        end = time.monotonic()
+        print('interrupted: stopping the node and the seed publisher', flush=True)
+        if not schedule:
+            return 0
     finally:
         codes = {'seed_publisher': stop_process_group(seeder) if seeder else None,
                  'motion_synth_node': stop_process_group(node)}

@@ -26,7 +26,6 @@ output stays on time instead of lagging for good.
 from __future__ import annotations
 
 import re
-import signal
 import sys
 import threading
 import time
@@ -52,6 +51,7 @@ from visualization_msgs.msg import MarkerArray
 
 from motion_synth_node import ros_convert
 from motion_synth_node.errors import MotionSynthError
+from motion_synth_node.shutdown_signal import ShutdownSignal
 from motion_synth_node.synthesizer import (
     SOURCE_FEEDBACK,
     SOURCE_INPUT,
@@ -672,9 +672,9 @@ class MotionSynthNode(LifecycleNode):
 
 def main(argv=None) -> int:
     """Run the node until SIGINT/SIGTERM or the shutdown transition; return 1 if autostart failed."""
+    stop = ShutdownSignal()    # Ctrl-C under ros2 launch arrives twice: one clean shutdown
     rclpy.init(args=argv if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
     node = None
     code = 0
     try:
@@ -684,7 +684,7 @@ def main(argv=None) -> int:
         else:
             executor = SingleThreadedExecutor()
             executor.add_node(node)
-            while rclpy.ok() and node.lifecycle_state() != 'finalized':   # shutdown transition ends it
+            while rclpy.ok() and not stop.requested and node.lifecycle_state() != 'finalized':
                 executor.spin_once(timeout_sec=0.1)
             executor.shutdown()
     except (KeyboardInterrupt, ExternalShutdownException):

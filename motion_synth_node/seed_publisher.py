@@ -12,7 +12,6 @@ back. With ``control_labels`` it also publishes those labels on
 """
 from __future__ import annotations
 
-import signal
 import sys
 
 import numpy as np
@@ -28,6 +27,7 @@ from std_msgs.msg import String
 
 from motion_synth_node import ros_convert
 from motion_synth_node.errors import MotionSynthError
+from motion_synth_node.shutdown_signal import ShutdownSignal
 
 DEFAULT_LABEL = 'walk'
 
@@ -199,15 +199,15 @@ class SeedPublisher(Node):
 
 def main(argv=None) -> int:
     """Run the seed publisher until SIGINT/SIGTERM."""
+    stop = ShutdownSignal()    # Ctrl-C under ros2 launch arrives twice: one clean shutdown
     rclpy.init(args=argv if argv is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
     node = None
     code = 0
     try:
         node = SeedPublisher()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.ok() and not stop.requested:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
