@@ -7,9 +7,8 @@ The seed publisher replays the pybullet walk clip for ``seed_duration_s``
 (the node follows it), then stops; the node continues on its own output
 while the publisher switches ``labels`` every ``label_period_s``.
 """
-import shutil
-
-from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction
+from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, LogInfo, OpaqueFunction
 from launch.launch_description_sources import PythonLaunchDescriptionSource
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
@@ -18,6 +17,14 @@ from launch_ros.substitutions import FindPackageShare
 from launch import LaunchDescription
 
 PACKAGE = 'motion_synth_node'
+
+
+def _installed(package):
+    try:
+        get_package_prefix(package)
+    except PackageNotFoundError:
+        return False
+    return True
 
 
 def _seed_publisher_and_rviz(context):
@@ -38,7 +45,10 @@ def _seed_publisher_and_rviz(context):
         output='screen',
     )]
     wants_rviz = LaunchConfiguration('rviz').perform(context).lower() in ('true', '1')
-    if wants_rviz and shutil.which('rviz2'):
+    if wants_rviz and not _installed('rviz2'):
+        actions.append(LogInfo(msg='rviz2 is not installed: the demo runs without RViz '
+                                   '(apt install ros-kilted-rviz2, or rviz:=false to silence this)'))
+    elif wants_rviz:
         actions.append(Node(
             package='rviz2', executable='rviz2', name='rviz2',
             arguments=['-d', PathJoinSubstitution([FindPackageShare(PACKAGE), 'config',
@@ -69,7 +79,8 @@ def generate_launch_description():
         DeclareLaunchArgument('labels', default_value='[run, jump, walk]',
                               description='labels to switch through after the seed'),
         DeclareLaunchArgument('label_period_s', default_value='8.0', description='seconds per label'),
-        DeclareLaunchArgument('rviz', default_value='true', description='start RViz if rviz2 is installed'),
+        DeclareLaunchArgument('rviz', default_value='true',
+                              description='start RViz (when rviz2 is installed; it is optional)'),
         node,
         OpaqueFunction(function=_seed_publisher_and_rviz),
     ])

@@ -10,6 +10,7 @@ if ! "$PYTHON" -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/nu
     exit 1
 fi
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
+touch .venv/COLCON_IGNORE    # a colcon workspace holding this checkout must not crawl the venv
 stamp=.venv/.motion_synth_installed
 want=$(cat requirements.txt setup.py setup.cfg package.xml | sha256sum | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
@@ -17,6 +18,6 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     .venv/bin/python -m pip install --quiet -r requirements.txt
 fi
 # Reinstall the package itself every time: data_files (launch/, config/, the
-# lib/ wrappers, the ament index entry) are copied into the prefix.
+# lib/<package>/ executables, the ament index entry) are copied into the prefix.
 .venv/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
 echo "$want" > "$stamp"

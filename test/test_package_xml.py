@@ -1,12 +1,23 @@
-"""package.xml is valid format 3 and declares every dependency the code imports."""
+"""package.xml is valid format 3, declares every dependency the code imports, and every key resolves.
+
+"Resolves" is checked against test/data/rosdep_keys.yaml: the rosdep rules for Kilted on
+Ubuntu 24.04, read from a stated ros/rosdistro commit (see the file's header).
+"""
 import ast
+import re
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+import yaml
 
-# import name -> package.xml key (rosdep key or ROS package name)
+REPO = Path(__file__).resolve().parents[1]
+ROSDEP_KEYS = yaml.safe_load((REPO / 'test' / 'data' / 'rosdep_keys.yaml').read_text())
+DEPENDENCY_TAGS = ('depend', 'build_depend', 'buildtool_depend', 'build_export_depend', 'exec_depend',
+                   'test_depend', 'doc_depend')
+PIP_ONLY = None   # imported, but no rosdep key exists: pip only (package.xml says so in a comment)
+
+# import name -> package.xml key (rosdep key or ROS package name), or PIP_ONLY
 IMPORT_TO_DEPENDENCY = {
     'rclpy': 'rclpy',
     'std_msgs': 'std_msgs',
@@ -27,11 +38,11 @@ IMPORT_TO_DEPENDENCY = {
     'matplotlib': 'python3-matplotlib',
     'PIL': 'python3-pil',
     'torch': 'python3-torch',
-    'safetensors': 'python3-safetensors',
+    'safetensors': PIP_ONLY,
     'rosbags': 'python3-rosbags-pip',
     'pybullet': 'python3-pybullet-pip',
     'pybullet_data': 'python3-pybullet-pip',
-    'bvhio': 'python3-bvhio-pip',
+    'bvhio': PIP_ONLY,
     'setuptools': 'python3-setuptools',
 }
 
@@ -39,6 +50,15 @@ IMPORT_TO_DEPENDENCY = {
 def _manifest():
     root = ET.parse(REPO / 'package.xml').getroot()
     return root
+
+
+def _requirement_names():
+    names = set()
+    for line in (REPO / 'requirements.txt').read_text().splitlines():
+        line = line.split('#')[0].strip()
+        if line:
+            names.add(re.split(r'[=<>!~\[ ]', line)[0].lower())
+    return names
 
 
 def _declared(root, *tags):
@@ -84,7 +104,10 @@ def test_every_runtime_import_is_declared():
     missing = []
     for module, where in sorted(imports.items()):
         assert module in IMPORT_TO_DEPENDENCY, f'{where} imports {module}: add it to IMPORT_TO_DEPENDENCY'
-        if IMPORT_TO_DEPENDENCY[module] not in declared:
+        if IMPORT_TO_DEPENDENCY[module] is PIP_ONLY:
+            assert module in ROSDEP_KEYS['pip_only'], f'{module}: say why it is pip-only in rosdep_keys.yaml'
+            assert module.lower() in _requirement_names(), f'{module} (pip-only) is not in requirements.txt'
+        elif IMPORT_TO_DEPENDENCY[module] not in declared:
             missing.append(f'{IMPORT_TO_DEPENDENCY[module]} (imported as {module} in {where})')
     assert not missing, 'package.xml lacks exec_depend: ' + ', '.join(missing)
 
@@ -93,8 +116,32 @@ def test_every_test_import_is_declared():
     root = _manifest()
     declared = _declared(root, 'exec_depend', 'test_depend', 'depend')
     test_only = {'pytest': 'python3-pytest', 'launch_testing': 'launch_testing',
-                 'launch_testing_ros': 'launch_testing_ros'}
+                 'launch_testing_ros': 'launch_testing_ros',
+                 'colcon_core': 'python3-colcon-common-extensions',
+                 'colcon_python_setup_py': 'python3-colcon-common-extensions'}
     for module, where in sorted(_third_party_imports(REPO / 'test').items()):
         key = test_only.get(module) or IMPORT_TO_DEPENDENCY.get(module)
-        assert key, f'{where} imports {module}: map it to a package.xml key'
-        assert key in declared, f'package.xml lacks a dependency on {key} ({where})'
+        assert key or module in IMPORT_TO_DEPENDENCY, f'{where} imports {module}: map it to a package.xml key'
+        assert key is PIP_ONLY or key in declared, f'package.xml lacks a dependency on {key} ({where})'
+
+
+def test_every_key_resolves_in_rosdep_for_kilted_on_noble():
+    source = ROSDEP_KEYS['source']
+    assert source['repository'] == 'ros/rosdistro'
+    assert (source['os'], source['rosdistro']) == ('ubuntu:noble', 'kilted')
+    assert re.fullmatch(r'[0-9a-f]{40}', source['commit']) and source['commit_date']
+    keys = _declared(_manifest(), *DEPENDENCY_TAGS)
+    unknown = sorted(keys - set(ROSDEP_KEYS['rules']))
+    assert not unknown, f'package.xml keys with no known rosdep rule (test/data/rosdep_keys.yaml): {unknown}'
+    for key in keys:
+        rule = ROSDEP_KEYS['rules'][key]
+        installers = set(rule) - {'from'}
+        assert installers in ({'apt'}, {'pip'}) and rule[installers.pop()], f'{key}: {rule}'
+        assert key.endswith('-pip') == ('pip' in rule), f'{key}: only -pip keys install with pip'
+
+
+def test_pip_only_dependencies_are_not_rosdep_keys():
+    declared = _declared(_manifest(), *DEPENDENCY_TAGS)
+    for module in ROSDEP_KEYS['pip_only']:
+        assert not any(module in key for key in declared), f'{module} is pip-only: no package.xml key for it'
+        assert IMPORT_TO_DEPENDENCY[module] is PIP_ONLY
