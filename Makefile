@@ -4,7 +4,7 @@ VENV := .venv
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
-.PHONY: setup demo test test-slow test-all lint clean
+.PHONY: setup demo test test-colcon test-slow test-all lint clean
 
 setup:
 	@bash scripts/setup_env.sh
@@ -16,6 +16,10 @@ demo: setup
 test: setup
 	@$(VENV)/bin/python -m pytest -q $(PYTEST_ARGS) || { rc=$$?; \
 	  [ $$rc -eq 5 ] && echo "make test: pytest collected no tests (exit 5)" >&2; exit $$rc; }
+
+# The default suite through colcon (build --symlink-install, test, test-result) in a scratch workspace.
+test-colcon: setup
+	@PYTEST_ARGS='$(PYTEST_ARGS)' bash scripts/colcon_test.sh
 
 # Only the slow suites (the default model retrained from scratch and compared: ~20 min on 2 cores).
 test-slow: setup
