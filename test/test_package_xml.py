@@ -112,6 +112,21 @@ def test_every_runtime_import_is_declared():
     assert not missing, 'package.xml lacks exec_depend: ' + ', '.join(missing)
 
 
+# exec_depends that no module imports by name, and why each is needed all the same
+USED_INDIRECTLY = {
+    'lifecycle_msgs': 'the lifecycle services of the node (rclpy.lifecycle)',
+    'python3-pil': 'GIFs (matplotlib PillowWriter)',
+}
+
+
+def test_every_exec_depend_is_used():
+    imports = _third_party_imports(REPO / 'motion_synth_node')
+    imports.update(_third_party_imports(REPO / 'launch'))
+    used = {IMPORT_TO_DEPENDENCY.get(module) for module in imports} | set(USED_INDIRECTLY)
+    unused = sorted(_declared(_manifest(), 'exec_depend', 'depend') - used)
+    assert not unused, f'package.xml declares exec_depends nothing uses: {unused}'
+
+
 def test_every_test_import_is_declared():
     root = _manifest()
     declared = _declared(root, 'exec_depend', 'test_depend', 'depend')
