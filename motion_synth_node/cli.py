@@ -17,6 +17,7 @@ SUBCOMMAND_MODULES = (
     'motion_synth_node.training.cli',
     'motion_synth_node.evaluation.cli',
     'motion_synth_node.demo',
+    'motion_synth_node.bag.cli',
 )
 
 

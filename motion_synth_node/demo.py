@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from motion_synth_node import skeleton_messages
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.ros_client import BackgroundNode, executable, start_process_group, stop_process_group
 
@@ -72,8 +73,11 @@ class StreamListener(BackgroundNode):
         self.label_publisher = self.node.create_publisher(String, 'control_label', 10)
 
     def _on_frame(self, message):
-        stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
-        positions = np.array([(p.position.x, p.position.y, p.position.z) for p in message.poses], np.float32)
+        stamp = skeleton_messages.stamp_to_seconds(message.header.stamp)
+        try:
+            positions = skeleton_messages.pose_array_to_positions(message, None).astype(np.float32)
+        except skeleton_messages.MessageError:
+            return
         with self._lock:
             self.frames.append((time.monotonic(), stamp, positions))
 

@@ -531,6 +531,8 @@ class MotionSynthNode(LifecycleNode):
         now_ns = self.get_clock().now().nanoseconds
         if self._first_frame_ns is None:
             self._first_frame_ns = now_ns
+            if not self._start_ns:          # activated before any clock (use_sim_time, no /clock yet)
+                self._start_ns = now_ns
         if not settings.max_frame_lag_s:
             return
         late = round((now_ns - self._first_frame_ns) * settings.fps / 1e9) - self.frame_index   # 0 on time

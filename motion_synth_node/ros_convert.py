@@ -1,27 +1,39 @@
-"""ROS message <-> array conversion for skeletons (the wire conventions of DESIGN.md).
+"""The rclpy side of the skeleton <-> message rules, plus RViz markers.
 
-- PoseArray: ``poses[i].position`` is joint i, orientation identity.
-- JointState / JointTrajectory: names ``<joint>/x``, ``<joint>/y``, ``<joint>/z``.
-- MarkerArray: joint spheres, bone line list and a label text, stable
-  namespace and ids so RViz updates them in place.
-
-Every ``*_to_positions`` raises ValueError with a message fit for a log line.
-No model code here.
+The rules themselves (joint naming ``<joint>/x|y|z``, order, units,
+validation) live in :mod:`motion_synth_node.skeleton_messages` (ROS-free,
+also used on rosbags' messages); this module binds them to the rclpy message
+classes (:data:`ROS_TYPES`) under the names the node and the seed publisher
+use. MarkerArray: joint spheres, bone line list and a label text, stable
+namespace and ids so RViz updates them in place.
 """
 from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import Point, Pose, PoseArray
+from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from motion_synth_node import skeleton_messages
 from motion_synth_node.skeleton import Skeleton
+from motion_synth_node.skeleton_messages import (  # noqa: F401 - the readers, under their historic names here
+    AXES,
+    MAX_JOINTS,
+    joint_state_names,
+    joint_state_to_positions,
+    pose_array_to_positions,
+    stamp_is_set,
+    trajectory_to_frames,
+)
+from motion_synth_node.skeleton_messages import stamp_to_seconds as time_to_seconds  # noqa: F401
 
-AXES = ('x', 'y', 'z')
-MAX_JOINTS = 1000   # anything larger is an absurd message, refused before conversion
+ROS_TYPES = skeleton_messages.MessageTypes(
+    time=Time, duration=Duration, header=Header, point=Point, quaternion=Quaternion, pose=Pose,
+    pose_array=PoseArray, joint_state=JointState, joint_trajectory=JointTrajectory,
+    joint_trajectory_point=JointTrajectoryPoint)
 
 # Marker ids inside a stream's namespace (stable: RViz replaces markers in place).
 JOINTS_ID, BONES_ID, LABEL_ID = 0, 1, 2
@@ -33,110 +45,29 @@ BONE_COLOR = ColorRGBA(r=0.2, g=0.9, b=0.4, a=1.0)
 
 def seconds_to_time(seconds: float) -> Time:
     """Return a builtin_interfaces/Time for ``seconds`` >= 0."""
-    nanoseconds = int(round(seconds * 1e9))
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
-
-
-def time_to_seconds(stamp: Time) -> float:
-    """Return a builtin_interfaces/Time as float seconds."""
-    return stamp.sec + stamp.nanosec * 1e-9
+    return skeleton_messages.seconds_to_time(ROS_TYPES, seconds)
 
 
 def seconds_to_duration(seconds: float) -> Duration:
     """Return a builtin_interfaces/Duration for ``seconds`` >= 0."""
-    nanoseconds = int(round(seconds * 1e9))
-    return Duration(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
-
-
-def joint_state_names(skeleton: Skeleton) -> list[str]:
-    """Return the 3J names ``<joint>/x|y|z`` in joint order."""
-    return [f'{joint}/{axis}' for joint in skeleton.joint_names for axis in AXES]
-
-
-# -- PoseArray ---------------------------------------------------------------------------------------
-def pose_array_to_positions(message: PoseArray, num_joints: int) -> np.ndarray:
-    """Return (J, 3) float64 joint positions of a PoseArray; ValueError on a wrong joint count."""
-    count = len(message.poses)
-    if count == 0:
-        raise ValueError('PoseArray is empty')
-    if count != num_joints:
-        raise ValueError(f'PoseArray has {count} poses; the model expects {num_joints} joints')
-    return np.array([(pose.position.x, pose.position.y, pose.position.z) for pose in message.poses],
-                    dtype=np.float64)
+    return skeleton_messages.seconds_to_duration(ROS_TYPES, seconds)
 
 
 def positions_to_pose_array(positions: np.ndarray, stamp: Time, frame_id: str) -> PoseArray:
     """Return a PoseArray of (J, 3) positions (identity orientations)."""
-    message = PoseArray(header=Header(stamp=stamp, frame_id=frame_id))
-    message.poses = [Pose(position=Point(x=float(x), y=float(y), z=float(z)))
-                     for x, y, z in np.asarray(positions, dtype=np.float64)]
-    return message
-
-
-# -- JointState --------------------------------------------------------------------------------------
-def joint_state_to_positions(message: JointState, skeleton: Skeleton) -> np.ndarray:
-    """Return (J, 3) positions of a JointState named ``<joint>/x|y|z``, in any name order.
-
-    ValueError for missing, unknown or duplicate names, or a length mismatch.
-    """
-    names, values = list(message.name), list(message.position)
-    if not names:
-        raise ValueError('JointState is empty')
-    if len(names) > 3 * MAX_JOINTS:
-        raise ValueError(f'JointState has {len(names)} names: absurd size')
-    if len(values) != len(names):
-        raise ValueError(f'JointState has {len(names)} names but {len(values)} positions')
-    if len(set(names)) != len(names):
-        raise ValueError('JointState has duplicate names')
-    expected = joint_state_names(skeleton)
-    unknown = sorted(set(names) - set(expected))
-    if unknown:
-        shown = ', '.join(unknown[:5]) + (' ...' if len(unknown) > 5 else '')
-        raise ValueError(f'JointState has unknown names ({shown}); expected <joint>/x|y|z for joints '
-                         f'{", ".join(skeleton.joint_names)}')
-    missing = [name for name in expected if name not in set(names)]
-    if missing:
-        shown = ', '.join(missing[:5]) + (' ...' if len(missing) > 5 else '')
-        raise ValueError(f'JointState lacks {len(missing)} of {len(expected)} names ({shown})')
-    lookup = dict(zip(names, values, strict=True))
-    return np.array([lookup[name] for name in expected], dtype=np.float64).reshape(skeleton.num_joints, 3)
+    return skeleton_messages.build_pose_array(ROS_TYPES, positions, stamp, frame_id)
 
 
 def positions_to_joint_state(positions: np.ndarray, names: list[str], stamp: Time,
                              frame_id: str) -> JointState:
     """Return a JointState of (J, 3) positions with ``names`` from :func:`joint_state_names`."""
-    message = JointState(header=Header(stamp=stamp, frame_id=frame_id), name=list(names))
-    message.position = np.asarray(positions, dtype=np.float64).reshape(-1).tolist()
-    return message
+    return skeleton_messages.build_joint_state(ROS_TYPES, positions, names, stamp, frame_id)
 
 
-# -- JointTrajectory ---------------------------------------------------------------------------------
 def horizon_to_trajectory(frames: np.ndarray, names: list[str], fps: float, stamp: Time,
                           frame_id: str) -> JointTrajectory:
-    """Return the horizon (H, J, 3) as a JointTrajectory starting at ``stamp``.
-
-    Point k has ``time_from_start`` = k / fps, positions of frame k and
-    velocities (m/s) by finite differences.
-    """
-    frames = np.asarray(frames, dtype=np.float64).reshape(len(frames), -1)     # (H, 3J)
-    velocities = np.gradient(frames, 1.0 / fps, axis=0) if len(frames) > 1 else np.zeros_like(frames)
-    message = JointTrajectory(header=Header(stamp=stamp, frame_id=frame_id), joint_names=list(names))
-    message.points = [
-        JointTrajectoryPoint(positions=frame.tolist(), velocities=velocity.tolist(),
-                             time_from_start=seconds_to_duration(index / fps))
-        for index, (frame, velocity) in enumerate(zip(frames, velocities, strict=True))]
-    return message
-
-
-def trajectory_to_frames(message: JointTrajectory, skeleton: Skeleton) -> np.ndarray:
-    """Return (H, J, 3) positions of a JointTrajectory named ``<joint>/x|y|z``, in joint order."""
-    expected = joint_state_names(skeleton)
-    names = list(message.joint_names)
-    if sorted(names) != sorted(expected):
-        raise ValueError('JointTrajectory joint names do not match the skeleton')
-    order = [names.index(name) for name in expected]
-    data = np.array([list(point.positions) for point in message.points], dtype=np.float64)
-    return data[:, order].reshape(len(message.points), skeleton.num_joints, 3)
+    """Return the horizon (H, J, 3) as a JointTrajectory starting at ``stamp`` (see skeleton_messages)."""
+    return skeleton_messages.build_trajectory(ROS_TYPES, frames, names, fps, stamp, frame_id)
 
 
 # -- MarkerArray -------------------------------------------------------------------------------------
@@ -181,7 +112,3 @@ def skeleton_markers(positions: np.ndarray, skeleton: Skeleton, stamp: Time, fra
     label.color = CENTER_COLOR
     return MarkerArray(markers=[joints, bones, label])
 
-
-def stamp_is_set(stamp: Time) -> bool:
-    """Whether a header stamp was filled in (publishers that leave it zero get the receive time)."""
-    return stamp.sec != 0 or stamp.nanosec != 0

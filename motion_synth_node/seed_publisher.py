@@ -15,7 +15,6 @@ from __future__ import annotations
 import signal
 import sys
 
-import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -27,49 +26,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from motion_synth_node import ros_convert
+from motion_synth_node.data.timeline import ClipLoop  # noqa: F401 - used here and by callers of this module
 from motion_synth_node.errors import MotionSynthError
 
 DEFAULT_LABEL = 'walk'
-
-
-class ClipLoop:
-    """Endless frames (J, 3) of a clip; cyclic clips continue cycle after cycle (ROS-free)."""
-
-    def __init__(self, clip, loop: bool = True):
-        from motion_synth_node.data.canonical import heading_frame, to_local
-
-        self.clip = clip
-        self.loop = loop
-        self._index = 0
-        self._heading_frame = heading_frame
-        positions = clip.positions.astype(np.float64)
-        self._cycle = positions
-        if clip.cyclic and clip.num_frames > 1:
-            origin, yaw = heading_frame(positions[0], clip.skeleton)
-            self._local_cycle = to_local(positions, origin, yaw)   # the first frame at the heading origin
-        else:
-            self._local_cycle = None
-        self.finished = False
-
-    def next(self) -> np.ndarray:
-        """Return the next frame (J, 3) metres; after the end of a non-looping clip, its last frame."""
-        from motion_synth_node.data.canonical import to_world
-
-        frames = len(self._cycle)
-        if self._index >= frames:
-            if not self.loop:
-                self.finished = True
-                return self._cycle[-1].astype(np.float32)
-            if self._local_cycle is not None:
-                # the last frame of a cyclic clip is the first pose of the next cycle: start from it
-                origin, yaw = self._heading_frame(self._cycle[-1], self.clip.skeleton)
-                self._cycle = to_world(self._local_cycle, origin, yaw)
-                self._index = 1
-            else:
-                self._index = 0
-        frame = self._cycle[self._index]
-        self._index += 1
-        return frame.astype(np.float32)
 
 
 def find_clip(clip_path: str = '', label: str = DEFAULT_LABEL):

@@ -127,7 +127,7 @@ def pose_array(positions, stamp, frame_id='world'):
 
 
 def positions(message):
-    return np.array([(p.position.x, p.position.y, p.position.z) for p in message.poses])
+    return ros_convert.pose_array_to_positions(message, None)
 
 
 def stamp_seconds(message):

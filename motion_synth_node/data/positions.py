@@ -35,6 +35,7 @@ from motion_synth_node.data.timeline import interpolate, nominal_fps
 from motion_synth_node.errors import MotionDataError
 from motion_synth_node.json_file import read_json
 from motion_synth_node.skeleton import Skeleton, heading_joints_from_names, mirror_pairs_from_names
+from motion_synth_node.skeleton_messages import coordinate_names, split_coordinate_name
 
 _SKELETON_KEYS = {'joint_names', 'parents', 'mirror_pairs', 'heading_joints', 'fps', 'scale', 'up',
                   'forward', 'label', 'cyclic', 'take'}
@@ -112,13 +113,16 @@ def _read_csv(path: Path, skeleton: Skeleton):
             continue
         if name.lower() == 'frame':
             continue
-        joint, sep, axis = name.rpartition('/') if '/' in name else name.rpartition('_')
-        if not sep or axis.lower() not in ('x', 'y', 'z'):
+        parsed = split_coordinate_name(name, separators='/' if '/' in name else '_')
+        if parsed is None:
             raise MotionDataError(f'{path}: column {name!r} is not <joint>/x, <joint>/y, <joint>/z or time')
+        joint, axis = parsed
         if joint not in skeleton.joint_names:
             raise MotionDataError(f'{path}: column {name!r} names unknown joint {joint!r}; '
                                   f'skeleton joints: {", ".join(skeleton.joint_names)}')
-        columns[(skeleton.index(joint), 'xyz'.index(axis.lower()))] = index
+        if (skeleton.index(joint), axis) in columns:
+            raise MotionDataError(f'{path}: column {name!r} repeats a coordinate')
+        columns[(skeleton.index(joint), axis)] = index
     missing = sorted({skeleton.joint_names[j] for j in range(skeleton.num_joints) for a in range(3)
                       if (j, a) not in columns})
     if missing:
@@ -228,7 +232,7 @@ def save_positions(clip: Clip, path: str | Path) -> Path:
     elif path.suffix.lower() == '.csv':
         with path.open('w', newline='') as handle:
             writer = csv.writer(handle)
-            writer.writerow([f'{name}/{axis}' for name in names for axis in 'xyz'])
+            writer.writerow(coordinate_names(names))
             writer.writerows(frame.reshape(-1).tolist() for frame in clip.positions.astype(np.float64))
     else:
         raise MotionDataError(f'{path}: save as .csv or .npz')

@@ -8,7 +8,10 @@ as for CSV/NPZ data (``skeleton.json`` inside the bag folder, or
 ``<bag>.skeleton.json`` beside it; see ``positions``). Frame times are the
 header stamps (the recording time where a stamp is zero); uneven times are
 resampled to their median step. Positions are taken as REP-103 metres unless
-the skeleton JSON says otherwise (``scale``, ``up``, ``forward``).
+the skeleton JSON says otherwise (``scale``, ``up``, ``forward``). Messages are
+read by the same rules as the node's (``skeleton_messages``: duplicate names
+refused, any name order); a damaged bag is refused for training (``motion-synth
+bag eval`` reads what it can of one).
 """
 from __future__ import annotations
 
@@ -22,9 +25,15 @@ from motion_synth_node.data.labels import label_from_path
 from motion_synth_node.data.positions import _uniform, read_skeleton_json
 from motion_synth_node.errors import MotionDataError
 from motion_synth_node.skeleton import Skeleton, heading_joints_from_names
+from motion_synth_node.skeleton_messages import (
+    JOINT_STATE,
+    POSE_ARRAY,
+    MessageError,
+    skeleton_positions,
+    stamp_is_set,
+    stamp_to_seconds,
+)
 
-POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
-JOINT_STATE = 'sensor_msgs/msg/JointState'
 
 
 def bag_folder(path: str | Path) -> Path | None:
@@ -46,50 +55,51 @@ def _skeleton_for(folder: Path):
                           f'{folder.name}.skeleton.json beside it); see docs/data.md')
 
 
-def _pick_topic(folder, connections, topic):
-    supported = {c.topic: c.msgtype for c in connections if c.msgtype in (POSE_ARRAY, JOINT_STATE)}
+def _pick_topic(folder, topics, topic):
+    supported = {t.name: t.msgtype for t in topics if t.msgtype in (POSE_ARRAY, JOINT_STATE)}
     if topic is not None:
         if topic not in supported:
             raise MotionDataError(f'{folder}: no PoseArray or JointState topic {topic!r}; '
                                   f'skeleton topics: {sorted(supported) or "none"}')
         return topic
     for msgtype in (POSE_ARRAY, JOINT_STATE):
-        topics = sorted(t for t, kind in supported.items() if kind == msgtype)
-        if len(topics) == 1:
-            return topics[0]
-        if len(topics) > 1:
-            raise MotionDataError(f'{folder}: several {msgtype} topics {topics}; name one (topic=...)')
+        names = sorted(t for t, kind in supported.items() if kind == msgtype)
+        if len(names) == 1:
+            return names[0]
+        if len(names) > 1:
+            raise MotionDataError(f'{folder}: several {msgtype} topics {names}; name one (topic=...)')
     raise MotionDataError(f'{folder}: no PoseArray or JointState topic; topics: '
-                          f'{sorted(c.topic for c in connections) or "none"}')
+                          f'{sorted(t.name for t in topics) or "none"}')
 
 
 def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = None,
                 take: str | None = None) -> Clip:
     """Load the skeleton topic of a rosbag2 recording as a Clip (see the module doc)."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
+    from motion_synth_node.bag.storage import open_bag
 
     folder = bag_folder(path)
     if folder is None:
         raise MotionDataError(f'{path}: not a rosbag2 recording (no metadata.yaml)')
     skeleton, fields = _skeleton_for(folder)
-    index = {name: i for i, name in enumerate(skeleton.joint_names)}
     try:
-        reader_context = AnyReader([folder], default_typestore=get_typestore(Stores.ROS2_KILTED))
-        with reader_context as reader:
-            topic = _pick_topic(folder, reader.connections, topic)
-            connections = [c for c in reader.connections if c.topic == topic]
+        with open_bag(folder) as bag:
+            if bag.problems:
+                raise MotionDataError(f'{folder}: cannot read the bag: ' + '; '.join(bag.problems))
+            topic = _pick_topic(folder, bag.topics.values(), topic)
             times, frames = [], []
-            for number, (connection, stamp, raw) in enumerate(reader.messages(connections=connections)):
-                message = reader.deserialize(raw, connection.msgtype)
+            for number, (_, msgtype, stamp, raw) in enumerate(bag.messages(topics=[topic])):
+                message = bag.deserialize(raw, msgtype)
+                try:
+                    frames.append(skeleton_positions(message, msgtype, skeleton, finite=False))
+                except MessageError as error:
+                    raise MotionDataError(f'{folder}: message {number} of {topic}: {error}') from None
                 header = message.header.stamp
-                stamped = header.sec or header.nanosec
-                seconds = header.sec + header.nanosec * 1e-9 if stamped else stamp * 1e-9
-                frames.append(_positions(message, connection.msgtype, index, folder, topic, number))
-                times.append(seconds)
+                times.append(stamp_to_seconds(header) if stamp_is_set(header) else stamp * 1e-9)
+            if bag.problems:
+                raise MotionDataError(f'{folder}: cannot read the bag: ' + '; '.join(bag.problems))
     except MotionDataError:
         raise
-    except Exception as error:  # rosbags raises many types for damaged bags
+    except Exception as error:  # noqa: BLE001 - rosbags raises many types for damaged bags
         raise MotionDataError(f'{folder}: cannot read the bag: {type(error).__name__}: {error}') from None
     if not frames:
         raise MotionDataError(f'{folder}: topic {topic!r} has no messages; the clip has no frames')
@@ -114,29 +124,3 @@ def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = 
                 label=label or fields.get('label') or label_from_path(folder), skeleton=skeleton,
                 source=str(folder), take=take or fields.get('take') or folder.name,
                 cyclic=bool(fields.get('cyclic', False)))
-
-
-def _positions(message, msgtype, index, folder, topic, number) -> np.ndarray:
-    """One message -> (J, 3); MotionDataError naming the bag, topic and message on a mismatch."""
-    joints = len(index)
-    if msgtype == POSE_ARRAY:
-        if len(message.poses) != joints:
-            raise MotionDataError(f'{folder}: message {number} of {topic} has {len(message.poses)} poses, '
-                                  f'the skeleton {joints} joints')
-        return np.array([[p.position.x, p.position.y, p.position.z] for p in message.poses])
-    frame = np.zeros((joints, 3))
-    filled = np.zeros((joints, 3), dtype=bool)
-    if len(message.name) != len(message.position):
-        raise MotionDataError(f'{folder}: message {number} of {topic}: {len(message.name)} names, '
-                              f'{len(message.position)} positions')
-    for name, value in zip(message.name, message.position, strict=True):
-        joint, _, axis = name.rpartition('/')
-        if joint not in index or axis not in ('x', 'y', 'z'):
-            raise MotionDataError(f'{folder}: message {number} of {topic}: unknown joint coordinate {name!r} '
-                                  '(expected <joint>/x|y|z of the skeleton)')
-        frame[index[joint], 'xyz'.index(axis)] = value
-        filled[index[joint], 'xyz'.index(axis)] = True
-    if not filled.all():
-        missing = sorted({n for n, i in index.items() if not filled[i].all()})
-        raise MotionDataError(f'{folder}: message {number} of {topic} lacks joints {missing}')
-    return frame

@@ -1,4 +1,4 @@
-"""Time-axis operations on clips: resampling, repeating cycles, padding, cutting."""
+"""Time-axis operations on clips: resampling, repeating cycles, padding, cutting, endless playback."""
 from __future__ import annotations
 
 import numpy as np
@@ -104,3 +104,38 @@ def pad_hold(clip: Clip, min_frames: int) -> Clip:
 def cut(clip: Clip, start: int, stop: int) -> Clip:
     """Return frames [start, stop) of ``clip`` as a non-cyclic clip (same take)."""
     return clip.with_positions(clip.positions[start:stop], cyclic=False)
+
+
+class ClipLoop:
+    """Endless frames (J, 3) of a clip; cyclic clips continue cycle after cycle (ROS-free)."""
+
+    def __init__(self, clip, loop: bool = True):
+        self.clip = clip
+        self.loop = loop
+        self._index = 0
+        positions = clip.positions.astype(np.float64)
+        self._cycle = positions
+        if clip.cyclic and clip.num_frames > 1:
+            origin, yaw = heading_frame(positions[0], clip.skeleton)
+            self._local_cycle = to_local(positions, origin, yaw)   # the first frame at the heading origin
+        else:
+            self._local_cycle = None
+        self.finished = False
+
+    def next(self) -> np.ndarray:
+        """Return the next frame (J, 3) metres; after the end of a non-looping clip, its last frame."""
+        frames = len(self._cycle)
+        if self._index >= frames:
+            if not self.loop:
+                self.finished = True
+                return self._cycle[-1].astype(np.float32)
+            if self._local_cycle is not None:
+                # the last frame of a cyclic clip is the first pose of the next cycle: start from it
+                origin, yaw = heading_frame(self._cycle[-1], self.clip.skeleton)
+                self._cycle = to_world(self._local_cycle, origin, yaw)
+                self._index = 1
+            else:
+                self._index = 0
+        frame = self._cycle[self._index]
+        self._index += 1
+        return frame.astype(np.float32)

@@ -184,3 +184,48 @@ def _save(figure, path) -> Path:
     figure.savefig(path, dpi=90)
     plt.close(figure)
     return path
+
+
+def horizon_error_figure(path, curves: dict, fps: float, title: str = 'MPJPE over the predicted horizon') -> Path:
+    """Plot per-frame errors (mm) of predictions, frame i at (i + 1) / fps after the seed; save a PNG.
+
+    ``curves``: name -> (T,) mean error per predicted frame.
+    """
+    plt = _pyplot()
+    colours = _colours(list(curves))
+    figure, axis = plt.subplots(figsize=(8, 4))
+    for name, curve in curves.items():
+        milliseconds = 1000.0 * (np.arange(len(curve)) + 1) / fps
+        axis.plot(milliseconds, curve, marker='.', color=colours[name], label=name)
+    axis.set_xlabel('time after the last seed frame (ms)')
+    axis.set_ylabel('MPJPE (mm)')
+    axis.set_title(title)
+    axis.set_ylim(bottom=0)
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8)
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def error_timeline_figure(path, series: dict, labels=(), title: str = 'error over the recording') -> Path:
+    """Plot errors over recording time; save a PNG.
+
+    ``series``: name -> (times (K,) s, errors (K,) mm); ``labels``: (time s, label) marks.
+    """
+    plt = _pyplot()
+    colours = _colours(list(series))
+    figure, axis = plt.subplots(figsize=(10, 3.6))
+    for name, (times, values) in series.items():
+        axis.plot(times, values, marker='.' if len(times) < 100 else None, linewidth=1.0,
+                  color=colours[name], label=name)
+    for seconds, label in labels:
+        axis.axvline(seconds, color='0.6', linestyle=':', linewidth=1.0)
+        axis.text(seconds, axis.get_ylim()[1], f' {label}', fontsize=7, va='top', color='0.35')
+    axis.set_xlabel('recording time (s)')
+    axis.set_ylabel('MPJPE (mm)')
+    axis.set_title(title)
+    axis.set_ylim(bottom=0)
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8)
+    figure.tight_layout()
+    return _save(figure, path)

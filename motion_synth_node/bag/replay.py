@@ -1,0 +1,468 @@
+"""Offline replay of a recorded bag through the Synthesizer, scored against what really happened (ROS-free).
+
+:func:`read_recording` takes from a bag what the node would receive — the
+seed stream (PoseArray or JointState, converted by the same
+``skeleton_messages`` rules as the node), ``control_label`` and
+``control_vector`` — plus the node's recorded output (``synthesized/*``)
+where present. Bad messages are dropped and counted by reason as the node
+does; damaged files, unknown types and skeletons of another joint count
+become lines in ``problems``.
+
+:func:`replay` drives a :class:`~motion_synth_node.synthesizer.Synthesizer`
+(the node's roll-out core) over the recording at its recorded timing on a
+simulated clock: seeds are pushed with their header stamps and received at
+their log time, labels switch when they were sent, and every ``stride_s``
+of bag time one horizon is generated, as the node does. Deterministic
+(seeded noise) and as fast as the model runs.
+
+:func:`score` compares each prediction seeded from real input with the
+recorded seed stream over the predicted second (MPJPE and angle error per
+horizon, plus the rows of :data:`SCORERS`), and the recorded output with the
+recorded seed at the output's stamps.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from motion_synth_node import skeleton_messages as sm
+from motion_synth_node.bag.storage import BagError, open_bag
+from motion_synth_node.evaluation import metrics
+from motion_synth_node.synthesizer import SOURCE_INPUT, InputRejected, Synthesizer
+
+SEED_SUFFIXES = {'seed/pose_array': sm.POSE_ARRAY, 'seed/joint_states': sm.JOINT_STATE}
+OUTPUT_SUFFIXES = {'synthesized/pose_array': sm.POSE_ARRAY, 'synthesized/joint_states': sm.JOINT_STATE,
+                   'synthesized/trajectory': sm.JOINT_TRAJECTORY}
+NOT_SCORED_SUFFIXES = ('synthesized/markers',)
+#: truth frames further apart than this many model frames are a gap: no truth inside it
+GAP_FRAMES = 3.0
+
+
+@dataclass
+class Stream:
+    """Skeleton frames of one topic: header stamps (s), log times (s), positions (F, J, 3), in recorded order."""
+
+    topic: str
+    msgtype: str
+    stamps: np.ndarray
+    log_times: np.ndarray
+    frames: np.ndarray
+    dropped: Counter = field(default_factory=Counter)
+
+    @property
+    def count(self) -> int:
+        """Number of usable frames."""
+        return len(self.stamps)
+
+
+@dataclass
+class Trajectories:
+    """Recorded ``synthesized/trajectory``: per message a start stamp (s), offsets (H,) s, frames (H, J, 3)."""
+
+    topic: str
+    stamps: list = field(default_factory=list)
+    offsets: list = field(default_factory=list)
+    frames: list = field(default_factory=list)
+    dropped: Counter = field(default_factory=Counter)
+
+
+@dataclass
+class Recording:
+    """What a bag holds for the evaluation (see :func:`read_recording`)."""
+
+    path: str
+    storage: str
+    topics: dict                       # name -> {'type', 'messages', 'use'}
+    problems: list[str]
+    seed: Stream | None
+    labels: list[tuple[float, str]]    # (log time s, label)
+    vectors: list[tuple[float, np.ndarray]]
+    output: Stream | None = None
+    trajectories: Trajectories | None = None
+
+    def truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the real motion: (stamps (F,) strictly increasing, frames (F, J, 3)) of the seed stream."""
+        if self.seed is None or not self.seed.count:
+            return np.zeros(0), np.zeros((0, 0, 3))
+        order = np.argsort(self.seed.stamps, kind='stable')
+        stamps, frames = self.seed.stamps[order], self.seed.frames[order]
+        keep = np.concatenate([[True], np.diff(stamps) > 0])            # duplicates: the first one recorded
+        return stamps[keep], frames[keep]
+
+
+def _namespace_of(topic: str, suffixes) -> str | None:
+    for suffix in suffixes:
+        if topic == suffix or topic.endswith('/' + suffix):
+            return topic[:len(topic) - len(suffix)]
+    return None
+
+
+def _pick_seed_topic(topics: dict, seed_topic: str | None) -> tuple[list[str], str]:
+    """Return (candidate seed topics, best first; their namespace prefix)."""
+    skeleton_topics = {name: t.msgtype for name, t in topics.items() if t.msgtype in sm.SKELETON_TYPES}
+    if seed_topic is not None:
+        name = seed_topic if seed_topic.startswith('/') else '/' + seed_topic
+        if name not in skeleton_topics:
+            raise BagError(f'no PoseArray or JointState topic {name!r}; skeleton topics: '
+                           f'{sorted(skeleton_topics) or "none"}')
+        prefix = _namespace_of(name, SEED_SUFFIXES)
+        return [name], prefix if prefix is not None else name.rpartition('/')[0] + '/'
+    seeds = sorted((n for n in skeleton_topics if _namespace_of(n, SEED_SUFFIXES) is not None),
+                   key=lambda n: (skeleton_topics[n] != sm.POSE_ARRAY, n))
+    if seeds:
+        return seeds, _namespace_of(seeds[0], SEED_SUFFIXES)
+    others = sorted(n for n in skeleton_topics if _namespace_of(n, OUTPUT_SUFFIXES) is None)
+    if len(others) == 1:
+        return others, '/'
+    if others:
+        raise BagError(f'no seed/pose_array or seed/joint_states topic and several skeleton topics '
+                       f'{others}: name one (--seed-topic)')
+    return [], '/'
+
+
+def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
+    """Read seed, controls and the node's recorded output of the bag at ``path`` for a model's ``skeleton``.
+
+    BagError when the file cannot be read at all; everything short of that
+    is a line in ``problems`` and partial data.
+    """
+    with open_bag(path) as bag:
+        problems = list(bag.problems)
+        candidates, prefix = _pick_seed_topic(bag.topics, seed_topic)
+        wanted = {'control_label': sm.STRING, 'control_vector': sm.FLOAT32_MULTI_ARRAY}
+        roles = {}
+        for name, topic in bag.topics.items():
+            if name in candidates:
+                roles[name] = 'seed candidate'
+            elif name.startswith(prefix) and name[len(prefix):] in wanted \
+                    and topic.msgtype == wanted[name[len(prefix):]]:
+                roles[name] = name[len(prefix):]
+            elif name.startswith(prefix) and name[len(prefix):] in OUTPUT_SUFFIXES \
+                    and topic.msgtype == OUTPUT_SUFFIXES[name[len(prefix):]]:
+                roles[name] = name[len(prefix):]
+        report = {name: {'type': topic.msgtype, 'messages': topic.count, 'use': roles.get(name, 'not used')}
+                  for name, topic in sorted(bag.topics.items())}
+        for name, topic in bag.topics.items():
+            if name not in roles:
+                if topic.msgtype not in bag_types():
+                    report[name]['use'] = 'unknown message type: ignored'
+                    problems.append(f'{name}: message type {topic.msgtype} unknown (not a standard ROS 2 '
+                                    'type): ignored')
+                elif _namespace_of(name, NOT_SCORED_SUFFIXES) is None:
+                    report[name]['use'] = 'not used (extra topic)'
+        streams = {name: _StreamBuilder(name, bag.topics[name].msgtype, skeleton)
+                   for name in roles if roles[name] in ('seed candidate', 'synthesized/pose_array',
+                                                        'synthesized/joint_states')}
+        trajectories = None
+        labels, vectors = [], []
+        for name, msgtype, log_ns, raw in bag.messages(topics=list(roles)):
+            role, seconds = roles[name], log_ns * 1e-9
+            try:
+                message = bag.deserialize(raw, msgtype)
+            except Exception as error:  # noqa: BLE001 - a damaged message of any kind
+                if name in streams:
+                    streams[name].dropped['undecodable'] += 1
+                else:
+                    problems.append(f'{name}: an undecodable message at {seconds:.3f} s '
+                                    f'({type(error).__name__}) dropped')
+                continue
+            if name in streams:
+                streams[name].add(message, seconds)
+            elif role == 'control_label':
+                labels.append((seconds, message.data.strip()))
+            elif role == 'control_vector':
+                vectors.append((seconds, np.asarray(message.data, dtype=np.float64)))
+            elif role == 'synthesized/trajectory':
+                trajectories = trajectories or Trajectories(name)
+                try:
+                    frames = sm.trajectory_to_frames(message, skeleton)
+                except sm.MessageError as error:
+                    trajectories.dropped[error.reason] += 1
+                    continue
+                trajectories.stamps.append(_stamp(message.header.stamp, seconds))
+                trajectories.offsets.append(sm.trajectory_offsets(message))
+                trajectories.frames.append(frames)
+    seed = None
+    for name in candidates:
+        stream = streams[name].build()
+        if stream.count and seed is None:
+            seed = stream
+            report[name]['use'] = 'seed (fed to the synthesizer, ground truth)'
+        else:
+            report[name]['use'] = ('seed: another seed topic was used' if stream.count else
+                                   'seed: no usable message')
+        if not stream.count:
+            problems.append(f'{name}: none of {sum(stream.dropped.values())} messages usable '
+                            f'({_reasons(stream.dropped)}); {streams[name].first_error or ""}')
+        elif stream.dropped:
+            problems.append(f'{name}: {sum(stream.dropped.values())} of '
+                            f'{stream.count + sum(stream.dropped.values())} messages dropped '
+                            f'({_reasons(stream.dropped)})')
+    if seed is None:
+        problems.append('no usable seed stream: nothing to replay, no ground truth')
+    output = None
+    for role in ('synthesized/pose_array', 'synthesized/joint_states'):
+        name = next((n for n, r in roles.items() if r == role), None)
+        if name is not None and output is None:
+            output = streams[name].build()
+            if output.dropped:
+                problems.append(f'{name}: {sum(output.dropped.values())} messages dropped '
+                                f'({_reasons(output.dropped)})')
+    return Recording(path=str(path), storage=bag.storage, topics=report, problems=problems, seed=seed,
+                     labels=labels, vectors=vectors, output=output, trajectories=trajectories)
+
+
+def bag_types() -> set[str]:
+    """Return the message types the typestore knows (standard ROS 2 Kilted types)."""
+    from motion_synth_node.bag.storage import typestore
+
+    return set(typestore().fielddefs)
+
+
+def _reasons(counter: Counter) -> str:
+    return ', '.join(f'{count} {reason}' for reason, count in counter.most_common())
+
+
+def _stamp(stamp, fallback: float) -> float:
+    return sm.stamp_to_seconds(stamp) if sm.stamp_is_set(stamp) else fallback
+
+
+class _StreamBuilder:
+    """Collects one skeleton topic's frames, dropping (and counting) what the node would drop."""
+
+    def __init__(self, topic: str, msgtype: str, skeleton):
+        self.topic, self.msgtype, self.skeleton = topic, msgtype, skeleton
+        self.stamps, self.log_times, self.frames = [], [], []
+        self.dropped = Counter()
+        self.first_error = None
+
+    def add(self, message, log_time: float):
+        try:
+            frame = sm.skeleton_positions(message, self.msgtype, self.skeleton, finite=True)
+        except sm.MessageError as error:
+            self.dropped[error.reason] += 1
+            self.first_error = self.first_error or f'first: {error}'
+            return
+        self.stamps.append(_stamp(message.header.stamp, log_time))
+        self.log_times.append(log_time)
+        self.frames.append(frame)
+
+    def build(self) -> Stream:
+        joints = self.skeleton.num_joints
+        frames = np.stack(self.frames) if self.frames else np.zeros((0, joints, 3))
+        return Stream(self.topic, self.msgtype, np.asarray(self.stamps, np.float64),
+                      np.asarray(self.log_times, np.float64), frames.astype(np.float64), self.dropped)
+
+
+# -- replay ------------------------------------------------------------------------------------------
+@dataclass
+class Prediction:
+    """One horizon generated during the replay."""
+
+    time: float                # bag time (log clock, s) it was generated at
+    source: str                # SOURCE_INPUT, SOURCE_FEEDBACK or SOURCE_STORED
+    label: str | None
+    anchor: float | None       # stamp (s) of the last real seed frame (input-seeded horizons)
+    seed: np.ndarray           # (T_s, J, 3)
+    frames: np.ndarray         # (H, J, 3) at the model fps, frame i at anchor + (i + 1) / fps
+
+
+@dataclass
+class Replay:
+    """Predictions of a replay and the input the synthesizer refused."""
+
+    predictions: list[Prediction]
+    rejected: Counter
+    restarts: int
+    stride_s: float
+
+
+def replay(recording: Recording, predictor, stride_s: float | None = None, random_seed: int = 0,
+           default_label: str | None = None, blend_s: float = 0.3) -> Replay:
+    """Drive a Synthesizer over the recording at its recorded timing; one horizon every ``stride_s``.
+
+    ``stride_s`` defaults to the model's horizon (T_f / fps), what the node
+    does with its default ``horizon_s``. Seeds go in by log time with their
+    header stamps; labels and control vectors when they were sent. ``blend_s``
+    as the node's parameter (its default 0.3: input-seeded horizons ease in
+    from the previous output; 0 scores the model's raw predictions).
+    """
+    seed = recording.seed
+    if seed is None or not seed.count:
+        raise BagError(f'{recording.path}: no usable seed stream to replay')
+    clock = {'now': 0.0}
+    synthesizer = Synthesizer(predictor, horizon_frames=predictor.future_frames, default_label=default_label,
+                              blend_frames=int(round(blend_s * predictor.fps)), clock=lambda: clock['now'],
+                              random_seed=random_seed)
+    stride_s = float(stride_s or predictor.future_frames / predictor.fps)
+    events = [(t, 0, i) for i, t in enumerate(seed.log_times)]
+    events += [(t, 1, i) for i, (t, _) in enumerate(recording.labels)]
+    events += [(t, 2, i) for i, (t, _) in enumerate(recording.vectors)]
+    events.sort()
+    rejected: Counter = Counter()
+    predictions = []
+    start, end = events[0][0], events[-1][0]
+    cursor = 0
+    latest_stamp = None
+    for step in range(int(np.floor((end - start) / stride_s)) + 2):
+        now = start + step * stride_s
+        while cursor < len(events) and events[cursor][0] <= now:
+            time, kind, index = events[cursor]
+            cursor += 1
+            clock['now'] = time
+            try:
+                if kind == 0:
+                    synthesizer.push_seed(seed.frames[index], seed.stamps[index], received=time)
+                    latest_stamp = seed.stamps[index]
+                elif kind == 1:
+                    synthesizer.set_label(recording.labels[index][1])
+                else:
+                    synthesizer.set_control(recording.vectors[index][1])
+            except InputRejected as error:
+                rejected[error.reason] += 1
+        clock['now'] = now
+        horizon = synthesizer.next_horizon(now=now)
+        source = horizon.sources[0]
+        predictions.append(Prediction(time=now, source=source, label=horizon.labels[0],
+                                      anchor=latest_stamp if source == SOURCE_INPUT else None,
+                                      seed=horizon.seeds[0], frames=horizon.frames[0]))
+    return Replay(predictions, rejected, synthesizer.seed_restarts(), stride_s)
+
+
+# -- scoring -----------------------------------------------------------------------------------------
+def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_s: float):
+    """Return (frames (K, J, 3) interpolated at ``times``, valid (K,)): valid inside the recording, off gaps."""
+    times = np.asarray(times, dtype=np.float64)
+    if len(stamps) < 2:
+        return np.zeros((len(times), *frames.shape[1:])), np.zeros(len(times), bool)
+    upper = np.clip(np.searchsorted(stamps, times, side='left'), 1, len(stamps) - 1)
+    lower = upper - 1
+    span = stamps[upper] - stamps[lower]
+    weight = np.clip((times - stamps[lower]) / np.maximum(span, 1e-12), 0.0, 1.0)[:, None, None]
+    values = (1.0 - weight) * frames[lower] + weight * frames[upper]
+    tolerance = 1e-6
+    valid = (times >= stamps[0] - tolerance) & (times <= stamps[-1] + tolerance) & (span <= max_gap_s)
+    return values, valid
+
+
+def _mpjpe_rows(generated, truth, seeds, skeleton, fps) -> dict:
+    curve = metrics.mpjpe(generated, truth)
+    return {f'mpjpe_mm@{ms}ms': value for ms, value in metrics.at_horizons(curve, fps).items()}
+
+
+def _angle_rows(generated, truth, seeds, skeleton, fps) -> dict:
+    curve = metrics.angle_error(generated, truth, skeleton)
+    return {f'angle_error_deg@{ms}ms': value for ms, value in metrics.at_horizons(curve, fps).items()}
+
+
+def _bone_rows(generated, truth, seeds, skeleton, fps) -> dict:
+    return {'bone_error_pct': metrics.bone_length_error(generated, seeds[:, 0], skeleton)}
+
+
+def _energy_rows(generated, truth, seeds, skeleton, fps) -> dict:
+    try:
+        return {'energy_ratio': metrics.energy_ratio(generated, truth, fps)}
+    except ValueError:          # the real motion stood still
+        return {'energy_ratio': float('nan')}
+
+
+def _npss_rows(generated, truth, seeds, skeleton, fps) -> dict:
+    try:
+        return {'npss': metrics.npss(metrics.joint_angles(generated, skeleton),
+                                     metrics.joint_angles(truth, skeleton))}
+    except ValueError:
+        return {'npss': float('nan')}
+
+
+#: Row makers of the prediction table, in order: (generated (N, T, J, 3), truth, seeds (N, T_s, J, 3),
+#: skeleton, fps) -> {metric key: value}. A new quantity (e.g. realism) is one more entry here and
+#: one more line in report.PREDICTION_ROWS.
+SCORERS = (_mpjpe_rows, _angle_rows, _bone_rows, _energy_rows, _npss_rows)
+
+
+def score_predictions(result: Replay, recording: Recording, skeleton, fps: float) -> dict:
+    """Score every input-seeded prediction whose predicted second the recording covers.
+
+    Returns counts, ``model`` and ``hold_last_seed`` (zero-velocity on the same
+    windows) metric dicts, per-frame MPJPE curves, and per-prediction errors.
+    """
+    stamps, frames = recording.truth()
+    max_gap = GAP_FRAMES / fps
+    sources = Counter(p.source for p in result.predictions)
+    scored, unscored = [], Counter()
+    for prediction in result.predictions:
+        if prediction.source != SOURCE_INPUT:
+            unscored[f'seeded from {prediction.source}'] += 1
+            continue
+        times = prediction.anchor + (np.arange(len(prediction.frames)) + 1) / fps
+        truth, valid = truth_at(stamps, frames, times, max_gap)
+        if not valid.all():
+            unscored['future not covered by the recording (its end or a gap)'] += 1
+            continue
+        scored.append((prediction, truth))
+    summary = {'predictions': len(result.predictions), 'sources': dict(sources), 'scored': len(scored),
+               'not_scored': dict(unscored)}
+    if not scored:
+        return summary
+    generated = np.stack([p.frames for p, _ in scored])
+    truth = np.stack([t for _, t in scored])
+    seeds = np.stack([p.seed for p, _ in scored])
+    hold = np.repeat(seeds[:, -1:], generated.shape[1], axis=1)
+    summary['model'] = {key: value for scorer in SCORERS
+                        for key, value in scorer(generated, truth, seeds, skeleton, fps).items()}
+    summary['hold_last_seed'] = {key: value for scorer in SCORERS[:2]
+                                 for key, value in scorer(hold, truth, seeds, skeleton, fps).items()}
+    summary['mpjpe_curve_mm'] = {'model': metrics.mpjpe(generated, truth).tolist(),
+                                 'hold_last_seed': metrics.mpjpe(hold, truth).tolist()}
+    summary['per_prediction'] = [
+        {'time_s': float(p.time - recording.seed.log_times[0]), 'label': p.label,
+         'mpjpe_mm@1000ms': float(1000.0 * np.linalg.norm(p.frames - t, axis=-1).mean(axis=-1)[-1])}
+        for p, t in scored]
+    summary['example'] = {'seed': seeds[len(seeds) // 2], 'generated': generated[len(seeds) // 2],
+                          'truth': truth[len(seeds) // 2]}
+    return summary
+
+
+def score_output(recording: Recording, skeleton, fps: float) -> dict | None:
+    """Score the node's recorded output against the recorded seed at the output's stamps (None if absent)."""
+    stamps, frames = recording.truth()
+    max_gap = GAP_FRAMES / fps
+    result = {}
+    output = recording.output
+    if output is not None and output.count:
+        truth, valid = truth_at(stamps, frames, output.stamps, max_gap)
+        errors = 1000.0 * np.linalg.norm(output.frames - truth, axis=-1).mean(axis=-1)     # (F,)
+        steps = np.diff(np.sort(output.stamps))
+        rate = float(1.0 / np.median(steps)) if len(steps) else float('nan')
+        grid = np.maximum(np.round(steps * rate), 1.0) if len(steps) else np.zeros(0)
+        entry = {'topic': output.topic, 'frames': output.count, 'scored': int(valid.sum()),
+                 'rate_hz_stamps': rate, 'frames_missing': int((grid - 1).sum()),
+                 'duration_s': float(output.log_times[-1] - output.log_times[0]) if output.count > 1 else 0.0}
+        if valid.any():
+            scored = errors[valid]
+            entry.update({'mpjpe_mm_mean': float(scored.mean()), 'mpjpe_mm_median': float(np.median(scored)),
+                          'mpjpe_mm_p95': float(np.percentile(scored, 95)),
+                          'timeline': {'time_s': (output.stamps[valid] - stamps[0]).tolist(),
+                                       'mpjpe_mm': scored.tolist()}})
+        else:
+            entry['note'] = ('no output frame lies inside the recorded seed stream (other clock, or the '
+                             'seed was not recorded)')
+        result['stream'] = entry
+    trajectories = recording.trajectories
+    if trajectories is not None and trajectories.frames:
+        curves = []
+        for stamp, offsets, horizon in zip(trajectories.stamps, trajectories.offsets, trajectories.frames,
+                                           strict=True):
+            truth, valid = truth_at(stamps, frames, stamp + offsets, max_gap)
+            if valid.all():
+                curves.append(1000.0 * np.linalg.norm(horizon - truth, axis=-1).mean(axis=-1))
+        entry = {'topic': trajectories.topic, 'messages': len(trajectories.frames), 'scored': len(curves)}
+        if curves:
+            width = min(len(c) for c in curves)
+            curve = np.mean([c[:width] for c in curves], axis=0)
+            entry['mpjpe_curve_mm'] = curve.tolist()
+            entry['mpjpe_mm'] = metrics.at_horizons(curve, fps)
+        result['trajectory'] = entry
+    return result or None
