@@ -154,6 +154,11 @@ def write_report(results: dict, out: Path, skeleton, fps: float, example: dict |
             if 'mpjpe_mm_mean' in stream:
                 lines += ['', f'MPJPE mean {_cell(stream["mpjpe_mm_mean"])} mm, median '
                           f'{_cell(stream["mpjpe_mm_median"])} mm, p95 {_cell(stream["mpjpe_mm_p95"])} mm.']
+                if 'lag_s' in stream:
+                    lines += ['', f'It matches the real motion best {stream["lag_s"] * 1e3:.0f} ms '
+                              f'{"earlier" if stream["lag_s"] >= 0 else "later"} (median MPJPE '
+                              f'{_cell(stream["mpjpe_mm_median_at_lag"])} mm at that shift): the output '
+                              'trails the input by about that much (positive = behind).']
             else:
                 lines += ['', stream['note']]
             lines.append('')

@@ -65,7 +65,8 @@ class _Ros:
 
         self.rclpy = rclpy
         rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-        if threading.current_thread() is threading.main_thread():
+        if threading.current_thread() is threading.main_thread():   # also where a shell ignored SIGINT
+            signal.signal(signal.SIGINT, signal.default_int_handler)
             signal.signal(signal.SIGTERM, signal.default_int_handler)
         self.node = rclpy.create_node(name, parameter_overrides=[
             Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])

@@ -425,6 +425,25 @@ def score_predictions(result: Replay, recording: Recording, skeleton, fps: float
     return summary
 
 
+def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, fps: float,
+               max_lag_s: float = 1.0) -> dict:
+    """Return the shift (s) of the real motion that the output matches best, and the median error there.
+
+    lag L > 0: the output at stamp s shows best what really happened at s - L
+    (it trails the input). Searched over -max_lag_s..max_lag_s in 1/fps steps
+    by median MPJPE over the frames valid at every shift.
+    """
+    lags = np.arange(-round(max_lag_s * fps), round(max_lag_s * fps) + 1) / fps
+    truths = [truth_at(stamps, frames, output.stamps - lag, GAP_FRAMES / fps) for lag in lags]
+    valid = np.logical_and.reduce([v for _, v in truths])
+    if not valid.any():
+        return {}
+    medians = [float(np.median(1000.0 * np.linalg.norm(output.frames[valid] - t[valid], axis=-1).mean(axis=-1)))
+               for t, _ in truths]
+    best = int(np.argmin(medians))
+    return {'lag_s': float(lags[best]), 'mpjpe_mm_median_at_lag': medians[best]}
+
+
 def score_output(recording: Recording, skeleton, fps: float) -> dict | None:
     """Score the node's recorded output against the recorded seed at the output's stamps (None if absent)."""
     stamps, frames = recording.truth()
@@ -446,6 +465,7 @@ def score_output(recording: Recording, skeleton, fps: float) -> dict | None:
                           'mpjpe_mm_p95': float(np.percentile(scored, 95)),
                           'timeline': {'time_s': (output.stamps[valid] - stamps[0]).tolist(),
                                        'mpjpe_mm': scored.tolist()}})
+            entry.update(output_lag(output, stamps, frames, fps))
         else:
             entry['note'] = ('no output frame lies inside the recorded seed stream (other clock, or the '
                              'seed was not recorded)')

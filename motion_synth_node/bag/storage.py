@@ -280,6 +280,6 @@ def add_topic(writer, topic: str, msgtype: str, qos=None, msgdef: str | None = N
     """Add a connection for ``topic`` to an open writer (message definition from the typestore if known)."""
     profiles = [qos or qos_profile()]
     if msgdef is not None:
-        return writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01 or '',
+        return writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01,
                                      offered_qos_profiles=profiles)
     return writer.add_connection(topic, msgtype, typestore=typestore(), offered_qos_profiles=profiles)

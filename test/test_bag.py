@@ -1,0 +1,292 @@
+"""Bag tools offline: export clips as bags, replay and score them, and messy bags made here."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+from rosbags.rosbag2 import Reader
+
+from motion_synth_node import skeleton_messages as sm
+from motion_synth_node.bag import storage
+from motion_synth_node.bag.evaluate import evaluate_bag
+from motion_synth_node.bag.export import export_clips
+from motion_synth_node.bag.replay import read_recording
+from motion_synth_node.cli import main as cli_main
+from motion_synth_node.data import load_clips
+from motion_synth_node.data.rosbag import load_rosbag
+from motion_synth_node.synthesizer import load_synthesis_predictor
+
+START = 1000.0
+
+
+@pytest.fixture(scope='module')
+def walk():
+    return next(c for c in load_clips(['pybullet']) if c.take == '0walk_forward')
+
+
+@pytest.fixture(scope='module')
+def zero_velocity():
+    return load_synthesis_predictor('zero_velocity')
+
+
+@pytest.fixture(scope='module')
+def default_model():
+    return load_synthesis_predictor('')
+
+
+def seed_messages(clip, seconds=6.0, start=START, joints=None):
+    """(stamp s, PoseArray) of the clip continued for ``seconds`` (rosbags messages)."""
+    from motion_synth_node.bag.export import clip_frames
+
+    types = storage.bag_message_types()
+    frames = clip_frames(clip, seconds)
+    return [(start + k / clip.fps, sm.build_pose_array(types, frame[:joints], sm.seconds_to_time(types, start + k / clip.fps),
+                                                       'world'))
+            for k, frame in enumerate(frames)]
+
+
+def write_bag(path, topics, storage_name='mcap'):
+    """Write {topic: (msgtype, [(log time s, message or raw bytes)])} to a new bag."""
+    store = storage.typestore()
+    with storage.create_writer(path, storage_name) as writer:
+        for topic, (msgtype, messages) in topics.items():
+            if msgtype in store.fielddefs:
+                connection = storage.add_topic(writer, topic, msgtype)
+            else:   # a custom type: its definition by hand
+                connection = storage.add_topic(writer, topic, msgtype, msgdef='uint8[] data', rihs01='RIHS01_' + '0' * 64)
+            for seconds, message in messages:
+                raw = message if isinstance(message, bytes) else store.serialize_cdr(message, msgtype)
+                writer.write(connection, int(round(seconds * 1e9)), raw)
+    return path
+
+
+def label(text):
+    return storage.typestore().types[sm.STRING](data=text)
+
+
+# -- export ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize('storage_name', ['mcap', 'sqlite3'])
+def test_export_writes_seed_topics_at_real_timing_with_qos_and_definitions(tmp_path, walk, storage_name):
+    clips = [walk, next(c for c in load_clips(['pybullet']) if c.label == 'run')]
+    out = tmp_path / 'session.bag'
+    summary = export_clips(clips, out, storage_name, min_seconds=3.0, gap_s=2.0, start_s=START)
+    assert [text for _, text in summary.labels] == ['walk', 'run'] and summary.labels[0][0] == START
+    metadata = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert metadata['storage_identifier'] == storage_name and metadata['version'] == 9
+    topics = {t['topic_metadata']['name']: t for t in metadata['topics_with_message_count']}
+    assert set(topics) == {'/seed/pose_array', '/seed/joint_states', '/control_label'}
+    assert topics['/control_label']['message_count'] == 2
+    qos = topics['/seed/pose_array']['topic_metadata']['offered_qos_profiles'][0]
+    assert qos['reliability'] == 'reliable' and qos['depth'] == 10 and qos['durability'] == 'volatile'
+    with Reader(out) as reader:
+        connection = next(c for c in reader.connections if c.topic == '/seed/pose_array')
+        if storage_name == 'mcap':    # message definitions travel in mcap (Foxglove, ros2 bag play)
+            assert 'geometry_msgs/Pose[] poses' in connection.msgdef.data
+        times = [stamp for _, stamp, _ in reader.messages(connections=[connection])]
+    steps = np.diff(times) * 1e-9
+    assert steps.min() == pytest.approx(1 / walk.fps, abs=1e-6)          # frame timing within a clip
+    assert steps.max() == pytest.approx(2.0 + 1 / walk.fps, abs=0.05)    # the gap between the clips
+    # the same rules read it back: the bag is also training data (skeleton.json beside the data)
+    clip = load_rosbag(out, topic='/seed/joint_states')
+    assert clip.num_frames >= walk.num_frames
+    np.testing.assert_allclose(clip.positions[:walk.num_frames], walk.positions, atol=1e-5)
+
+
+def test_export_cli_filters_labels_and_refuses_an_existing_bag(tmp_path, capsys):
+    out = tmp_path / 'walk.bag'
+    assert cli_main(['bag', 'export', 'pybullet', str(out), '--label', 'walk', '--no-joint-states',
+                     '--start-time', '5']) == 0
+    assert 'labels walk' in capsys.readouterr().out
+    with storage.open_bag(out) as bag:
+        assert set(bag.topics) == {'/seed/pose_array', '/control_label'} and not bag.problems
+    assert cli_main(['bag', 'export', 'pybullet', str(out), '--label', 'walk']) == 1
+    assert 'exists already' in capsys.readouterr().err
+
+
+# -- replay and scoring ------------------------------------------------------------------------------
+def test_zero_velocity_replay_scores_exactly_as_holding_the_last_frame(tmp_path, walk, zero_velocity):
+    bag = tmp_path / 'walk.bag'
+    export_clips([walk], bag, min_seconds=8.0, start_s=START, joint_states=False)
+    results = evaluate_bag(bag, zero_velocity, tmp_path / 'eval', blend_s=0.0)
+    predictions = results['predictions']
+    assert predictions['scored'] >= 5 and predictions['sources']['input'] >= 5
+    model, hold = predictions['model'], predictions['hold_last_seed']
+    for key in hold:                           # the baseline *is* holding the last seed frame
+        assert model[key] == pytest.approx(hold[key], rel=1e-6), key
+    assert 500 < model['mpjpe_mm@1000ms'] < 3000          # a walk covers about a metre a second
+    assert results['replay']['speed_vs_real_time'] > 1.0
+    for name in ('report.md', 'results.json', 'horizon_error.png', 'example.png', 'error_timeline.png'):
+        assert (tmp_path / 'eval' / name).is_file(), name
+    assert json.loads((tmp_path / 'eval' / 'results.json').read_text())['predictions']['scored'] == \
+        predictions['scored']
+
+
+def test_default_model_replay_is_deterministic_and_beats_standing_still(tmp_path, walk, default_model):
+    bag = tmp_path / 'walk.bag'
+    export_clips([walk], bag, min_seconds=8.0, start_s=START, joint_states=False)
+    first = evaluate_bag(bag, default_model, tmp_path / 'a')['predictions']
+    second = evaluate_bag(bag, default_model, tmp_path / 'b')['predictions']
+    assert first['model'] == second['model']
+    assert first['model']['mpjpe_mm@1000ms'] < 0.5 * first['hold_last_seed']['mpjpe_mm@1000ms']
+    report = (tmp_path / 'a' / 'report.md').read_text()
+    assert '| MPJPE 1000 ms (mm) |' in report and 'hold last seed frame' in report
+
+
+def test_recorded_output_and_trajectory_are_scored_at_their_stamps(tmp_path, walk, zero_velocity):
+    seeds = seed_messages(walk, 6.0)
+    types = storage.bag_message_types()
+    names = sm.joint_state_names(walk.skeleton)
+    shift = np.array([0.0, 0.1, 0.0])             # the "node" output is 100 mm off sideways
+    outputs, trajectories = [], []
+    for k, (seconds, message) in enumerate(seeds[:-30]):
+        if k >= 6:                                 # ... and 200 ms behind: the frame of 6 frames ago
+            frame = sm.pose_array_to_positions(seeds[k - 6][1], walk.skeleton.num_joints) + shift
+            outputs.append((seconds + 0.01, sm.build_joint_state(types, frame, names, message.header.stamp,
+                                                                 'world')))
+        if k % 30 == 0:
+            horizon = np.stack([sm.pose_array_to_positions(m, None) for _, m in seeds[k:k + 30]]) + 2 * shift
+            trajectories.append((seconds, sm.build_trajectory(types, horizon, names, walk.fps, message.header.stamp,
+                                                              'world')))
+    bag = write_bag(tmp_path / 'robot.bag', {
+        '/robot/seed/pose_array': (sm.POSE_ARRAY, seeds),
+        '/robot/synthesized/joint_states': (sm.JOINT_STATE, outputs),
+        '/robot/synthesized/trajectory': (sm.JOINT_TRAJECTORY, trajectories),
+        '/robot/control_label': (sm.STRING, [(START, label('walk'))])})
+    results = evaluate_bag(bag, zero_velocity, tmp_path / 'eval')
+    stream = results['recorded_output']['stream']
+    assert stream['topic'] == '/robot/synthesized/joint_states' and stream['scored'] == len(outputs)
+    assert stream['mpjpe_mm_mean'] > 150.0                          # 100 mm off, and a walk of 200 ms behind
+    assert stream['lag_s'] == pytest.approx(0.2, abs=1e-6)
+    assert stream['mpjpe_mm_median_at_lag'] == pytest.approx(100.0, abs=1e-3)
+    assert stream['rate_hz_stamps'] == pytest.approx(walk.fps, rel=1e-3)
+    trajectory = results['recorded_output']['trajectory']
+    assert trajectory['scored'] == len(trajectories)
+    assert trajectory['mpjpe_mm'][1000] == pytest.approx(200.0, abs=1e-3)
+    assert results['topics']['/robot/control_label']['use'] == 'control_label'
+    assert "## The node's recorded output" in (tmp_path / 'eval' / 'report.md').read_text()
+
+
+# -- messy bags --------------------------------------------------------------------------------------
+def test_missing_seed_topic_is_a_clear_message_not_a_crash(tmp_path, zero_velocity):
+    bag = write_bag(tmp_path / 'labels_only', {'/control_label': (sm.STRING, [(START, label('run'))])})
+    results = evaluate_bag(bag, zero_velocity, tmp_path / 'eval')
+    assert 'no usable seed stream: nothing to replay, no ground truth' in results['problems']
+    assert 'predictions' not in results and (tmp_path / 'eval' / 'report.md').is_file()
+
+
+def test_extra_topics_unknown_types_and_another_skeleton_are_reported(tmp_path, walk, zero_velocity):
+    seeds = seed_messages(walk, 4.0)
+    short = seed_messages(walk, 4.0, joints=10)                  # a 10-joint skeleton on the PoseArray topic
+    types = storage.bag_message_types()
+    names = sm.joint_state_names(walk.skeleton)
+    states = [(t, sm.build_joint_state(types, sm.pose_array_to_positions(m, None), names, m.header.stamp, 'world'))
+              for t, m in seeds]
+    blob = bytes(storage.typestore().serialize_cdr(label('x'), sm.STRING))   # any bytes: the type is unknown
+    bag = write_bag(tmp_path / 'messy', {
+        '/seed/pose_array': (sm.POSE_ARRAY, short),
+        '/seed/joint_states': (sm.JOINT_STATE, states),
+        '/camera/blob': ('my_pkg/msg/Blob', [(START, blob)]),
+        '/tf_like': (sm.STRING, [(START, label('hello'))])})
+    results = evaluate_bag(bag, zero_velocity, tmp_path / 'eval')
+    problems = '\n'.join(results['problems'])
+    assert '/seed/pose_array: none of 120 messages usable (120 joint_count)' in problems
+    assert 'PoseArray has 10 poses; the model expects 15 joints' in problems
+    assert '/camera/blob: message type my_pkg/msg/Blob unknown' in problems
+    assert results['seed']['topic'] == '/seed/joint_states'            # fell back to the JointState seed
+    assert results['topics']['/tf_like']['use'] == 'not used (extra topic)'
+    assert results['predictions']['scored'] >= 1
+
+
+def test_reordered_duplicated_stamps_gaps_and_nan_are_counted_and_scored_around(tmp_path, walk, zero_velocity):
+    seeds = seed_messages(walk, 10.0)
+    messy = list(seeds)
+    messy[40], messy[41] = (messy[40][0], seeds[41][1]), (messy[41][0], seeds[40][1])   # stamps reordered
+    messy.insert(60, (messy[60][0], seeds[59][1]))                                        # a stamp repeated
+    nan = sm.build_pose_array(storage.bag_message_types(), np.full((15, 3), np.nan), seeds[100][1].header.stamp,
+                              'world')
+    messy[100] = (messy[100][0], nan)
+    messy = messy[:150] + messy[200:]                                                     # a 1.7 s gap
+    bag = write_bag(tmp_path / 'messy_stamps', {'/seed/pose_array': (sm.POSE_ARRAY, messy)}, 'sqlite3')
+    results = evaluate_bag(bag, zero_velocity, tmp_path / 'eval')
+    seed = results['seed']
+    assert seed['dropped'] == {'not_finite': 1}
+    assert seed['stamps_out_of_order'] == 1 and seed['stamps_repeated'] == 1 and seed['gaps_over_0.1s'] == 1
+    assert results['replay']['rejected_by_synthesizer'] == {'stamp_backwards': 2}
+    assert results['replay']['seed_restarts'] >= 1
+    predictions = results['predictions']
+    assert predictions['scored'] >= 3
+    assert predictions['not_scored']['future not covered by the recording (its end or a gap)'] >= 1
+
+
+def _long_bag(tmp_path, walk, storage_name):
+    return export_clips([walk], tmp_path / f'long_{storage_name}', storage_name, min_seconds=80.0,
+                        start_s=START, joint_states=False).path
+
+
+def test_killed_mcap_recording_without_metadata_or_footer_is_read_up_to_the_cut(tmp_path, walk, zero_velocity):
+    bag = _long_bag(tmp_path, walk, 'mcap')                         # 2400 frames: several mcap chunks
+    (bag / 'metadata.yaml').unlink()                                 # rosbag2 writes it on close only
+    data_file = next(bag.glob('*.mcap'))
+    data = data_file.read_bytes()
+    data_file.write_bytes(data[:int(len(data) * 0.7)])               # no summary, no footer, a chunk cut
+    with storage.open_bag(bag) as opened:
+        problems = '\n'.join(opened.problems)
+        assert 'no metadata.yaml' in problems and 'no summary/footer' in problems
+        count = sum(1 for _ in opened.messages())
+    assert 0.3 * 2400 < count < 0.7 * 2400
+    results = evaluate_bag(bag, zero_velocity, tmp_path / 'eval')
+    assert results['predictions']['scored'] >= 10
+    assert any('no summary/footer' in line for line in results['problems'])
+
+
+def test_sqlite3_recording_without_metadata_or_truncated_is_read_as_far_as_it_goes(tmp_path, walk,
+                                                                                   zero_velocity):
+    bag = _long_bag(tmp_path, walk, 'sqlite3')
+    (bag / 'metadata.yaml').unlink()
+    results = evaluate_bag(bag, zero_velocity, tmp_path / 'eval')
+    assert any('no metadata.yaml' in line for line in results['problems'])
+    assert results['seed']['frames'] == 2400
+    damaged = tmp_path / 'damaged'
+    shutil.copytree(bag, damaged)
+    db = next(damaged.glob('*.db3'))
+    db.write_bytes(db.read_bytes()[:int(db.stat().st_size * 0.6)])
+    try:
+        results = evaluate_bag(damaged, zero_velocity, tmp_path / 'eval_damaged')
+    except storage.BagError as error:                                   # nothing salvageable: said so
+        assert damaged.name in str(error) and '.db3' in str(error)
+    else:
+        assert results['problems'] and results.get('seed', {}).get('frames', 0) < 2400
+
+
+def test_broken_metadata_falls_back_to_the_storage_file_and_garbage_is_refused(tmp_path, walk):
+    bag = export_clips([walk], tmp_path / 'walk', start_s=START, joint_states=False).path
+    (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9')
+    with storage.open_bag(bag) as opened:
+        assert 'metadata.yaml unusable' in opened.problems[0]
+        assert opened.topics['/seed/pose_array'].count == int(np.ceil(6.0 * walk.fps))   # 6 s by default
+    garbage = tmp_path / 'garbage'
+    garbage.mkdir()
+    (garbage / 'garbage.mcap').write_bytes(b'not an mcap at all')
+    with pytest.raises(storage.BagError, match='garbage: nothing readable: .*garbage.mcap: unreadable .*bad magic'):
+        storage.open_bag(garbage)
+    with pytest.raises(storage.BagError, match='not a rosbag2 bag'):
+        storage.open_bag(tmp_path)
+
+
+def test_eval_cli_on_a_bag_without_seeds_says_so(tmp_path, capsys):
+    bag = write_bag(tmp_path / 'labels_only', {'/control_label': (sm.STRING, [(START, label('run'))])})
+    assert cli_main(['bag', 'eval', str(bag), '--checkpoint', 'zero_velocity', '--out', str(tmp_path / 'e')]) == 0
+    assert 'warning: no usable seed stream' in capsys.readouterr().out
+    assert cli_main(['bag', 'eval', str(tmp_path / 'nope'), '--checkpoint', 'zero_velocity']) == 1
+    assert 'no such bag' in capsys.readouterr().err
+
+
+def test_read_recording_picks_the_seed_by_namespace(tmp_path, walk, zero_velocity):
+    seeds = seed_messages(walk, 3.0)
+    bag = write_bag(tmp_path / 'two', {'/alice/seed/pose_array': (sm.POSE_ARRAY, seeds),
+                                       '/bob/seed/pose_array': (sm.POSE_ARRAY, seeds[:10])})
+    recording = read_recording(bag, zero_velocity.skeleton, seed_topic='/bob/seed/pose_array')
+    assert recording.seed.topic == '/bob/seed/pose_array' and recording.seed.count == 10
+    with pytest.raises(storage.BagError, match="no PoseArray or JointState topic '/carol/seed/pose_array'"):
+        read_recording(bag, zero_velocity.skeleton, seed_topic='/carol/seed/pose_array')
