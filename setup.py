@@ -47,7 +47,7 @@ setup(
         # Executables where `ros2 run` and launch_ros look: lib/<package>/ under
         # the prefix. colcon also writes the console scripts there (setup.cfg);
         # a pip install into a venv gets these interpreter-locating wrappers.
-        ('lib/' + PACKAGE, ['scripts/motion_synth_node', 'scripts/seed_publisher']),
+        ('lib/' + PACKAGE, ['scripts/motion_synth_node', 'scripts/seed_publisher', 'scripts/motion-synth']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -36,6 +36,9 @@ def build_parser():
 def main(argv=None):
     """Run ``motion-synth``; return the process exit code."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if '--ros-args' in argv:          # launch_ros appends ROS arguments; rclpy reads them from sys.argv
+        argv = argv[:argv.index('--ros-args')]
     args = parser.parse_args(argv)
     if not getattr(args, 'func', None):
         parser.print_help()

@@ -119,7 +119,8 @@ def pose_array_to_positions(message, num_joints: int, finite: bool = False) -> n
     if count > MAX_JOINTS:
         raise MessageError('joint_count', f'PoseArray has {count} poses: absurd size')
     if num_joints is not None and count != num_joints:
-        raise MessageError('joint_count', f'PoseArray has {count} poses; the model expects {num_joints} joints')
+        raise MessageError('joint_count',
+                           f'PoseArray has {count} poses; the model expects {num_joints} joints')
     positions = np.array([(pose.position.x, pose.position.y, pose.position.z) for pose in message.poses],
                          dtype=np.float64)
     return _finite(positions, 'PoseArray') if finite else positions
@@ -151,7 +152,8 @@ def joint_state_to_positions(message, skeleton, finite: bool = False) -> np.ndar
         present = set(names)
         missing = [name for name in expected if name not in present]
         shown = ', '.join(missing[:5]) + (' ...' if len(missing) > 5 else '')
-        raise MessageError('joint_names', f'JointState lacks {len(missing)} of {len(expected)} names ({shown})')
+        raise MessageError('joint_names',
+                           f'JointState lacks {len(missing)} of {len(expected)} names ({shown})')
     if names == expected:
         ordered = values
     else:
@@ -221,7 +223,8 @@ class MessageTypes:
     @classmethod
     def from_lookup(cls, lookup: Callable[[str], Callable], float_array: Callable = _array_d) -> MessageTypes:
         """Build the set from ``lookup('geometry_msgs/msg/PoseArray')`` -> constructor."""
-        return cls(time=lookup('builtin_interfaces/msg/Time'), duration=lookup('builtin_interfaces/msg/Duration'),
+        return cls(time=lookup('builtin_interfaces/msg/Time'),
+                   duration=lookup('builtin_interfaces/msg/Duration'),
                    header=lookup('std_msgs/msg/Header'), point=lookup('geometry_msgs/msg/Point'),
                    quaternion=lookup('geometry_msgs/msg/Quaternion'), pose=lookup('geometry_msgs/msg/Pose'),
                    pose_array=lookup(POSE_ARRAY), joint_state=lookup(JOINT_STATE),

@@ -41,9 +41,9 @@ def seed_messages(clip, seconds=6.0, start=START, joints=None):
 
     types = storage.bag_message_types()
     frames = clip_frames(clip, seconds)
-    return [(start + k / clip.fps, sm.build_pose_array(types, frame[:joints], sm.seconds_to_time(types, start + k / clip.fps),
-                                                       'world'))
-            for k, frame in enumerate(frames)]
+    stamps = [start + k / clip.fps for k in range(len(frames))]
+    return [(t, sm.build_pose_array(types, frame[:joints], sm.seconds_to_time(types, t), 'world'))
+            for t, frame in zip(stamps, frames, strict=True)]
 
 
 def write_bag(path, topics, storage_name='mcap'):
@@ -54,7 +54,8 @@ def write_bag(path, topics, storage_name='mcap'):
             if msgtype in store.fielddefs:
                 connection = storage.add_topic(writer, topic, msgtype)
             else:   # a custom type: its definition by hand
-                connection = storage.add_topic(writer, topic, msgtype, msgdef='uint8[] data', rihs01='RIHS01_' + '0' * 64)
+                connection = storage.add_topic(writer, topic, msgtype, msgdef='uint8[] data',
+                                               rihs01='RIHS01_' + '0' * 64)
             for seconds, message in messages:
                 raw = message if isinstance(message, bytes) else store.serialize_cdr(message, msgtype)
                 writer.write(connection, int(round(seconds * 1e9)), raw)
@@ -146,8 +147,8 @@ def test_recorded_output_and_trajectory_are_scored_at_their_stamps(tmp_path, wal
                                                                  'world')))
         if k % 30 == 0:
             horizon = np.stack([sm.pose_array_to_positions(m, None) for _, m in seeds[k:k + 30]]) + 2 * shift
-            trajectories.append((seconds, sm.build_trajectory(types, horizon, names, walk.fps, message.header.stamp,
-                                                              'world')))
+            trajectories.append((seconds, sm.build_trajectory(types, horizon, names, walk.fps,
+                                                              message.header.stamp, 'world')))
     bag = write_bag(tmp_path / 'robot.bag', {
         '/robot/seed/pose_array': (sm.POSE_ARRAY, seeds),
         '/robot/synthesized/joint_states': (sm.JOINT_STATE, outputs),
@@ -180,8 +181,8 @@ def test_extra_topics_unknown_types_and_another_skeleton_are_reported(tmp_path, 
     short = seed_messages(walk, 4.0, joints=10)                  # a 10-joint skeleton on the PoseArray topic
     types = storage.bag_message_types()
     names = sm.joint_state_names(walk.skeleton)
-    states = [(t, sm.build_joint_state(types, sm.pose_array_to_positions(m, None), names, m.header.stamp, 'world'))
-              for t, m in seeds]
+    states = [(t, sm.build_joint_state(types, sm.pose_array_to_positions(m, None), names, m.header.stamp,
+                                       'world')) for t, m in seeds]
     blob = bytes(storage.typestore().serialize_cdr(label('x'), sm.STRING))   # any bytes: the type is unknown
     bag = write_bag(tmp_path / 'messy', {
         '/seed/pose_array': (sm.POSE_ARRAY, short),
@@ -198,13 +199,14 @@ def test_extra_topics_unknown_types_and_another_skeleton_are_reported(tmp_path, 
     assert results['predictions']['scored'] >= 1
 
 
-def test_reordered_duplicated_stamps_gaps_and_nan_are_counted_and_scored_around(tmp_path, walk, zero_velocity):
+def test_reordered_duplicated_stamps_gaps_and_nan_are_counted_and_scored_around(tmp_path, walk,
+                                                                                 zero_velocity):
     seeds = seed_messages(walk, 10.0)
     messy = list(seeds)
     messy[40], messy[41] = (messy[40][0], seeds[41][1]), (messy[41][0], seeds[40][1])   # stamps reordered
     messy.insert(60, (messy[60][0], seeds[59][1]))                                        # a stamp repeated
-    nan = sm.build_pose_array(storage.bag_message_types(), np.full((15, 3), np.nan), seeds[100][1].header.stamp,
-                              'world')
+    nan = sm.build_pose_array(storage.bag_message_types(), np.full((15, 3), np.nan),
+                              seeds[100][1].header.stamp, 'world')
     messy[100] = (messy[100][0], nan)
     messy = messy[:150] + messy[200:]                                                     # a 1.7 s gap
     bag = write_bag(tmp_path / 'messy_stamps', {'/seed/pose_array': (sm.POSE_ARRAY, messy)}, 'sqlite3')
@@ -224,7 +226,8 @@ def _long_bag(tmp_path, walk, storage_name):
                         start_s=START, joint_states=False).path
 
 
-def test_killed_mcap_recording_without_metadata_or_footer_is_read_up_to_the_cut(tmp_path, walk, zero_velocity):
+def test_killed_mcap_recording_without_metadata_or_footer_is_read_up_to_the_cut(tmp_path, walk,
+                                                                                  zero_velocity):
     bag = _long_bag(tmp_path, walk, 'mcap')                         # 2400 frames: several mcap chunks
     (bag / 'metadata.yaml').unlink()                                 # rosbag2 writes it on close only
     data_file = next(bag.glob('*.mcap'))
@@ -268,7 +271,8 @@ def test_broken_metadata_falls_back_to_the_storage_file_and_garbage_is_refused(t
     garbage = tmp_path / 'garbage'
     garbage.mkdir()
     (garbage / 'garbage.mcap').write_bytes(b'not an mcap at all')
-    with pytest.raises(storage.BagError, match='garbage: nothing readable: .*garbage.mcap: unreadable .*bad magic'):
+    with pytest.raises(storage.BagError,
+                       match='garbage: nothing readable: .*garbage.mcap: unreadable .*bad magic'):
         storage.open_bag(garbage)
     with pytest.raises(storage.BagError, match='not a rosbag2 bag'):
         storage.open_bag(tmp_path)
@@ -276,7 +280,8 @@ def test_broken_metadata_falls_back_to_the_storage_file_and_garbage_is_refused(t
 
 def test_eval_cli_on_a_bag_without_seeds_says_so(tmp_path, capsys):
     bag = write_bag(tmp_path / 'labels_only', {'/control_label': (sm.STRING, [(START, label('run'))])})
-    assert cli_main(['bag', 'eval', str(bag), '--checkpoint', 'zero_velocity', '--out', str(tmp_path / 'e')]) == 0
+    out = str(tmp_path / 'e')
+    assert cli_main(['bag', 'eval', str(bag), '--checkpoint', 'zero_velocity', '--out', out]) == 0
     assert 'warning: no usable seed stream' in capsys.readouterr().out
     assert cli_main(['bag', 'eval', str(tmp_path / 'nope'), '--checkpoint', 'zero_velocity']) == 1
     assert 'no such bag' in capsys.readouterr().err

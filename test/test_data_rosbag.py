@@ -87,7 +87,8 @@ def test_bad_bags_name_the_bag_and_problem(tmp_path, walk):
     with pytest.raises(MotionDataError, match='short_poses: no skeleton description'):
         load_rosbag(bag)
     _skeleton_json(bag, walk, fps=30)
-    with pytest.raises(MotionDataError, match='short_poses: message 0 of /pose: PoseArray has 10 poses; the model expects 15'):
+    with pytest.raises(MotionDataError,
+                       match='short_poses: message 0 of /pose: PoseArray has 10 poses; the model expects 15'):
         load_rosbag(bag)
     with pytest.raises(MotionDataError, match="no PoseArray or JointState topic '/other'"):
         load_rosbag(bag, topic='/other')
@@ -97,7 +98,8 @@ def test_bad_bags_name_the_bag_and_problem(tmp_path, walk):
     state = _joint_state(walk.positions[0], 1.0, ['tail'] + list(walk.skeleton.joint_names[1:]))
     _write_bag(odd, '/js', 'sensor_msgs/msg/JointState', [state])
     _skeleton_json(odd, walk, fps=30)
-    with pytest.raises(MotionDataError, match=r"odd_names: message 0 of /js: JointState has unknown names \(tail/x"):
+    with pytest.raises(MotionDataError,
+                       match=r'odd_names: message 0 of /js: JointState has unknown names \(tail/x'):
         load_rosbag(odd)
     nan = tmp_path / 'nan_bag'
     frames = walk.positions[:3].copy()

@@ -27,6 +27,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from launch import LaunchDescription  # noqa: E402
+from motion_synth_node.skeleton_messages import stamp_to_seconds  # noqa: E402
 
 LAUNCH_FILE = Path(__file__).resolve().parents[1] / 'launch' / 'motion_synth.launch.py'
 NAMESPACE = 'launch_test'
@@ -101,7 +102,7 @@ class TestMotionSynthLaunch(unittest.TestCase):
         frames = received['synthesized/pose_array']
         self.assertGreaterEqual(len(frames), 0.8 * FPS * seconds)
         self.assertLessEqual(len(frames), 1.2 * FPS * seconds + 2)
-        stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in frames]
+        stamps = [stamp_to_seconds(m.header.stamp) for _, m in frames]
         np.testing.assert_allclose(np.diff(stamps), 1.0 / FPS, atol=2e-6)
         joints = len(frames[0][1].poses)
         self.assertGreater(joints, 1)

@@ -73,7 +73,7 @@ def test_trajectory_has_one_point_per_frame_with_time_and_velocity():
     assert message.joint_names == names and len(message.points) == 30
     assert message.header.frame_id == 'world'
     last = message.points[-1].time_from_start
-    assert last.sec + last.nanosec * 1e-9 == pytest.approx(29 / 30)
+    assert ros_convert.time_to_seconds(last) == pytest.approx(29 / 30)
     assert message.points[3].velocities[0] == pytest.approx(3.0)
     assert message.points[3].velocities[1] == pytest.approx(0.0)
     np.testing.assert_allclose(ros_convert.trajectory_to_frames(message, SKELETON), frames)

@@ -17,6 +17,7 @@ IMPORT_TO_DEPENDENCY = {
     'lifecycle_msgs': 'lifecycle_msgs',
     'builtin_interfaces': 'builtin_interfaces',
     'rcl_interfaces': 'rcl_interfaces',
+    'rosgraph_msgs': 'rosgraph_msgs',
     'ament_index_python': 'ament_index_python',
     'launch': 'launch',
     'launch_ros': 'launch_ros',

@@ -25,7 +25,8 @@ def register(subparsers):
     export.add_argument('--label', action='append', default=[], metavar='LABEL',
                         help='only clips with this label (repeatable)')
     export.add_argument('--min-seconds', type=float, default=6.0,
-                        help='cyclic clips are continued (travel carried on) to at least this long (default 6)')
+                        help='cyclic clips are continued (travel carried on) to at least this long '
+                             '(default 6)')
     export.add_argument('--gap', type=float, default=2.0, help='seconds of silence between clips (default 2)')
     export.add_argument('--start-time', type=float, help='stamp of the first frame, s since the epoch '
                                                         '(default: now)')
@@ -105,7 +106,8 @@ def run_export(args) -> int:
                            gap_s=args.gap, start_s=args.start_time, namespace=args.namespace,
                            frame_id=args.frame_id, overwrite=args.overwrite)
     print(f'wrote {summary.path} ({summary.storage}): {summary.clips} clips, {summary.frames} frames, '
-          f'{summary.end_s - summary.start_s:.1f} s, labels {" -> ".join(label for _, label in summary.labels)}')
+          f'{summary.end_s - summary.start_s:.1f} s, '
+          f'labels {" -> ".join(label for _, label in summary.labels)}')
     return 0
 
 

@@ -55,7 +55,8 @@ def evaluate_bag(bag, predictor, out, stride_s: float | None = None, seed_topic:
         started = time.perf_counter()
         replayed = replay(recording, predictor, stride_s=stride_s, random_seed=random_seed, blend_s=blend_s)
         replay_s = time.perf_counter() - started
-        results['replay'] = {'stride_s': replayed.stride_s, 'rejected_by_synthesizer': dict(replayed.rejected),
+        results['replay'] = {'stride_s': replayed.stride_s,
+                             'rejected_by_synthesizer': dict(replayed.rejected),
                              'seed_restarts': replayed.restarts, 'wall_s': replay_s, 'read_s': read_s,
                              'speed_vs_real_time': span / replay_s if replay_s > 0 else None,
                              'random_seed': random_seed, 'blend_s': blend_s}
@@ -171,7 +172,8 @@ def write_report(results: dict, out: Path, skeleton, fps: float, example: dict |
     series = {}
     if predictions and predictions.get('per_prediction'):
         rows = predictions['per_prediction']
-        series['replay: prediction at 1 s'] = ([r['time_s'] for r in rows], [r['mpjpe_mm@1000ms'] for r in rows])
+        series['replay: prediction at 1 s'] = ([r['time_s'] for r in rows],
+                                               [r['mpjpe_mm@1000ms'] for r in rows])
     stream = (output or {}).get('stream') or {}
     if stream.get('timeline'):
         series['recorded output'] = (stream['timeline']['time_s'], stream['timeline']['mpjpe_mm'])

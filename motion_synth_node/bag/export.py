@@ -58,7 +58,7 @@ def _topic(namespace: str, name: str) -> str:
 def export_clips(clips, out, storage_name: str = 'mcap', pose_array: bool = True, joint_states: bool = True,
                  min_seconds: float = 6.0, gap_s: float = 2.0, start_s: float | None = None,
                  namespace: str = '', frame_id: str = 'world', overwrite: bool = False) -> ExportSummary:
-    """Write ``clips`` (one skeleton) as a bag at ``out``; see the module doc. ``start_s``: first stamp (default now)."""
+    """Write ``clips`` (one skeleton) as a bag at ``out`` (see the module doc); ``start_s``: first stamp."""
     if not clips:
         raise MotionSynthError('no clips to export')
     if not (pose_array or joint_states):
@@ -66,7 +66,8 @@ def export_clips(clips, out, storage_name: str = 'mcap', pose_array: bool = True
     skeleton = clips[0].skeleton
     for clip in clips[1:]:
         if clip.skeleton.joint_names != skeleton.joint_names:
-            raise MotionSynthError(f'{clip.source}: another skeleton than {clips[0].source}; export them apart')
+            raise MotionSynthError(f'{clip.source}: another skeleton than {clips[0].source}; '
+                                   'export them apart')
     types = storage.bag_message_types()
     store = storage.typestore()
     names = sm.joint_state_names(skeleton)

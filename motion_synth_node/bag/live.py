@@ -108,7 +108,8 @@ def play_bag(path, rate: float = 1.0, loop: bool = False, start_offset_s: float 
     ros = _Ros('motion_synth_bag_play')
     played = 0
     try:
-        publishers = {topic: ros.node.create_publisher(classes[topic], topic, qos[topic]) for topic in classes}
+        publishers = {topic: ros.node.create_publisher(classes[topic], topic, qos[topic])
+                      for topic in classes}
         clock_publisher = None
         if clock_hz:
             from rosgraph_msgs.msg import Clock
@@ -124,13 +125,14 @@ def play_bag(path, rate: float = 1.0, loop: bool = False, start_offset_s: float 
                 log(f'warning: starting without {min_subscribers} subscriber(s) on {", ".join(lonely)}')
         duration = (messages[-1][0] - first) * 1e-9
         log(f'playing {len(messages)} messages on {len(publishers)} topics, {duration:.1f} s of bag time at '
-            f'rate {rate:g}' + (f', /clock at {clock_hz:g} Hz' if clock_hz else '') + (', looping' if loop else ''))
+            f'rate {rate:g}' + (f', /clock at {clock_hz:g} Hz' if clock_hz else '')
+            + (', looping' if loop else ''))
         state = {'bag_ns': first, 'wall': time.monotonic(), 'origin': first}
         stop = threading.Event()
         clock_thread = None
         if clock_publisher is not None:
-            clock_thread = threading.Thread(target=_publish_clock, args=(clock_publisher, state, rate, clock_hz,
-                                                                         stop), daemon=True)
+            clock_thread = threading.Thread(target=_publish_clock, daemon=True,
+                                            args=(clock_publisher, state, rate, clock_hz, stop))
             clock_thread.start()
         try:
             while True:
@@ -162,7 +164,8 @@ def _publish_clock(publisher, state, rate: float, hz: float, stop: threading.Eve
 
     while not stop.is_set():
         nanoseconds = state['origin'] + int((time.monotonic() - state['wall']) * rate * 1e9)
-        publisher.publish(Clock(clock=Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)))
+        seconds, nanoseconds = divmod(nanoseconds, 1_000_000_000)
+        publisher.publish(Clock(clock=Time(sec=seconds, nanosec=nanoseconds)))
         stop.wait(1.0 / hz)
 
 
@@ -198,7 +201,8 @@ def record_bag(out, topics, storage_name: str = 'mcap', duration_s: float | None
             time.sleep(0.05)
         unknown = [t for t, m in wanted.items() if m is None]
         if unknown:
-            log(f'warning: no publisher of {", ".join(unknown)} within {discovery_timeout_s:g} s: not recorded '
+            log(f'warning: no publisher of {", ".join(unknown)} within {discovery_timeout_s:g} s: '
+                'not recorded '
                 '(give the type as TOPIC:pkg/msg/Type to record it anyway)')
         chosen = {t: m for t, m in wanted.items() if m is not None and message_class(m) is not None
                   and m in storage.typestore().fielddefs}

@@ -42,7 +42,7 @@ GAP_FRAMES = 3.0
 
 @dataclass
 class Stream:
-    """Skeleton frames of one topic: header stamps (s), log times (s), positions (F, J, 3), in recorded order."""
+    """Skeleton frames of a topic in recorded order: header stamps (s), log times (s), positions (F, J, 3)."""
 
     topic: str
     msgtype: str
@@ -59,7 +59,7 @@ class Stream:
 
 @dataclass
 class Trajectories:
-    """Recorded ``synthesized/trajectory``: per message a start stamp (s), offsets (H,) s, frames (H, J, 3)."""
+    """Recorded ``synthesized/trajectory``: per message start stamp (s), offsets (H,) s, frames (H, J, 3)."""
 
     topic: str
     stamps: list = field(default_factory=list)
@@ -333,7 +333,7 @@ def replay(recording: Recording, predictor, stride_s: float | None = None, rando
 
 # -- scoring -----------------------------------------------------------------------------------------
 def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_s: float):
-    """Return (frames (K, J, 3) interpolated at ``times``, valid (K,)): valid inside the recording, off gaps."""
+    """Return (frames (K, J, 3) interpolated at ``times``, valid (K,): inside the recording, off gaps)."""
     times = np.asarray(times, dtype=np.float64)
     if len(stamps) < 2:
         return np.zeros((len(times), *frames.shape[1:])), np.zeros(len(times), bool)
@@ -438,8 +438,8 @@ def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, fps: floa
     valid = np.logical_and.reduce([v for _, v in truths])
     if not valid.any():
         return {}
-    medians = [float(np.median(1000.0 * np.linalg.norm(output.frames[valid] - t[valid], axis=-1).mean(axis=-1)))
-               for t, _ in truths]
+    medians = [float(np.median(1000.0 * np.linalg.norm(output.frames[valid] - truth[valid], axis=-1)
+                               .mean(axis=-1))) for truth, _ in truths]
     best = int(np.argmin(medians))
     return {'lag_s': float(lags[best]), 'mpjpe_mm_median_at_lag': medians[best]}
 

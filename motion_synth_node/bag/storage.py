@@ -53,7 +53,8 @@ def bag_message_types():
     from motion_synth_node.skeleton_messages import MessageTypes
 
     types = typestore().types
-    return MessageTypes.from_lookup(types.__getitem__, float_array=lambda values: np.asarray(values, np.float64))
+    return MessageTypes.from_lookup(types.__getitem__,
+                                    float_array=lambda values: np.asarray(values, np.float64))
 
 
 @dataclass
@@ -133,7 +134,7 @@ def _name(reader) -> str:
 
 
 def is_bag(path) -> bool:
-    """Whether ``path`` looks like a rosbag2 recording (a folder with metadata.yaml or storage files, or one)."""
+    """Whether ``path`` is a rosbag2 recording: a folder with metadata.yaml or storage files, or one."""
     path = Path(path)
     if path.is_file():
         return path.suffix.lower() in STORAGE_SUFFIXES or path.name == 'metadata.yaml'
@@ -215,13 +216,14 @@ def _open_storage(file: Path, tmp):
         reader = Reader(copy)
         reader.open()
     except Exception as error:  # noqa: BLE001
-        return None, f'{file.name}: unreadable ({first}) and not recoverable ({type(error).__name__}: {error})', tmp
+        return None, (f'{file.name}: unreadable ({first}) and not recoverable '
+                      f'({type(error).__name__}: {error})'), tmp
     return reader, (f'{file.name}: no summary/footer (the recording did not close, e.g. killed): read its '
                     f'{records} complete records; anything after them is lost'), tmp
 
 
 def recover_mcap(source: Path, target: Path) -> int:
-    """Copy the complete records of a truncated mcap ``source`` to ``target`` and close it; return their count.
+    """Copy the whole records of a truncated mcap ``source`` to ``target``, close it; return their count.
 
     MCAP records are opcode (1 byte), length (uint64 LE), content. The copy
     ends after the last record that is whole, then gets a DataEnd record, a
@@ -276,7 +278,8 @@ def create_writer(path, storage: str = 'mcap', overwrite: bool = False):
     return Writer(path, version=9, storage_plugin=plugin)
 
 
-def add_topic(writer, topic: str, msgtype: str, qos=None, msgdef: str | None = None, rihs01: str | None = None):
+def add_topic(writer, topic: str, msgtype: str, qos=None, msgdef: str | None = None,
+              rihs01: str | None = None):
     """Add a connection for ``topic`` to an open writer (message definition from the typestore if known)."""
     profiles = [qos or qos_profile()]
     if msgdef is not None:

@@ -35,7 +35,6 @@ from motion_synth_node.skeleton_messages import (
 )
 
 
-
 def bag_folder(path: str | Path) -> Path | None:
     """Return the rosbag2 folder ``path`` is or belongs to (its metadata.yaml, .mcap, .db3), else None."""
     path = Path(path)

@@ -186,7 +186,8 @@ def _save(figure, path) -> Path:
     return path
 
 
-def horizon_error_figure(path, curves: dict, fps: float, title: str = 'MPJPE over the predicted horizon') -> Path:
+def horizon_error_figure(path, curves: dict, fps: float,
+                         title: str = 'MPJPE over the predicted horizon') -> Path:
     """Plot per-frame errors (mm) of predictions, frame i at (i + 1) / fps after the seed; save a PNG.
 
     ``curves``: name -> (T,) mean error per predicted frame.

@@ -1,0 +1,81 @@
+"""A bag replayed into the running node (real processes, real DDS), its output recorded and scored.
+
+``motion-synth bag play --clock`` feeds an exported walk to the installed
+``motion_synth_node`` (``use_sim_time``), ``motion-synth bag record`` writes
+seed and output topics, and ``bag eval`` scores what the node streamed.
+"""
+import os
+import sys
+import time
+
+import pytest
+import yaml
+
+from motion_synth_node.bag.evaluate import evaluate_bag
+from motion_synth_node.bag.export import export_clips
+from motion_synth_node.data import load_clips
+from motion_synth_node.ros_client import executable, start_process_group, stop_process_group
+from motion_synth_node.synthesizer import load_synthesis_predictor
+
+CHECKPOINT = os.environ.get('MOTION_SYNTH_TEST_CHECKPOINT', '')
+RECORDED = ['/seed/pose_array:geometry_msgs/msg/PoseArray', '/control_label:std_msgs/msg/String',
+            '/synthesized/pose_array:geometry_msgs/msg/PoseArray',
+            '/synthesized/trajectory:trajectory_msgs/msg/JointTrajectory']
+CLI = [sys.executable, '-m', 'motion_synth_node.cli', 'bag']
+
+
+def _wait_for_line(path, text, process, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if text in path.read_text():
+            return
+        assert process.poll() is None, path.read_text()
+        time.sleep(0.05)
+    raise AssertionError(f'no {text!r} within {timeout} s:\n{path.read_text()}')
+
+
+def test_bag_played_into_the_node_is_recorded_and_scored(tmp_path):
+    walk = next(c for c in load_clips(['pybullet']) if c.take == '0walk_forward')
+    source = export_clips([walk], tmp_path / 'walk.bag', min_seconds=8.0, start_s=1000.0,
+                          joint_states=False).path
+    node_args = ['--ros-args', '-p', 'use_sim_time:=true']
+    if CHECKPOINT:
+        node_args += ['-p', f'checkpoint:={CHECKPOINT}']
+    node = start_process_group(executable('motion_synth_node') + node_args, tmp_path / 'node.log')
+    recorder = start_process_group(CLI + ['record', str(tmp_path / 'session'), '--use-sim-time', '--topics',
+                                          *RECORDED], tmp_path / 'record.log')
+    player = None
+    try:
+        _wait_for_line(tmp_path / 'node.log', 'active: streaming', node, 60.0)
+        _wait_for_line(tmp_path / 'record.log', 'recording 4 topics', recorder, 30.0)
+        # the node and the recorder on seed/pose_array and control_label before the first message
+        player = start_process_group(CLI + ['play', str(source), '--clock', '--wait-for-subscribers', '20',
+                                            '--min-subscribers', '2'], tmp_path / 'play.log')
+        assert player.wait(60) == 0, (tmp_path / 'play.log').read_text()
+        time.sleep(0.5)
+    finally:
+        if player is not None and player.poll() is None:
+            stop_process_group(player)
+        codes = {'record': stop_process_group(recorder), 'node': stop_process_group(node)}
+    logs = '\n'.join(f'--- {name}\n' + (tmp_path / name).read_text()
+                     for name in ('play.log', 'record.log', 'node.log'))
+    assert codes == {'record': 0, 'node': 0}, logs
+    assert 'played 241 messages' in (tmp_path / 'play.log').read_text(), logs      # 240 seeds + 1 label
+    metadata = yaml.safe_load((tmp_path / 'session' / 'metadata.yaml').read_text())
+    counts = {t['topic_metadata']['name']: t['message_count']
+              for t in metadata['rosbag2_bagfile_information']['topics_with_message_count']}
+    assert counts['/seed/pose_array'] >= 200 and counts['/control_label'] == 1, (counts, logs)
+    assert counts['/synthesized/pose_array'] >= 150, (counts, logs)
+
+    predictor = load_synthesis_predictor(CHECKPOINT)
+    results = evaluate_bag(tmp_path / 'session', predictor, tmp_path / 'eval')
+    shown = yaml.safe_dump({k: v for k, v in results.items() if k != 'predictions'}) + logs
+    stream = results['recorded_output']['stream']
+    # the node ran on the bag's clock: its output stamps lie inside the recorded seed stream
+    assert stream['scored'] >= 0.8 * counts['/synthesized/pose_array'] - 40, shown
+    assert stream['rate_hz_stamps'] == pytest.approx(30.0, rel=0.01), shown
+    # it followed the walk: after the best time shift (its lag) a few hundred mm at most
+    assert 0.0 <= stream['lag_s'] <= 0.6 and stream['mpjpe_mm_median_at_lag'] < 300.0, shown
+    assert results['recorded_output']['trajectory']['scored'] >= 3, shown
+    assert results['predictions']['scored'] >= 3, shown
+    assert (tmp_path / 'eval' / 'report.md').is_file()
