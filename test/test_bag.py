@@ -116,6 +116,7 @@ def test_zero_velocity_replay_scores_exactly_as_holding_the_last_frame(tmp_path,
     for key in hold:                           # the baseline *is* holding the last seed frame
         assert model[key] == pytest.approx(hold[key], rel=1e-6), key
     assert 500 < model['mpjpe_mm@1000ms'] < 3000          # a walk covers about a metre a second
+    assert model['nearest_real_pose_mm'] < 10.0            # held real poses are (nearly) real poses
     assert results['replay']['speed_vs_real_time'] > 1.0
     for name in ('report.md', 'results.json', 'horizon_error.png', 'example.png', 'error_timeline.png'):
         assert (tmp_path / 'eval' / name).is_file(), name
@@ -130,6 +131,7 @@ def test_default_model_replay_is_deterministic_and_beats_standing_still(tmp_path
     second = evaluate_bag(bag, default_model, tmp_path / 'b')['predictions']
     assert first['model'] == second['model']
     assert first['model']['mpjpe_mm@1000ms'] < 0.5 * first['hold_last_seed']['mpjpe_mm@1000ms']
+    assert 0.0 < first['model']['nearest_real_pose_mm'] < 150.0
     report = (tmp_path / 'a' / 'report.md').read_text()
     assert '| MPJPE 1000 ms (mm) |' in report and 'hold last seed frame' in report
 
@@ -161,6 +163,7 @@ def test_recorded_output_and_trajectory_are_scored_at_their_stamps(tmp_path, wal
     assert stream['lag_s'] == pytest.approx(0.2, abs=1e-6)
     assert stream['mpjpe_mm_median_at_lag'] == pytest.approx(100.0, abs=1e-3)
     assert stream['rate_hz_stamps'] == pytest.approx(walk.fps, rel=1e-3)
+    assert stream['nearest_real_pose_mm'] < 1e-6           # real poses moved sideways are real poses
     trajectory = results['recorded_output']['trajectory']
     assert trajectory['scored'] == len(trajectories)
     assert trajectory['mpjpe_mm'][1000] == pytest.approx(200.0, abs=1e-3)

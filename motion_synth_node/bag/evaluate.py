@@ -20,6 +20,8 @@ PREDICTION_ROWS = (
     ('bone_error_pct', 'bone-length error (%)'),
     ('energy_ratio', 'motion energy / real (1 = as lively)'),
     ('npss', 'NPSS of joint angles (lower = closer spectrum)'),
+    ('nearest_real_pose_mm', 'distance to the nearest real pose of the recording, mean (mm)'),
+    ('nearest_real_pose_mm_p95', 'distance to the nearest real pose, p95 (mm)'),
 )
 
 
@@ -162,6 +164,11 @@ def write_report(results: dict, out: Path, skeleton, fps: float, example: dict |
                               'trails the input by about that much (positive = behind).']
             else:
                 lines += ['', stream['note']]
+            if 'nearest_real_pose_mm' in stream:
+                lines += ['', f'Pose realism of all {stream["frames"]} output frames (ground truth or not): '
+                          f'distance to the nearest real pose of the recording, mean '
+                          f'{_cell(stream["nearest_real_pose_mm"])} mm, p95 '
+                          f'{_cell(stream["nearest_real_pose_mm_p95"])} mm.']
             lines.append('')
         trajectory = output.get('trajectory')
         if trajectory:

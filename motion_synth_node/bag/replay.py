@@ -17,8 +17,10 @@ of bag time one horizon is generated, as the node does. Deterministic
 
 :func:`score` compares each prediction seeded from real input with the
 recorded seed stream over the predicted second (MPJPE and angle error per
-horizon, plus the rows of :data:`SCORERS`), and the recorded output with the
-recorded seed at the output's stamps.
+horizon, bone error, energy ratio, NPSS, and pose realism: the distance of
+each predicted pose to the nearest real pose of the recording, via
+``pose_match``; :data:`SCORERS` lists them), and the recorded output with the
+recorded seed at the output's stamps (plus the realism of every output frame).
 """
 from __future__ import annotations
 
@@ -81,6 +83,7 @@ class Recording:
     vectors: list[tuple[float, np.ndarray]]
     output: Stream | None = None
     trajectories: Trajectories | None = None
+    skeleton: object = None
 
     def truth(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the real motion: (stamps (F,) strictly increasing, frames (F, J, 3)) of the seed stream."""
@@ -211,7 +214,8 @@ def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
                 problems.append(f'{name}: {sum(output.dropped.values())} messages dropped '
                                 f'({_reasons(output.dropped)})')
     return Recording(path=str(path), storage=bag.storage, topics=report, problems=problems, seed=seed,
-                     labels=labels, vectors=vectors, output=output, trajectories=trajectories)
+                     labels=labels, vectors=vectors, output=output, trajectories=trajectories,
+                     skeleton=skeleton)
 
 
 def bag_types() -> set[str]:
@@ -347,39 +351,67 @@ def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_
     return values, valid
 
 
-def _mpjpe_rows(generated, truth, seeds, skeleton, fps) -> dict:
-    curve = metrics.mpjpe(generated, truth)
-    return {f'mpjpe_mm@{ms}ms': value for ms, value in metrics.at_horizons(curve, fps).items()}
+@dataclass
+class ScoreInput:
+    """What a scorer sees: N scored predictions and the recording's real poses."""
+
+    generated: np.ndarray      # (N, T_f, J, 3) predicted frames
+    truth: np.ndarray          # (N, T_f, J, 3) what really happened at their times
+    seeds: np.ndarray          # (N, T_s, J, 3) the seed windows given to the model
+    skeleton: object
+    fps: float
+    real_poses: object         # pose_match.PoseBank of every real frame of the recording (label 'recording')
 
 
-def _angle_rows(generated, truth, seeds, skeleton, fps) -> dict:
-    curve = metrics.angle_error(generated, truth, skeleton)
-    return {f'angle_error_deg@{ms}ms': value for ms, value in metrics.at_horizons(curve, fps).items()}
+def _mpjpe_rows(data: ScoreInput) -> dict:
+    curve = metrics.mpjpe(data.generated, data.truth)
+    return {f'mpjpe_mm@{ms}ms': value for ms, value in metrics.at_horizons(curve, data.fps).items()}
 
 
-def _bone_rows(generated, truth, seeds, skeleton, fps) -> dict:
-    return {'bone_error_pct': metrics.bone_length_error(generated, seeds[:, 0], skeleton)}
+def _angle_rows(data: ScoreInput) -> dict:
+    curve = metrics.angle_error(data.generated, data.truth, data.skeleton)
+    return {f'angle_error_deg@{ms}ms': value for ms, value in metrics.at_horizons(curve, data.fps).items()}
 
 
-def _energy_rows(generated, truth, seeds, skeleton, fps) -> dict:
+def _bone_rows(data: ScoreInput) -> dict:
+    return {'bone_error_pct': metrics.bone_length_error(data.generated, data.seeds[:, 0], data.skeleton)}
+
+
+def _energy_rows(data: ScoreInput) -> dict:
     try:
-        return {'energy_ratio': metrics.energy_ratio(generated, truth, fps)}
+        return {'energy_ratio': metrics.energy_ratio(data.generated, data.truth, data.fps)}
     except ValueError:          # the real motion stood still
         return {'energy_ratio': float('nan')}
 
 
-def _npss_rows(generated, truth, seeds, skeleton, fps) -> dict:
+def _npss_rows(data: ScoreInput) -> dict:
     try:
-        return {'npss': metrics.npss(metrics.joint_angles(generated, skeleton),
-                                     metrics.joint_angles(truth, skeleton))}
+        return {'npss': metrics.npss(metrics.joint_angles(data.generated, data.skeleton),
+                                     metrics.joint_angles(data.truth, data.skeleton))}
     except ValueError:
         return {'npss': float('nan')}
 
 
-#: Row makers of the prediction table, in order: (generated (N, T, J, 3), truth, seeds (N, T_s, J, 3),
-#: skeleton, fps) -> {metric key: value}. A new quantity (e.g. realism) is one more entry here and
-#: one more line in report.PREDICTION_ROWS.
-SCORERS = (_mpjpe_rows, _angle_rows, _bone_rows, _energy_rows, _npss_rows)
+def _pose_realism_rows(data: ScoreInput) -> dict:
+    distance, _ = data.real_poses.nearest(RECORDING, data.generated)
+    return {'nearest_real_pose_mm': float(distance.mean()),
+            'nearest_real_pose_mm_p95': float(np.percentile(distance, 95))}
+
+
+#: Row makers of the prediction table, in order: ScoreInput -> {metric key: value}. A new quantity is
+#: one more entry here and one more line in evaluate.PREDICTION_ROWS.
+SCORERS = (_mpjpe_rows, _angle_rows, _bone_rows, _energy_rows, _npss_rows, _pose_realism_rows)
+#: the scorers that also make sense for the hold-last-frame baseline (it is made of real poses)
+BASELINE_SCORERS = (_mpjpe_rows, _angle_rows)
+RECORDING = 'recording'
+
+
+def real_pose_bank(recording: Recording, fps: float):
+    """Return a pose_match.PoseBank of every real frame of the recording (its seed stream), mirrored too."""
+    from motion_synth_node.pose_match import PoseBank
+
+    _, frames = recording.truth()
+    return PoseBank.from_sequences(recording.skeleton, fps, {RECORDING: frames})
 
 
 def score_predictions(result: Replay, recording: Recording, skeleton, fps: float) -> dict:
@@ -410,10 +442,12 @@ def score_predictions(result: Replay, recording: Recording, skeleton, fps: float
     truth = np.stack([t for _, t in scored])
     seeds = np.stack([p.seed for p, _ in scored])
     hold = np.repeat(seeds[:, -1:], generated.shape[1], axis=1)
-    summary['model'] = {key: value for scorer in SCORERS
-                        for key, value in scorer(generated, truth, seeds, skeleton, fps).items()}
-    summary['hold_last_seed'] = {key: value for scorer in SCORERS[:2]
-                                 for key, value in scorer(hold, truth, seeds, skeleton, fps).items()}
+    bank = real_pose_bank(recording, fps)
+    model = ScoreInput(generated, truth, seeds, skeleton, fps, bank)
+    baseline = ScoreInput(hold, truth, seeds, skeleton, fps, bank)
+    summary['model'] = {key: value for scorer in SCORERS for key, value in scorer(model).items()}
+    summary['hold_last_seed'] = {key: value for scorer in BASELINE_SCORERS
+                                 for key, value in scorer(baseline).items()}
     summary['mpjpe_curve_mm'] = {'model': metrics.mpjpe(generated, truth).tolist(),
                                  'hold_last_seed': metrics.mpjpe(hold, truth).tolist()}
     summary['per_prediction'] = [
@@ -469,6 +503,10 @@ def score_output(recording: Recording, skeleton, fps: float) -> dict | None:
         else:
             entry['note'] = ('no output frame lies inside the recorded seed stream (other clock, or the '
                              'seed was not recorded)')
+        if len(frames) > 1:      # realism of every output frame, where there is ground truth or not
+            distance, _ = real_pose_bank(recording, fps).nearest(RECORDING, output.frames)
+            entry.update({'nearest_real_pose_mm': float(distance.mean()),
+                          'nearest_real_pose_mm_p95': float(np.percentile(distance, 95))})
         result['stream'] = entry
     trajectories = recording.trajectories
     if trajectories is not None and trajectories.frames:
