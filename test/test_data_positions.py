@@ -8,6 +8,7 @@ from motion_synth_node.data import load_clips
 from motion_synth_node.data.positions import load_positions, save_positions
 from motion_synth_node.data.prepared import prepare_dataset
 from motion_synth_node.errors import MotionDataError
+from motion_synth_node.skeleton_messages import coordinate_names
 
 
 @pytest.fixture(scope='module')
@@ -70,7 +71,7 @@ BAD_CSV = {
     'words.csv': None,
     'bad_column.csv': ('pelvis.x\n0\n', 'not <joint>/x'),
 }
-FULL_HEADER = ','.join(f'{j}/{a}' for j in ('pelvis', 'head', 'l_hip', 'r_hip') for a in 'xyz')
+FULL_HEADER = ','.join(coordinate_names(['pelvis', 'head', 'l_hip', 'r_hip']))
 
 
 @pytest.mark.parametrize('name', sorted(BAD_CSV))

@@ -6,6 +6,8 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from motion_synth_node import skeleton_messages as sm
+from motion_synth_node.bag.storage import bag_message_types
 from motion_synth_node.data import load_clips
 from motion_synth_node.data.rosbag import load_rosbag
 from motion_synth_node.errors import MotionDataError
@@ -18,28 +20,16 @@ def walk():
     return next(c for c in load_clips(['pybullet']) if c.take == '0walk_forward')
 
 
-def _stamp(seconds):
-    Time = STORE.types['builtin_interfaces/msg/Time']
-    return Time(sec=int(seconds), nanosec=int(round((seconds - int(seconds)) * 1e9)))
+TYPES = bag_message_types()
 
 
 def _pose_array(frame, seconds):
-    types = STORE.types
-    Header, Pose = types['std_msgs/msg/Header'], types['geometry_msgs/msg/Pose']
-    Point, Quaternion = types['geometry_msgs/msg/Point'], types['geometry_msgs/msg/Quaternion']
-    identity = Quaternion(x=0, y=0, z=0, w=1)
-    poses = [Pose(position=Point(x=float(x), y=float(y), z=float(z)), orientation=identity)
-             for x, y, z in frame]
-    return types['geometry_msgs/msg/PoseArray'](header=Header(stamp=_stamp(seconds), frame_id='world'),
-                                                poses=poses)
+    return sm.build_pose_array(TYPES, frame, sm.seconds_to_time(TYPES, seconds), 'world')
 
 
 def _joint_state(frame, seconds, names):
-    types = STORE.types
-    return types['sensor_msgs/msg/JointState'](
-        header=types['std_msgs/msg/Header'](stamp=_stamp(seconds), frame_id='world'),
-        name=[f'{n}/{a}' for n in names for a in 'xyz'], position=np.asarray(frame, np.float64).reshape(-1),
-        velocity=np.zeros(0), effort=np.zeros(0))
+    return sm.build_joint_state(TYPES, frame, sm.coordinate_names(names), sm.seconds_to_time(TYPES, seconds),
+                                'world')
 
 
 def _write_bag(folder, topic, msgtype, messages, storage=StoragePlugin.SQLITE3):
@@ -112,3 +102,15 @@ def test_bad_bags_name_the_bag_and_problem(tmp_path, walk):
     (nan / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9')
     with pytest.raises(MotionDataError, match='nan_bag: cannot read the bag'):
         load_rosbag(nan)
+
+
+def test_duplicate_joint_state_names_are_refused_not_overwritten(tmp_path, walk):
+    """The node's rule (duplicates refused) applies to bags too; they used to overwrite silently."""
+    names = sm.coordinate_names(walk.skeleton.joint_names)
+    names[3] = names[0]                                   # chest/x repeats pelvis/x
+    state = sm.build_joint_state(TYPES, walk.positions[0], names, sm.seconds_to_time(TYPES, 1.0), 'world')
+    bag = tmp_path / 'dupes'
+    _write_bag(bag, '/js', 'sensor_msgs/msg/JointState', [state])
+    _skeleton_json(bag, walk, fps=30)
+    with pytest.raises(MotionDataError, match='dupes: message 0 of /js: JointState has duplicate names'):
+        load_rosbag(bag)
