@@ -85,11 +85,11 @@ def test_play_options_and_record_by_discovered_type(tmp_path):
     """--topics, --start-offset and --rate shape what is played; record finds the type on the graph."""
     walk = next(c for c in load_clips(['pybullet']) if c.take == '0walk_forward')
     source = export_clips([walk], tmp_path / 'walk.bag', min_seconds=6.0, start_s=1000.0).path   # 180 frames
-    player = start_process_group(CLI + ['play', str(source), '--topics', '/seed/joint_states', '--start-offset',
-                                        '2', '--rate', '4', '--loop'], tmp_path / 'play.log')
-    recorder = start_process_group(CLI + ['record', str(tmp_path / 'out'), '--storage', 'sqlite3', '--topics',
-                                          '/seed/joint_states', '/seed/pose_array', '--discovery-timeout', '3',
-                                          '--duration', '6'], tmp_path / 'record.log')
+    player = start_process_group(CLI + ['play', str(source), '--topics', '/seed/joint_states',
+                                        '--start-offset', '2', '--rate', '4', '--loop'], tmp_path / 'play.log')
+    recorder = start_process_group(CLI + ['record', str(tmp_path / 'out'), '--storage', 'sqlite3',
+                                          '--topics', '/seed/joint_states', '/seed/pose_array',
+                                          '--discovery-timeout', '3', '--duration', '6'], tmp_path / 'record.log')
     try:
         assert recorder.wait(30) == 0, (tmp_path / 'record.log').read_text()
     finally:
@@ -102,7 +102,7 @@ def test_play_options_and_record_by_discovered_type(tmp_path):
     (topic,) = recording['topics_with_message_count']
     assert topic['topic_metadata']['name'] == '/seed/joint_states'
     assert topic['topic_metadata']['type'] == 'sensor_msgs/msg/JointState'
-    # played at 4 x 30 Hz (120 messages per second of wall time), looping past the bag's 4 s after the offset
+    # played at 4 x 30 Hz (120 messages per wall second), looping past the bag's 4 s after the offset
     seconds = recording['duration']['nanoseconds'] * 1e-9
     assert 4.5 <= seconds <= 6.5, log
     assert topic['message_count'] / seconds == pytest.approx(120.0, rel=0.15), log
