@@ -85,11 +85,12 @@ def test_play_options_and_record_by_discovered_type(tmp_path):
     """--topics, --start-offset and --rate shape what is played; record finds the type on the graph."""
     walk = next(c for c in load_clips(['pybullet']) if c.take == '0walk_forward')
     source = export_clips([walk], tmp_path / 'walk.bag', min_seconds=6.0, start_s=1000.0).path   # 180 frames
-    player = start_process_group(CLI + ['play', str(source), '--topics', '/seed/joint_states',
-                                        '--start-offset', '2', '--rate', '4', '--loop'], tmp_path / 'play.log')
-    recorder = start_process_group(CLI + ['record', str(tmp_path / 'out'), '--storage', 'sqlite3',
-                                          '--topics', '/seed/joint_states', '/seed/pose_array',
-                                          '--discovery-timeout', '3', '--duration', '6'], tmp_path / 'record.log')
+    play = ['play', str(source), '--topics', '/seed/joint_states', '--start-offset', '2', '--rate', '4',
+            '--loop']
+    record = ['record', str(tmp_path / 'out'), '--storage', 'sqlite3', '--topics', '/seed/joint_states',
+              '/seed/pose_array', '--discovery-timeout', '3', '--duration', '6']
+    player = start_process_group(CLI + play, tmp_path / 'play.log')
+    recorder = start_process_group(CLI + record, tmp_path / 'record.log')
     try:
         assert recorder.wait(30) == 0, (tmp_path / 'record.log').read_text()
     finally:
@@ -97,7 +98,8 @@ def test_play_options_and_record_by_discovered_type(tmp_path):
     log = (tmp_path / 'record.log').read_text() + (tmp_path / 'play.log').read_text()
     assert 'no publisher of /seed/pose_array within 3 s: not recorded' in log, log
     assert 'playing 120 messages on 1 topics, 4.0 s of bag time at rate 4, looping' in log, log
-    recording = yaml.safe_load((tmp_path / 'out' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    metadata = yaml.safe_load((tmp_path / 'out' / 'metadata.yaml').read_text())
+    recording = metadata['rosbag2_bagfile_information']
     assert recording['storage_identifier'] == 'sqlite3'
     (topic,) = recording['topics_with_message_count']
     assert topic['topic_metadata']['name'] == '/seed/joint_states'
