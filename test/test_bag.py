@@ -256,13 +256,15 @@ def test_sqlite3_recording_without_metadata_or_truncated_is_read_as_far_as_it_go
     damaged = tmp_path / 'damaged'
     shutil.copytree(bag, damaged)
     db = next(damaged.glob('*.db3'))
-    db.write_bytes(db.read_bytes()[:int(db.stat().st_size * 0.6)])
-    try:
-        results = evaluate_bag(damaged, zero_velocity, tmp_path / 'eval_damaged')
-    except storage.BagError as error:                                   # nothing salvageable: said so
-        assert damaged.name in str(error) and '.db3' in str(error)
-    else:
-        assert results['problems'] and results.get('seed', {}).get('frames', 0) < 2400
+    db.write_bytes(db.read_bytes()[:int(db.stat().st_size * 0.9)])      # cut: the last pages lost
+    results = evaluate_bag(damaged, zero_velocity, tmp_path / 'eval_damaged')
+    assert any('damaged or truncated database' in line and 'recovered its first' in line
+               for line in results['problems']), results['problems']
+    assert 0.5 * 2400 < results['seed']['frames'] < 2400 and results['predictions']['scored'] >= 10
+    db.write_bytes(db.read_bytes()[:1000])                                # not even the schema is left
+    with pytest.raises(storage.BagError,
+                       match='damaged: nothing readable: .*long_sqlite3.db3: unreadable .*not one whole page'):
+        storage.open_bag(damaged)
 
 
 def test_broken_metadata_falls_back_to_the_storage_file_and_garbage_is_refused(tmp_path, walk):

@@ -4,7 +4,7 @@
 without ``metadata.yaml`` or with a broken one (a recording killed with
 ``kill -9`` never writes it) is read from its storage files; an mcap file
 without summary and footer (the same kill) is read up to its last complete
-record; a damaged sqlite3 database up to the first unreadable row. Each such
+record; a damaged or truncated sqlite3 database up to its first unreadable row. Each such
 repair is a line in :attr:`Bag.problems`, and messages come back raw (CDR
 bytes) with their log time, so tools deserialise only what they use.
 
@@ -207,19 +207,21 @@ def _open_storage(file: Path, tmp):
         return reader, '', tmp
     except Exception as error:  # noqa: BLE001
         first = f'{type(error).__name__}: {error}'
-    if file.suffix.lower() != '.mcap':
-        return None, f'{file.name}: unreadable ({first})', tmp
     tmp = tmp or tempfile.TemporaryDirectory(prefix='motion_synth_bag_')
     copy = Path(tmp.name) / file.name
+    mcap = file.suffix.lower() == '.mcap'
     try:
-        records = recover_mcap(file, copy)
+        records = recover_mcap(file, copy) if mcap else recover_sqlite(file, copy)
         reader = Reader(copy)
         reader.open()
     except Exception as error:  # noqa: BLE001
         return None, (f'{file.name}: unreadable ({first}) and not recoverable '
                       f'({type(error).__name__}: {error})'), tmp
-    return reader, (f'{file.name}: no summary/footer (the recording did not close, e.g. killed): read its '
-                    f'{records} complete records; anything after them is lost'), tmp
+    if mcap:
+        return reader, (f'{file.name}: no summary/footer (the recording did not close, e.g. killed): '
+                        f'read its {records} complete records; anything after them is lost'), tmp
+    return reader, (f'{file.name}: damaged or truncated database ({first}): recovered its first {records} '
+                    'messages; the rest is lost'), tmp
 
 
 def recover_mcap(source: Path, target: Path) -> int:
@@ -249,6 +251,66 @@ def recover_mcap(source: Path, target: Path) -> int:
         handle.write(b'\x02' + struct.pack('<QQQI', 20, 0, 0, 0))          # Footer: no summary
         handle.write(MCAP_MAGIC)
     return records
+
+
+def recover_sqlite(source: Path, target: Path) -> int:
+    """Copy the readable part of a damaged rosbag2 sqlite3 ``source`` to ``target``; return its messages.
+
+    A file cut short (a recording killed mid-write, a partial copy) declares
+    more pages in its header than it has; with the header's page count set to
+    the whole pages present, SQLite reads the tables up to the first missing
+    page. The schema, topics and message definitions are copied, then messages
+    in insertion order until the first unreadable one, into a clean database
+    (a fresh index) that rosbags reads normally. A deep cut that took the
+    table's interior pages (written late, near the end) leaves nothing
+    reachable: BagError.
+    """
+    import sqlite3
+
+    data = bytearray(source.read_bytes())
+    if not data.startswith(b'SQLite format 3\x00'):
+        raise BagError(f'{source.name}: not an sqlite3 file')
+    (page_size,) = struct.unpack_from('>H', data, 16)
+    page_size = 65536 if page_size == 1 else page_size
+    pages = len(data) // page_size
+    if pages < 2:
+        raise BagError(f'{source.name}: not one whole page of data')
+    patched = target.with_suffix('.damaged')
+    del data[pages * page_size:]
+    struct.pack_into('>I', data, 28, pages)
+    patched.write_bytes(bytes(data))
+    damaged = sqlite3.connect(f'file:{patched}?mode=ro', uri=True)
+    clean = sqlite3.connect(target)
+    count = 0
+    try:
+        tables = damaged.execute('SELECT name, sql FROM sqlite_master WHERE sql IS NOT NULL').fetchall()
+        for _, sql in tables:
+            clean.execute(sql)
+        for name, _ in tables:
+            if name in ('messages', 'timestamp_idx') or name.startswith('sqlite_'):
+                continue
+            try:
+                rows = damaged.execute(f'SELECT * FROM "{name}"').fetchall()
+            except sqlite3.DatabaseError:
+                continue
+            if rows:
+                marks = ','.join('?' * len(rows[0]))
+                clean.executemany(f'INSERT INTO "{name}" VALUES ({marks})', rows)
+        try:
+            for row in damaged.execute('SELECT * FROM messages ORDER BY rowid'):
+                marks = ','.join('?' * len(row))
+                clean.execute(f'INSERT INTO messages VALUES ({marks})', row)
+                count += 1
+        except sqlite3.DatabaseError:
+            pass                                  # the first missing page: the rest is lost
+        clean.commit()
+    finally:
+        damaged.close()
+        clean.close()
+        patched.unlink()
+    if not count:
+        raise BagError(f'{source.name}: no readable message')
+    return count
 
 
 def qos_profile(reliable: bool = True, depth: int = 10, transient_local: bool = False):
