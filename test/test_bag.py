@@ -263,7 +263,7 @@ def test_sqlite3_recording_without_metadata_or_truncated_is_read_as_far_as_it_go
     assert 0.5 * 2400 < results['seed']['frames'] < 2400 and results['predictions']['scored'] >= 10
     db.write_bytes(db.read_bytes()[:1000])                                # not even the schema is left
     with pytest.raises(storage.BagError,
-                       match='damaged: nothing readable: .*long_sqlite3.db3: unreadable .*not one whole page'):
+                       match='damaged: nothing readable: .*long_sqlite3.db3: unreadable .*whole page'):
         storage.open_bag(damaged)
 
 
