@@ -211,11 +211,14 @@ def test_reordered_duplicated_stamps_gaps_and_nan_are_counted_and_scored_around(
     nan = sm.build_pose_array(storage.bag_message_types(), np.full((15, 3), np.nan),
                               seeds[100][1].header.stamp, 'world')
     messy[100] = (messy[100][0], nan)
+    other_frame = sm.build_pose_array(storage.bag_message_types(), np.zeros((15, 3)),
+                                      seeds[120][1].header.stamp, 'camera')
+    messy[120] = (messy[120][0], other_frame)                                            # another frame_id
     messy = messy[:150] + messy[200:]                                                     # a 1.7 s gap
     bag = write_bag(tmp_path / 'messy_stamps', {'/seed/pose_array': (sm.POSE_ARRAY, messy)}, 'sqlite3')
     results = evaluate_bag(bag, zero_velocity, tmp_path / 'eval')
     seed = results['seed']
-    assert seed['dropped'] == {'not_finite': 1}
+    assert seed['dropped'] == {'not_finite': 1, 'frame_id': 1}
     assert seed['stamps_out_of_order'] == 1 and seed['stamps_repeated'] == 1 and seed['gaps_over_0.1s'] == 1
     assert results['replay']['rejected_by_synthesizer'] == {'stamp_backwards': 2}
     assert results['replay']['seed_restarts'] >= 1

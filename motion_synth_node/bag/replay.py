@@ -241,8 +241,16 @@ class _StreamBuilder:
         self.stamps, self.log_times, self.frames = [], [], []
         self.dropped = Counter()
         self.first_error = None
+        self.frame_id = None           # the first frame_id seen; others are dropped, as the node does
 
     def add(self, message, log_time: float):
+        frame_id = message.header.frame_id
+        if frame_id and self.frame_id is None:
+            self.frame_id = frame_id
+        if frame_id and frame_id != self.frame_id:
+            self.dropped['frame_id'] += 1
+            self.first_error = self.first_error or f'first: frame {frame_id!r}, the stream in {self.frame_id!r}'
+            return
         try:
             frame = sm.skeleton_positions(message, self.msgtype, self.skeleton, finite=True)
         except sm.MessageError as error:
