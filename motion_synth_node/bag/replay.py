@@ -249,7 +249,7 @@ class _StreamBuilder:
             self.frame_id = frame_id
         if frame_id and frame_id != self.frame_id:
             self.dropped['frame_id'] += 1
-            self.first_error = self.first_error or f'first: frame {frame_id!r}, the stream in {self.frame_id!r}'
+            self.first_error = self.first_error or f'first: frame {frame_id!r}, not {self.frame_id!r}'
             return
         try:
             frame = sm.skeleton_positions(message, self.msgtype, self.skeleton, finite=True)
