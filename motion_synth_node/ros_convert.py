@@ -22,8 +22,12 @@ from motion_synth_node.skeleton import Skeleton
 from motion_synth_node.skeleton_messages import (  # noqa: F401 - the readers, under their historic names here
     AXES,
     MAX_JOINTS,
+    check_joint_state_size,
+    check_pose_count,
+    horizon_positions_velocities,
     joint_state_names,
     joint_state_to_positions,
+    named_positions,
     pose_array_to_positions,
     stamp_is_set,
     trajectory_to_frames,

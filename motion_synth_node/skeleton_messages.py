@@ -107,13 +107,8 @@ def _finite(positions: np.ndarray, kind: str) -> np.ndarray:
     return positions
 
 
-def pose_array_to_positions(message, num_joints: int, finite: bool = False) -> np.ndarray:
-    """Return (J, 3) float64 joint positions of a PoseArray; MessageError on a wrong joint count.
-
-    ``num_joints`` None takes any count. ``finite``: also refuse NaN/Inf (the node
-    leaves that to its seed buffer, which counts it apart).
-    """
-    count = len(message.poses)
+def check_pose_count(count: int, num_joints: int | None):
+    """MessageError unless ``count`` poses make a skeleton of ``num_joints`` joints (None: any count)."""
     if count == 0:
         raise MessageError('empty', 'PoseArray is empty')
     if count > MAX_JOINTS:
@@ -121,6 +116,21 @@ def pose_array_to_positions(message, num_joints: int, finite: bool = False) -> n
     if num_joints is not None and count != num_joints:
         raise MessageError('joint_count',
                            f'PoseArray has {count} poses; the model expects {num_joints} joints')
+
+
+def check_joint_state_size(count: int):
+    """MessageError for a JointState of ``count`` names that no skeleton has (checkable before decoding)."""
+    if count > 3 * MAX_JOINTS:
+        raise MessageError('joint_names', f'JointState has {count} names: absurd size')
+
+
+def pose_array_to_positions(message, num_joints: int | None, finite: bool = False) -> np.ndarray:
+    """Return (J, 3) float64 joint positions of a PoseArray; MessageError on a wrong joint count.
+
+    ``num_joints`` None takes any count. ``finite``: also refuse NaN/Inf (the node
+    leaves that to its seed buffer, which counts it apart).
+    """
+    check_pose_count(len(message.poses), num_joints)
     positions = np.array([(pose.position.x, pose.position.y, pose.position.z) for pose in message.poses],
                          dtype=np.float64)
     return _finite(positions, 'PoseArray') if finite else positions
@@ -132,12 +142,21 @@ def joint_state_to_positions(message, skeleton, finite: bool = False) -> np.ndar
     ``skeleton``: a Skeleton or a list of joint names. MessageError for missing,
     unknown or duplicate names, a length mismatch (or NaN/Inf with ``finite``).
     """
+    positions = named_positions(list(message.name), message.position, skeleton)
+    return _finite(positions, 'JointState') if finite else positions
+
+
+def named_positions(names: list[str], values, skeleton) -> np.ndarray:
+    """Return (J, 3) positions from coordinate ``names`` (``<joint>/x|y|z``, any order) and their ``values``.
+
+    The JointState rules, for decoders that have names and values already:
+    MessageError for missing, unknown or duplicate names or a length mismatch.
+    """
     joint_names = list(getattr(skeleton, 'joint_names', skeleton))
-    names, values = list(message.name), np.asarray(message.position, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
     if not names:
         raise MessageError('empty', 'JointState is empty')
-    if len(names) > 3 * MAX_JOINTS:
-        raise MessageError('joint_names', f'JointState has {len(names)} names: absurd size')
+    check_joint_state_size(len(names))
     if len(values) != len(names):
         raise MessageError('joint_names', f'JointState has {len(names)} names but {len(values)} positions')
     if len(set(names)) != len(names):
@@ -159,8 +178,7 @@ def joint_state_to_positions(message, skeleton, finite: bool = False) -> np.ndar
     else:
         lookup = dict(zip(names, range(len(names)), strict=True))
         ordered = values[[lookup[name] for name in expected]]
-    positions = ordered.reshape(len(joint_names), 3)
-    return _finite(positions, 'JointState') if finite else positions
+    return ordered.reshape(len(joint_names), 3)
 
 
 def trajectory_to_frames(message, skeleton) -> np.ndarray:
@@ -261,6 +279,13 @@ def build_joint_state(types: MessageTypes, positions: np.ndarray, names: list[st
                              velocity=empty, effort=types.float_array(np.zeros(0)))
 
 
+def horizon_positions_velocities(frames: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return (H, 3J) positions and (H, 3J) velocities (m/s, finite differences) of (H, J, 3) frames."""
+    frames = np.asarray(frames, dtype=np.float64).reshape(len(frames), -1)     # (H, 3J)
+    velocities = np.gradient(frames, 1.0 / fps, axis=0) if len(frames) > 1 else np.zeros_like(frames)
+    return frames, velocities
+
+
 def build_trajectory(types: MessageTypes, frames: np.ndarray, names: list[str], fps: float, stamp,
                      frame_id: str):
     """Return the horizon (H, J, 3) as a JointTrajectory starting at ``stamp``.
@@ -268,8 +293,7 @@ def build_trajectory(types: MessageTypes, frames: np.ndarray, names: list[str], 
     Point k has ``time_from_start`` = k / fps, positions of frame k and
     velocities (m/s) by finite differences.
     """
-    frames = np.asarray(frames, dtype=np.float64).reshape(len(frames), -1)     # (H, 3J)
-    velocities = np.gradient(frames, 1.0 / fps, axis=0) if len(frames) > 1 else np.zeros_like(frames)
+    frames, velocities = horizon_positions_velocities(frames, fps)
     points = [types.joint_trajectory_point(positions=types.float_array(frame),
                                            velocities=types.float_array(velocity),
                                            accelerations=types.float_array(np.zeros(0)),

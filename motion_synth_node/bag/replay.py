@@ -187,6 +187,7 @@ def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
                 trajectories.stamps.append(_stamp(message.header.stamp, seconds))
                 trajectories.offsets.append(sm.trajectory_offsets(message))
                 trajectories.frames.append(frames)
+        problems += [line for line in bag.problems if line not in problems]   # found while reading
     seed = None
     for name in candidates:
         stream = streams[name].build()

@@ -78,7 +78,6 @@ class Bag:
     problems: list[str]
     _readers: list = field(default_factory=list, repr=False)
     _tmp: tempfile.TemporaryDirectory | None = field(default=None, repr=False)
-    messages_read: int = 0
 
     def messages(self, topics=None) -> Iterator[tuple[str, str, int, bytes]]:
         """Yield (topic, msgtype, log time ns, raw CDR bytes) in log-time order, of ``topics`` (default all).
@@ -93,7 +92,6 @@ class Bag:
             if connections:
                 streams.append(self._guarded(reader, connections, index))
         for _, _, topic, msgtype, stamp, raw in heapq.merge(*streams):
-            self.messages_read += 1
             yield topic, msgtype, stamp, raw
 
     def _guarded(self, reader, connections, index):
