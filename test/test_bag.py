@@ -1,6 +1,7 @@
 """Bag tools offline: export clips as bags, replay and score them, and messy bags made here."""
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -303,3 +304,12 @@ def test_read_recording_picks_the_seed_by_namespace(tmp_path, walk, zero_velocit
     assert recording.seed.topic == '/bob/seed/pose_array' and recording.seed.count == 10
     with pytest.raises(storage.BagError, match="no PoseArray or JointState topic '/carol/seed/pose_array'"):
         read_recording(bag, zero_velocity.skeleton, seed_topic='/carol/seed/pose_array')
+
+
+def test_replay_launch_file_compiles_and_plays_and_records_the_node_topics():
+    """launch_testing is not installable here (test_launch_replay.py skips): at least the file is sound."""
+    source = (Path(__file__).resolve().parents[1] / 'launch' / 'replay.launch.py').read_text()
+    compile(source, 'replay.launch.py', 'exec')
+    for needle in ("'bag', 'play'", "'--clock'", "'bag', 'record'", "'use_sim_time': 'true'",
+                   "'synthesized/markers': 'visualization_msgs/msg/MarkerArray'", 'Shutdown('):
+        assert needle in source, needle
