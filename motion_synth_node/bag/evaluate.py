@@ -133,10 +133,11 @@ def write_report(results: dict, out: Path, skeleton, fps: float, example: dict |
             lines += [f'| {title} | {_cell(model.get(key))} | {_cell(hold.get(key))} |'
                       for key, title in PREDICTION_ROWS if key in model]
             lines.append('')
-            curves = {name: np.asarray(curve) for name, curve in predictions['mpjpe_curve_mm'].items()}
+            shown = {'model': 'replayed predictions', 'hold_last_seed': 'hold last seed frame'}
+            curves = {shown[name]: np.asarray(curve) for name, curve in predictions['mpjpe_curve_mm'].items()}
             trajectory = (results.get('recorded_output') or {}).get('trajectory') or {}
             if trajectory.get('mpjpe_curve_mm'):
-                curves['recorded synthesized/trajectory'] = np.asarray(trajectory['mpjpe_curve_mm'])
+                curves['recorded synthesized/trajectory (mean)'] = np.asarray(trajectory['mpjpe_curve_mm'])
             plots.horizon_error_figure(out / 'horizon_error.png', curves, fps)
             lines += ['![MPJPE over the horizon](horizon_error.png)', '']
         if example is not None:

@@ -217,6 +217,11 @@ def error_timeline_figure(path, series: dict, labels=(), title: str = 'error ove
     colours = _colours(list(series))
     figure, axis = plt.subplots(figsize=(10, 3.6))
     for name, (times, values) in series.items():
+        times, values = np.asarray(times, dtype=np.float64), np.asarray(values, dtype=np.float64)
+        if len(times) > 2:          # no line across a gap (frames without ground truth)
+            steps = np.diff(times)
+            breaks = np.flatnonzero(steps > 5.0 * np.median(steps)) + 1
+            times, values = np.insert(times, breaks, np.nan), np.insert(values, breaks, np.nan)
         axis.plot(times, values, marker='.' if len(times) < 100 else None, linewidth=1.0,
                   color=colours[name], label=name)
     for seconds, label in labels:
