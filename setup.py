@@ -23,6 +23,7 @@ def tree(folder, pattern='*'):
 ROS_EXECUTABLES = {
     'motion_synth_node': 'motion_synth_node.node:main',
     'seed_publisher': 'motion_synth_node.seed_publisher:main',
+    'motion-synth': 'motion_synth_node.cli:main',   # bag play/record in replay.launch.py
 }
 
 
@@ -77,7 +78,6 @@ setup(
     entry_points={
         'console_scripts': [
             *(f'{name} = {target}' for name, target in ROS_EXECUTABLES.items()),
-            'motion-synth = motion_synth_node.cli:main',
         ],
     },
 )
