@@ -5,7 +5,7 @@ message is size-checked before anything is decoded and a 2 MB PoseArray costs a
 bounds check, not 37,000 Python objects. Decoders read the XCDR1 payload
 (encapsulation CDR_LE or CDR_BE, the one Fast DDS and Cyclone DDS use for ROS
 messages) of geometry_msgs/PoseArray and sensor_msgs/JointState and apply the
-joint rules of :mod:`motion_synth_node.ros_convert`. Any malformed payload
+joint rules of :mod:`motion_synth_node.skeleton_messages`. Any malformed payload
 (truncated, lengths out of bounds, another encapsulation) is a CdrError (a ValueError).
 
 Encoders keep one serialized message per output (preallocated: header,
@@ -18,7 +18,7 @@ import struct
 
 import numpy as np
 
-from motion_synth_node import ros_convert
+from motion_synth_node import skeleton_messages
 from motion_synth_node.skeleton import Skeleton
 
 HEADER_BYTES = 4                                   # encapsulation id (2 bytes) + options (2 bytes)
@@ -91,12 +91,12 @@ class CdrReader:
 def decode_pose_array(data: bytes, num_joints: int) -> tuple[tuple[int, int, str], np.ndarray]:
     """Return ((sec, nanosec, frame_id), (J, 3) float64 positions) of a serialized PoseArray.
 
-    The pose count is checked (ros_convert's rule) before any pose is read.
+    The pose count is checked (skeleton_messages' rule) before any pose is read.
     """
     reader = CdrReader(data)
     header = reader.header()
     count = reader.uint32()
-    ros_convert.check_pose_count(count, num_joints)
+    skeleton_messages.check_pose_count(count, num_joints)
     poses = reader.float64s(POSE_DOUBLES * count).reshape(count, POSE_DOUBLES)
     return header, poses[:, :3].astype(np.float64)
 
@@ -106,11 +106,11 @@ def decode_joint_state(data: bytes, skeleton: Skeleton) -> tuple[tuple[int, int,
     reader = CdrReader(data)
     header = reader.header()
     count = reader.uint32()
-    ros_convert.check_joint_state_size(count)
+    skeleton_messages.check_joint_state_size(count)
     longest = max(len(name) for name in skeleton.joint_names) + 2
     names = [reader.string(4 * longest) for _ in range(count)]
     values = reader.float64s(reader.uint32())
-    return header, ros_convert.named_positions(names, values, skeleton)
+    return header, skeleton_messages.named_positions(names, values, skeleton)
 
 
 class _Encoder:
@@ -223,7 +223,7 @@ def encode_joint_trajectory(sec: int, nanosec: int, frame_id: str, names: list[s
 
     Point k: positions of frame k, finite-difference velocities, ``time_from_start`` k / fps.
     """
-    positions, velocities = ros_convert.horizon_positions_velocities(frames, fps)
+    positions, velocities = skeleton_messages.horizon_positions_velocities(frames, fps)
     writer = _Writer()
     writer.raw(struct.pack('<iI', sec, nanosec), 4)
     writer.string(frame_id)
@@ -236,6 +236,5 @@ def encode_joint_trajectory(sec: int, nanosec: int, frame_id: str, names: list[s
         writer.float64s(velocity)
         writer.uint32(0)                               # accelerations
         writer.uint32(0)                               # effort
-        duration = ros_convert.seconds_to_duration(index / fps)
-        writer.raw(struct.pack('<iI', duration.sec, duration.nanosec), 4)
+        writer.raw(struct.pack('<iI', *divmod(int(round(index / fps * 1e9)), 1_000_000_000)), 4)
     return writer.bytes()
