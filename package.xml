@@ -37,6 +37,7 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-pybullet-pip</exec_depend>
   <exec_depend>python3-bvhio-pip</exec_depend>
+  <exec_depend>python3-tensorboard-pip</exec_depend>
 
   <!-- test dependencies -->
   <test_depend>python3-pytest</test_depend>

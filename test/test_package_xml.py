@@ -33,7 +33,10 @@ IMPORT_TO_DEPENDENCY = {
     'pybullet_data': 'python3-pybullet-pip',
     'bvhio': 'python3-bvhio-pip',
     'setuptools': 'python3-setuptools',
+    'tensorboard': 'python3-tensorboard-pip',
 }
+# modules that import another distribution's package (torch.utils.tensorboard needs tensorboard)
+PULLS_IN = {'torch.utils.tensorboard': 'tensorboard'}
 
 
 def _manifest():
@@ -64,6 +67,9 @@ def _third_party_imports(folder):
                 top = name.split('.')[0]
                 if top not in stdlib and top != 'motion_synth_node':
                     found.setdefault(top, path.relative_to(REPO))
+                for module, package in PULLS_IN.items():
+                    if name == module or name.startswith(module + '.'):
+                        found.setdefault(package, path.relative_to(REPO))
     return found
 
 

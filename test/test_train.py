@@ -12,7 +12,6 @@ from motion_synth_node.cli import main
 from motion_synth_node.errors import ConfigError
 from motion_synth_node.models import SelfAttention
 from motion_synth_node.training.config import load_train_config
-from motion_synth_node.training.events import read_records
 from motion_synth_node.training.trainer import Trainer, load_dataset
 
 REPO = Path(__file__).resolve().parents[1]
@@ -111,9 +110,7 @@ def test_short_real_training_lowers_blend_and_skeleton_losses(tmp_path):
     gammas = [value.item() for name, value in tensors.items() if name.endswith('gamma')]
     assert gammas and all(g != 0 for g in gammas)
     # logs: TensorBoard events with the loss tags, sample rollouts, a loadable model
-    events = list((out / 'events').glob('events.out.tfevents.*'))
-    records = read_records(events[0])
-    assert len(records) == 61 and b'loss/blend' in records[-1] and b'loss/wasserstein' in records[-1]
+    _assert_events_match_csv(out)
     samples = {p.name for p in (out / 'samples').iterdir()}
     assert samples >= {'step_0000030.png', 'step_0000030.npz', 'final.png'}
     sample = np.load(out / 'samples' / 'final.npz')
@@ -123,6 +120,30 @@ def test_short_real_training_lowers_blend_and_skeleton_losses(tmp_path):
     future = predictor.predict(predictor.seed_windows[label][None], predictor.label_vector(label)[None])
     assert future.shape == (1, 30, 15, 3) and np.isfinite(future).all()
     assert meta['extra']['step'] == 60 and 'val_mm_mean' in meta['extra']['eval']
+
+
+def _event_scalars(folder) -> dict:
+    """Read DIR/events back with TensorBoard's own reader: tag -> [(step, value)]."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    accumulator = EventAccumulator(str(folder), size_guidance={'scalars': 0})
+    accumulator.Reload()
+    return {tag: [(event.step, event.value) for event in accumulator.Scalars(tag)]
+            for tag in accumulator.Tags()['scalars']}
+
+
+def _assert_events_match_csv(out):
+    """Every float column of losses.csv is a TensorBoard scalar loss/<column>, step for step, once."""
+    rows = _rows(out / 'losses.csv')
+    scalars = _event_scalars(out / 'events')
+    logged = {key for key, value in rows[-1].items() if value and key not in ('step', 'stage', 'wall_s')}
+    assert {'blend', 'skeleton', 'wasserstein'} <= logged
+    assert {f'loss/{key}' for key in logged} <= set(scalars)
+    for key in logged:
+        expected = [(int(r['step']), float(r[key])) for r in rows if r[key]]
+        steps, values = zip(*scalars[f'loss/{key}'], strict=True)
+        assert list(steps) == [step for step, _ in expected], key
+        np.testing.assert_allclose(values, [value for _, value in expected], rtol=1e-6, err_msg=key)
 
 
 def _train(out, steps, *extra):
@@ -156,6 +177,9 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatc
     assert [r['step'] for r in resumed] == [str(s) for s in range(1, 7)]
     for x, y in zip(straight, resumed, strict=True):
         assert {k: v for k, v in x.items() if k != 'wall_s'} == {k: v for k, v in y.items() if k != 'wall_s'}
+    # TensorBoard sees each step once: the resumed file purges the killed run's steps 4-5
+    assert len(list((tmp_path / 'killed' / 'events').glob('events.out.tfevents.*'))) == 2
+    _assert_events_match_csv(tmp_path / 'killed')
     # resuming with a changed model is refused
     with pytest.raises(ConfigError, match='model.generator.hidden'):
         Trainer(load_train_config(DEFAULT, [*TINY, 'model.generator.hidden=32']), load_dataset(
@@ -200,25 +224,6 @@ def test_bad_configs_are_refused_with_the_key_named(tmp_path, capsys):
     assert main(['train', str(DEFAULT), '--out', str(tmp_path / 'none'), '--resume', '--no-progress',
                  *_sets(*TINY)]) == 1
     assert 'no ' in capsys.readouterr().err
-
-
-def test_event_files_are_valid_tfrecords(tmp_path):
-    from motion_synth_node.training.events import EventWriter, crc32c, encode_event
-
-    assert crc32c(b'123456789') == 0xE3069283            # the CRC-32C check value
-    writer = EventWriter(tmp_path)
-    writer.add_scalars(7, {'loss/x': 1.5})
-    writer.close()
-    records = read_records(writer.path)
-    assert len(records) == 2 and b'brain.Event:2' in records[0]
-    # step 7 as varint field 2, tag and float 1.5 inside the summary
-    assert b'\x10\x07' in records[1] and b'loss/x' in records[1] and b'\x15\x00\x00\xc0\x3f' in records[1]
-    assert encode_event(0.0, 300)[9:12] == b'\x10\xac\x02'
-    damaged = bytearray(writer.path.read_bytes())
-    damaged[-6] ^= 1
-    writer.path.write_bytes(bytes(damaged))
-    with pytest.raises(ValueError, match='checksum'):
-        read_records(writer.path)
 
 
 def test_label_swapping_changes_labels_and_drops_their_reconstruction():

@@ -333,7 +333,7 @@ class Trainer:
     # ---- the loop -------------------------------------------------------------------------------------
 
     def _open_logs(self, resume: bool):
-        from motion_synth_node.training.events import EventWriter
+        from torch.utils.tensorboard import SummaryWriter
 
         path = self.out_dir / 'losses.csv'
         rows = []
@@ -344,7 +344,9 @@ class Trainer:
         writer = csv.DictWriter(stream, fieldnames=CSV_COLUMNS, extrasaction='ignore')
         writer.writeheader()
         writer.writerows(rows)
-        return stream, writer, EventWriter(self.out_dir / 'events')
+        # on resume, TensorBoard drops the earlier files' events from the first step logged again
+        events = SummaryWriter(str(self.out_dir / 'events'), purge_step=self.step + 1 if resume else None)
+        return stream, writer, events
 
     def checkpoint(self) -> None:
         """Write model + resume state (main process only)."""
@@ -378,8 +380,9 @@ class Trainer:
                 self.last_row = {k: v for k, v in row.items() if k not in ('stage', 'wall_s')}
                 if main:
                     writer.writerow(row)
-                    events.add_scalars(self.step, {f'loss/{k}': v for k, v in row.items()
-                                                   if isinstance(v, float) and k != 'wall_s'})
+                    for key, value in row.items():
+                        if isinstance(value, float) and key != 'wall_s':
+                            events.add_scalar(f'loss/{key}', value, self.step)
                     if self.step % train['log_every'] == 0 or self.step == train['steps']:
                         stream.flush()
                         events.flush()
