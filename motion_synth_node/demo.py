@@ -229,53 +229,10 @@ def summarize(frames, schedule, predictor, exit_codes, args) -> dict:
 
 def write_gif(path: Path, frames, schedule, skeleton, fps: float = 10.0, stream_fps: float = 30.0):
     """Write the received frames as an animated GIF of a 3D stick figure (camera follows the root)."""
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from motion_synth_node.render import animate
 
     step = max(1, int(round(stream_fps / fps)))
-    chosen = frames[::step]
     start = frames[0][0]
-    figure = plt.figure(figsize=(4.0, 4.0), dpi=72)
-    axes = figure.add_subplot(projection='3d')
-    figure.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.92)
-    axes.set_box_aspect((1, 1, 1), zoom=1.25)
-    left = {pair[0] for pair in skeleton.mirror_pairs}
-    right = {pair[1] for pair in skeleton.mirror_pairs}
-    colors = ['tab:blue' if child in left else 'tab:orange' if child in right else '0.25'
-              for _, child in skeleton.bones]
-    lines = [axes.plot([], [], [], color=color, linewidth=2.5)[0] for color in colors]
-    trail, = axes.plot([], [], [], color='0.6', linewidth=1.0)
-    roots = np.stack([frame[2][0] for frame in chosen])
-    # no ticks or panes (they cost most of the drawing time); a floor grid that moves with the world
-    axes.set_axis_off()
-    floor = [axes.plot([], [], [], color='0.8', linewidth=0.8)[0] for _ in range(10)]
-    axes.view_init(elev=15, azim=-60)
-
-    def draw(index):
-        received, _, positions = chosen[index]
-        centre = positions[0]
-        axes.set_xlim(centre[0] - 1.0, centre[0] + 1.0)
-        axes.set_ylim(centre[1] - 1.0, centre[1] + 1.0)
-        axes.set_zlim(0.0, 2.0)
-        low_x, low_y = np.floor(centre[0] - 1.0) - 0.5, np.floor(centre[1] - 1.0) - 0.5
-        for index_line, line in enumerate(floor[:5]):                  # lines of constant x, 0.5 m apart
-            x = low_x + 0.5 * (index_line + 1)
-            line.set_data_3d([x, x], [centre[1] - 1.0, centre[1] + 1.0], [0.0, 0.0])
-        for index_line, line in enumerate(floor[5:]):                  # lines of constant y
-            y = low_y + 0.5 * (index_line + 1)
-            line.set_data_3d([centre[0] - 1.0, centre[0] + 1.0], [y, y], [0.0, 0.0])
-        for line, (parent, child) in zip(lines, skeleton.bones, strict=True):
-            segment = positions[[parent, child]]
-            line.set_data_3d(segment[:, 0], segment[:, 1], segment[:, 2])
-        history = roots[max(0, index - 30):index + 1]
-        history = history[np.abs(history[:, :2] - centre[:2]).max(axis=1) <= 1.0]   # inside the view box
-        trail.set_data_3d(history[:, 0], history[:, 1], np.zeros(len(history)))
-        axes.set_title(f't = {received - start:5.1f} s   {_phase(schedule, received)}', fontsize=10)
-        return [*lines, trail, *floor]
-
-    animation = FuncAnimation(figure, draw, frames=len(chosen), blit=False)
-    animation.save(str(path), writer=PillowWriter(fps=fps))
-    plt.close(figure)
+    titles = [f't = {received - start:5.1f} s   {_phase(schedule, received)}'
+              for received, _, _ in frames[::step]]
+    animate(path, np.stack([frame[2] for frame in frames]), skeleton, titles, every=step, gif_fps=fps)

@@ -25,6 +25,7 @@ IMPORT_TO_DEPENDENCY = {
     'yaml': 'python3-yaml',
     'tqdm': 'python3-tqdm',
     'matplotlib': 'python3-matplotlib',
+    'mpl_toolkits': 'python3-matplotlib',        # ships inside matplotlib (mplot3d)
     'PIL': 'python3-pil',
     'torch': 'python3-torch',
     'safetensors': 'python3-safetensors',

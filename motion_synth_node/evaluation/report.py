@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from motion_synth_node import render
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.evaluation import plots
 from motion_synth_node.evaluation.evaluate import RESULTS_FORMAT
@@ -368,13 +369,15 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
             name = f'poses_{seconds}s.png'
             caption = (f'{seconds} s generations ({truth["label"]}) beside the ground truth '
                        f'({len(truth["truth"]) / fps:.0f} s real clip)')
-            plots.pose_strip_figure(out_dir / name, rows, skeleton, fps, seconds, title=caption)
+            render.pose_strip(out_dir / name, rows, skeleton, fps, seconds, title=caption)
             strips.append((seconds, name))
     animations = []
     for group, sample in sample_of.items():
         name = f'generation_{group}.gif'
-        plots.animation_gif(out_dir / name, sample['generated'][:int(round(10 * fps))], skeleton, fps,
-                            title=display(group), truth=sample['truth'])
+        generated = sample['generated'][:int(round(10 * fps))]
+        titles = [f'{display(group)} {frame / fps:4.1f}s' for frame in range(0, len(generated), 3)]
+        render.animate(out_dir / name, generated, skeleton, titles, every=3, gif_fps=fps / 3,
+                       ghost=sample['truth'])
         animations.append((group, name))
 
     # --- text ---

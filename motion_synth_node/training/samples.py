@@ -1,4 +1,4 @@
-"""Sample rollouts written during training: an NPZ of positions and a small PNG of stick figures."""
+"""Sample rollouts written during training: an NPZ of positions and a PNG strip of stick figures."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -24,32 +24,15 @@ def mean_joint_error(prediction: np.ndarray, target: np.ndarray) -> np.ndarray:
 def write_sample(path: Path, motion: np.ndarray, labels: list[str], skeleton, seed_frames: int,
                  fps: float) -> tuple[Path, Path]:
     """Write ``path``.npz (positions (B, T, J, 3), labels) and ``path``.png (side views over time)."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    from motion_synth_node.render import pose_strip
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     npz = path.with_suffix('.npz')
     np.savez_compressed(npz, positions=motion.astype(np.float32), labels=np.array(labels),
                         seed_frames=seed_frames, fps=fps)
-    rows = min(len(motion), 6)
-    figure, axes = plt.subplots(rows, 1, figsize=(9, 1.3 * rows), squeeze=False)
-    step = max(1, int(round(fps / 3)))
-    for row in range(rows):
-        axis = axes[row, 0]
-        for t in range(0, motion.shape[1], step):
-            pose = motion[row, t]
-            colour = 'tab:blue' if t < seed_frames else 'tab:red'
-            for parent, child in skeleton.bones:
-                axis.plot([pose[parent, 0] + 0.6 * t / step, pose[child, 0] + 0.6 * t / step],
-                          [pose[parent, 2], pose[child, 2]], color=colour, linewidth=0.8)
-        axis.set_ylabel(labels[row], fontsize=7, rotation=0, ha='right')
-        axis.set_xticks([])
-        axis.set_yticks([])
-        axis.set_aspect('equal')
-    figure.suptitle('seed (blue) and generated (red), side view, every %.2f s' % (step / fps), fontsize=8)
-    png = path.with_suffix('.png')
-    figure.savefig(png, dpi=60)
-    plt.close(figure)
+    rows = dict(zip(labels[:6], motion[:6], strict=False))
+    poses = max(2, int(round(motion.shape[1] / fps * 3)))                      # 3 poses a second
+    png = pose_strip(path.with_suffix('.png'), rows, skeleton, fps, poses=poses, seed_frames=seed_frames,
+                     title='seed (faded), then generated; side view', dpi=60)
     return npz, png
