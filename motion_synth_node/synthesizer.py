@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from motion_synth_node.data.timeline import interpolate
 from motion_synth_node.predictor import MotionPredictor
 
 # Where a stream's seed window came from.
@@ -138,15 +139,8 @@ class SeedBuffer:
         if not self._frames:
             raise ValueError('the seed buffer is empty')
         stamps = np.asarray(self._stamps, dtype=np.float64)
-        data = np.stack(self._frames)                                   # (F, J, 3)
         times = stamps[-1] - (frames - 1 - np.arange(frames)) / fps      # (frames,)
-        if len(stamps) == 1:
-            return np.repeat(data, frames, axis=0)
-        upper = np.clip(np.searchsorted(stamps, times, side='left'), 1, len(stamps) - 1)
-        lower = upper - 1
-        span = stamps[upper] - stamps[lower]
-        weight = np.clip((times - stamps[lower]) / span, 0.0, 1.0)[:, None, None]
-        return ((1.0 - weight) * data[lower] + weight * data[upper]).astype(np.float32)
+        return interpolate(np.stack(self._frames), stamps, times).astype(np.float32)
 
 
 @dataclass
@@ -490,16 +484,12 @@ class Playback:
         with self._lock:
             if self._frames is None:
                 return None
-            last_index = self._frames.shape[1] - 1
-            if self._position > last_index + 1e-9:
+            count = self._frames.shape[1]
+            # past the end the last frame is held (interpolate holds its ends)
+            frame = interpolate(self._frames.swapaxes(0, 1), np.arange(count), [self._position])[0]
+            if self._position > count - 1 + 1e-9:
                 self.underruns += 1
-                frame = self._frames[:, -1]
             else:
-                lower = int(np.floor(self._position))
-                weight = self._position - lower
-                frame = self._frames[:, lower]
-                if weight > 1e-9 and lower < last_index:
-                    frame = (1.0 - weight) * frame + weight * self._frames[:, lower + 1]
                 self._position += self.step
             self.frames_out += 1
             self._last = np.asarray(frame, dtype=np.float32)

@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.labels import label_from_path, take_from_path
-from motion_synth_node.data.timeline import nominal_fps
+from motion_synth_node.data.timeline import interpolate, nominal_fps
 from motion_synth_node.data.urdf import JOINT_DOFS, UrdfModel
 from motion_synth_node.errors import MotionDataError
 from motion_synth_node.json_file import read_json
@@ -261,6 +261,5 @@ def _resample_frames(frames, times, new_times, urdf_path, scale, path):
             rotations = Slerp(times, _quaternions(values, path, name))(new_times)
             result[:, start:start + 4] = rotations.as_quat(scalar_first=True)
         else:
-            for k in range(width):
-                result[:, start + k] = np.interp(new_times, times, values[:, k])
+            result[:, start:start + width] = interpolate(values, times, new_times)
     return result

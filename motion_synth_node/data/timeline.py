@@ -13,39 +13,51 @@ def nominal_fps(fps: float) -> float:
     return float(round(fps)) if round(fps) > 0 and abs(fps - round(fps)) < 1e-3 * fps else fps
 
 
-def interpolate(positions: np.ndarray, times: np.ndarray, new_times: np.ndarray,
-                skeleton=None) -> np.ndarray:
-    """Interpolate positions (T, J, 3) sampled at ``times`` (T,) at ``new_times`` (T',).
+def interpolate(values: np.ndarray, times: np.ndarray, new_times: np.ndarray, skeleton=None) -> np.ndarray:
+    """Sample ``values`` (T, ...) given at increasing ``times`` (T,) at ``new_times`` (T',) -> (T', ...).
 
-    Linear in position; with ``skeleton``, bones keep their length: each
-    bone's interpolated vector is rescaled (root outwards) to the length
+    The one interpolation of the package (clip resampling, the node's seed
+    buffer, playback at another frame rate). Linear between the two
+    neighbouring samples; before the first or after the last sample the end
+    sample is held (no extrapolation); one sample is repeated. With
+    ``skeleton`` (values (T, ..., J, 3) positions), bones keep their length:
+    each bone's interpolated vector is rescaled (root outwards) to the length
     interpolated between the two source frames, i.e. bone directions are
     nlerp-ed, not shortened (a linear blend of a backflip at 16 fps shrinks
-    bones by a third).
+    bones by a third). Computed in float64, returned in the floating dtype of
+    ``values`` (float64 for integers).
     """
-    positions = np.asarray(positions, dtype=np.float64)
+    values = np.asarray(values)
+    dtype = values.dtype if np.issubdtype(values.dtype, np.floating) else np.float64
+    times, new_times = np.asarray(times, dtype=np.float64), np.asarray(new_times, dtype=np.float64)
+    if len(times) != len(values) or len(times) == 0:
+        raise ValueError(f'{len(times)} times for {len(values)} samples')
+    if len(times) == 1:
+        return np.repeat(values, len(new_times), axis=0).astype(dtype)
     index = np.clip(np.searchsorted(times, new_times, side='right') - 1, 0, len(times) - 2)
     span = times[index + 1] - times[index]
-    weight = ((new_times - times[index]) / span).astype(np.float64)[:, None, None]
-    before, after = positions[index], positions[index + 1]
-    blended = (1.0 - weight) * before + weight * after
+    weight = np.divide(new_times - times[index], span, out=np.zeros_like(span), where=span > 0)
+    weight = np.clip(weight, 0.0, 1.0)                                    # hold the end samples
+    before, after = values[index].astype(np.float64), values[index + 1].astype(np.float64)
+    w = weight.reshape((-1,) + (1,) * (values.ndim - 1))
+    blended = (1.0 - w) * before + w * after
     if skeleton is None or not skeleton.bones:
-        return blended
+        return blended.astype(dtype)
     result = blended.copy()
-    w = weight[:, 0, 0]
+    w = w[..., 0, :]                                                      # (T', ..., 1) per joint
     for parent, child in skeleton.bones:  # parents precede children
-        vector = blended[:, child] - blended[:, parent]
-        length = np.linalg.norm(vector, axis=1)
-        target = ((1.0 - w) * np.linalg.norm(before[:, child] - before[:, parent], axis=1)
-                  + w * np.linalg.norm(after[:, child] - after[:, parent], axis=1))
-        nearer = np.where((w < 0.5)[:, None], before[:, child] - before[:, parent],
-                          after[:, child] - after[:, parent])
+        vector = blended[..., child, :] - blended[..., parent, :]
+        length = np.linalg.norm(vector, axis=-1, keepdims=True)
+        source_before = before[..., child, :] - before[..., parent, :]
+        source_after = after[..., child, :] - after[..., parent, :]
+        target = ((1.0 - w) * np.linalg.norm(source_before, axis=-1, keepdims=True)
+                  + w * np.linalg.norm(source_after, axis=-1, keepdims=True))
         degenerate = length < 1e-9
-        vector = np.where(degenerate[:, None], nearer, vector)
-        length = np.where(degenerate, np.linalg.norm(vector, axis=1), length)
+        vector = np.where(degenerate, np.where(w < 0.5, source_before, source_after), vector)
+        length = np.where(degenerate, np.linalg.norm(vector, axis=-1, keepdims=True), length)
         scale = np.divide(target, length, out=np.zeros_like(target), where=length > 0)
-        result[:, child] = result[:, parent] + vector * scale[:, None]
-    return result
+        result[..., child, :] = result[..., parent, :] + vector * scale
+    return result.astype(dtype)
 
 
 def resample(clip: Clip, fps: float) -> Clip:
@@ -65,7 +77,7 @@ def resample(clip: Clip, fps: float) -> Clip:
     else:
         count = int(np.floor(clip.duration * fps + 1e-6)) + 1
         new_times = np.arange(count, dtype=np.float64) / fps
-    positions = interpolate(clip.positions.astype(np.float64), times, new_times, clip.skeleton)
+    positions = interpolate(clip.positions, times, new_times, clip.skeleton)
     return clip.with_positions(positions.astype(np.float32), fps=fps)
 
 

@@ -1,0 +1,48 @@
+"""data.timeline.interpolate: the one resampling helper (clips, the seed buffer, playback)."""
+import numpy as np
+import pytest
+
+from motion_synth_node.data.timeline import interpolate
+from motion_synth_node.skeleton import Skeleton
+
+CHAIN = Skeleton(joint_names=('root', 'a', 'b'), parents=(-1, 0, 1))
+
+
+def test_linear_between_samples_and_holds_the_ends():
+    values = np.array([[0.0, 10.0], [1.0, 20.0], [3.0, 40.0]], dtype=np.float32)    # (T=3, 2)
+    times = np.array([0.0, 1.0, 2.0])
+    out = interpolate(values, times, [-1.0, 0.0, 0.25, 1.5, 2.0, 5.0])
+    np.testing.assert_allclose(out, [[0, 10], [0, 10], [0.25, 12.5], [2, 30], [3, 40], [3, 40]])
+    assert out.dtype == np.float32
+    assert interpolate(np.arange(3), times, [0.5]).dtype == np.float64     # integers come back as float64
+
+
+def test_uneven_times_one_sample_and_bad_input():
+    values = np.array([[0.0], [1.0], [2.0]])
+    np.testing.assert_allclose(interpolate(values, [0.0, 0.1, 1.1], [0.05, 0.6]), [[0.5], [1.5]])
+    np.testing.assert_array_equal(interpolate(values[:1], [3.0], [0.0, 9.0]), [[0.0], [0.0]])
+    with pytest.raises(ValueError, match='2 times for 3 samples'):
+        interpolate(values, [0.0, 1.0], [0.5])
+
+
+def test_any_trailing_shape_is_interpolated_sample_by_sample():
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(5, 4, 3, 3))          # (T, N streams, J, 3)
+    times, new_times = np.arange(5.0), np.array([0.3, 2.7, 3.5])
+    batched = interpolate(values, times, new_times)
+    for stream in range(4):
+        np.testing.assert_allclose(batched[:, stream], interpolate(values[:, stream], times, new_times))
+
+
+def test_with_a_skeleton_bones_keep_their_length():
+    # bone a-b turns by 180 degrees between two frames: a linear blend would shrink it to 0 halfway
+    first = np.array([[0, 0, 1.0], [0, 0, 1.5], [0.5, 0, 1.5]])
+    second = np.array([[0, 0, 1.0], [0, 0, 1.5], [-0.5, 0.0, 1.5 + 1e-3]])
+    values = np.stack([first, second])
+    plain = interpolate(values, [0.0, 1.0], [0.5])
+    kept = interpolate(values, [0.0, 1.0], [0.5], skeleton=CHAIN)
+    assert np.linalg.norm(plain[0, 2] - plain[0, 1]) < 0.01
+    np.testing.assert_allclose(CHAIN.bone_lengths(kept), [[0.5, 0.5]], atol=1e-6)
+    # the same with a stream axis between time and joints
+    batched = interpolate(np.stack([values, values], axis=1), [0.0, 1.0], [0.5], skeleton=CHAIN)
+    np.testing.assert_allclose(batched[:, 1], kept)
