@@ -19,7 +19,7 @@ nice -n 10 "$bin/motion-synth" train config/train/attention_wgan_gp.yaml --out "
     --set data="$PWD/$out/prepared" --set training.steps="$steps" --set training.warmup_steps="$warmup" \
     --set training.sample_every=0
 nice -n 10 "$bin/motion-synth" evaluate --checkpoint "gan=$out/gan/model.safetensors" --baseline zero_velocity \
-    --data config/data/own_mocap_walk.yaml --out "$out/results" --no-progress
+    --data config/data/own_mocap_walk.yaml --set 'recognizer={steps: 100, ensemble: 1}' --out "$out/results" --no-progress
 "$bin/python" - "$out" <<'PY'
 import json, sys
 from pathlib import Path
