@@ -93,3 +93,26 @@ def test_prepare_train_and_evaluate_run_unchanged_with_time_based_splits(capture
         numbers = document['groups'][group]['metrics']
         assert all(numbers[f'mpjpe_mm@{ms}ms']['mean'] > 0 for ms in (80, 160, 320, 400, 560, 1000))
         assert np.isfinite(numbers['energy_ratio@3s']['mean'])
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason='issue 9 deliverable 5 not met yet: the rollout diverges '
+                                       '(energy ratio 80 at 30 s after 450 steps, benchmarks/own_mocap.md)')
+def test_the_default_recipe_on_the_full_capture_stays_alive_and_beats_zero_velocity(tmp_path):
+    """Done-when of deliverable 5: the default recipe, unchanged, on 90 s + 70 s takes (hours on 2 cores)."""
+    folder = tmp_path / 'capture'
+    _capture_module().make_capture(folder)                    # 90 s and 70 s, as benchmarks/own_mocap.sh
+    config = tmp_path / 'own.yaml'
+    config.write_text(yaml.safe_dump({**yaml.safe_load(CONFIG.read_text()), 'sources': [str(folder)]}))
+    prepared, run, results = tmp_path / 'prepared', tmp_path / 'run', tmp_path / 'results'
+    assert main(['data', 'prepare', str(config), '--out', str(prepared), '--no-progress']) == 0
+    assert main(['train', str(REPO / 'config' / 'train' / 'attention_wgan_gp.yaml'), '--out', str(run),
+                 '--no-progress', '--set', f'data={prepared}']) == 0
+    assert main(['evaluate', '--checkpoint', f'gan={run / "model.safetensors"}',
+                 '--baseline', 'zero_velocity', '--data', str(config), '--out', str(results),
+                 '--no-progress']) == 0
+    groups = json.loads((results / 'results.json').read_text())['groups']
+    gan, zero = groups['gan']['metrics'], groups['zero_velocity']['metrics']
+    assert 0.8 <= gan['energy_ratio@30s']['mean'] <= 1.2
+    for ms in (80, 160, 320, 400, 560, 1000):
+        assert gan[f'mpjpe_mm@{ms}ms']['mean'] < zero[f'mpjpe_mm@{ms}ms']['mean'], ms
