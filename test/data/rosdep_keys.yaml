@@ -18,6 +18,7 @@ source:
 rules:
   ament_index_python: {apt: [ros-kilted-ament-index-python], from: 'kilted/distribution.yaml: ament_index 1.11.4-1'}
   builtin_interfaces: {apt: [ros-kilted-builtin-interfaces], from: 'kilted/distribution.yaml: rcl_interfaces 2.3.2-1'}
+  diagnostic_msgs: {apt: [ros-kilted-diagnostic-msgs], from: 'kilted/distribution.yaml: common_interfaces 5.5.3-1'}
   geometry_msgs: {apt: [ros-kilted-geometry-msgs], from: 'kilted/distribution.yaml: common_interfaces 5.5.3-1'}
   launch: {apt: [ros-kilted-launch], from: 'kilted/distribution.yaml: launch 3.8.8-1'}
   launch_ros: {apt: [ros-kilted-launch-ros], from: 'kilted/distribution.yaml: launch_ros 0.28.6-1'}
@@ -34,11 +35,13 @@ rules:
   python3-ruff-pip: {pip: [ruff], from: 'rosdep/python.yaml'}
   python3-scipy: {apt: [python3-scipy], from: 'rosdep/python.yaml'}
   python3-setuptools: {apt: [python3-setuptools], from: 'rosdep/python.yaml'}
+  python3-tensorboard-pip: {pip: [tensorboard], from: 'rosdep/python.yaml'}
   python3-torch: {apt: [python3-torch], from: 'rosdep/python.yaml'}
   python3-tqdm: {apt: [python3-tqdm], from: 'rosdep/python.yaml'}
   python3-yaml: {apt: [python3-yaml], from: 'rosdep/python.yaml'}
   rcl_interfaces: {apt: [ros-kilted-rcl-interfaces], from: 'kilted/distribution.yaml: rcl_interfaces 2.3.2-1'}
   rclpy: {apt: [ros-kilted-rclpy], from: 'kilted/distribution.yaml: rclpy 9.1.6-1'}
+  rosgraph_msgs: {apt: [ros-kilted-rosgraph-msgs], from: 'kilted/distribution.yaml: rcl_interfaces 2.3.2-1'}
   sensor_msgs: {apt: [ros-kilted-sensor-msgs], from: 'kilted/distribution.yaml: common_interfaces 5.5.3-1'}
   std_msgs: {apt: [ros-kilted-std-msgs], from: 'kilted/distribution.yaml: common_interfaces 5.5.3-1'}
   trajectory_msgs: {apt: [ros-kilted-trajectory-msgs], from: 'kilted/distribution.yaml: common_interfaces 5.5.3-1'}
