@@ -40,6 +40,7 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-pybullet-pip</exec_depend>
+  <exec_depend>python3-tensorboard-pip</exec_depend>
   <!-- pip-only, no rosdep key exists: safetensors (checkpoints) and bvhio (BVH
        files). Install them with pip (pins: requirements.txt), see README. -->
 

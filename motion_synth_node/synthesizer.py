@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from motion_synth_node.data.timeline import interpolate
 from motion_synth_node.predictor import MotionPredictor
 
 # Where a stream's seed window came from.
@@ -143,15 +144,8 @@ class SeedBuffer:
         if not self._frames:
             raise ValueError('the seed buffer is empty')
         stamps = np.asarray(self._stamps, dtype=np.float64)
-        data = np.stack(self._frames)                                   # (F, J, 3)
         times = stamps[-1] - (frames - 1 - np.arange(frames)) / fps      # (frames,)
-        if len(stamps) == 1:
-            return np.repeat(data, frames, axis=0)
-        upper = np.clip(np.searchsorted(stamps, times, side='left'), 1, len(stamps) - 1)
-        lower = upper - 1
-        span = stamps[upper] - stamps[lower]
-        weight = np.clip((times - stamps[lower]) / span, 0.0, 1.0)[:, None, None]
-        return ((1.0 - weight) * data[lower] + weight * data[upper]).astype(np.float32)
+        return interpolate(np.stack(self._frames), stamps, times).astype(np.float32)
 
 
 @dataclass
@@ -679,13 +673,7 @@ class Playback:
     def _sample(self, stream: int, position: float) -> np.ndarray:
         """Return the (J, 3) frame of ``stream`` at model-frame ``position`` (interpolated; last held)."""
         timeline = self._frames[stream]
-        lower = int(np.floor(position))
-        if lower >= len(timeline) - 1:
-            return timeline[-1]
-        weight = position - lower
-        if weight <= 1e-9:
-            return timeline[lower]
-        return (1.0 - weight) * timeline[lower] + weight * timeline[lower + 1]
+        return interpolate(timeline, np.arange(len(timeline)), [position])[0]
 
     def _output_frames_left(self, stream: int) -> int:
         timeline, position = self._frames[stream], self._positions[stream]
