@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from motion_synth_node.bag.replay import read_recording, replay, score_output, score_predictions
+from motion_synth_node import render
 from motion_synth_node.evaluation import plots
 from motion_synth_node.evaluation.metrics import HORIZONS_MS
 
@@ -141,11 +142,12 @@ def write_report(results: dict, out: Path, skeleton, fps: float, example: dict |
             plots.horizon_error_figure(out / 'horizon_error.png', curves, fps)
             lines += ['![MPJPE over the horizon](horizon_error.png)', '']
         if example is not None:
-            plots.pose_strip_figure(out / 'example.png', {
+            render.pose_strip(out / 'example.png', {
                 'ground truth': np.concatenate([example['seed'], example['truth']]),
                 'seed + prediction': np.concatenate([example['seed'], example['generated']])},
                 skeleton, fps, seconds=(len(example['seed']) + len(example['truth'])) / fps,
-                title='one replayed window: 1 s seed, then the prediction')
+                title='one replayed window: 1 s seed, then the prediction',
+                seed_frames=len(example['seed']))
             lines += ['![one window](example.png)', '']
     output = results.get('recorded_output')
     if output:
