@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from motion_synth_node.bag.replay import read_recording, replay, score_output, score_predictions
 from motion_synth_node import render
+from motion_synth_node.bag.replay import read_recording, replay, score_output, score_predictions
 from motion_synth_node.evaluation import plots
 from motion_synth_node.evaluation.metrics import HORIZONS_MS
 
