@@ -27,7 +27,7 @@ from motion_synth_node.errors import CheckpointError
 
 FORMAT = 'motion_synth_node/checkpoint'
 FORMAT_VERSION = 1
-MODEL_KINDS = ('gan', 'lstm')
+MODEL_KINDS = ('gan', 'lstm', 'simlpe')
 
 
 def default_checkpoint_path() -> Path:
@@ -130,7 +130,7 @@ def save_checkpoint(path, *, kind: str, network, network_config: dict, skeleton,
 
     Args:
         path: destination ``*.safetensors`` (written atomically).
-        kind: 'gan' (network is a Generator) or 'lstm' (an LSTMForecaster).
+        kind: 'gan' (network is a Generator), 'lstm' (an LSTMForecaster) or 'simlpe' (a SiMLPe).
         network: the forecasting torch module (seed, control -> future, canonical normalised frame).
         network_config: its config dataclass as a dict.
         skeleton: Skeleton of every array.
@@ -172,12 +172,21 @@ def save_checkpoint(path, *, kind: str, network, network_config: dict, skeleton,
 
 def build_network(kind: str, network_config: dict):
     """Return the untrained forecasting network of ``kind`` built from its config dict."""
-    from motion_synth_node.models import Generator, GeneratorConfig, LSTMConfig, LSTMForecaster
+    from motion_synth_node.models import (
+        Generator,
+        GeneratorConfig,
+        LSTMConfig,
+        LSTMForecaster,
+        SiMLPe,
+        SiMLPeConfig,
+    )
 
     if kind == 'gan':
         return Generator(GeneratorConfig(**network_config))
     if kind == 'lstm':
         return LSTMForecaster(LSTMConfig(**network_config))
+    if kind == 'simlpe':
+        return SiMLPe(SiMLPeConfig(**network_config))
     raise ValueError(f'model kind must be one of {MODEL_KINDS}, got {kind!r}')
 
 
@@ -189,7 +198,7 @@ def load_predictor(path=None, device: str = 'cpu', num_threads: int | None = Non
     import torch
 
     from motion_synth_node.data.normalization import Normalizer
-    from motion_synth_node.predictor import GANPredictor, LSTMPredictor
+    from motion_synth_node.predictor import GANPredictor, LSTMPredictor, SiMLPePredictor
     from motion_synth_node.skeleton import Skeleton
 
     path = Path(path) if path is not None else default_checkpoint_path()
@@ -205,7 +214,7 @@ def load_predictor(path=None, device: str = 'cpu', num_threads: int | None = Non
         network.load_state_dict(weights, strict=True)
         windows = tensors['seed_windows'].numpy()
         labels = meta['label_names']
-        predictor_class = {'gan': GANPredictor, 'lstm': LSTMPredictor}[kind]
+        predictor_class = {'gan': GANPredictor, 'lstm': LSTMPredictor, 'simlpe': SiMLPePredictor}[kind]
         predictor = predictor_class(
             network, skeleton=skeleton, normalizer=normalizer, label_names=labels,
             fps=meta['fps'], seed_frames=meta['seed_frames'], future_frames=meta['future_frames'],

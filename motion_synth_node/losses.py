@@ -123,32 +123,45 @@ def classification_loss(logits: torch.Tensor, control: torch.Tensor) -> torch.Te
     return -(control * F.log_softmax(logits, dim=1)).sum(dim=1).mean()
 
 
-def reconstruction_loss(prediction: torch.Tensor, target: torch.Tensor,
-                        sample_weight: torch.Tensor | None = None) -> torch.Tensor:
-    """Return the mean squared error over every coordinate (metres^2).
+DISTANCES = ('squared', 'euclidean')
 
+
+def reconstruction_loss(prediction: torch.Tensor, target: torch.Tensor,
+                        sample_weight: torch.Tensor | None = None, distance: str = 'squared') -> torch.Tensor:
+    """Return the error of (B, T, J, 3) ``prediction`` against ``target``, averaged over everything.
+
+    ``distance``: 'squared', the mean squared error over every coordinate (metres^2), or
+    'euclidean', the mean per-joint Euclidean distance (metres: MPJPE, siMLPe's L2 loss).
     ``sample_weight`` (B,) weights the per-sample means (e.g. 0 for rows without a ground truth).
     """
+    if distance == 'squared':
+        error = (prediction - target) ** 2
+    elif distance == 'euclidean':
+        error = torch.linalg.vector_norm(prediction - target, dim=-1)
+    else:
+        raise ValueError(f'distance must be one of {DISTANCES}, got {distance!r}')
     if sample_weight is None:
-        return ((prediction - target) ** 2).mean()
-    per_sample = ((prediction - target) ** 2).flatten(1).mean(dim=1)
+        return error.mean()
+    per_sample = error.flatten(1).mean(dim=1)
     return (per_sample * sample_weight).sum() / sample_weight.sum().clamp_min(1e-12)
 
 
 def velocity_loss(prediction: torch.Tensor, target: torch.Tensor,
-                  sample_weight: torch.Tensor | None = None) -> torch.Tensor:
-    """Return the MSE of frame-to-frame velocities (B, T - 1, J, 3) of prediction vs target (metres^2).
+                  sample_weight: torch.Tensor | None = None, distance: str = 'squared') -> torch.Tensor:
+    """Return the error of frame-to-frame velocities (B, T - 1, J, 3) of prediction vs target.
 
-    Penalises jitter that a position MSE barely sees. ``sample_weight`` as in reconstruction_loss.
+    Penalises jitter that a position error barely sees. ``sample_weight`` and ``distance`` as in
+    reconstruction_loss.
     """
-    return reconstruction_loss(prediction.diff(dim=1), target.diff(dim=1), sample_weight)
+    return reconstruction_loss(prediction.diff(dim=1), target.diff(dim=1), sample_weight, distance)
 
 
 def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future: torch.Tensor,
                    skeleton: Skeleton, weights: dict, logits: torch.Tensor | None = None,
                    control: torch.Tensor | None = None, target: torch.Tensor | None = None,
                    skeleton_form: str = 'length', reference: torch.Tensor | None = None,
-                   target_weight: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
+                   target_weight: torch.Tensor | None = None,
+                   distance: str = 'squared') -> tuple[torch.Tensor, dict]:
     """Return L_gen = -w_adv E[D(f)] + w_skel L_skel + w_blend L_blend + w_class L_class + w_mse MSE (eq. 8).
 
     Plus w_vel times the velocity MSE when ``weights['velocity']`` is set.
@@ -167,6 +180,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         skeleton_form: 'length' or 'vector'.
         reference: (B, 1, J, 3) metres, the skeleton-loss reference pose; default the first seed frame.
         target_weight: (B,) per-sample weights of the reconstruction term (default all 1).
+        distance: 'squared' or 'euclidean' error of the reconstruction and velocity terms.
 
     Returns:
         (loss, {term name: float}).
@@ -183,8 +197,8 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
     if logits is not None and weights.get('class', 0):
         terms['class'] = classification_loss(logits, control)
     if target is not None and weights.get('reconstruction', 0):
-        terms['reconstruction'] = reconstruction_loss(future, target, target_weight)
+        terms['reconstruction'] = reconstruction_loss(future, target, target_weight, distance)
     if target is not None and weights.get('velocity', 0):
-        terms['velocity'] = velocity_loss(future, target, target_weight)
+        terms['velocity'] = velocity_loss(future, target, target_weight, distance)
     loss = sum((weights[name] * value for name, value in terms.items()), future.new_zeros(()))
     return loss, {name: value.item() for name, value in terms.items()}

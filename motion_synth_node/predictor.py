@@ -86,7 +86,7 @@ class ZeroVelocityPredictor(MotionPredictor):
 
 
 class NetworkPredictor(MotionPredictor):
-    """A trained forecasting network (GAN generator or LSTM) behind the predictor interface.
+    """A trained forecasting network (GAN generator, LSTM or siMLPe) behind the predictor interface.
 
     predict(): canonicalise the seed on its last frame, normalise, run the
     network, denormalise, optionally re-project every bone (root outwards) onto
@@ -101,7 +101,7 @@ class NetworkPredictor(MotionPredictor):
         import torch
 
         self.kind = kind
-        self.name = {'gan': 'attention_wgan_gp', 'lstm': 'lstm'}.get(kind, kind)
+        self.name = {'gan': 'attention_wgan_gp'}.get(kind, kind)
         self.device = torch.device(device)
         self.network = network.to(self.device).eval()
         self.normalizer = normalizer
@@ -144,3 +144,10 @@ class LSTMPredictor(NetworkPredictor):
 
     def __init__(self, network, **kwargs):
         super().__init__(network, kind='lstm', **kwargs)
+
+
+class SiMLPePredictor(NetworkPredictor):
+    """The siMLPe baseline (Guo et al. 2023) behind the predictor interface (the whole horizon at once)."""
+
+    def __init__(self, network, **kwargs):
+        super().__init__(network, kind='simlpe', **kwargs)

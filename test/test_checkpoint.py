@@ -21,9 +21,16 @@ from motion_synth_node.checkpoint import (
 from motion_synth_node.data.deepmimic import humanoid_skeleton
 from motion_synth_node.data.normalization import Normalizer
 from motion_synth_node.errors import CheckpointError
-from motion_synth_node.models import Generator, GeneratorConfig, LSTMConfig, LSTMForecaster
+from motion_synth_node.models import (
+    Generator,
+    GeneratorConfig,
+    LSTMConfig,
+    LSTMForecaster,
+    SiMLPe,
+    SiMLPeConfig,
+)
 from motion_synth_node.models.bones import bone_lengths
-from motion_synth_node.predictor import GANPredictor, LSTMPredictor, NetworkPredictor
+from motion_synth_node.predictor import GANPredictor, LSTMPredictor, NetworkPredictor, SiMLPePredictor
 
 LABELS = ['jump', 'run', 'walk']
 SEED_FRAMES, FUTURE_FRAMES = 10, 8
@@ -45,6 +52,10 @@ def _network(kind, joints):
     if kind == 'gan':
         config = GeneratorConfig(joints, len(LABELS), SEED_FRAMES, FUTURE_FRAMES, hidden=16, residual=False)
         return Generator(config), config
+    if kind == 'simlpe':
+        config = SiMLPeConfig(joints, len(LABELS), SEED_FRAMES, FUTURE_FRAMES, hidden=16, layers=3,
+                              init_gain=1.0)
+        return SiMLPe(config), config
     config = LSTMConfig(joints, len(LABELS), SEED_FRAMES, FUTURE_FRAMES, hidden=16, residual=False)
     return LSTMForecaster(config), config
 
@@ -62,7 +73,7 @@ def _save(path, skeleton, kind='gan', **options):
     return network, normalizer, windows
 
 
-@pytest.mark.parametrize('kind', ['gan', 'lstm'])
+@pytest.mark.parametrize('kind', ['gan', 'lstm', 'simlpe'])
 def test_round_trip_reproduces_outputs_exactly(tmp_path, skeleton, kind):
     path = tmp_path / 'model.safetensors'
     network, normalizer, windows = _save(path, skeleton, kind)
@@ -83,8 +94,8 @@ def test_round_trip_reproduces_outputs_exactly(tmp_path, skeleton, kind):
     meta = loaded.metadata
     assert meta['kind'] == kind and meta['data_summary'] == {'sources': ['test']}
     assert meta['code_revision'] and meta['network_config']['hidden'] == 16
-    assert loaded.name == ('attention_wgan_gp' if kind == 'gan' else 'lstm')
-    assert isinstance(loaded, GANPredictor if kind == 'gan' else LSTMPredictor)
+    assert loaded.name == ('attention_wgan_gp' if kind == 'gan' else kind)
+    assert isinstance(loaded, {'gan': GANPredictor, 'lstm': LSTMPredictor, 'simlpe': SiMLPePredictor}[kind])
 
 
 def test_predictor_works_in_the_seed_frame_and_keeps_bone_lengths(tmp_path, skeleton):

@@ -141,6 +141,8 @@ def test_kind_of_reads_the_paper_variant_from_checkpoint_metadata():
     no_losses = {**gan, 'train_config': {'loss': {'skeleton': 0, 'blend': 0}}}
     assert kind_of(Fake(no_losses), 'x') == 'attention_wgan_gp_no_skel_blend'
     assert kind_of(Fake({'kind': 'lstm'}), 'x') == 'lstm'
+    assert kind_of(Fake({'kind': 'simlpe'}), 'x') == 'simlpe'
+    assert kind_of(Fake({**gan, 'network_config': {'backbone': 'simlpe'}}), 'x') == 'simlpe_wgan_gp'
     assert kind_of(Fake({**gan, 'extra': {'variant': 'mine'}}), 'x') == 'mine'
 
 

@@ -11,11 +11,14 @@ from motion_synth_node.evaluation.compare import load_compare_config, train_comm
 
 def test_shipped_comparison_configs_train_every_kind_of_the_paper(tmp_path):
     config = load_compare_config('config/eval/compare.yaml')
-    kinds = {'attention_wgan_gp', 'wgan_gp', 'attention_wgan_gp_no_skel_blend', 'lstm'}
+    kinds = {'attention_wgan_gp', 'wgan_gp', 'attention_wgan_gp_no_skel_blend', 'lstm', 'simlpe',
+             'simlpe_wgan_gp'}
     assert set(config['models']) == kinds
     assert config['baselines'] == ['zero_velocity'] and len(config['seeds']) >= 3
     commands = train_commands(config, tmp_path)
-    assert len(commands) == 4 * len(config['seeds'])
+    assert len(commands) == len(kinds) * len(config['seeds'])
+    backbone = [run for run in commands if run.name == 'simlpe_wgan_gp'][0]
+    assert 'model.generator.backbone="simlpe"' in backbone.command
     run = commands[1]
     command = run.command
     assert (run.name, run.seed) == ('attention_wgan_gp', 1)

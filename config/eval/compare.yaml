@@ -2,10 +2,11 @@
 #   motion-synth compare config/eval/compare.yaml          (or: bash benchmarks/eval_compare.sh)
 # Every model kind is trained once per seed with `motion-synth train` on the same data and splits,
 # then all checkpoints and the baselines are evaluated together and reported (mean ± std over seeds).
-# Sized for < 2 hours on 2 CPU cores: 4 kinds x 3 seeds x 2250 steps (the GANs with the default model's
-# schedule at half length: 1500 warm-up steps, then adversarial), 2 trainings at once. Measured here
-# (results/compare, 2026-12-13): 490-1070 s per training, 80 min of wall time for all 12 (the first
-# 40 min beside a CI run on the same 2 cores), evaluation 1 min.
+# 6 kinds x 3 seeds: the GANs with the default model's schedule at half length (2250 steps: 1500 warm-up
+# steps, then adversarial), the LSTM 2250 steps, siMLPe 3000 steps; 2 trainings at once. Measured here
+# for the first 4 kinds (results/compare, 2026-12-13): 490-1070 s per training, 80 min of wall time for
+# those 12 (the first 40 min beside a CI run on the same 2 cores), evaluation 1 min. The siMLPe rows
+# (added later) were not timed in a full comparison; one siMLPe step costs about a third of an LSTM step.
 out: results/compare
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]
@@ -27,6 +28,11 @@ models:                            # group name (as the report knows it) -> trai
   lstm:
     config: config/train/lstm.yaml
     set: {training.steps: 2250}
+  simlpe:                          # siMLPe (Guo et al. 2023) with its own recipe (3000 cheap steps)
+    config: config/train/simlpe.yaml
+  simlpe_wgan_gp:                  # the GAN recipe above with the siMLPe network as generator backbone
+    config: config/train/attention_wgan_gp.yaml
+    set: {model.generator.backbone: simlpe, training.steps: 2250, training.warmup_steps: 1500}
 checkpoints: [default=default]     # also evaluate the shipped model as it is (its own group)
 baselines: [zero_velocity]
 evaluation:

@@ -98,7 +98,8 @@ def kind_of(predictor, fallback: str) -> str:
     """Return the paper variant a checkpoint's metadata describes, else ``fallback``.
 
     An explicit ``variant`` in the checkpoint's ``extra`` or training config
-    wins; otherwise lstm -> ``lstm``; gan without generator attention ->
+    wins; otherwise lstm -> ``lstm``, simlpe -> ``simlpe``; gan with a siMLPe
+    generator backbone -> ``simlpe_wgan_gp``; gan without generator attention ->
     ``wgan_gp``; gan with skeleton and blend loss weights both 0 ->
     ``attention_wgan_gp_no_skel_blend``; other gans -> ``attention_wgan_gp``.
     """
@@ -111,6 +112,8 @@ def kind_of(predictor, fallback: str) -> str:
             return holder['variant']
     if meta['kind'] != 'gan':
         return str(meta['kind'])
+    if (meta.get('network_config') or {}).get('backbone') == 'simlpe':
+        return 'simlpe_wgan_gp'
     if not (meta.get('network_config') or {}).get('attention', True):
         return 'wgan_gp'
     loss = train_config.get('loss') or {}

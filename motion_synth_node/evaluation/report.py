@@ -29,6 +29,8 @@ DISPLAY_NAMES = {
     NO_ATTENTION: 'WGAN-GP (no attention)',
     NO_SKEL_BLEND: 'Attention WGAN-GP w/o L_skel, L_blend',
     LSTM: 'LSTM baseline',
+    'simlpe': 'siMLPe',
+    'simlpe_wgan_gp': 'WGAN-GP, siMLPe generator',
     ZERO_VELOCITY: 'zero-velocity baseline',
     'default': 'shipped default model',
 }
@@ -430,7 +432,8 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         'count; with none, the verdict is inconclusive.',
         '',
     ]
-    others = [display(g) for g in groups if g not in DISPLAY_NAMES or g == 'default']
+    ranked = (PAPER_MODEL, NO_ATTENTION, NO_SKEL_BLEND, LSTM, ZERO_VELOCITY)   # what the claims compare
+    others = [display(g) for g in groups if g not in ranked]
     if others:
         lines += [f'Ranked among the model kinds trained alike; not ranked: {", ".join(others)}.', '']
     verdicts = check_claims(groups)

@@ -1,4 +1,4 @@
-"""Networks of the Attention WGAN-GP (generator, critic, classifier) and the LSTM baseline (ROS-free).
+"""Networks of the Attention WGAN-GP (generator, critic, classifier), LSTM and siMLPe (ROS-free).
 
 Every network maps motion in the canonical, normalised frame: (B, T, J, 3)
 tensors, canonicalised on the last seed frame and normalised with the
@@ -9,6 +9,7 @@ from motion_synth_node.models.classifier import Classifier, ClassifierConfig
 from motion_synth_node.models.critic import Critic, CriticConfig
 from motion_synth_node.models.generator import Generator, GeneratorConfig
 from motion_synth_node.models.lstm import LSTMConfig, LSTMForecaster
+from motion_synth_node.models.simlpe import SiMLPe, SiMLPeConfig
 
 __all__ = ['SelfAttention', 'Generator', 'GeneratorConfig', 'Critic', 'CriticConfig', 'Classifier',
-           'ClassifierConfig', 'LSTMForecaster', 'LSTMConfig']
+           'ClassifierConfig', 'LSTMForecaster', 'LSTMConfig', 'SiMLPe', 'SiMLPeConfig']

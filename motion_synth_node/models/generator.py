@@ -12,6 +12,9 @@ from motion_synth_node.models.layers import (
     channels_to_motion,
     motion_to_channels,
 )
+from motion_synth_node.models.simlpe import SiMLPe, SiMLPeConfig
+
+BACKBONES = ('conv', 'simlpe')
 
 
 @dataclass
@@ -33,6 +36,10 @@ class GeneratorConfig:
             integrated (cumulative sum) from the last seed frame.
         extrapolate: with ``velocity``, the velocities are corrections to the seed's last
             velocity (the network starts as constant-velocity extrapolation, not zero velocity).
+        backbone: 'conv' (the paper's convolutional generator, every option above) or 'simlpe' (the
+            siMLPe network of :mod:`motion_synth_node.models.simlpe`, conditioned on control and noise;
+            hidden, layers, kernel_size, attention, residual, velocity and extrapolate are then unused).
+        simlpe: with backbone 'simlpe', the SiMLPeConfig options (hidden, layers, init_gain).
 
     """
 
@@ -48,6 +55,8 @@ class GeneratorConfig:
     residual: bool = True
     velocity: bool = True
     extrapolate: bool = False
+    backbone: str = 'conv'
+    simlpe: dict | None = None
 
 
 class Generator(nn.Module):
@@ -60,6 +69,12 @@ class Generator(nn.Module):
         super().__init__()
         self.config = config
         c = config
+        if c.backbone not in BACKBONES:
+            raise ValueError(f'generator backbone must be one of {BACKBONES}, got {c.backbone!r}')
+        if c.backbone == 'simlpe':
+            self.core = SiMLPe(SiMLPeConfig(c.num_joints, c.num_labels, c.seed_frames, c.future_frames,
+                                            noise_dim=c.noise_dim, **(c.simlpe or {})))
+            return
         if c.extrapolate and c.seed_frames < 2:
             raise ValueError('extrapolate needs at least 2 seed frames')
         condition = c.num_labels + c.noise_dim
@@ -87,6 +102,8 @@ class Generator(nn.Module):
                 generator: torch.Generator | None = None) -> torch.Tensor:
         """Return the future (B, T_f, J, 3) of seed (B, T_s, J, 3) under control (B, L)."""
         c = self.config
+        if c.backbone == 'simlpe':
+            return self.core(seed, control, noise, generator)
         if noise is None:
             noise = self.sample_noise(seed.shape[0], seed.device, generator)
         condition = torch.cat([control, noise], dim=1)                               # (B, L + Z)

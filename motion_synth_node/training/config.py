@@ -11,12 +11,14 @@ from motion_synth_node.errors import ConfigError
 DEFAULTS = {
     'data': '../data/pybullet.yaml',     # data config (relative to this file), or a prepared dataset dir
     'model': {
-        'kind': 'gan',                   # gan | lstm
+        'kind': 'gan',                   # gan | lstm | simlpe
         'generator': {'hidden': 128, 'layers': 2, 'kernel_size': 5, 'attention': True, 'noise_dim': 8,
-                      'residual': True, 'velocity': True, 'extrapolate': False},
+                      'residual': True, 'velocity': True, 'extrapolate': False,
+                      'backbone': 'conv'},   # conv (the paper's) | simlpe (model.simlpe's network + noise)
         'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
+        'simlpe': {'hidden': 64, 'layers': 48, 'init_gain': 1.0e-8},   # kind simlpe, or backbone simlpe
     },
     'loss': {
         'gp_weight': 10.0,               # lambda of the gradient penalty
@@ -29,6 +31,8 @@ DEFAULTS = {
         'reconstruction_final': 10.0,    # ... decayed linearly to this after warm-up
         'reconstruction_decay_steps': 1000,
         'velocity': 1000.0,              # MSE of frame-to-frame velocities (metres^2), against jitter
+        'distance': 'squared',           # reconstruction/velocity terms: squared (MSE) | euclidean (metres,
+                                         # mean per-joint distance: siMLPe's L2)
     },
     'training': {
         'steps': 4500,                   # steps (each: n_critic, 1 classifier, n_generator updates)
@@ -57,7 +61,9 @@ DEFAULTS = {
     },
 }
 
-MODEL_KINDS = ('gan', 'lstm')
+MODEL_KINDS = ('gan', 'lstm', 'simlpe')
+GENERATOR_BACKBONES = ('conv', 'simlpe')
+DISTANCES = ('squared', 'euclidean')
 
 
 def _merge(defaults: dict, given: dict, where: str) -> dict:
@@ -136,6 +142,13 @@ def _check(config: dict, where: str) -> None:
         raise ConfigError(f'{where}: model.kind must be one of {MODEL_KINDS}, got {model["kind"]!r}')
     if loss['skeleton_form'] not in ('length', 'vector'):
         raise ConfigError(f'{where}: loss.skeleton_form must be length or vector')
+    if loss['distance'] not in DISTANCES:
+        raise ConfigError(f'{where}: loss.distance must be one of {DISTANCES}, got {loss["distance"]!r}')
+    if model['generator']['backbone'] not in GENERATOR_BACKBONES:
+        raise ConfigError(f'{where}: model.generator.backbone must be one of {GENERATOR_BACKBONES}, '
+                          f'got {model["generator"]["backbone"]!r}')
+    if model['simlpe']['layers'] < 0 or model['simlpe']['hidden'] < 1:
+        raise ConfigError(f'{where}: model.simlpe needs hidden >= 1 and layers >= 0')
     for key in ('steps', 'batch_size', 'n_critic', 'n_generator', 'rollout_windows', 'log_every',
                 'checkpoint_every', 'num_threads'):
         if training[key] < 1:

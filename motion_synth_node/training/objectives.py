@@ -70,7 +70,7 @@ class GeneratorObjective(nn.Module):
     """
 
     def __init__(self, network: nn.Module, critic, classifier, normalizer, skeleton, seed_frames: int,
-                 future_frames: int, skeleton_form: str = 'length'):
+                 future_frames: int, skeleton_form: str = 'length', distance: str = 'squared'):
         super().__init__()
         self.network = network
         self._others = (critic, classifier)          # a tuple: not registered as submodules
@@ -79,6 +79,7 @@ class GeneratorObjective(nn.Module):
         self.seed_frames = seed_frames
         self.future_frames = future_frames
         self.skeleton_form = skeleton_form
+        self.distance = distance
 
     def forward(self, windows: torch.Tensor, control: torch.Tensor, weights: dict, num_windows: int,
                 detach: bool = False, swap_fraction: float = 0.0):
@@ -107,7 +108,7 @@ class GeneratorObjective(nn.Module):
             loss, terms = generator_loss(scores, roll.seed, roll.future, self.skeleton, weights,
                                          logits=logits, control=roll.control, target=roll.target,
                                          skeleton_form=self.skeleton_form, reference=roll.reference,
-                                         target_weight=target_weight)
+                                         target_weight=target_weight, distance=self.distance)
         return loss, terms, roll
 
 

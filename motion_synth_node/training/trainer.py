@@ -22,10 +22,9 @@ from motion_synth_node.models import (
     ClassifierConfig,
     Critic,
     CriticConfig,
-    Generator,
     GeneratorConfig,
     LSTMConfig,
-    LSTMForecaster,
+    SiMLPeConfig,
 )
 from motion_synth_node.training.distributed import DistributedContext, replicas_identical, wrap
 from motion_synth_node.training.objectives import ClassifierObjective, CriticObjective, GeneratorObjective
@@ -88,16 +87,18 @@ class Trainer:
         self.normalizer = ds.normalizer
         joints, labels = self.skeleton.num_joints, len(self.label_names)
 
+        config_class, section = {'gan': (GeneratorConfig, 'generator'), 'lstm': (LSTMConfig, 'lstm'),
+                                 'simlpe': (SiMLPeConfig, 'simlpe')}[self.kind]
+        options = dict(model[section])
+        if self.kind == 'gan' and options['backbone'] == 'simlpe':
+            options['simlpe'] = dict(model['simlpe'])
+        self.network_config = asdict(config_class(joints, labels, self.seed_frames, self.future_frames,
+                                                  **options))
+        self.network = ckpt.build_network(self.kind, self.network_config)
         if self.kind == 'gan':
-            self.network_config = asdict(GeneratorConfig(joints, labels, self.seed_frames, self.future_frames,
-                                                         **model['generator']))
-            self.network = Generator(GeneratorConfig(**self.network_config))
             self.critic = Critic(CriticConfig(joints, labels, **model['critic']))
             self.classifier = Classifier(ClassifierConfig(joints, labels, **model['classifier']))
         else:
-            self.network_config = asdict(LSTMConfig(joints, labels, self.seed_frames, self.future_frames,
-                                                    **model['lstm']))
-            self.network = LSTMForecaster(LSTMConfig(**self.network_config))
             self.critic = self.classifier = None
         self.networks = {'network': self.network, 'critic': self.critic, 'classifier': self.classifier}
         for net in self.networks.values():
@@ -106,7 +107,7 @@ class Trainer:
         betas = tuple(train['betas'])
         self.generator_objective = wrap(GeneratorObjective(
             self.network, self.critic, self.classifier, self.normalizer, self.skeleton, self.seed_frames,
-            self.future_frames, loss['skeleton_form']), self.context)
+            self.future_frames, loss['skeleton_form'], loss['distance']), self.context)
         self.optimizers = {'network': torch.optim.Adam(self.network.parameters(), train['lr_generator'],
                                                        betas=betas)}
         if self.critic is not None:

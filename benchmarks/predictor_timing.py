@@ -1,0 +1,77 @@
+"""Milliseconds per 1 s horizon of trained predictors: batch 1, one torch thread, interleaved in one process.
+
+    .venv/bin/python benchmarks/predictor_timing.py NAME=CHECKPOINT ... [--rounds 300] [--out FILE.json]
+
+CHECKPOINT "default" is the shipped model. Each round calls every predictor once (``predict`` on a
+real stored seed window, with the label's one-hot control, as the synthesizer does) in a shuffled
+order, so a load spike on the shared machine hits all of them alike; reported are the median and
+the 10th / 90th percentiles over the rounds, the ratio of medians to the first model, and the load
+average before and after.
+"""
+import argparse
+import json
+import os
+import random
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from motion_synth_node.checkpoint import load_predictor
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument('models', nargs='+', metavar='NAME=CHECKPOINT')
+    parser.add_argument('--rounds', type=int, default=300)
+    parser.add_argument('--out', default=str(REPO / 'benchmarks' / 'predictor_timing.json'))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    predictors = {}
+    for item in args.models:
+        name, _, path = item.partition('=')
+        predictors[name] = load_predictor(None if path == 'default' else path, num_threads=1)
+    inputs = {}
+    for name, predictor in predictors.items():
+        label = 'walk' if 'walk' in predictor.seed_windows else next(iter(predictor.seed_windows))
+        inputs[name] = (predictor.seed_windows[label][None], predictor.label_vector(label)[None])
+        for _ in range(5):                                                   # warm-up
+            predictor.predict(*inputs[name], generator=torch.Generator().manual_seed(0))
+    times = {name: [] for name in predictors}
+    order = list(predictors)
+    rng = random.Random(0)
+    load_before = os.getloadavg()
+    for _ in range(args.rounds):
+        rng.shuffle(order)
+        for name in order:
+            generator = torch.Generator().manual_seed(0)
+            start = time.perf_counter()
+            predictors[name].predict(*inputs[name], generator=generator)
+            times[name].append(1000 * (time.perf_counter() - start))
+    load_after = os.getloadavg()
+    first = next(iter(predictors))
+    rows = {}
+    for name, values in times.items():
+        p10, median, p90 = np.percentile(values, [10, 50, 90])
+        rows[name] = {'checkpoint': dict(item.partition('=')[::2] for item in args.models)[name],
+                      'kind': predictors[name].kind, 'horizon_frames': predictors[name].future_frames,
+                      'ms_median': round(float(median), 3), 'ms_p10': round(float(p10), 3),
+                      'ms_p90': round(float(p90), 3),
+                      'parameters': sum(p.numel() for p in predictors[name].network.parameters())}
+    for row in rows.values():
+        row[f'median_ratio_to_{first}'] = round(row['ms_median'] / rows[first]['ms_median'], 2)
+    result = {'command': 'python benchmarks/predictor_timing.py ' + ' '.join(args.models)
+              + f' --rounds {args.rounds}',
+              'batch': 1, 'torch_threads': 1, 'rounds': args.rounds,
+              'load_average_1_5_15_before': [round(v, 2) for v in load_before],
+              'load_average_1_5_15_after': [round(v, 2) for v in load_after],
+              'models': rows}
+    Path(args.out).write_text(json.dumps(result, indent=2) + '\n')
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,134 @@
+"""siMLPe (Guo et al., WACV 2023, "Back to MLP: A Simple Baseline for Human Motion Prediction").
+
+DCT over time of the seed window, a spatial fully-connected layer in, a stack
+of blocks that each mix the temporal (DCT-coefficient) axis with one
+fully-connected layer followed by a LayerNorm over the channel axis and a
+residual connection, a spatial fully-connected layer out, the inverse DCT,
+and the result added to the last seed frame (the network predicts the
+displacement z - x_last). Every block's layer and the output layer start at
+(almost) zero, so the untrained network is the identity inside and the
+zero-velocity baseline outside, as in the paper's code.
+
+This project's additions: the control vector (and, as a GAN generator
+backbone, the noise vector) is concatenated to the DCT coefficients as extra
+features, constant over the coefficient axis; seeds and futures of different
+lengths share one DCT of length N = max(T_s, T_f) (a shorter seed is padded
+in front with its first frame, the first T_f frames of the output are kept).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def dct_matrix(length: int) -> np.ndarray:
+    """Return the orthonormal DCT-II matrix D (N, N): ``D @ x`` transforms x (N, ...) along time.
+
+    Its inverse is its transpose (``D.T @ D = I``).
+    """
+    from scipy.fft import dct
+
+    return dct(np.eye(length), type=2, norm='ortho', axis=0)
+
+
+@dataclass
+class SiMLPeConfig:
+    """siMLPe hyper-parameters.
+
+    Attributes:
+        num_joints: J.
+        num_labels: L, size of the control vector (concatenated to the input features).
+        seed_frames: T_s frames in.
+        future_frames: T_f frames out.
+        hidden: channels after the spatial input layer (the paper: 3J, no expansion).
+        layers: temporal MLP blocks (the paper: 48).
+        noise_dim: size of a per-window noise vector concatenated like the control (0: deterministic;
+            set when siMLPe is the GAN generator's backbone).
+        init_gain: xavier gain of every block's and the output layer's weights (the paper: 1e-8, so the
+            network starts as the zero-velocity baseline).
+
+    """
+
+    num_joints: int
+    num_labels: int
+    seed_frames: int = 30
+    future_frames: int = 30
+    hidden: int = 64
+    layers: int = 48
+    noise_dim: int = 0
+    init_gain: float = 1e-8
+
+
+class TemporalBlock(nn.Module):
+    """x + LayerNorm(W x + b): W (N, N) mixes the N DCT coefficients of every channel; (N, B, C) -> (N, B, C).
+
+    The LayerNorm normalises over the C channels of each coefficient with a per-channel scale and
+    shift (the paper's "spatial" LN). Coefficient-major features make the mixing one matrix product
+    and the norm one fused op.
+    """
+
+    def __init__(self, channels: int, length: int, init_gain: float):
+        super().__init__()
+        self.fc = nn.Linear(length, length)
+        self.norm = nn.LayerNorm(channels)
+        nn.init.xavier_uniform_(self.fc.weight, gain=init_gain)
+        nn.init.zeros_(self.fc.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Return the block's output (N, B, C)."""
+        mixed = torch.addmm(self.fc.bias.unsqueeze(1), self.fc.weight, x.flatten(1))          # (N, B C)
+        norm = self.norm                      # functional call: a quarter of the block's time at batch 1
+        return x + F.layer_norm(mixed.view_as(x), norm.normalized_shape, norm.weight, norm.bias, norm.eps)
+
+
+class SiMLPe(nn.Module):
+    """DCT -> spatial FC -> temporal MLP blocks -> spatial FC -> IDCT, plus the last seed frame.
+
+    Shapes: seed (B, T_s, J, 3) + control (B, L) [+ noise (B, Z)] -> future (B, T_f, J, 3).
+    """
+
+    def __init__(self, config: SiMLPeConfig):
+        super().__init__()
+        self.config = c = config
+        if c.seed_frames < 1 or c.future_frames < 1:
+            raise ValueError('siMLPe needs at least one seed and one future frame')
+        self.length = max(c.seed_frames, c.future_frames)
+        dct = torch.from_numpy(dct_matrix(self.length)).float()
+        self.register_buffer('dct', dct, persistent=False)                # (N, N), derived: not saved
+        self.register_buffer('idct', dct.T.contiguous(), persistent=False)
+        features = 3 * c.num_joints
+        self.fc_in = nn.Linear(features + c.num_labels + c.noise_dim, c.hidden)
+        self.blocks = nn.Sequential(*[TemporalBlock(c.hidden, self.length, c.init_gain)
+                                      for _ in range(c.layers)])
+        self.fc_out = nn.Linear(c.hidden, features)
+        nn.init.xavier_uniform_(self.fc_out.weight, gain=c.init_gain)
+        nn.init.zeros_(self.fc_out.bias)
+
+    def sample_noise(self, batch: int, device, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Return (B, Z) standard normal noise."""
+        return torch.randn(batch, self.config.noise_dim, device=device, generator=generator)
+
+    def forward(self, seed: torch.Tensor, control: torch.Tensor, noise: torch.Tensor | None = None,
+                generator: torch.Generator | None = None) -> torch.Tensor:
+        """Return the future (B, T_f, J, 3) of seed (B, T_s, J, 3) under control (B, L)."""
+        c = self.config
+        batch = seed.shape[0]
+        last = seed[:, -1:]                                                         # (B, 1, J, 3)
+        frames = seed.flatten(2)                                                    # (B, T_s, 3J)
+        if c.seed_frames < self.length:                                             # pad in front
+            frames = torch.cat([frames[:, :1].expand(-1, self.length - c.seed_frames, -1), frames], 1)
+        condition = control
+        if c.noise_dim:
+            if noise is None:
+                noise = self.sample_noise(batch, seed.device, generator)
+            condition = torch.cat([control, noise], dim=1)                         # (B, L + Z)
+        coefficients = self.dct @ frames                                            # (B, N, 3J)
+        x = torch.cat([coefficients, condition[:, None].expand(-1, self.length, -1)], dim=2)
+        x = self.fc_in(x).transpose(0, 1).contiguous()                              # (N, B, H)
+        x = self.fc_out(self.blocks(x).transpose(0, 1))                             # (B, N, 3J)
+        offsets = (self.idct @ x)[:, :c.future_frames]                              # (B, T_f, 3J)
+        return last + offsets.reshape(batch, c.future_frames, c.num_joints, 3)

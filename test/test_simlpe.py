@@ -1,0 +1,152 @@
+"""siMLPe: DCT round trip, shapes, zero-velocity start, label and noise conditioning, real training steps,
+checkpoint round trip through ``motion-synth train``, and the GAN generator with a siMLPe backbone."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from scipy.fft import dct, idct
+
+from motion_synth_node.checkpoint import load_predictor
+from motion_synth_node.cli import main
+from motion_synth_node.errors import ConfigError
+from motion_synth_node.losses import reconstruction_loss, velocity_loss
+from motion_synth_node.models import Generator, GeneratorConfig, SiMLPe, SiMLPeConfig
+from motion_synth_node.models.simlpe import dct_matrix
+from motion_synth_node.predictor import GANPredictor, SiMLPePredictor
+from motion_synth_node.training.config import load_train_config
+from motion_synth_node.training.trainer import Trainer, load_dataset
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / 'config' / 'train' / 'simlpe.yaml'
+GAN_CONFIG = REPO / 'config' / 'train' / 'attention_wgan_gp.yaml'
+SMALL = ['model.simlpe.layers=4', 'model.simlpe.hidden=32', 'training.batch_size=16',
+         'training.num_threads=1', 'training.sample_every=0']
+
+
+@pytest.fixture(scope='module')
+def dataset():
+    return load_dataset(str(REPO / 'config' / 'data' / 'pybullet.yaml'), progress=False)
+
+
+@pytest.mark.parametrize('length', [1, 7, 30])
+def test_dct_matrix_is_orthonormal_and_matches_scipy(length):
+    matrix = dct_matrix(length)
+    np.testing.assert_allclose(matrix.T @ matrix, np.eye(length), atol=1e-12)
+    signal = np.random.default_rng(0).normal(size=(length, 5))
+    np.testing.assert_allclose(matrix @ signal, dct(signal, type=2, norm='ortho', axis=0), atol=1e-12)
+    np.testing.assert_allclose(matrix.T @ (matrix @ signal), signal, atol=1e-12)
+    np.testing.assert_allclose(idct(matrix @ signal, type=2, norm='ortho', axis=0), signal, atol=1e-12)
+
+
+@pytest.mark.parametrize('joints, seed_frames, future_frames', [(1, 6, 6), (15, 30, 30), (22, 10, 25),
+                                                                  (4, 25, 10)])
+def test_shapes_and_zero_velocity_start(joints, seed_frames, future_frames):
+    torch.manual_seed(0)
+    net = SiMLPe(SiMLPeConfig(joints, 3, seed_frames, future_frames, hidden=16, layers=3))
+    seed = torch.randn(2, seed_frames, joints, 3)
+    future = net(seed, torch.eye(3)[[0, 2]])
+    assert future.shape == (2, future_frames, joints, 3)
+    # blocks and the output layer start at ~0 (xavier gain 1e-8): the zero-velocity baseline
+    torch.testing.assert_close(future, seed[:, -1:].expand(-1, future_frames, -1, -1), atol=1e-6, rtol=0)
+    assert not any(name.startswith(('dct', 'idct')) for name in net.state_dict())   # derived, not saved
+
+
+def test_output_depends_on_label_and_only_on_the_past():
+    torch.manual_seed(1)
+    net = SiMLPe(SiMLPeConfig(5, 4, 12, 8, hidden=16, layers=2, init_gain=1.0))
+    seed = torch.randn(1, 12, 5, 3).expand(4, -1, -1, -1)
+    future = net(seed, torch.eye(4))
+    assert all(not torch.allclose(future[0], future[k]) for k in range(1, 4))
+    assert torch.equal(net(seed, torch.eye(4)), future)                  # deterministic without noise
+
+
+def test_backbone_generator_takes_noise_and_trains(dataset):
+    torch.manual_seed(0)
+    net = Generator(GeneratorConfig(15, 3, 30, 30, noise_dim=8, backbone='simlpe',
+                                    simlpe={'hidden': 16, 'layers': 2, 'init_gain': 1.0}))
+    assert isinstance(net.core, SiMLPe) and not hasattr(net, 'encoder')
+    seed, control = torch.randn(2, 30, 15, 3), torch.eye(3)[[0, 1]]
+    a = net(seed, control, generator=torch.Generator().manual_seed(3))
+    b = net(seed, control, generator=torch.Generator().manual_seed(3))
+    c = net(seed, control, generator=torch.Generator().manual_seed(4))
+    assert a.shape == (2, 30, 15, 3) and torch.equal(a, b) and not torch.equal(a, c)
+    with pytest.raises(ValueError, match='backbone must be one of'):
+        Generator(GeneratorConfig(15, 3, backbone='transformer'))
+
+
+def test_euclidean_losses_are_mean_joint_distances():
+    prediction, target = torch.zeros(2, 3, 4, 3), torch.zeros(2, 3, 4, 3)
+    target[..., 0], target[..., 1] = 3.0, 4.0                             # every joint 5 m off
+    target[:, 1:] *= 2                                                    # frames 1, 2: 10 m off
+    assert reconstruction_loss(prediction, target, distance='euclidean').item() == pytest.approx(25 / 3)
+    assert velocity_loss(prediction, target, distance='euclidean').item() == pytest.approx(2.5)
+    assert reconstruction_loss(prediction, target).item() == pytest.approx((25 + 100 + 100) / 3 / 3)
+    with pytest.raises(ValueError, match='distance must be one of'):
+        reconstruction_loss(prediction, target, distance='huber')
+
+
+def test_a_few_real_training_steps_lower_the_loss(dataset, tmp_path):
+    config = load_train_config(CONFIG, [*SMALL, 'training.lr_generator=0.003'])
+    assert config['loss']['distance'] == 'euclidean' and config['model']['kind'] == 'simlpe'
+    trainer = Trainer(config, dataset, tmp_path, progress=False)
+    assert isinstance(trainer.network, SiMLPe) and trainer.critic is None and trainer.classifier is None
+    torch.manual_seed(5)
+    windows, control = trainer.sample_batch()
+    weights = trainer.loss_weights(0)
+    assert weights['adversarial'] == 0 and weights['skeleton'] == 0
+
+    def loss():
+        with torch.no_grad():
+            return trainer.generator_objective(windows, control, weights, trainer.num_windows)[0].item()
+
+    before = loss()
+    for _ in range(15):
+        trainer.train_step()
+    assert loss() < 0.9 * before
+
+
+def test_train_cli_writes_a_checkpoint_the_predictor_loader_serves(tmp_path):
+    out = tmp_path / 'simlpe'
+    assert main(['train', str(CONFIG), *[a for s in [*SMALL, 'training.steps=3'] for a in ('--set', s)],
+                 '--out', str(out), '--no-progress']) == 0
+    predictor = load_predictor(out / 'model.safetensors', num_threads=1)
+    assert isinstance(predictor, SiMLPePredictor) and predictor.name == 'simlpe'
+    assert predictor.metadata['network_config']['layers'] == 4
+    labels = list(predictor.seed_windows)
+    seeds = np.stack([predictor.seed_windows[label] for label in labels[:3]])
+    control = np.stack([predictor.label_vector(label) for label in labels[:3]])
+    future = predictor.predict(seeds, control)
+    assert future.shape == (3, predictor.future_frames, predictor.skeleton.num_joints, 3)
+    assert np.isfinite(future).all() and np.array_equal(future, predictor.predict(seeds, control))
+
+
+def test_gan_with_simlpe_backbone_trains_adversarially_and_round_trips(tmp_path):
+    out = tmp_path / 'gan'
+    tiny = ['model.generator.backbone=simlpe', 'model.simlpe.layers=2', 'model.simlpe.hidden=16',
+            'model.critic.hidden=16', 'model.classifier.hidden=16', 'training.batch_size=8',
+            'training.num_threads=1', 'training.sample_every=0', 'training.warmup_steps=1',
+            'training.steps=3']
+    assert main(['train', str(GAN_CONFIG), *[a for s in tiny for a in ('--set', s)], '--out', str(out),
+                 '--no-progress']) == 0
+    predictor = load_predictor(out / 'model.safetensors')
+    assert isinstance(predictor, GANPredictor)
+    assert predictor.metadata['network_config']['backbone'] == 'simlpe'
+    assert predictor.metadata['network_config']['simlpe'] == {'hidden': 16, 'layers': 2, 'init_gain': 1e-8}
+    assert isinstance(predictor.network.core, SiMLPe)
+    lines = (out / 'losses.csv').read_text().splitlines()
+    assert lines[-1].split(',')[2] == 'adversarial'                      # the critic ran
+    label = predictor.label_names[0]
+    seed, control = predictor.seed_windows[label][None], predictor.label_vector(label)[None]
+    a = predictor.predict(seed, control, generator=torch.Generator().manual_seed(1))
+    b = predictor.predict(seed, control, generator=torch.Generator().manual_seed(1))
+    assert np.array_equal(a, b)
+
+
+def test_bad_simlpe_options_are_named():
+    with pytest.raises(ConfigError, match='model.generator.backbone must be one of'):
+        load_train_config(GAN_CONFIG, ['model.generator.backbone=mlp'])
+    with pytest.raises(ConfigError, match='loss.distance must be one of'):
+        load_train_config(CONFIG, ['loss.distance=l1'])
+    with pytest.raises(ConfigError, match='model.simlpe needs hidden >= 1'):
+        load_train_config(CONFIG, ['model.simlpe.hidden=0'])
