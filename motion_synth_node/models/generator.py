@@ -62,6 +62,8 @@ class GeneratorConfig:
 class Generator(nn.Module):
     """Conv encoder over the seed, a learnt T_s -> T_f temporal map, conv decoder; conditioned on control.
 
+    With ``backbone='simlpe'`` the whole network is a :class:`SiMLPe` (``self.core``) instead.
+
     Shapes: seed (B, T_s, J, 3) + control (B, L) [+ noise (B, Z)] -> future (B, T_f, J, 3).
     """
 
