@@ -14,6 +14,8 @@ train() {  # train OUT CONFIG [--set ...]: once per output directory
   [ -f "$out/summary.json" ] || nice -n 10 $bin/motion-synth train "$@" --out "$out" --no-progress
 }
 train runs/simlpe_seed0 config/train/simlpe.yaml
+train runs/simlpe_l24_h128_seed0 config/train/simlpe.yaml --set model.simlpe.layers=24 \
+  --set model.simlpe.hidden=128 --set training.sample_every=0       # a wider, deeper variant
 train runs/lstm_timing config/train/lstm.yaml --set training.steps=3 --set training.sample_every=0
 gan=runs/simlpe_wgan_gp_seed0
 if [ ! -f $gan/summary.json ]; then
@@ -36,13 +38,15 @@ fi
 out=benchmarks/simlpe
 mkdir -p $out
 nice -n 10 $bin/motion-synth evaluate --no-progress --data config/data/pybullet.yaml --out runs/simlpe_eval \
-  --checkpoint default --checkpoint simlpe=runs/simlpe_seed0/model.safetensors \
+  --checkpoint default=default --checkpoint simlpe=runs/simlpe_seed0/model.safetensors \
+  --checkpoint simlpe_l24_h128=runs/simlpe_l24_h128_seed0/model.safetensors \
   --checkpoint simlpe_wgan_gp=$gan/model.safetensors \
   --checkpoint simlpe_wgan_gp_warmup=$gan/warmup_model.safetensors \
   --checkpoint lstm_timing_only=runs/lstm_timing/model.safetensors --baseline zero_velocity
 cp runs/simlpe_eval/results.json runs/simlpe_eval/results.csv $out/
 nice -n 10 $bin/python benchmarks/predictor_timing.py simlpe=runs/simlpe_seed0/model.safetensors \
-  lstm=runs/lstm_timing/model.safetensors default=default simlpe_wgan_gp=$gan/model.safetensors \
+  lstm=runs/lstm_timing/model.safetensors default=default simlpe_l24_h128=runs/simlpe_l24_h128_seed0/model.safetensors \
+  simlpe_wgan_gp=$gan/model.safetensors \
   --out $out/timing.json
 $bin/python benchmarks/simlpe_summary.py $out > $out/summary.md
 echo "simlpe_eval: $out/summary.md"
