@@ -1,4 +1,4 @@
-"""Nearest real poses: canonical poses and a per-label bank of real frames (ROS-free, numpy only).
+"""Nearest real poses: canonical poses and a per-label bank of real frames (ROS-free; numpy, torch).
 
 Shared by the realism evaluation (``evaluation/realism.py``) and the
 synthesizer's motion-matching guards. Every array is metres, REP-103
@@ -67,7 +67,7 @@ def align_to(frames, ref_index: int, pose, skeleton: Skeleton) -> np.ndarray:
 class _LabelBank:
     poses: np.ndarray        # (M, J, 3) float64 canonical real frames
     sources: np.ndarray      # (M, 3) int64: clip index (into PoseBank.clips), frame index, mirrored 0/1
-    squares: np.ndarray      # (M, J) squared norm of each joint of ``poses`` (distance expansion)
+    by_joint: object         # torch (J, M, 3) float64: ``poses`` joint-major, for torch.cdist
 
 
 class PoseBank:
@@ -90,6 +90,8 @@ class PoseBank:
         added twice. Mirroring needs the skeleton's left/right pairs; without
         them it is skipped (``self.mirrored`` is then False).
         """
+        import torch
+
         from motion_synth_node.data.timeline import resample
 
         clips = list(clips)
@@ -114,8 +116,9 @@ class PoseBank:
         self._banks = {}
         for label, items in parts.items():
             poses = np.concatenate([poses for poses, _ in items])
-            self._banks[label] = _LabelBank(poses=poses, sources=np.concatenate([s for _, s in items]),
-                                            squares=np.sum(poses * poses, axis=-1))
+            self._banks[label] = _LabelBank(
+                poses=poses, sources=np.concatenate([s for _, s in items]),
+                by_joint=torch.from_numpy(np.ascontiguousarray(poses.transpose(1, 0, 2))))
 
     @classmethod
     def from_sequences(cls, skeleton: Skeleton, fps: float, sequences: dict, mirrored: bool = True,
@@ -160,34 +163,33 @@ class PoseBank:
         Frames are canonicalised (:func:`canonical_poses`) first, so any world
         placement and heading may come in. The distance is exact: the mean over
         joints of the Euclidean joint distance (:func:`pose_distance_mm`),
-        computed per joint as |q|^2 + |b|^2 - 2 q.b in float64 over blocks of
-        frames (brute force; ~0.1 s for 1,800 frames against 10,000 real ones).
+        brute force in float64 with ``torch.cdist`` per joint over blocks of
+        frames (one thread: ~0.05 s for 1,800 frames against 150 real ones).
 
         Returns:
             distance_mm: (...) float64, millimetres.
             index: (...) int64 row into ``poses(label)`` / ``sources(label)``.
 
         """
+        import torch
+
         bank = self._bank(label)
         queries = canonical_poses(frames, self.skeleton)
         shape = queries.shape[:-2]
-        queries = queries.reshape(-1, *queries.shape[-2:])             # (Q, J, 3)
+        queries = torch.from_numpy(np.ascontiguousarray(
+            queries.reshape(-1, *queries.shape[-2:]).transpose(1, 0, 2)))   # (J, Q, 3)
         count, joints = len(bank.poses), self.skeleton.num_joints
-        distance = np.empty(len(queries))
-        index = np.empty(len(queries), dtype=np.int64)
+        distance = np.empty(queries.shape[1])
+        index = np.empty(queries.shape[1], dtype=np.int64)
         block = max(1, _BLOCK_ELEMENTS // max(1, count * joints))
-        bank_t = np.ascontiguousarray(bank.poses.transpose(1, 2, 0))   # (J, 3, M)
-        for start in range(0, len(queries), block):
-            chunk = queries[start:start + block]                        # (q, J, 3)
-            total = np.zeros((len(chunk), count))
-            for joint in range(joints):
-                point = chunk[:, joint]                                  # (q, 3)
-                squared = (np.sum(point * point, axis=1)[:, None] + bank.squares[None, :, joint]
-                           - 2.0 * (point @ bank_t[joint]))              # (q, M)
-                total += np.sqrt(np.maximum(squared, 0.0))
-            best = np.argmin(total, axis=1)
-            index[start:start + len(chunk)] = best
-            distance[start:start + len(chunk)] = total[np.arange(len(chunk)), best] / joints
+        with torch.inference_mode():
+            for start in range(0, queries.shape[1], block):
+                # (J, q, M) exact per-joint distances (no |a|^2 + |b|^2 - 2ab shortcut), summed over joints
+                total = torch.cdist(queries[:, start:start + block], bank.by_joint,
+                                    compute_mode='donot_use_mm_for_euclid_dist').sum(dim=0)
+                best = total.min(dim=1)
+                distance[start:start + len(best.values)] = best.values.numpy() / joints
+                index[start:start + len(best.values)] = best.indices.numpy()
         return 1000.0 * distance.reshape(shape), index.reshape(shape)
 
     def window(self, label: str, index: int, start: int, stop: int) -> np.ndarray:

@@ -34,3 +34,18 @@ recognizer:                      # action recogniser trained on real training wi
   still_fraction: 0.15
   noise_m: 0.01
   ensemble: 3
+realism:                         # the served path (Synthesizer.next_horizon) against real frames (docs/evaluation.md)
+  enabled: true
+  seconds: [10, 60]              # rollout lengths; each is measured on its last half (shorter = prefix of longest)
+  switch_from: [walk, run, punch, dance_a]  # switch sources (those the data has); all = the L x L matrix
+  switch_seconds: null           # lengths of the switch rollouts (null: seconds); e.g. [10] for the matrix
+  switch_lead_s: 2.0             # seconds under the source label (from its stored seed) before set_label
+  synthesizer_options: {}        # keyword options of Synthesizer(...) for the served rows (run-time guards)
+  variants: {}                   # extra rows: name -> options over synthesizer_options (e.g. a guard off)
+  recognizer_stride: 10          # frames between recogniser windows on the last half
+  targets:                       # issue 9's pass bounds: quantity -> [low, high] (null: unbounded)
+    pose_mm: [null, 60]
+    speed_ratio: [0.8, 1.2]
+    pelvis_ratio: [0.9, 1.1]
+    seam_ratio: [0.8, 1.2]
+    recognizer_ratio: [0.9, null]

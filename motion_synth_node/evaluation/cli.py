@@ -155,7 +155,7 @@ def run_evaluate(args) -> int:
     for baseline in args.baseline:
         predictors.append((baseline, f'baseline:{baseline}'))
     runs = []
-    per_run_steps = 5
+    per_run_steps = 6 if config.realism_config().enabled else 5
     with tqdm(total=per_run_steps * len(predictors), desc='evaluate', unit='stage',
               disable=args.no_progress) as progress:
         for group, source in predictors:

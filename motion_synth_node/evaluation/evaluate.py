@@ -56,6 +56,7 @@ class EvalConfig:
     batch_size: int = 256
     seed: int = 0
     recognizer: dict = field(default_factory=dict)
+    realism: dict = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, data: dict | None, source: str = 'evaluation config') -> EvalConfig:
@@ -77,7 +78,13 @@ class EvalConfig:
             raise ConfigError(f'{source}: diversity_samples must be at least 2')
         if not config.long_seconds or any(float(s) <= 0 for s in config.long_seconds):
             raise ConfigError(f'{source}: long_seconds must be positive seconds, got {config.long_seconds}')
+        config.realism_config()  # validates the block
         return config
+
+    def realism_config(self):
+        """Return the parsed ``realism`` block (a RealismConfig)."""
+        from motion_synth_node.evaluation.realism import RealismConfig
+        return RealismConfig.from_dict(self.realism)
 
 
 @dataclass
@@ -96,6 +103,7 @@ class EvalData:
             compared with (labels without a held-out take come from train).
         reference_split: label name -> split its reference windows came from.
         train_windows, train_labels: the real training windows (for the recogniser).
+        train_mirrored: (N_train,) bool, True for the mirror-augmented training windows.
         summary: where the data came from (JSON-able).
 
     """
@@ -113,6 +121,7 @@ class EvalData:
     train_windows: np.ndarray
     train_labels: np.ndarray
     summary: dict
+    train_mirrored: np.ndarray | None = None
 
     @property
     def future_frames(self) -> int:
@@ -199,7 +208,8 @@ def eval_data_from_dataset(dataset, config: EvalConfig, source: str = '') -> Eva
                     reference_windows=np.concatenate(reference),
                     reference_labels=np.concatenate(reference_labels), reference_split=reference_split,
                     train_windows=np.asarray(train.windows, dtype=np.float32),
-                    train_labels=np.asarray(train.labels, dtype=np.int64), summary=summary)
+                    train_labels=np.asarray(train.labels, dtype=np.int64), summary=summary,
+                    train_mirrored=np.asarray(train.mirrored, dtype=bool))
 
 
 def _unmirrored(windows, config: EvalConfig) -> np.ndarray:
@@ -237,6 +247,7 @@ class References:
     mean_step: float      # mean frame-to-frame joint displacement (m) of all held-out windows
     recognizer_real_accuracy: float
     recognizer_real_per_label: dict
+    realism: object = None  # realism.RealismReference, or None when the realism evaluation is off
 
 
 def build_references(data: EvalData, recognizer: ActionRecognizer, config: EvalConfig) -> References:
@@ -255,8 +266,13 @@ def build_references(data: EvalData, recognizer: ActionRecognizer, config: EvalC
     hits = reference == data.reference_labels[:, None]
     per_label = {data.label_names[k]: float(hits[data.reference_labels == k].mean())
                  for k in np.unique(data.reference_labels)}
+    realism_reference = None
+    if config.realism_config().enabled:
+        from motion_synth_node.evaluation.realism import build_reference
+        realism_reference = build_reference(data, per_label)
     return References(energy=energy, npss_features=features, mean_step=metrics.mean_step(data.windows),
-                      recognizer_real_accuracy=float(held_out.mean()), recognizer_real_per_label=per_label)
+                      recognizer_real_accuracy=float(held_out.mean()), recognizer_real_per_label=per_label,
+                      realism=realism_reference)
 
 
 def _controls(predictor: MotionPredictor, data: EvalData, labels: np.ndarray) -> np.ndarray:
@@ -381,13 +397,23 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
     out_metrics['ms_per_horizon'] = _time_predictor(predictor, seed[:1], controls[:1], config.timing_calls)
     tick('diversity and timing')
 
+    # --- realism: the served path (Synthesizer) over long rollouts, against real frames --------
+    realism_rows = {}
+    realism_config = config.realism_config()
+    if references.realism is not None and realism_config.enabled:
+        from motion_synth_node.evaluation import realism
+        realism_rows = realism.evaluate_realism(predictor, references.realism, recognizer, realism_config,
+                                                random_seed=config.seed + 6)
+        out_metrics.update(realism.summary_metrics(realism_rows, realism_config))
+        tick('realism')
+
     # --- one stored sample for the report's pose strips and animation --------------------------
     sample_label = _sample_label(data, config)
     row = int(np.flatnonzero(long_labels == sample_label)[0])
     sample = {'seed': long_seed[row], 'generated': long_generated[row],
               'truth': data.reference_windows[long_index[row]], 'label': data.label_names[sample_label]}
     return {'metrics': out_metrics, 'curves': {k: np.asarray(v).tolist() for k, v in curves.items()},
-            'per_label': per_label, 'sample': sample}
+            'per_label': per_label, 'sample': sample, 'realism': realism_rows}
 
 
 def _raw_rollout(predictor, seed, controls, horizon: int, config: EvalConfig,
@@ -482,8 +508,10 @@ def aggregate(runs: list[dict]) -> dict:
         for key in members[0]['curves']:
             length = min(len(m['curves'][key]) for m in members)
             curves[key] = np.mean([m['curves'][key][:length] for m in members], axis=0).tolist()
+        from motion_synth_node.evaluation.realism import aggregate_rows
         summary[name] = {'runs': [m['name'] for m in members], 'kind': members[0].get('kind'),
-                         'metrics': stats, 'curves': curves}
+                         'metrics': stats, 'curves': curves,
+                         'realism': aggregate_rows([m.get('realism') for m in members])}
     return summary
 
 
@@ -505,6 +533,7 @@ def write_results(out_dir, runs: list[dict], data: EvalData, references: Referen
         'seed_frames': data.seed_frames,
         'recognizer': {'real_accuracy': references.recognizer_real_accuracy,
                        'real_per_label': references.recognizer_real_per_label},
+        'realism_reference': _realism_reference(references, config),
         'groups': groups,
         'runs': [{k: v for k, v in run.items() if k != 'sample'} for run in runs],
         **(extra or {}),
@@ -525,6 +554,7 @@ def write_results(out_dir, runs: list[dict], data: EvalData, references: Referen
         for run in runs:
             writer.writerow([run['group'], run['name'], run.get('source', '')]
                             + [_cell(run['metrics'][k]) for k in keys])
+    _write_realism_csv(out_dir / 'realism.csv', runs, references)
     tensors, labels = {}, {}
     for index, run in enumerate(runs):
         for key in ('seed', 'generated', 'truth'):
@@ -532,6 +562,44 @@ def write_results(out_dir, runs: list[dict], data: EvalData, references: Referen
         labels[str(index)] = {'group': run['group'], 'name': run['name'], 'label': run['sample']['label']}
     save_file(tensors, str(out_dir / 'samples.safetensors'), metadata={'runs': json.dumps(labels)})
     return out_dir / 'results.json'
+
+
+def _realism_reference(references: References, config: EvalConfig) -> dict | None:
+    """Return what results.json records of the realism evaluation's real side: targets, floor, real rows."""
+    reference = references.realism
+    if reference is None:
+        return None
+    realism_config = config.realism_config()
+    return {'targets': realism_config.targets, 'variants': realism_config.variant_options(),
+            'floor_z_m': reference.floor_z, 'foot_joints': [reference.bank.skeleton.joint_names[i]
+                                                            for i in reference.feet],
+            'real': {label: {'limb_speed_m_s': reference.speed[label],
+                             'pelvis_height_m': reference.pelvis_height[label],
+                             'frame_step_m': reference.step[label],
+                             'bank_frames': int(len(reference.bank.poses(label)))}
+                     for label in reference.speed},
+            'rows': reference.rows}
+
+
+def _write_realism_csv(path: Path, runs: list[dict], references: References):
+    """One row per run, variant, condition, source, label and rollout length, then the real rows."""
+    from motion_synth_node.evaluation.realism import QUANTITIES
+    if references.realism is None:
+        return
+    columns = ['condition', 'source', 'label', 'seconds', *QUANTITIES, 'recognizer_accuracy', 'pass']
+    with open(path, 'w', newline='') as handle:
+        writer = csv.writer(handle)
+        writer.writerow(['group', 'run', 'variant', *columns])
+        for run in runs:
+            for variant, rows in (run.get('realism') or {}).items():
+                for row in rows:
+                    writer.writerow([run['group'], run['name'], variant]
+                                    + [_cell(row.get(c)) if isinstance(row.get(c), float) else row.get(c)
+                                       for c in columns])
+        for row in references.realism.rows:
+            writer.writerow(['real', 'real', ''] + [_cell(row.get(c)) if isinstance(row.get(c), float)
+                                                    else ('' if row.get(c) is None else row.get(c))
+                                                    for c in columns])
 
 
 def _cell(value) -> str:

@@ -1,0 +1,407 @@
+"""Does the served motion look like the asked action? Realism of long rollouts of the served path.
+
+Every rollout goes through :class:`motion_synth_node.synthesizer.Synthesizer`
+(``next_horizon`` with its run-time options, guards included), the path the
+node serves, not the bare predictor. Per conditioned label, from its own
+stored seed window and after a switch from other labels, over rollouts of
+``seconds`` (10 s and 60 s by default; a shorter one is the prefix of the
+longest), the last half of each rollout is compared with the real training
+frames of the label. Definitions (also in ``docs/evaluation.md``):
+
+- nearest-pose distance (mm): every frame canonicalised (``pose_match``:
+  root x, y removed, root height kept, hip axis turned to one heading), the
+  mean over joints of the Euclidean distance to the nearest real training
+  frame of the label (mirror-augmented frames included, as in training);
+  the median over the frames. A frozen real pose scores 0: read it with the speed.
+- speed ratio: limb speed of generated / real motion of the label, limb speed =
+  mean over joints and frame steps of |d/dt (x_j - mean_k x_k)| (joints
+  relative to the joint mean, so walking on the spot and walking forward
+  compare on the limbs).
+- pelvis-height ratio: median generated root height / median real of the label.
+- seam step ratio: mean over the horizon seams of the mean joint step from the
+  last played frame of a horizon to the first frame of the next, divided by
+  the mean real frame step (mean joint displacement per frame) of the label.
+- foot-below-floor depth (mm): per frame, max(0, floor - lowest foot joint
+  height); the floor is the lowest height any foot joint reaches in the real
+  training frames (all labels): real motion scores 0. Mean and max over the frames.
+- recogniser ratio: the independent recogniser's accuracy on the generated
+  frames (windows every ``recognizer_stride`` frames, all inside the last
+  half) divided by its accuracy on the label's real held-out windows.
+
+Real-against-real reference rows: another take of the label where the data
+has one (its held-out take against the training take), else the mirrored
+training take against the unmirrored one.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from motion_synth_node.errors import ConfigError
+from motion_synth_node.pose_match import PoseBank, canonical_poses
+
+OWN = 'own_seed'
+SWITCH = 'switch'
+REAL = 'real'
+QUANTITIES = ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'foot_depth_mean_mm',
+              'foot_depth_max_mm', 'recognizer_ratio')
+#: the targets of issue 9 (``realism.targets`` overrides): quantity -> (low, high), None = unbounded
+DEFAULT_TARGETS = {'pose_mm': [None, 60.0], 'speed_ratio': [0.8, 1.2], 'pelvis_ratio': [0.9, 1.1],
+                   'seam_ratio': [0.8, 1.2], 'recognizer_ratio': [0.9, None]}
+_FOOT_WORDS = ('ankle', 'foot', 'toe', 'heel')
+
+
+@dataclass
+class RealismConfig:
+    """The ``realism`` block of the evaluation config (``config/eval/default.yaml`` documents each key)."""
+
+    enabled: bool = True
+    seconds: list = field(default_factory=lambda: [10, 60])
+    switch_from: list | str = field(default_factory=lambda: ['walk', 'run', 'punch', 'dance_a'])
+    switch_lead_s: float = 2.0
+    switch_seconds: list | None = None
+    synthesizer_options: dict = field(default_factory=dict)
+    variants: dict = field(default_factory=dict)
+    recognizer_stride: int = 10
+    targets: dict = field(default_factory=lambda: {k: list(v) for k, v in DEFAULT_TARGETS.items()})
+
+    @classmethod
+    def from_dict(cls, data: dict | None, source: str = 'evaluation config realism') -> RealismConfig:
+        """Build from a dict; ConfigError names unknown keys and bad values."""
+        data = dict(data or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f'{source}: unknown key(s) {unknown}; known keys: {sorted(known)}')
+        targets = {k: list(v) for k, v in DEFAULT_TARGETS.items()}
+        targets.update(data.pop('targets', None) or {})
+        config = cls(**data, targets=targets)
+        if not config.seconds or any(not isinstance(s, (int, float)) or s <= 0 for s in config.seconds):
+            raise ConfigError(f'{source}: seconds must be positive numbers, got {config.seconds!r}')
+        if config.switch_from != 'all' and not isinstance(config.switch_from, list):
+            raise ConfigError(f'{source}: switch_from must be a list of labels or "all", '
+                              f'got {config.switch_from!r}')
+        if config.switch_seconds is not None and (not isinstance(config.switch_seconds, list) or any(
+                not isinstance(s, (int, float)) or s <= 0 for s in config.switch_seconds)):
+            raise ConfigError(f'{source}: switch_seconds must be null or positive numbers, '
+                              f'got {config.switch_seconds!r}')
+        if config.switch_lead_s < 0:
+            raise ConfigError(f'{source}: switch_lead_s must be >= 0, got {config.switch_lead_s}')
+        for name, options in {'synthesizer_options': config.synthesizer_options, **config.variants}.items():
+            if not isinstance(options, dict):
+                raise ConfigError(f'{source}: {name} must be a mapping of Synthesizer options, '
+                                  f'got {options!r}')
+        if not isinstance(config.recognizer_stride, int) or config.recognizer_stride < 1:
+            raise ConfigError(f'{source}: recognizer_stride must be a positive integer')
+        bad = sorted(set(config.targets) - set(QUANTITIES))
+        if bad:
+            raise ConfigError(f'{source}: targets for unknown quantities {bad}; quantities: {QUANTITIES}')
+        return config
+
+    def lengths(self, condition: str) -> list[float]:
+        """Rollout lengths (s) measured for ``condition`` (switches: ``switch_seconds`` if set)."""
+        switch = condition == SWITCH and self.switch_seconds is not None
+        chosen = self.switch_seconds if switch else self.seconds
+        return [float(s) for s in chosen]
+
+    def variant_options(self) -> dict:
+        """Return variant name -> Synthesizer options: ``served`` first, then each of ``variants``."""
+        return {'served': dict(self.synthesizer_options),
+                **{name: {**self.synthesizer_options, **options} for name, options in self.variants.items()}}
+
+
+# -- real motion of every label ---------------------------------------------------------------------
+def limb_speed(frames: np.ndarray, fps: float) -> float:
+    """Return the limb speed (m/s) of motion (..., T, J, 3): mean of |d/dt (x_j - mean_k x_k)|."""
+    frames = np.asarray(frames, dtype=np.float64)
+    relative = frames - frames.mean(axis=-2, keepdims=True)
+    return float(fps * np.linalg.norm(np.diff(relative, axis=-3), axis=-1).mean())
+
+
+def frame_step(frames: np.ndarray) -> float:
+    """Return the mean joint displacement per frame (m) of motion (..., T, J, 3)."""
+    return float(np.linalg.norm(np.diff(np.asarray(frames, dtype=np.float64), axis=-3), axis=-1).mean())
+
+
+def foot_joints(skeleton, frames: np.ndarray) -> tuple[int, ...]:
+    """Return the foot joints: names with ankle/foot/toe/heel, else the two lowest of frames (..., J, 3)."""
+    names = [name.lower() for name in skeleton.joint_names]
+    found = tuple(i for i, name in enumerate(names) if any(re.search(word, name) for word in _FOOT_WORDS))
+    if found:
+        return found
+    heights = np.median(np.asarray(frames)[..., 2].reshape(-1, skeleton.num_joints), axis=0)
+    return tuple(int(i) for i in np.argsort(heights)[:2])
+
+
+def foot_depth_mm(frames: np.ndarray, feet, floor_z: float) -> np.ndarray:
+    """Return max(0, floor - lowest foot height) per frame (...,) in mm of frames (..., J, 3)."""
+    lowest = np.asarray(frames)[..., list(feet), 2].min(axis=-1)
+    return 1000.0 * np.maximum(floor_z - lowest, 0.0)
+
+
+def _unique_frames(windows: np.ndarray, skeleton) -> np.ndarray:
+    """Return the distinct frames (M, J, 3) of windows (N, T, J, 3) (overlapping windows share frames)."""
+    poses = canonical_poses(windows.reshape(-1, *windows.shape[-2:]), skeleton)
+    rounded = np.ascontiguousarray(np.round(poses.reshape(len(poses), -1), 4) + 0.0)   # 0.1 mm, no -0
+    keys = rounded.view(np.dtype((np.void, rounded.dtype.itemsize * rounded.shape[1])))[:, 0]
+    _, first = np.unique(keys, return_index=True)
+    return poses[np.sort(first)]
+
+
+@dataclass
+class RealismReference:
+    """Real motion statistics per label (from the training windows) and the real-against-real rows.
+
+    Attributes:
+        bank: PoseBank of the distinct real training frames per label (mirror-augmented ones included).
+        speed, pelvis_height, step: label -> limb speed (m/s), median root height (m), mean frame step (m).
+        floor_z: lowest foot-joint height of the real training frames (m); feet: the foot joints.
+        recognizer_real: label -> the recogniser's accuracy on the label's real held-out windows.
+        rows: real-against-real rows (one per label).
+
+    """
+
+    bank: PoseBank
+    speed: dict
+    pelvis_height: dict
+    step: dict
+    floor_z: float
+    feet: tuple
+    recognizer_real: dict
+    rows: list
+
+
+def build_reference(data, recognizer_real_per_label: dict) -> RealismReference:
+    """Return the real statistics of every label of ``data`` (an EvalData) and the real-against-real rows."""
+    skeleton, fps = data.skeleton, data.fps
+    mirrored = getattr(data, 'train_mirrored', None)
+    if mirrored is None:
+        mirrored = np.zeros(len(data.train_labels), dtype=bool)
+    frames, speed, pelvis, step = {}, {}, {}, {}
+    for index, label in enumerate(data.label_names):
+        rows = data.train_labels == index
+        if not rows.any():
+            continue
+        windows = data.train_windows[rows]
+        frames[label] = _unique_frames(windows, skeleton)
+        plain = windows[~mirrored[rows]] if (~mirrored[rows]).any() else windows
+        speed[label] = limb_speed(plain, fps)
+        pelvis[label] = float(np.median(plain[..., 0, 2]))
+        step[label] = frame_step(plain)
+    bank = PoseBank.from_sequences(skeleton, fps, frames, mirrored=False)
+    feet = foot_joints(skeleton, data.train_windows)
+    floor_z = float(data.train_windows[..., list(feet), 2].min())
+    reference = RealismReference(bank=bank, speed=speed, pelvis_height=pelvis, step=step, floor_z=floor_z,
+                                 feet=feet, recognizer_real=dict(recognizer_real_per_label), rows=[])
+    reference.rows = _real_rows(data, reference, mirrored)
+    return reference
+
+
+def _real_rows(data, reference: RealismReference, mirrored: np.ndarray) -> list:
+    """Real against real: a held-out take against the training frames, else mirrored against unmirrored."""
+    rows = []
+    split = data.reference_split
+    for index, label in enumerate(data.label_names):
+        if label not in reference.speed:
+            continue
+        if split.get(label, 'train') != 'train':
+            query = data.reference_windows[data.reference_labels == index]
+            bank, what = reference.bank, f'another take ({split[label]} split) against the training take'
+        else:
+            train = data.train_windows[(data.train_labels == index) & ~mirrored]
+            if not len(train):
+                continue
+            from motion_synth_node.data.canonical import mirror
+            query = mirror(train, data.skeleton)
+            bank = PoseBank.from_sequences(data.skeleton, data.fps,
+                                           {label: _unique_frames(train, data.skeleton)}, mirrored=False)
+            what = 'mirrored training take against the unmirrored one'
+        distance, _ = bank.nearest(label, _unique_frames(query, data.skeleton))   # each distinct real frame
+        depth = foot_depth_mm(query, reference.feet, reference.floor_z)
+        rows.append({'condition': REAL, 'source': what, 'label': label, 'seconds': None,
+                     'pose_mm': float(np.median(distance)),
+                     'speed_ratio': limb_speed(query, data.fps) / reference.speed[label],
+                     'pelvis_ratio': float(np.median(query[..., 0, 2])) / reference.pelvis_height[label],
+                     'seam_ratio': None, 'foot_depth_mean_mm': float(depth.mean()),
+                     'foot_depth_max_mm': float(depth.max()), 'recognizer_ratio': None})
+    return rows
+
+
+# -- served rollouts ---------------------------------------------------------------------------------
+@dataclass
+class Plan:
+    """One served stream: from ``source``'s stored seed, ``lead`` horizons under it, then ``label``."""
+
+    condition: str
+    source: str
+    label: str
+    lead: int
+
+
+def plans_for(labels, config: RealismConfig, horizon_s: float) -> list[Plan]:
+    """Own-seed plans for every label, then switch plans (sources from ``switch_from``, those present)."""
+    plans = [Plan(OWN, label, label, 0) for label in labels]
+    sources = labels if config.switch_from == 'all' else [s for s in config.switch_from if s in labels]
+    lead = int(round(config.switch_lead_s / horizon_s))
+    plans += [Plan(SWITCH, source, label, lead) for source in sources for label in labels if label != source]
+    return plans
+
+
+def served_rollouts(predictor, plans: list[Plan], seconds: float, options: dict,
+                    random_seed: int = 0) -> tuple[np.ndarray, int]:
+    """Roll every plan out through the served path; return frames (N, F, J, 3) from the switch on, and H.
+
+    Plans with the same lead-in share one :class:`Synthesizer` (one stream
+    each, batched): every stream restarts from its source label's stored seed
+    window, runs ``lead`` horizons under it, then ``set_label`` switches it
+    (lead 0: before the first horizon); frames before the switch are dropped.
+    F = the whole horizons of H frames covering ``seconds``. Raises
+    ConfigError on Synthesizer options it does not take.
+    """
+    from motion_synth_node.synthesizer import Synthesizer
+
+    frames, horizon = [None] * len(plans), 0
+    for lead in sorted({plan.lead for plan in plans}):
+        members = [i for i, plan in enumerate(plans) if plan.lead == lead]
+        try:
+            synthesizer = Synthesizer(predictor, num_streams=len(members), random_seed=random_seed, **options)
+        except TypeError as error:
+            raise ConfigError(f'realism synthesizer_options {options}: {error}') from None
+        horizon = synthesizer.horizon_frames
+        steps = int(np.ceil(seconds * synthesizer.fps / horizon))
+        for stream, index in enumerate(members):
+            synthesizer.set_label(plans[index].source, stream=stream)
+            synthesizer.reset(stream=stream)
+        outputs = []
+        for step in range(lead + steps):
+            if step == lead:
+                for stream, index in enumerate(members):
+                    synthesizer.set_label(plans[index].label, stream=stream)
+            horizon_frames = synthesizer.next_horizon(now=0.0).frames          # (N', H, J, 3)
+            if step >= lead:
+                outputs.append(horizon_frames)
+        generated = np.concatenate(outputs, axis=1)
+        for stream, index in enumerate(members):
+            frames[index] = generated[stream]
+    return np.stack(frames), horizon
+
+
+def measure(frames: np.ndarray, horizon: int, label: str, start: int, stop: int,
+            reference: RealismReference, recognizer, distances: np.ndarray, stride: int, fps: float) -> dict:
+    """Return the quantities of frames[start:stop] of a stream (F, J, 3); distances (F,): nearest-pose mm."""
+    part = frames[start:stop]
+    seams = np.arange(horizon, stop, horizon)
+    seams = seams[seams > start]
+    seam = (np.linalg.norm(frames[seams] - frames[seams - 1], axis=-1).mean() / reference.step[label]
+            if seams.size else float('nan'))
+    depth = foot_depth_mm(part, reference.feet, reference.floor_z)
+    recognizer_ratio = accuracy = float('nan')
+    if recognizer is not None and stop - start >= recognizer.window_frames:
+        predicted = recognizer.predict_sequence(part[None], stride)[0]
+        accuracy = float(np.mean(predicted == recognizer.label_names.index(label)))
+        real = reference.recognizer_real.get(label)
+        recognizer_ratio = accuracy / real if real else float('nan')
+    return {'pose_mm': float(np.median(distances[start:stop])),
+            'speed_ratio': limb_speed(part, fps) / reference.speed[label],
+            'pelvis_ratio': float(np.median(part[:, 0, 2])) / reference.pelvis_height[label],
+            'seam_ratio': float(seam), 'foot_depth_mean_mm': float(depth.mean()),
+            'foot_depth_max_mm': float(depth.max()), 'recognizer_accuracy': accuracy,
+            'recognizer_ratio': recognizer_ratio}
+
+
+def evaluate_realism(predictor, reference: RealismReference, recognizer, config: RealismConfig,
+                     random_seed: int = 0) -> dict:
+    """Return {variant: rows} for the predictor, one row per plan and rollout length; see the module doc."""
+    labels = [label for label in predictor.label_names if label in reference.speed]
+    plans = plans_for(labels, config, predictor.future_frames / predictor.fps)
+    results = {}
+    for variant, options in config.variant_options().items():
+        rows = []
+        for condition in (OWN, SWITCH):
+            chosen = [plan for plan in plans if plan.condition == condition]
+            lengths = config.lengths(condition)
+            if not chosen:
+                continue
+            frames, horizon = served_rollouts(predictor, chosen, max(lengths), options, random_seed)
+            for stream, plan in enumerate(chosen):
+                distances, _ = reference.bank.nearest(plan.label, frames[stream])
+                for seconds in lengths:
+                    stop = min(frames.shape[1], int(round(seconds * predictor.fps)))
+                    values = measure(frames[stream], horizon, plan.label, stop // 2, stop, reference,
+                                     recognizer, distances, config.recognizer_stride, predictor.fps)
+                    row = {'condition': plan.condition, 'source': plan.source, 'label': plan.label,
+                           'seconds': seconds, **values}
+                    row['pass'] = passes(row, config.targets)
+                    rows.append(row)
+        results[variant] = rows
+    return results
+
+
+# -- verdicts and summaries --------------------------------------------------------------------------
+def passes(row: dict, targets: dict) -> bool:
+    """Whether every targeted quantity of ``row`` is finite and inside its [low, high] bounds."""
+    for key, (low, high) in targets.items():
+        value = row.get(key)
+        if value is None or not np.isfinite(value):
+            return False
+        if (low is not None and value < low) or (high is not None and value > high):
+            return False
+    return True
+
+
+def summary_metrics(results: dict, config: RealismConfig) -> dict:
+    """Return scalar metrics for results.csv: per variant, condition and length, medians and pass rates.
+
+    Keys ``realism_<quantity>_<condition>@<s>s`` for the served variant,
+    ``realism[<variant>]_...`` for the others; ``..._pass_...`` is the fraction
+    of rows meeting every target, ``..._issue_ok_...`` the fraction within
+    150 mm at a speed ratio of 0.6-1.5 (the issue's first measurement).
+    """
+    metrics = {}
+    for variant, rows in results.items():
+        prefix = 'realism' if variant == 'served' else f'realism[{variant}]'
+        for condition in (OWN, SWITCH):
+            for seconds in config.lengths(condition):
+                chosen = [r for r in rows if r['condition'] == condition and r['seconds'] == seconds]
+                if not chosen:
+                    continue
+                tag = f'{condition}@{float(seconds):g}s'
+                for key in ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'recognizer_ratio'):
+                    values = np.array([r[key] for r in chosen], dtype=np.float64)
+                    values = values[np.isfinite(values)]
+                    metrics[f'{prefix}_{key}_{tag}'] = float(np.median(values)) if values.size else math.nan
+                metrics[f'{prefix}_foot_depth_max_mm_{tag}'] = max(r['foot_depth_max_mm'] for r in chosen)
+                metrics[f'{prefix}_pass_{tag}'] = float(np.mean([r['pass'] for r in chosen]))
+                metrics[f'{prefix}_issue_ok_{tag}'] = float(np.mean(
+                    [r['pose_mm'] <= 150 and 0.6 <= r['speed_ratio'] <= 1.5 for r in chosen]))
+    return metrics
+
+
+def aggregate_rows(members: list) -> dict:
+    """Average the realism rows of several runs (training seeds) of one group: {variant: rows}."""
+    members = [m for m in members if m]
+    if not members:
+        return {}
+    merged = {}
+    for variant in members[0]:
+        table = {}
+        for result in members:
+            for row in result.get(variant, []):
+                key = (row['condition'], row['source'], row['label'], row['seconds'])
+                table.setdefault(key, []).append(row)
+        rows = []
+        for (condition, source, label, seconds), group in table.items():
+            row = {'condition': condition, 'source': source, 'label': label, 'seconds': seconds,
+                   'runs': len(group)}
+            for key in (*QUANTITIES, 'recognizer_accuracy'):
+                values = np.array([r.get(key) if r.get(key) is not None else np.nan for r in group], float)
+                finite = values[np.isfinite(values)]
+                row[key] = float(finite.mean()) if finite.size else None
+            row['pass_runs'] = int(sum(bool(r.get('pass')) for r in group))
+            row['pass'] = row['pass_runs'] == len(group)
+            rows.append(row)
+        merged[variant] = rows
+    return merged
