@@ -15,6 +15,7 @@ import numpy as np
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.evaluation import plots
 from motion_synth_node.evaluation.evaluate import RESULTS_FORMAT
+from motion_synth_node.evaluation.realism_report import realism_section
 from motion_synth_node.json_file import read_json
 from motion_synth_node.skeleton import Skeleton
 
@@ -423,6 +424,7 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         '',
         control_table(document),
         '',
+        *realism_section(document, out_dir, display),
         "## How our numbers compare with the paper's claims",
         '',
         'Each verdict below is computed from the table above (see `motion_synth_node/evaluation/report.py`).',
