@@ -402,8 +402,10 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
     realism_config = config.realism_config()
     if references.realism is not None and realism_config.enabled:
         from motion_synth_node.evaluation import realism
+        first = {data.label_names[k]: data.reference_windows[data.reference_indices(k)[0], :seed_frames]
+                 for k in np.unique(data.reference_labels)}
         realism_rows = realism.evaluate_realism(predictor, references.realism, recognizer, realism_config,
-                                                random_seed=config.seed + 6)
+                                                random_seed=config.seed + 6, fallback_seeds=first)
         out_metrics.update(realism.summary_metrics(realism_rows, realism_config))
         tick('realism')
 

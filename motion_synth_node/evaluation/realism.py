@@ -34,6 +34,7 @@ training take against the unmirrored one.
 """
 from __future__ import annotations
 
+import copy
 import math
 import re
 from dataclasses import dataclass, field, fields
@@ -41,7 +42,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from motion_synth_node.errors import ConfigError
-from motion_synth_node.pose_match import PoseBank, canonical_poses
+from motion_synth_node.pose_match import PoseBank, align_to, canonical_poses
+from motion_synth_node.predictor import MotionPredictor
 
 OWN = 'own_seed'
 SWITCH = 'switch'
@@ -230,6 +232,37 @@ def _real_rows(data, reference: RealismReference, mirrored: np.ndarray) -> list:
     return rows
 
 
+class ReplayPredictor(MotionPredictor):
+    """Real motion behind the predictor interface: the reference for the served path's targets.
+
+    Each horizon is the real continuation (:meth:`PoseBank.window`, placed
+    with :func:`align_to`) after the real frame of the asked label nearest
+    to the last seed frame; stored seed windows are the clips' first
+    seconds. Rolled out through the Synthesizer, it shows what real motion
+    scores on every quantity (seams included).
+    """
+
+    name = 'real_replay'
+
+    def __init__(self, clips, fps: float = 30.0, seed_frames: int = 30, future_frames: int = 30):
+        from motion_synth_node.synthesizer import clip_seed_windows
+
+        self.bank = PoseBank(clips, fps=fps)
+        super().__init__(self.bank.skeleton, self.bank.labels, fps, seed_frames, future_frames,
+                         clip_seed_windows(self.bank.clips, fps, seed_frames))
+
+    def predict(self, seed, control, generator=None):
+        """Return (B, T_f, J, 3): real frames after the nearest real pose of the strongest label."""
+        seed, control = self.check_inputs(seed, control)
+        futures = []
+        for window, weights in zip(seed, control, strict=True):
+            label = self.label_names[int(np.argmax(weights))]
+            _, index = self.bank.nearest(label, window[-1])
+            real = self.bank.window(label, int(index), 0, 1 + self.future_frames)
+            futures.append(align_to(real, 0, window[-1], self.skeleton)[1:])
+        return np.stack(futures).astype(np.float32)
+
+
 # -- served rollouts ---------------------------------------------------------------------------------
 @dataclass
 class Plan:
@@ -293,8 +326,8 @@ def measure(frames: np.ndarray, horizon: int, label: str, start: int, stop: int,
             reference: RealismReference, recognizer, distances: np.ndarray, stride: int, fps: float) -> dict:
     """Return the quantities of frames[start:stop] of a stream (F, J, 3); distances (F,): nearest-pose mm."""
     part = frames[start:stop]
-    seams = np.arange(horizon, stop, horizon)
-    seams = seams[seams > start]
+    seams = np.arange(horizon, stop, horizon)            # first frames of horizons (seam: frame s-1 -> s)
+    seams = seams[seams >= start]
     seam = (np.linalg.norm(frames[seams] - frames[seams - 1], axis=-1).mean() / reference.step[label]
             if seams.size else float('nan'))
     depth = foot_depth_mm(part, reference.feet, reference.floor_z)
@@ -313,8 +346,18 @@ def measure(frames: np.ndarray, horizon: int, label: str, start: int, stop: int,
 
 
 def evaluate_realism(predictor, reference: RealismReference, recognizer, config: RealismConfig,
-                     random_seed: int = 0) -> dict:
-    """Return {variant: rows} for the predictor, one row per plan and rollout length; see the module doc."""
+                     random_seed: int = 0, fallback_seeds: dict | None = None) -> dict:
+    """Return {variant: rows} for the predictor, one row per plan and rollout length; see the module doc.
+
+    ``fallback_seeds`` (label -> (T_s, J, 3) real window) stands in for the
+    stored seed windows a predictor lacks (a shallow copy gets them; the
+    caller's predictor is untouched).
+    """
+    missing = {label: window for label, window in (fallback_seeds or {}).items()
+               if label not in predictor.seed_windows}
+    if missing:
+        predictor = copy.copy(predictor)
+        predictor.seed_windows = {**missing, **predictor.seed_windows}
     labels = [label for label in predictor.label_names if label in reference.speed]
     plans = plans_for(labels, config, predictor.future_frames / predictor.fps)
     results = {}

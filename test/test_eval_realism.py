@@ -1,0 +1,153 @@
+"""Realism of the served path on the real pybullet clips: real motion passes, a frozen pose fails."""
+import json
+
+import numpy as np
+import pytest
+
+from motion_synth_node.cli import main
+from motion_synth_node.data import load_clips
+from motion_synth_node.errors import ConfigError
+from motion_synth_node.evaluation import evaluate as ev
+from motion_synth_node.evaluation import realism
+from motion_synth_node.evaluation.cli import load_eval_config, obtain_recognizer
+from motion_synth_node.evaluation.report import write_report
+from motion_synth_node.predictor import ZeroVelocityPredictor
+
+DATA = 'config/data/pybullet.yaml'
+QUICK = 'config/eval/quick.yaml'
+
+
+@pytest.fixture(scope='module')
+def setting(tmp_path_factory):
+    config = load_eval_config(QUICK)
+    data = ev.load_eval_data(config, data_config=DATA)
+    recognizer = obtain_recognizer(tmp_path_factory.mktemp('rec') / 'recognizer.safetensors', data, config,
+                                   progress=False)
+    return config, data, recognizer, ev.build_references(data, recognizer, config)
+
+
+@pytest.fixture(scope='module')
+def replay():
+    """Replays the training takes (pybullet.yaml holds out 0walk_forward, turn_left1, turn_right1)."""
+    held_out = {'0walk_forward', 'turn_left1', 'turn_right1'}
+    return realism.ReplayPredictor([clip for clip in load_clips(['pybullet']) if clip.take not in held_out])
+
+
+def test_reference_holds_the_real_statistics_and_real_against_real_rows(setting):
+    _, data, _, references = setting
+    reference = references.realism
+    assert set(reference.speed) == set(data.label_names)
+    assert [data.skeleton.joint_names[i] for i in reference.feet] == ['right_ankle', 'left_ankle']
+    # distinct frames only (to 0.1 mm): the ~1,500 frames of the overlapping windows of one walk cycle of
+    # 38 frames and its mirror image come down to about 2 x 38 (a few repeated cycles round apart)
+    walk = reference.bank.poses('walk')
+    assert 2 * 38 <= len(walk) <= 100
+    assert 0.8 < reference.pelvis_height['walk'] < 0.95 and reference.pelvis_height['crawl'] < 0.6
+    assert reference.speed['run'] > reference.speed['walk'] > 0
+    rows = {row['label']: row for row in reference.rows}
+    for label in ('walk', 'turn_left', 'turn_right'):          # another take of the same action
+        assert rows[label]['source'].startswith('another take')
+        assert 15 < rows[label]['pose_mm'] < 45
+        assert 0.85 < rows[label]['speed_ratio'] < 1.05
+        assert rows[label]['pelvis_ratio'] == pytest.approx(1.0, abs=0.02)
+        assert rows[label]['foot_depth_max_mm'] == 0.0
+    assert rows['kick']['source'].startswith('mirrored')
+    assert rows['kick']['speed_ratio'] == pytest.approx(1.0)
+
+
+def test_real_motion_through_the_synthesizer_meets_the_targets(setting, replay):
+    config, _, recognizer, references = setting
+    options = realism.RealismConfig.from_dict({'seconds': [4], 'switch_from': ['walk'], 'switch_lead_s': 1.0})
+    rows = realism.evaluate_realism(replay, references.realism, recognizer, options)['served']
+    own = {row['label']: row for row in rows if row['condition'] == realism.OWN}
+    switched = {row['label']: row for row in rows if row['condition'] == realism.SWITCH}
+    assert len(own) == 17 and len(switched) == 16 and all(r['source'] == 'walk' for r in switched.values())
+    for row in [*own.values(), *switched.values()]:
+        assert row['pose_mm'] < 1.0, row                     # real frames of the asked label
+        assert row['foot_depth_max_mm'] < 1.0
+    for label in ('walk', 'run', 'turn_left', 'dance_a'):       # cyclic, even pace: real pace continues
+        for row in (own[label], switched.get(label, own[label])):
+            assert row['speed_ratio'] == pytest.approx(1.0, abs=0.2), row
+            assert row['pelvis_ratio'] == pytest.approx(1.0, abs=0.05), row
+            # two seams in the last 2 s: real steps at two phases of the cycle against the mean step
+            assert row['seam_ratio'] == pytest.approx(1.0, abs=0.3), row
+    assert own['walk']['pass'], own['walk']
+    # every target met where the seams fall at typical phases (2 seams per 2 s: phase noise) and the quick
+    # recogniser reads the label
+    assert all(own[label]['pass'] for label in ('walk', 'run', 'dance_a', 'turn_right'))
+    assert all(switched[label]['pass'] for label in ('dance_a', 'turn_right'))
+    metrics = realism.summary_metrics({'served': rows}, options)
+    assert metrics['realism_pose_mm_switch@4s'] < 1.0
+
+
+def test_a_frozen_pose_scores_zero_distance_but_fails_on_speed_and_seams(setting):
+    config, data, recognizer, references = setting
+    frozen = ZeroVelocityPredictor(data.skeleton, data.label_names, data.fps, data.seed_frames,
+                                   data.step_frames)
+    options = realism.RealismConfig.from_dict({'seconds': [2, 4], 'switch_from': ['walk', 'nonexistent'],
+                                               'switch_lead_s': 0.0})
+    seeds = {data.label_names[k]: data.reference_windows[data.reference_indices(k)[0], :data.seed_frames]
+             for k in np.unique(data.reference_labels)}
+    rows = realism.evaluate_realism(frozen, references.realism, recognizer, options,
+                                    fallback_seeds=seeds)['served']
+    assert frozen.seed_windows == {}                                     # the caller's predictor untouched
+    assert len(rows) == 2 * (17 + 16)                                   # the missing source is skipped
+    own = [row for row in rows if row['condition'] == realism.OWN]
+    for row in own:                                   # a frozen real pose is "near" (held-out takes: ~30 mm)
+        assert row['pose_mm'] < (1.0 if data.reference_split[row['label']] == 'train' else 45.0), row
+    for row in rows:
+        assert row['speed_ratio'] == 0.0 and row['seam_ratio'] == 0.0 and not row['pass'], row
+    walk_to_run = next(r for r in rows if r['condition'] == realism.SWITCH and r['label'] == 'run')
+    assert walk_to_run['pose_mm'] > 50.0                                # a walking pose is not a running one
+
+
+def test_synthesizer_options_reach_the_synthesizer(setting, replay):
+    _, _, recognizer, references = setting
+    options = realism.RealismConfig.from_dict({'seconds': [2], 'switch_from': [],
+                                               'synthesizer_options': {'horizon_frames': 10},
+                                               'variants': {'long_horizon': {'horizon_frames': 30}}})
+    assert options.variant_options() == {'served': {'horizon_frames': 10},
+                                         'long_horizon': {'horizon_frames': 30}}
+    plans = realism.plans_for(['walk'], options, 1.0)
+    frames, horizon = realism.served_rollouts(replay, plans, 2.0, {'horizon_frames': 10})
+    assert horizon == 10 and frames.shape == (1, 60, 15, 3)
+    results = realism.evaluate_realism(replay, references.realism, recognizer, options)
+    assert set(results) == {'served', 'long_horizon'}
+    metrics = realism.summary_metrics(results, options)
+    assert 'realism_pose_mm_own_seed@2s' in metrics and 'realism[long_horizon]_pass_own_seed@2s' in metrics
+    with pytest.raises(ConfigError, match='realism synthesizer_options'):
+        realism.served_rollouts(replay, plans, 2.0, {'no_such_option': 1})
+
+
+def test_config_errors_name_the_problem():
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['second'\]"):
+        load_eval_config(None, {'realism': {'second': [10]}})
+    with pytest.raises(ConfigError, match='seconds must be positive'):
+        load_eval_config(None, {'realism': {'seconds': [0]}})
+    with pytest.raises(ConfigError, match='targets for unknown quantities'):
+        load_eval_config(None, {'realism': {'targets': {'beauty': [1, 2]}}})
+    assert realism.passes({'pose_mm': 59.0, 'speed_ratio': 1.0, 'pelvis_ratio': 1.0, 'seam_ratio': 1.0,
+                           'recognizer_ratio': 0.95}, realism.DEFAULT_TARGETS)
+    assert not realism.passes({'pose_mm': 61.0, 'speed_ratio': 1.0, 'pelvis_ratio': 1.0, 'seam_ratio': 1.0,
+                               'recognizer_ratio': 0.95}, realism.DEFAULT_TARGETS)
+    assert not realism.passes({'pose_mm': 10.0, 'speed_ratio': 1.0, 'pelvis_ratio': 1.0, 'seam_ratio': 1.0,
+                               'recognizer_ratio': float('nan')}, realism.DEFAULT_TARGETS)
+
+
+def test_evaluate_writes_realism_rows_csv_and_report(tmp_path):
+    out = tmp_path / 'results'
+    assert main(['evaluate', '--baseline', 'zero_velocity', '--data', DATA, '--config', QUICK,
+                 '--out', str(out), '--no-progress']) == 0
+    document = json.loads((out / 'results.json').read_text())
+    reference = document['realism_reference']
+    assert reference['targets']['pose_mm'] == [None, 60.0] and reference['foot_joints'] == ['right_ankle',
+                                                                                             'left_ankle']
+    rows = document['groups']['zero_velocity']['realism']['served']
+    assert len(rows) == 17 + 16 and all(row['runs'] == 1 and not row['pass'] for row in rows)
+    assert document['groups']['zero_velocity']['metrics']['realism_pass_own_seed@4s']['mean'] == 0.0
+    lines = (out / 'realism.csv').read_text().splitlines()
+    assert lines[0].startswith('group,run,variant,condition,source,label,seconds,pose_mm,speed_ratio')
+    assert len(lines) == 1 + 33 + 17 and lines[-1].startswith('real,real,,real,')
+    report = write_report(out, tmp_path / 'report').read_text()
+    assert '## Realism of the served motion' in report and '| walk | another take (test split)' in report
+    assert (tmp_path / 'report' / 'realism_switch_zero_velocity_served.png').stat().st_size > 1000
