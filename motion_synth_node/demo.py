@@ -144,6 +144,7 @@ def run_demo(args) -> int:
         raise MotionSynthError('too few frames received to make a demo')
     summary = summarize(frames, schedule, predictor, codes, args)
     summary['seed_frames_sent'] = len(listener.seed_times)
+    summary['realism'] = label_realism(frames, schedule, predictor, summary['rate_hz_stamps'])
     received = np.array([f[0] for f in frames]) - frames[0][0]
     np.savez_compressed(out / 'frames.npz', receive_time_s=received, stamp_s=np.array([f[1] for f in frames]),
                         positions=np.stack([f[2] for f in frames]))
@@ -225,6 +226,42 @@ def summarize(frames, schedule, predictor, exit_codes, args) -> dict:
                   'labels': list(predictor.label_names), 'fps': predictor.fps},
         'exit_codes': exit_codes,
     }
+
+
+def label_realism(frames, schedule, predictor, stream_fps: float) -> dict:
+    """Return per label phase how human the streamed frames are (``evaluation/realism.py`` definitions).
+
+    On the last half of each label phase (after the switch has settled), from
+    the frames received over ROS: ``pose_mm`` (median nearest-pose distance to
+    the real training frames of the label), ``speed_ratio`` and
+    ``pelvis_ratio`` (generated / real of the label). The real frames are the
+    model's training data (its checkpoint's data config); ``error`` says why
+    when they cannot be prepared here.
+    """
+    from motion_synth_node.errors import ConfigError, MotionDataError
+    from motion_synth_node.evaluation.realism import frames_realism, reference_for_predictor
+
+    try:
+        reference = reference_for_predictor(predictor)
+    except (MotionDataError, ConfigError, OSError) as error:
+        return {'error': f'no real reference motion: {error}'}
+    received = np.array([f[0] for f in frames])
+    positions = np.stack([f[2] for f in frames])
+    phases = []
+    for index, (label, start) in enumerate(schedule):
+        if label not in reference.speed:
+            continue                                     # the stored seed / the seed input phases
+        stop = schedule[index + 1][1] if index + 1 < len(schedule) else received[-1] + 1e-9
+        chunk = positions[(received >= start) & (received < stop)]
+        chunk = chunk[len(chunk) // 2:]
+        if len(chunk) < 2:
+            phases.append({'label': label, 'frames_measured': int(len(chunk))})
+            continue
+        values = frames_realism(chunk, label, reference, stream_fps)
+        phases.append({'label': label, 'frames_measured': int(len(chunk)),
+                       **{key: round(value, 3) for key, value in values.items()}})
+    return {'measured_on': 'last half of each label phase, against the real training frames of the label',
+            'labels': phases}
 
 
 def write_gif(path: Path, frames, schedule, skeleton, fps: float = 10.0, stream_fps: float = 30.0):

@@ -43,6 +43,11 @@ def test_demo_streams_switches_labels_and_writes_a_gif_and_summary(tmp_path):
     seeded = summary['labels'][1]
     assert seeded['root_travel_m'] > 0.5, shown             # the node followed the walking seed
     assert 0.5 < seeded['mean_joint_speed_m_s'] < 1.6, shown  # at the real walk's ~1 m/s, no frozen horizons
+    realism = {phase['label']: phase for phase in summary['realism']['labels']}   # from the ROS frames
+    assert set(realism) == {'walk', 'run'}, shown
+    for phase in realism.values():
+        assert phase['frames_measured'] >= 20 and 0.0 < phase['pose_mm'] < 1000.0, shown
+        assert 0.0 <= phase['speed_ratio'] < 5.0 and 0.1 < phase['pelvis_ratio'] < 3.0, shown
     gif = Image.open(out / 'motion.gif')
     assert gif.n_frames >= summary['frames'] // 3 - 1
     assert 'label -> run' in result.stdout and '"rate_hz_received"' in result.stdout

@@ -178,28 +178,66 @@ class RealismReference:
 
 def build_reference(data, recognizer_real_per_label: dict) -> RealismReference:
     """Return the real statistics of every label of ``data`` (an EvalData) and the real-against-real rows."""
-    skeleton, fps = data.skeleton, data.fps
     mirrored = getattr(data, 'train_mirrored', None)
     if mirrored is None:
         mirrored = np.zeros(len(data.train_labels), dtype=bool)
+    reference = label_reference(data.train_windows, data.train_labels, mirrored, data.label_names,
+                                data.skeleton, data.fps)
+    reference.recognizer_real = dict(recognizer_real_per_label)
+    reference.rows = _real_rows(data, reference, mirrored)
+    return reference
+
+
+def label_reference(windows: np.ndarray, labels: np.ndarray, mirrored: np.ndarray, label_names, skeleton,
+                    fps: float) -> RealismReference:
+    """Return the real statistics per label of real training windows (N, T, J, 3) with labels (N,).
+
+    ``mirrored`` (N,) marks mirror-augmented windows: in the pose bank (as in
+    training), left out of speed, height and step. No real rows, no recogniser.
+    """
     frames, speed, pelvis, step = {}, {}, {}, {}
-    for index, label in enumerate(data.label_names):
-        rows = data.train_labels == index
+    for index, label in enumerate(label_names):
+        rows = labels == index
         if not rows.any():
             continue
-        windows = data.train_windows[rows]
-        frames[label] = _unique_frames(windows, skeleton)
-        plain = windows[~mirrored[rows]] if (~mirrored[rows]).any() else windows
+        chosen = windows[rows]
+        frames[label] = _unique_frames(chosen, skeleton)
+        plain = chosen[~mirrored[rows]] if (~mirrored[rows]).any() else chosen
         speed[label] = limb_speed(plain, fps)
         pelvis[label] = float(np.median(plain[..., 0, 2]))
         step[label] = frame_step(plain)
     bank = PoseBank.from_sequences(skeleton, fps, frames, mirrored=False)
-    feet = foot_joints(skeleton, data.train_windows)
-    floor_z = float(data.train_windows[..., list(feet), 2].min())
-    reference = RealismReference(bank=bank, speed=speed, pelvis_height=pelvis, step=step, floor_z=floor_z,
-                                 feet=feet, recognizer_real=dict(recognizer_real_per_label), rows=[])
-    reference.rows = _real_rows(data, reference, mirrored)
-    return reference
+    feet = foot_joints(skeleton, windows)
+    return RealismReference(bank=bank, speed=speed, pelvis_height=pelvis, step=step,
+                            floor_z=float(windows[..., list(feet), 2].min()), feet=feet, recognizer_real={},
+                            rows=[])
+
+
+def reference_for_predictor(predictor, data_config=None) -> RealismReference:
+    """Return the real statistics of the predictor's training data (its checkpoint's data config).
+
+    ``data_config`` overrides; without either, ``config/data/pybullet.yaml``'s
+    defaults (the shipped model's data). MotionDataError / ConfigError when
+    that data cannot be prepared here.
+    """
+    from motion_synth_node.data.prepared import prepare_dataset
+
+    if data_config is None:
+        summary = (getattr(predictor, 'metadata', None) or {}).get('data_summary') or {}
+        data_config = summary.get('data_config') or {'sources': ['pybullet']}
+    dataset = prepare_dataset(data_config, progress=False)
+    train = dataset.split('train')
+    return label_reference(np.asarray(train.windows), np.asarray(train.labels),
+                           np.asarray(train.mirrored, dtype=bool), dataset.label_names, dataset.skeleton,
+                           dataset.fps)
+
+
+def frames_realism(frames: np.ndarray, label: str, reference: RealismReference, fps: float) -> dict:
+    """Return nearest-pose distance (median, mm), speed and pelvis-height ratios of frames (F, J, 3)."""
+    distance, _ = reference.bank.nearest(label, frames)
+    return {'pose_mm': float(np.median(distance)),
+            'speed_ratio': limb_speed(frames, fps) / reference.speed[label],
+            'pelvis_ratio': float(np.median(frames[:, 0, 2])) / reference.pelvis_height[label]}
 
 
 def _real_rows(data, reference: RealismReference, mirrored: np.ndarray) -> list:
