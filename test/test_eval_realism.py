@@ -57,7 +57,8 @@ def test_reference_holds_the_real_statistics_and_real_against_real_rows(setting)
 
 def test_real_motion_through_the_synthesizer_meets_the_targets(setting, replay):
     config, _, recognizer, references = setting
-    options = realism.RealismConfig.from_dict({'seconds': [4], 'switch_from': ['walk'], 'switch_lead_s': 1.0})
+    options = realism.RealismConfig.from_dict({'seconds': [4], 'switch_from': ['walk'], 'matrix_seconds': [],
+                                               'switch_lead_s': 1.0})
     rows = realism.evaluate_realism(replay, references.realism, recognizer, options)['served']
     own = {row['label']: row for row in rows if row['condition'] == realism.OWN}
     switched = {row['label']: row for row in rows if row['condition'] == realism.SWITCH}
@@ -85,13 +86,18 @@ def test_a_frozen_pose_scores_zero_distance_but_fails_on_speed_and_seams(setting
     frozen = ZeroVelocityPredictor(data.skeleton, data.label_names, data.fps, data.seed_frames,
                                    data.step_frames)
     options = realism.RealismConfig.from_dict({'seconds': [2, 4], 'switch_from': ['walk', 'nonexistent'],
-                                               'switch_lead_s': 0.0})
+                                               'matrix_seconds': [2], 'switch_lead_s': 0.0})
     seeds = {data.label_names[k]: data.reference_windows[data.reference_indices(k)[0], :data.seed_frames]
              for k in np.unique(data.reference_labels)}
     rows = realism.evaluate_realism(frozen, references.realism, recognizer, options,
                                     fallback_seeds=seeds)['served']
     assert frozen.seed_windows == {}                                     # the caller's predictor untouched
-    assert len(rows) == 2 * (17 + 16)                                   # the missing source is skipped
+    # own seeds and switches from walk at 2 and 4 s (the missing source skipped), the matrix at 2 s
+    assert len(rows) == 2 * (17 + 16) + 16 * 16
+    matrix = {(r['source'], r['label']) for r in rows
+              if r['condition'] == realism.SWITCH and r['seconds'] == 2}
+    assert len(matrix) == 17 * 16 and ('kick', 'run') in matrix
+    assert options.lengths(realism.SWITCH) == [2.0, 4.0]
     own = [row for row in rows if row['condition'] == realism.OWN]
     for row in own:                                   # a frozen real pose is "near" (held-out takes: ~30 mm)
         assert row['pose_mm'] < (1.0 if data.reference_split[row['label']] == 'train' else 45.0), row
@@ -103,7 +109,7 @@ def test_a_frozen_pose_scores_zero_distance_but_fails_on_speed_and_seams(setting
 
 def test_synthesizer_options_reach_the_synthesizer(setting, replay):
     _, _, recognizer, references = setting
-    options = realism.RealismConfig.from_dict({'seconds': [2], 'switch_from': [],
+    options = realism.RealismConfig.from_dict({'seconds': [2], 'switch_from': [], 'matrix_seconds': [],
                                                'synthesizer_options': {'horizon_frames': 10},
                                                'variants': {'long_horizon': {'horizon_frames': 30}}})
     assert options.variant_options() == {'served': {'horizon_frames': 10},

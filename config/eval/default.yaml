@@ -38,7 +38,8 @@ realism:                         # the served path (Synthesizer.next_horizon) ag
   enabled: true
   seconds: [10, 60]              # rollout lengths; each is measured on its last half (shorter = prefix of longest)
   switch_from: [walk, run, punch, dance_a]  # switch sources (those the data has); all = the L x L matrix
-  switch_seconds: null           # lengths of the switch rollouts (null: seconds); e.g. [10] for the matrix
+  switch_seconds: null           # lengths of the rollouts switched from switch_from (null: seconds)
+  matrix_seconds: [10]           # the rest of the L x L switch matrix (every other source) at these lengths; [] off
   switch_lead_s: 2.0             # seconds under the source label (from its stored seed) before set_label
   synthesizer_options: {}        # keyword options of Synthesizer(...) for the served rows (run-time guards)
   variants: {}                   # extra rows: name -> options over synthesizer_options (e.g. a guard off)

@@ -65,6 +65,7 @@ class RealismConfig:
     switch_from: list | str = field(default_factory=lambda: ['walk', 'run', 'punch', 'dance_a'])
     switch_lead_s: float = 2.0
     switch_seconds: list | None = None
+    matrix_seconds: list = field(default_factory=lambda: [10])
     synthesizer_options: dict = field(default_factory=dict)
     variants: dict = field(default_factory=dict)
     recognizer_stride: int = 10
@@ -90,6 +91,10 @@ class RealismConfig:
                 not isinstance(s, (int, float)) or s <= 0 for s in config.switch_seconds)):
             raise ConfigError(f'{source}: switch_seconds must be null or positive numbers, '
                               f'got {config.switch_seconds!r}')
+        if not isinstance(config.matrix_seconds, list) or any(
+                not isinstance(s, (int, float)) or s <= 0 for s in config.matrix_seconds):
+            raise ConfigError(f'{source}: matrix_seconds must be a list of positive numbers (or []), '
+                              f'got {config.matrix_seconds!r}')
         if config.switch_lead_s < 0:
             raise ConfigError(f'{source}: switch_lead_s must be >= 0, got {config.switch_lead_s}')
         for name, options in {'synthesizer_options': config.synthesizer_options, **config.variants}.items():
@@ -104,10 +109,12 @@ class RealismConfig:
         return config
 
     def lengths(self, condition: str) -> list[float]:
-        """Rollout lengths (s) measured for ``condition`` (switches: ``switch_seconds`` if set)."""
-        switch = condition == SWITCH and self.switch_seconds is not None
-        chosen = self.switch_seconds if switch else self.seconds
-        return [float(s) for s in chosen]
+        """Rollout lengths (s) measured for ``condition`` (switches: from switch_from and the matrix)."""
+        if condition == OWN:
+            return [float(s) for s in self.seconds]
+        switch = self.seconds if self.switch_seconds is None else self.switch_seconds
+        matrix = [] if self.switch_from == 'all' else self.matrix_seconds
+        return sorted({float(s) for s in [*switch, *matrix]})
 
     def variant_options(self) -> dict:
         """Return variant name -> Synthesizer options: ``served`` first, then each of ``variants``."""
@@ -310,14 +317,27 @@ class Plan:
     source: str
     label: str
     lead: int
+    lengths: tuple = ()     # rollout lengths (s) measured
 
 
 def plans_for(labels, config: RealismConfig, horizon_s: float) -> list[Plan]:
-    """Own-seed plans for every label, then switch plans (sources from ``switch_from``, those present)."""
-    plans = [Plan(OWN, label, label, 0) for label in labels]
+    """Own-seed plans for every label, switch plans from ``switch_from``, then the rest of the matrix.
+
+    Own seeds are measured at ``seconds``; switches from ``switch_from`` (the
+    sources the data has) at ``switch_seconds`` (default ``seconds``); switches
+    from every other label (the L x L matrix) at ``matrix_seconds``.
+    """
+    own = tuple(float(s) for s in config.seconds)
+    switch = own if config.switch_seconds is None else tuple(float(s) for s in config.switch_seconds)
     sources = labels if config.switch_from == 'all' else [s for s in config.switch_from if s in labels]
     lead = int(round(config.switch_lead_s / horizon_s))
-    plans += [Plan(SWITCH, source, label, lead) for source in sources for label in labels if label != source]
+    plans = [Plan(OWN, label, label, 0, own) for label in labels]
+    plans += [Plan(SWITCH, source, label, lead, switch)
+              for source in sources for label in labels if label != source]
+    matrix = tuple(float(s) for s in config.matrix_seconds)
+    if matrix and config.switch_from != 'all':
+        plans += [Plan(SWITCH, source, label, lead, matrix)
+                  for source in labels if source not in sources for label in labels if label != source]
     return plans
 
 
@@ -401,11 +421,8 @@ def evaluate_realism(predictor, reference: RealismReference, recognizer, config:
     results = {}
     for variant, options in config.variant_options().items():
         rows = []
-        for condition in (OWN, SWITCH):
-            chosen = [plan for plan in plans if plan.condition == condition]
-            lengths = config.lengths(condition)
-            if not chosen:
-                continue
+        for lengths in sorted({plan.lengths for plan in plans}, key=max):
+            chosen = [plan for plan in plans if plan.lengths == lengths]
             frames, horizon = served_rollouts(predictor, chosen, max(lengths), options, random_seed)
             for stream, plan in enumerate(chosen):
                 distances, _ = reference.bank.nearest(plan.label, frames[stream])

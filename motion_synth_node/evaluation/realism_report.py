@@ -70,7 +70,8 @@ def _cell(rows) -> str:
         return '–'
     values = ' / '.join(_number(_median(rows, k), k) for k in _CELL_KEYS)
     passed = sum(1 for r in rows if r['pass'])
-    verdict = ('✓' if passed else '✗') if len(rows) == 1 else f'{passed}/{len(rows)} ✓'
+    verdict = ('✓' if passed else '✗') if len(rows) == 1 else f'{passed}/{len(rows)} ✓'.replace(
+        f'0/{len(rows)} ✓', f'0/{len(rows)} ✗')
     return f'{values} {verdict}'
 
 
