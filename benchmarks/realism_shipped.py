@@ -110,6 +110,7 @@ def main():
     issue_config = realism.RealismConfig.from_dict({**config.realism, 'seconds': [10],
                                                     'switch_from': ['walk'],
                                                     'switch_lead_s': 0.0, 'switch_seconds': None,
+                                                    'matrix_seconds': [],
                                                     'variants': {}})
     start = time.perf_counter()
     issue_rows = realism.evaluate_realism(predictor, reference, recognizer, issue_config, random_seed=6,

@@ -130,6 +130,11 @@ def test_config_errors_name_the_problem():
         load_eval_config(None, {'realism': {'second': [10]}})
     with pytest.raises(ConfigError, match='seconds must be positive'):
         load_eval_config(None, {'realism': {'seconds': [0]}})
+    nested = load_eval_config('config/eval/default.yaml',
+                              {'realism.seconds': [10], 'realism.targets.pose_mm': [None, 80]})
+    assert nested.realism_config().seconds == [10] and nested.realism_config().switch_lead_s == 2.0
+    assert nested.realism_config().targets['pose_mm'] == [None, 80]
+    assert nested.realism_config().targets['speed_ratio'] == [0.8, 1.2]
     with pytest.raises(ConfigError, match='targets for unknown quantities'):
         load_eval_config(None, {'realism': {'targets': {'beauty': [1, 2]}}})
     assert realism.passes({'pose_mm': 59.0, 'speed_ratio': 1.0, 'pelvis_ratio': 1.0, 'seam_ratio': 1.0,

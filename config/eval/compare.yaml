@@ -5,7 +5,10 @@
 # Sized for < 2 hours on 2 CPU cores: 4 kinds x 3 seeds x 2250 steps (the GANs with the default model's
 # schedule at half length: 1500 warm-up steps, then adversarial), 2 trainings at once. Measured here
 # (results/compare, 2026-12-13): 490-1070 s per training, 80 min of wall time for all 12 (the first
-# 40 min beside a CI run on the same 2 cores), evaluation 1 min.
+# 40 min beside a CI run on the same 2 cores), evaluation 1 min. The realism evaluation (issue 9, the
+# `realism` block of default.yaml) adds about 20 s per evaluated run (shipped GAN: 19-22 s, zero-velocity 12 s,
+# measured on these 2 cores at a load of 14), i.e. about 5 min for the 14 runs; `evaluation.set` can trim it
+# (realism.seconds=[10]: ~5 s per run; realism.matrix_seconds=[]; realism.enabled=false).
 out: results/compare
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]

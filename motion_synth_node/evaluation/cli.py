@@ -82,7 +82,13 @@ def load_eval_config(path=None, overrides=None):
         source = str(path)
         data = read_yaml_mapping(path, 'evaluation options')
         data = data.get('evaluation', data)
-    data.update(overrides or {})
+    for key, value in (overrides or {}).items():    # 'realism.seconds' sets a key inside a block
+        *blocks, last = key.split('.')
+        holder = data
+        for block in blocks:
+            holder[block] = dict(holder.get(block) or {})
+            holder = holder[block]
+        holder[last] = value
     return EvalConfig.from_dict(data, source)
 
 
