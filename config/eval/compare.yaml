@@ -6,7 +6,11 @@
 # steps, then adversarial), the LSTM 2250 steps, siMLPe 3000 steps; 2 trainings at once. Measured here
 # for the first 4 kinds (results/compare, 2026-12-13): 490-1070 s per training, 80 min of wall time for
 # those 12 (the first 40 min beside a CI run on the same 2 cores), evaluation 1 min. The siMLPe rows
-# (added later) were not timed in a full comparison; one siMLPe step costs about a third of an LSTM step.
+# (added later) were not timed in a full comparison; one siMLPe step cost a fifth or less of an LSTM
+# step in the same period (docs/training.md). The realism evaluation (issue 9, the `realism` block of
+# default.yaml) adds about 20 s per evaluated run (shipped GAN: 19-22 s, zero-velocity 12 s, measured on
+# these 2 cores at a load of 14), i.e. about 7 min for the 20 runs; `evaluation.set` can trim it
+# (realism.seconds=[10]: ~5 s per run; realism.matrix_seconds=[]; realism.enabled=false).
 out: results/compare
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]

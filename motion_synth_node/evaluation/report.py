@@ -12,9 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from motion_synth_node import render
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.evaluation import plots
 from motion_synth_node.evaluation.evaluate import RESULTS_FORMAT
+from motion_synth_node.evaluation.realism_report import realism_section
 from motion_synth_node.json_file import read_json
 from motion_synth_node.skeleton import Skeleton
 
@@ -370,13 +372,15 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
             name = f'poses_{seconds}s.png'
             caption = (f'{seconds} s generations ({truth["label"]}) beside the ground truth '
                        f'({len(truth["truth"]) / fps:.0f} s real clip)')
-            plots.pose_strip_figure(out_dir / name, rows, skeleton, fps, seconds, title=caption)
+            render.pose_strip(out_dir / name, rows, skeleton, fps, seconds, title=caption)
             strips.append((seconds, name))
     animations = []
     for group, sample in sample_of.items():
         name = f'generation_{group}.gif'
-        plots.animation_gif(out_dir / name, sample['generated'][:int(round(10 * fps))], skeleton, fps,
-                            title=display(group), truth=sample['truth'])
+        generated = sample['generated'][:int(round(10 * fps))]
+        titles = [f'{display(group)} {frame / fps:4.1f}s' for frame in range(0, len(generated), 3)]
+        render.animate(out_dir / name, generated, skeleton, titles, every=3, gif_fps=fps / 3,
+                       ghost=sample['truth'])
         animations.append((group, name))
 
     # --- text ---
@@ -425,6 +429,7 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         '',
         control_table(document),
         '',
+        *realism_section(document, out_dir, display),
         "## How our numbers compare with the paper's claims",
         '',
         'Each verdict below is computed from the table above (see `motion_synth_node/evaluation/report.py`).',
