@@ -437,8 +437,8 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         'count; with none, the verdict is inconclusive.',
         '',
     ]
-    ranked = (PAPER_MODEL, NO_ATTENTION, NO_SKEL_BLEND, LSTM, ZERO_VELOCITY)   # what the claims compare
-    others = [display(g) for g in groups if g not in ranked]
+    claim_groups = (PAPER_MODEL, NO_ATTENTION, NO_SKEL_BLEND, LSTM, ZERO_VELOCITY)   # what the claims rank
+    others = [display(g) for g in groups if g not in claim_groups]
     if others:
         lines += [f'Ranked among the model kinds trained alike; not ranked: {", ".join(others)}.', '']
     verdicts = check_claims(groups)
