@@ -50,3 +50,13 @@ nice -n 10 $bin/python benchmarks/predictor_timing.py simlpe=runs/simlpe_seed0/m
   --out $out/timing.json
 $bin/python benchmarks/simlpe_summary.py $out > $out/summary.md
 echo "simlpe_eval: $out/summary.md"
+# the realism block of issue 9 (nearest-pose distance, speed / pelvis / seam ratios, recogniser) for
+# siMLPe beside the default; the per-group means go to benchmarks/simlpe/realism.json
+nice -n 10 $bin/motion-synth evaluate --no-progress --data config/data/pybullet.yaml --out runs/simlpe_realism \
+  --recognizer runs/simlpe_eval/recognizer.safetensors --checkpoint default=default \
+  --checkpoint simlpe=runs/simlpe_seed0/model.safetensors --baseline zero_velocity
+$bin/python -c "
+import json; d = json.load(open('runs/simlpe_realism/results.json'))
+out = {'command': d['command'], 'groups': {g: {k: round(v['mean'], 4) for k, v in d['groups'][g]['metrics'].items()
+       if k.startswith('realism_')} for g in d['groups']}}
+open('$out/realism.json', 'w').write(json.dumps(out, indent=1) + '\n')"
