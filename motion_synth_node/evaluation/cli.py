@@ -82,7 +82,13 @@ def load_eval_config(path=None, overrides=None):
         source = str(path)
         data = read_yaml_mapping(path, 'evaluation options')
         data = data.get('evaluation', data)
-    data.update(overrides or {})
+    for key, value in (overrides or {}).items():    # 'realism.seconds' sets a key inside a block
+        *blocks, last = key.split('.')
+        holder = data
+        for block in blocks:
+            holder[block] = dict(holder.get(block) or {})
+            holder = holder[block]
+        holder[last] = value
     return EvalConfig.from_dict(data, source)
 
 
@@ -98,7 +104,8 @@ def kind_of(predictor, fallback: str) -> str:
     """Return the paper variant a checkpoint's metadata describes, else ``fallback``.
 
     An explicit ``variant`` in the checkpoint's ``extra`` or training config
-    wins; otherwise lstm -> ``lstm``; gan without generator attention ->
+    wins; otherwise lstm -> ``lstm``, simlpe -> ``simlpe``; gan with a siMLPe
+    generator backbone -> ``simlpe_wgan_gp``; gan without generator attention ->
     ``wgan_gp``; gan with skeleton and blend loss weights both 0 ->
     ``attention_wgan_gp_no_skel_blend``; other gans -> ``attention_wgan_gp``.
     """
@@ -111,6 +118,8 @@ def kind_of(predictor, fallback: str) -> str:
             return holder['variant']
     if meta['kind'] != 'gan':
         return str(meta['kind'])
+    if (meta.get('network_config') or {}).get('backbone') == 'simlpe':
+        return 'simlpe_wgan_gp'
     if not (meta.get('network_config') or {}).get('attention', True):
         return 'wgan_gp'
     loss = train_config.get('loss') or {}
@@ -155,7 +164,7 @@ def run_evaluate(args) -> int:
     for baseline in args.baseline:
         predictors.append((baseline, f'baseline:{baseline}'))
     runs = []
-    per_run_steps = 5
+    per_run_steps = 6 if config.realism_config().enabled else 5
     with tqdm(total=per_run_steps * len(predictors), desc='evaluate', unit='stage',
               disable=args.no_progress) as progress:
         for group, source in predictors:

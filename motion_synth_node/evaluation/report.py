@@ -16,6 +16,7 @@ from motion_synth_node import render
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.evaluation import plots
 from motion_synth_node.evaluation.evaluate import RESULTS_FORMAT
+from motion_synth_node.evaluation.realism_report import realism_section
 from motion_synth_node.json_file import read_json
 from motion_synth_node.skeleton import Skeleton
 
@@ -30,6 +31,8 @@ DISPLAY_NAMES = {
     NO_ATTENTION: 'WGAN-GP (no attention)',
     NO_SKEL_BLEND: 'Attention WGAN-GP w/o L_skel, L_blend',
     LSTM: 'LSTM baseline',
+    'simlpe': 'siMLPe',
+    'simlpe_wgan_gp': 'WGAN-GP, siMLPe generator',
     ZERO_VELOCITY: 'zero-velocity baseline',
     'default': 'shipped default model',
 }
@@ -426,6 +429,7 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         '',
         control_table(document),
         '',
+        *realism_section(document, out_dir, display),
         "## How our numbers compare with the paper's claims",
         '',
         'Each verdict below is computed from the table above (see `motion_synth_node/evaluation/report.py`).',
@@ -433,7 +437,8 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         'count; with none, the verdict is inconclusive.',
         '',
     ]
-    others = [display(g) for g in groups if g not in DISPLAY_NAMES or g == 'default']
+    claim_groups = (PAPER_MODEL, NO_ATTENTION, NO_SKEL_BLEND, LSTM, ZERO_VELOCITY)   # what the claims rank
+    others = [display(g) for g in groups if g not in claim_groups]
     if others:
         lines += [f'Ranked among the model kinds trained alike; not ranked: {", ".join(others)}.', '']
     verdicts = check_claims(groups)
