@@ -106,6 +106,19 @@ def test_export_cli_filters_labels_and_refuses_an_existing_bag(tmp_path, capsys)
     assert 'exists already' in capsys.readouterr().err
 
 
+def test_export_cli_takes_one_split_of_a_data_config(tmp_path, capsys):
+    config = Path(__file__).resolve().parents[1] / 'config' / 'data' / 'pybullet.yaml'
+    out = tmp_path / 'test_split.bag'
+    assert cli_main(['bag', 'export', str(config), str(out), '--split', 'test', '--min-seconds', '1']) == 0
+    printed = capsys.readouterr().out
+    assert 'labels' in printed and 'walk' in printed and 'turn_right' in printed    # the held-out takes
+    assert 'run' not in printed.split('labels', 1)[1]                                # training-only label
+    with storage.open_bag(out) as bag:
+        assert {'/seed/pose_array', '/control_label'} <= set(bag.topics)
+    assert cli_main(['bag', 'export', 'pybullet', str(tmp_path / 'x.bag'), '--split', 'test']) == 1
+    assert '--split needs a data config' in capsys.readouterr().err
+
+
 # -- replay and scoring ------------------------------------------------------------------------------
 def test_zero_velocity_replay_scores_exactly_as_holding_the_last_frame(tmp_path, walk, zero_velocity):
     bag = tmp_path / 'walk.bag'

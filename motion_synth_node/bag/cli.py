@@ -19,7 +19,11 @@ def register(subparsers):
         description='Write clips (a motion file, a folder of them, a glob or "pybullet") as a rosbag2 bag: '
                     "seed/pose_array and seed/joint_states at the clips' real timing, control_label when "
                     'the label changes, skeleton.json beside the data.')
-    export.add_argument('source', nargs='+', metavar='CLIP_OR_DATASET')
+    export.add_argument('source', nargs='+', metavar='CLIP_OR_DATASET',
+                        help='motion files, folders, globs, `pybullet`, or one data config YAML '
+                             '(its sources, labels and BVH scale, as `motion-synth data prepare` reads them)')
+    export.add_argument('--split', choices=('train', 'val', 'test'),
+                        help='with a data config: only the clips (or time-cut parts) of this split')
     export.add_argument('out', metavar='OUT.bag', help='bag folder to create')
     export.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap', help='default: mcap')
     export.add_argument('--label', action='append', default=[], metavar='LABEL',
@@ -94,9 +98,8 @@ def register(subparsers):
 def run_export(args) -> int:
     """Handle ``motion-synth bag export``."""
     from motion_synth_node.bag.export import export_clips
-    from motion_synth_node.data import load_clips
 
-    clips = load_clips(args.source)
+    clips = _export_clips(args.source, args.split)
     if args.label:
         clips = [clip for clip in clips if clip.label in args.label]
         if not clips:
@@ -109,6 +112,27 @@ def run_export(args) -> int:
           f'{summary.end_s - summary.start_s:.1f} s, '
           f'labels {" -> ".join(label for _, label in summary.labels)}')
     return 0
+
+
+def _export_clips(sources: list[str], split: str | None) -> list:
+    """Clips to export: loaded from ``sources``, or through a data config (then optionally one split)."""
+    from motion_synth_node.data import load_clips
+    from motion_synth_node.data.config import load_data_config
+    from motion_synth_node.data.splits import split_clips
+
+    if len(sources) == 1 and Path(sources[0]).suffix in ('.yaml', '.yml'):
+        config = load_data_config(sources[0])
+        clips = load_clips(config['sources'], labels=config['labels'], bvh_scale=config['bvh_scale'],
+                           rosbag_topic=config['rosbag_topic'])
+        if split is None:
+            return clips
+        chosen = split_clips(clips, config)[split]
+        if not chosen:
+            raise MotionSynthError(f'split {split!r} of {sources[0]} holds no clip')
+        return chosen
+    if split is not None:
+        raise MotionSynthError('--split needs a data config (a .yaml) as the only source')
+    return load_clips(sources)
 
 
 def run_eval(args) -> int:
