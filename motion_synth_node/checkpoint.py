@@ -5,7 +5,10 @@ the forecasting network's weights, one real seed window per label (tensor
 ``seed_windows`` (L, T_s, J, 3) metres) and, in the safetensors header's
 ``__metadata__``, JSON with the skeleton, normaliser, label names, fps, seed
 and horizon lengths, model kind + config, predictor options, data summary,
-training config and code revision. A sha256 over the JSON and every tensor's
+training config and code revision. A model may also carry a motion-matching
+database (real frames per label for the synthesizer's run-time guards, tensors
+``motion_db.*`` and metadata ``motion_db``; see :mod:`motion_synth_node.motion_matching`).
+A sha256 over the JSON and every tensor's
 name, dtype, shape and bytes is stored beside it, so a truncated or edited file
 is refused with a CheckpointError instead of loading garbage.
 
@@ -125,7 +128,8 @@ def read_container(path) -> tuple[dict, dict]:
 def save_checkpoint(path, *, kind: str, network, network_config: dict, skeleton, normalizer, label_names,
                     fps: float, seed_frames: int, future_frames: int, seed_windows: dict,
                     predictor_options: dict | None = None, data_summary: dict | None = None,
-                    train_config: dict | None = None, extra: dict | None = None) -> Path:
+                    train_config: dict | None = None, extra: dict | None = None,
+                    motion_db=None) -> Path:
     """Write a model checkpoint that :func:`load_predictor` turns into a MotionPredictor.
 
     Args:
@@ -144,6 +148,7 @@ def save_checkpoint(path, *, kind: str, network, network_config: dict, skeleton,
         data_summary: what the model was trained on.
         train_config: the resolved training config.
         extra: anything else JSON-able (final losses, wall time).
+        motion_db: optional MotionDatabase of real frames per label (run-time guards).
 
     """
     import torch
@@ -167,6 +172,9 @@ def save_checkpoint(path, *, kind: str, network, network_config: dict, skeleton,
         'predictor_options': predictor_options or {}, 'data_summary': data_summary or {},
         'train_config': train_config or {}, 'code_revision': code_revision(), 'extra': extra or {},
     }
+    if motion_db is not None:
+        db_tensors, meta['motion_db'] = motion_db.to_tensors()
+        tensors.update(db_tensors)
     return write_container(path, tensors, meta)
 
 
@@ -189,6 +197,7 @@ def load_predictor(path=None, device: str = 'cpu', num_threads: int | None = Non
     import torch
 
     from motion_synth_node.data.normalization import Normalizer
+    from motion_synth_node.motion_matching import MotionDatabase
     from motion_synth_node.predictor import GANPredictor, LSTMPredictor
     from motion_synth_node.skeleton import Skeleton
 
@@ -211,6 +220,7 @@ def load_predictor(path=None, device: str = 'cpu', num_threads: int | None = Non
             fps=meta['fps'], seed_frames=meta['seed_frames'], future_frames=meta['future_frames'],
             seed_windows=dict(zip(labels, windows, strict=True)), device=device,
             **meta.get('predictor_options', {}))
+        predictor.motion_db = MotionDatabase.from_tensors(tensors, meta.get('motion_db'), skeleton)
     except (KeyError, TypeError, ValueError, RuntimeError) as error:
         raise CheckpointError(f'{path}: incompatible checkpoint: {error}') from None
     predictor.metadata = meta

@@ -23,6 +23,8 @@ class MotionPredictor:
         future_frames: T_f, frames one prediction returns.
         seed_windows: label -> (T_s, J, 3) real seed window, so a consumer
             can start moving before any input arrives.
+        motion_db: a MotionDatabase of real frames per label (the synthesizer's
+            run-time guards search it), or None.
 
     """
 
@@ -37,6 +39,7 @@ class MotionPredictor:
         self.future_frames = int(future_frames)
         self.seed_windows = {label: np.asarray(window, dtype=np.float32)
                              for label, window in (seed_windows or {}).items()}
+        self.motion_db = None
 
     @property
     def num_labels(self) -> int:

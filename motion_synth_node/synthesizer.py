@@ -9,6 +9,16 @@ arrived since the track (re)started, its own output otherwise, the predictor's
 stored seed window before anything else — and runs every stream in ONE batched
 ``predict`` call. Outputs stay in the frame of their seed.
 
+Run-time motion-matching guards (on by default where the model carries a
+motion-matching database, see :mod:`motion_synth_node.motion_matching`): after
+a label switch, and whenever a horizon of its own roll-out drifts from real
+motion of the label (nearest-pose distance or limb speed out of bounds), a
+stream is seeded from the nearest real window of the label, placed at the
+current root position and heading, and eased in from where the output is.
+Every horizon not seeded from input is eased in from the constant-velocity
+continuation of the previous output (the seam keeps its speed). With
+``motion_matching=False`` the synthesizer serves the bare network.
+
 :class:`Playback` turns horizons (at the model's fps) into a steady stream of
 frames at the output fps, interpolating when the two rates differ.
 """
@@ -21,12 +31,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from motion_synth_node.motion_matching import limb_speed
 from motion_synth_node.predictor import MotionPredictor
 
 # Where a stream's seed window came from.
 SOURCE_INPUT = 'input'            # the latest second of real input
 SOURCE_FEEDBACK = 'feedback'      # the synthesizer's own previous output
 SOURCE_STORED = 'stored_seed'     # the predictor's stored real seed window (nothing else yet)
+SOURCE_MATCHED = 'matched'        # the nearest real window of the label (motion-matching guard)
+SOURCE_REAL = 'real_motion'       # no prediction: the real continuation of that window (last resort)
+ANCHOR_SWITCH = 'switch'          # why a stream was re-anchored on real motion: a label switch ...
+ANCHOR_DRIFT = 'drift'            # ... or its own roll-out drifted from real motion of the label
 PREFERRED_LABEL = 'walk'          # the default label where a model has it
 
 
@@ -161,6 +176,8 @@ class Horizon:
         seeds: (N, T_s, J, 3) the seed windows given to the predictor.
         inference_s: wall time of the batched predict call.
         skipped: N prediction frames skipped to compensate latency (input streams).
+        anchors: N reasons a stream was seeded from matched real motion (ANCHOR_SWITCH,
+            ANCHOR_DRIFT) or None.
 
     """
 
@@ -171,6 +188,7 @@ class Horizon:
     seeds: np.ndarray
     inference_s: float
     skipped: tuple[int, ...] = ()
+    anchors: tuple[str | None, ...] = ()
 
 
 class _Stream:
@@ -180,6 +198,10 @@ class _Stream:
         self.label = label
         self.history = history        # (T_s, J, 3) latest output (or the stored seed window)
         self.started = False          # has any horizon been generated yet
+        self.generated_label = label  # label of the latest horizon (a change is a switch)
+        self.anchors = {ANCHOR_SWITCH: 0, ANCHOR_DRIFT: 0, SOURCE_REAL: 0}   # re-anchorings, by reason
+        self.match_index = -1         # database frame of the latest matched window (or real playback)
+        self.source = SOURCE_STORED   # where the latest horizon came from
 
 
 class Synthesizer:
@@ -193,7 +215,10 @@ class Synthesizer:
                  seed_timeout_s: float = 0.5, default_label: str | None = None,
                  max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = 20.0,
                  blend_frames: int = 9, max_blend_m: float = 2.0,
-                 clock=time.monotonic, generator=None, random_seed: int | None = None):
+                 clock=time.monotonic, generator=None, random_seed: int | None = None,
+                 motion_matching: bool = True, match_on_switch: bool = True,
+                 max_pose_distance_m: float = 0.06, speed_tolerance: float = 0.25,
+                 match_blend_frames: int = 15, seam_blend: bool = True, real_fallback: bool = True):
         """Wrap ``predictor``.
 
         Args:
@@ -219,6 +244,21 @@ class Synthesizer:
             generator: optional torch.Generator passed to ``predict``.
             random_seed: if given (and no ``generator``), a torch.Generator on the
                 predictor's device seeded with it: a model's noise is reproducible.
+            motion_matching: run-time guards on (where the predictor has a ``motion_db``);
+                False serves the bare network.
+            match_on_switch: guard: after a label switch, seed from the nearest real window
+                of the new label.
+            max_pose_distance_m: guard: a horizon of the own roll-out whose median
+                nearest-pose distance to the label's real poses exceeds this has drifted
+                (0 = never by pose).
+            speed_tolerance: guard: a horizon whose limb speed is outside the label's real
+                one-second range widened by this fraction has drifted (0 = never by speed).
+            match_blend_frames: frames over which a horizon seeded from matched real motion
+                is eased in from the output's constant-velocity continuation.
+            seam_blend: ease every horizon continuing the own output in from the
+                constant-velocity continuation over ``blend_frames`` (the seam keeps its speed).
+            real_fallback: guard: where the prediction from a matched real window drifts
+                too, play that window's real continuation instead (motion matching proper).
 
         """
         if num_streams < 1:
@@ -236,6 +276,15 @@ class Synthesizer:
         self.seed_timeout_s = float(seed_timeout_s)
         self.blend_frames = max(0, min(int(blend_frames), horizon_frames))
         self.max_blend_m = float(max_blend_m)
+        if max_pose_distance_m < 0 or speed_tolerance < 0:
+            raise ValueError('max_pose_distance_m and speed_tolerance must be >= 0')
+        self.motion_db = getattr(predictor, 'motion_db', None) if motion_matching else None
+        self.match_on_switch = bool(match_on_switch)
+        self.max_pose_distance_m = float(max_pose_distance_m)
+        self.speed_tolerance = float(speed_tolerance)
+        self.match_blend_frames = max(0, min(int(match_blend_frames), horizon_frames))
+        self.seam_blend = bool(seam_blend) and motion_matching
+        self.real_fallback = bool(real_fallback)
         self.clock = clock
         if generator is None and random_seed is not None:
             import torch
@@ -322,6 +371,17 @@ class Synthesizer:
         with self._lock:
             return self._stream(stream).label
 
+    @property
+    def guards_active(self) -> bool:
+        """Whether the motion-matching guards run (switched on and the model has a database)."""
+        return self.motion_db is not None
+
+    def anchor_counts(self, stream: int = 0) -> dict[str, int]:
+        """Return how often ``stream`` was re-anchored on real motion: after a switch, on drift, and
+        how many horizons played real motion (the fallback)."""
+        with self._lock:
+            return dict(self._stream(stream).anchors)
+
     def seed_restarts(self, stream: int = 0) -> int:
         """Return how often a gap or a jump restarted the seed buffer of ``stream``."""
         with self._lock:
@@ -378,37 +438,133 @@ class Synthesizer:
                 else:
                     seeds.append(state.history)
                     sources.append(SOURCE_FEEDBACK if state.started else SOURCE_STORED)
+            anchors = self._switch_anchors(sources)
+            for index, reason in enumerate(anchors):
+                if reason is not None:
+                    seeds[index], sources[index] = self._matched_seed(self._streams[index]), SOURCE_MATCHED
             seed = np.stack(seeds).astype(np.float32)                   # (N, T_s, J, 3)
             controls = np.stack([state.control for state in self._streams])   # (N, L)
             labels = tuple(state.label for state in self._streams)
         start = time.perf_counter()
-        future = np.asarray(predictor.predict(seed, controls, generator=self.generator), dtype=np.float32)
+        future = self._predict(seed, controls)
         inference_s = time.perf_counter() - start
-        expected = (self.num_streams, predictor.future_frames, predictor.skeleton.num_joints, 3)
-        if future.shape != expected:
-            raise RuntimeError(f'predictor {predictor.name!r} returned {future.shape}, expected {expected}')
         frames = np.stack([future[index, skip:skip + self.horizon_frames]
                            for index, skip in enumerate(skips)])                 # (N, H, J, 3)
+        inference_s += self._reanchor_drifted(seed, controls, future, frames, sources, anchors, labels)
         for index, source in enumerate(sources):
-            if source == SOURCE_INPUT and self.blend_frames and self._streams[index].started:
-                self._blend(frames[index], previous[index])
+            if self._streams[index].started:
+                self._blend(frames[index], previous[index], self._seam_blend_frames(source))
         with self._lock:
             for index, state in enumerate(self._streams):
                 timeline = np.concatenate([seed[index], future[index, :skips[index]], frames[index]], axis=0)
                 state.history = timeline[-predictor.seed_frames:].copy()
                 state.started = True
+                state.generated_label = labels[index]
+                state.source = sources[index]
+                if anchors[index] is not None:
+                    state.anchors[anchors[index]] += 1
+                if sources[index] == SOURCE_REAL:
+                    state.anchors[SOURCE_REAL] += 1
         return Horizon(frames=frames, sources=tuple(sources), controls=controls, labels=labels,
-                       seeds=seed, inference_s=inference_s, skipped=tuple(skips))
+                       seeds=seed, inference_s=inference_s, skipped=tuple(skips), anchors=tuple(anchors))
+
+    # -- motion-matching guards ---------------------------------------------------------------------
+    def _predict(self, seed: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        """One batched predict call: seed (n, T_s, J, 3), controls (n, L) -> (n, T_f, J, 3)."""
+        predictor = self.predictor
+        future = np.asarray(predictor.predict(seed, controls, generator=self.generator), dtype=np.float32)
+        expected = (seed.shape[0], predictor.future_frames, predictor.skeleton.num_joints, 3)
+        if future.shape != expected:
+            raise RuntimeError(f'predictor {predictor.name!r} returned {future.shape}, expected {expected}')
+        return future
+
+    def _guarded(self, state: _Stream) -> bool:
+        """Whether the guards may re-anchor ``state``: on, a started roll-out of one known label."""
+        return self.motion_db is not None and state.started and self.motion_db.has_label(state.label)
+
+    def _switch_anchors(self, sources: list[str]) -> list[str | None]:
+        """Per stream: ANCHOR_SWITCH where its own roll-out continues under a new label, else None."""
+        return [ANCHOR_SWITCH if (self.match_on_switch and source == SOURCE_FEEDBACK and self._guarded(state)
+                                  and state.label != state.generated_label) else None
+                for state, source in zip(self._streams, sources, strict=True)]
+
+    def _matched_seed(self, state: _Stream) -> np.ndarray:
+        """The nearest real window (T_s, J, 3) of the stream's label to its output end, placed there."""
+        match = self.motion_db.nearest(state.label, state.history[-2:])
+        state.match_index = match.index
+        return self.motion_db.window(match.index, state.history[-1])
+
+    def _drifted(self, label: str, frames: np.ndarray) -> bool:
+        """Whether a horizon (H, J, 3) is away from real motion of ``label`` (pose or limb speed)."""
+        db = self.motion_db
+        if self.max_pose_distance_m > 0 and \
+                float(np.median(db.pose_distance(label, frames))) > self.max_pose_distance_m:
+            return True
+        if self.speed_tolerance > 0 and len(frames) >= 2:
+            low, high = db.speed_range[label]
+            speed = limb_speed(frames, self.fps)
+            return not low * (1.0 - self.speed_tolerance) <= speed <= high * (1.0 + self.speed_tolerance)
+        return False
+
+    def _reanchor_drifted(self, seed, controls, future, frames, sources, anchors, labels) -> float:
+        """Re-anchor drifted horizons of own-output streams on real motion, in place; return the wall time.
+
+        A drifted horizon is predicted again (one batched call) from the nearest
+        real window of its label. Where that drifts too, or the horizon was already
+        seeded so after a switch, the window's real continuation is played
+        (``real_fallback``).
+        """
+        drifted = [index for index, (state, source) in enumerate(zip(self._streams, sources, strict=True))
+                   if source in (SOURCE_FEEDBACK, SOURCE_MATCHED) and self._guarded(state)
+                   and state.label == labels[index] and self._drifted(labels[index], frames[index])]
+        if not drifted:
+            return 0.0
+        again_rows = [index for index in drifted if sources[index] == SOURCE_FEEDBACK]
+        playing = {index: self._streams[index].match_index for index in drifted   # real playback goes on
+                   if self._streams[index].source == SOURCE_REAL and anchors[index] != ANCHOR_SWITCH}
+        elapsed = 0.0
+        if again_rows:
+            with self._lock:
+                matched = np.stack([self._matched_seed(self._streams[index]) for index in again_rows])
+            start = time.perf_counter()
+            again = self._predict(matched, controls[again_rows])
+            elapsed = time.perf_counter() - start
+            for row, index in enumerate(again_rows):
+                seed[index], future[index] = matched[row], again[row]
+                frames[index] = again[row, :self.horizon_frames]
+                sources[index], anchors[index] = SOURCE_MATCHED, ANCHOR_DRIFT
+        if self.real_fallback:
+            for index in drifted:
+                if index in again_rows and not self._drifted(labels[index], frames[index]):
+                    continue
+                state = self._streams[index]
+                if index in playing:
+                    state.match_index = self.motion_db.advance(playing[index], self.horizon_frames)
+                real = self.motion_db.window(state.match_index, state.history[-1], self.predictor.future_frames)
+                seed[index], future[index] = real[:self.predictor.seed_frames], real[self.predictor.seed_frames:]
+                frames[index] = future[index, :self.horizon_frames]
+                sources[index] = SOURCE_REAL
+        return elapsed
+
+    def _seam_blend_frames(self, source: str) -> int:
+        """Frames over which a horizon from ``source`` is eased in from the previous output (0 = not)."""
+        if source == SOURCE_INPUT:
+            return self.blend_frames
+        if source in (SOURCE_MATCHED, SOURCE_REAL):
+            return self.match_blend_frames
+        return self.blend_frames if self.seam_blend and source == SOURCE_FEEDBACK else 0
 
     # -- helpers ------------------------------------------------------------------------------------
-    def _blend(self, frames: np.ndarray, previous: np.ndarray):
-        """Ease (H, J, 3) ``frames`` in from the previous output's end (2, J, 3), in place."""
+    def _blend(self, frames: np.ndarray, previous: np.ndarray, count: int):
+        """Ease (H, J, 3) ``frames`` in over ``count`` frames from the previous output's end (2, J, 3), in place."""
+        if count <= 0:
+            return
         expected = 2.0 * previous[-1] - previous[-2]              # the previous motion, one frame on
         offset = expected - frames[0]                             # (J, 3)
         if np.linalg.norm(offset, axis=-1).max() > self.max_blend_m:
             return
-        weights = 1.0 - np.arange(self.blend_frames, dtype=np.float32) / self.blend_frames   # 1 ... 1/B
-        frames[:self.blend_frames] += weights[:, None, None] * offset[None]
+        weights = 1.0 - np.arange(count, dtype=np.float32) / count   # 1 ... 1/B
+        frames[:count] += weights[:, None, None] * offset[None]
 
     def _label_control(self, label) -> np.ndarray:
         if not isinstance(label, str) or label not in self.predictor.label_names:

@@ -62,6 +62,7 @@ class FakeClock:
 
 
 def make(**kwargs):
+    kwargs.setdefault('motion_matching', False)      # the bare network; the guards have their own tests
     clock = FakeClock()
     predictor = LabelSpeedPredictor()
     return Synthesizer(predictor, clock=clock, default_label='walk', **kwargs), predictor, clock

@@ -3,7 +3,9 @@
 On disk: ``dir/dataset.safetensors`` (``{split}.windows`` (N, T, J, 3)
 float32, ``{split}.labels`` / ``{split}.takes`` (N,) int64,
 ``{split}.mirrored`` (N,) uint8, ``normalizer.mean`` / ``normalizer.std``
-(J, 3)) and ``dir/dataset.json`` (skeleton, labels, frame counts, meta).
+(J, 3), and the train clips' motion-matching database ``motion_db.frames`` /
+``motion_db.segments``) and ``dir/dataset.json`` (skeleton, labels, frame
+counts, meta).
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ from motion_synth_node.data.splits import SPLITS, describe_splits, plan_splits
 from motion_synth_node.data.windows import canonical_windows, clip_windows
 from motion_synth_node.errors import MotionDataError
 from motion_synth_node.json_file import read_json
+from motion_synth_node.motion_matching import MotionDatabase
 from motion_synth_node.skeleton import Skeleton
 
 FORMAT_VERSION = 1
@@ -62,6 +65,7 @@ class PreparedDataset:
     normalizer: Normalizer
     splits: dict[str, WindowSet]
     meta: dict = field(default_factory=dict)
+    motion_db: MotionDatabase | None = None     # real train frames per label (None: prepared before it)
 
     @property
     def window_frames(self) -> int:
@@ -85,11 +89,14 @@ class PreparedDataset:
             tensors[f'{name}.labels'] = windows.labels.astype(np.int64)
             tensors[f'{name}.takes'] = windows.takes.astype(np.int64)
             tensors[f'{name}.mirrored'] = windows.mirrored.astype(np.uint8)
-        save_file(tensors, str(directory / WEIGHTS_FILE))
         header = {'format_version': FORMAT_VERSION, 'skeleton': self.skeleton.to_dict(),
                   'label_names': self.label_names, 'fps': self.fps, 'seed_frames': self.seed_frames,
                   'future_frames': self.future_frames, 'rollout_windows': self.rollout_windows,
                   'splits': list(self.splits), 'meta': self.meta}
+        if self.motion_db is not None:
+            db_tensors, header['motion_db'] = self.motion_db.to_tensors()
+            tensors.update({name: value.numpy() for name, value in db_tensors.items()})
+        save_file(tensors, str(directory / WEIGHTS_FILE))
         (directory / META_FILE).write_text(json.dumps(header, indent=1))
         return directory
 
@@ -122,6 +129,11 @@ class PreparedDataset:
                           rollout_windows=header['rollout_windows'],
                           normalizer=Normalizer(tensors['normalizer.mean'], tensors['normalizer.std']),
                           splits=splits, meta=header.get('meta', {}))
+            if header.get('motion_db'):
+                import torch
+                dataset.motion_db = MotionDatabase.from_tensors(
+                    {name: torch.from_numpy(value) for name, value in tensors.items()},
+                    header['motion_db'], skeleton)
         except (KeyError, ValueError, TypeError) as error:
             raise MotionDataError(f'{directory}: inconsistent prepared dataset: {error!r}') from None
         dataset._check(directory)
@@ -220,7 +232,10 @@ def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] |
         summary[name]['windows'] = len(sets[name])
     meta = {'sources': sorted({clip.source for clip in clips}), 'takes': takes, 'split': summary,
             'config': config}
+    motion_db = MotionDatabase.from_clips(splits['train'], label_names, config['fps'], seed_frames,
+                                          config['future_frames'])
     return PreparedDataset(skeleton=skeleton, label_names=label_names, fps=float(config['fps']),
                            seed_frames=seed_frames, future_frames=config['future_frames'],
                            rollout_windows=config['rollout_windows'],
-                           normalizer=Normalizer.fit(sets['train'].windows), splits=sets, meta=meta)
+                           normalizer=Normalizer.fit(sets['train'].windows), splits=sets, meta=meta,
+                           motion_db=motion_db)

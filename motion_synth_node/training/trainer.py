@@ -242,7 +242,8 @@ class Trainer:
             skeleton=self.skeleton, normalizer=self.normalizer, label_names=self.label_names, fps=ds.fps,
             seed_frames=self.seed_frames, future_frames=self.future_frames, seed_windows=self.seed_windows(),
             predictor_options=self.config['predictor'], data_summary=summary, train_config=self.config,
-            extra={'step': self.step, 'wall_s': round(self.elapsed, 1), **(extra or {})})
+            extra={'step': self.step, 'wall_s': round(self.elapsed, 1), **(extra or {})},
+            motion_db=ds.motion_db)
 
     def save_state(self, path) -> Path:
         """Write everything ``--resume`` needs: networks, optimisers, step, RNG states."""

@@ -1,0 +1,242 @@
+"""Motion-matching database: real frames per label that travel with a model (ROS-free).
+
+The run-time guards of the :class:`~motion_synth_node.synthesizer.Synthesizer`
+search it (Clavet 2016, "motion matching"; Holden et al. 2020): on a label
+switch, or when the roll-out drifts away from real motion, the next horizon is
+seeded from the nearest real window of the label, placed at the current root
+position and heading.
+
+Storage: ``frames`` (F, J, 3) float32 metres (each clip in its own world
+frame, clips back to back) and ``segments`` (S, 6) int64 rows ``[label, start,
+first, stop, end, cycle]``: a segment's frames are ``frames[start:end]``; the
+candidate frames ``first .. stop - 1`` each have a whole seed window before
+them and a whole horizon after them in the segment; ``cycle`` is the cycle
+length of a cyclic clip (0 for a one-shot action). In a checkpoint they are the tensors
+``motion_db.frames`` / ``motion_db.segments``, with the label names and fps in
+the JSON metadata (``motion_db``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from motion_synth_node.data.canonical import heading_frame, to_local, to_world
+from motion_synth_node.skeleton import Skeleton
+
+TENSOR_PREFIX = 'motion_db.'
+#: weight of the velocity (m/s) against the pose (m) in the matching feature
+VELOCITY_WEIGHT_S = 0.1
+
+
+def canonical_poses(positions: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+    """Return poses (..., J, 3) root-relative in the ground plane and turned to one heading.
+
+    The root's x, y are subtracted (its height kept) and each pose is turned
+    so that its hip axis points along +y (x forward): the space in which the
+    nearest-pose distance is measured.
+    """
+    positions = np.asarray(positions, dtype=np.float32)
+    origin, yaw = heading_frame(positions, skeleton)
+    return to_local(positions[..., None, :, :], origin, yaw)[..., 0, :, :].astype(np.float32)
+
+
+def limb_speed(motion: np.ndarray, fps: float) -> float:
+    """Return the mean joint speed (m/s) relative to the joint mean of motion (T, J, 3), T >= 2."""
+    relative = motion - motion.mean(axis=-2, keepdims=True)
+    return float(np.linalg.norm(np.diff(relative, axis=0), axis=-1).mean() * fps)
+
+
+def _features(window: np.ndarray, skeleton: Skeleton, fps: float) -> np.ndarray:
+    """Return the matching features (..., 2 J 3) of the last frame of windows (..., T >= 2, J, 3).
+
+    Pose of the last frame and its velocity (last two frames, m/s), both in
+    the last frame's heading frame; the velocity weighted by VELOCITY_WEIGHT_S.
+    """
+    origin, yaw = heading_frame(window[..., -1, :, :], skeleton)
+    local = to_local(window[..., -2:, :, :], origin, yaw)
+    pose = local[..., -1, :, :]
+    velocity = (local[..., -1, :, :] - local[..., -2, :, :]) * fps * VELOCITY_WEIGHT_S
+    batch = pose.shape[:-2]
+    return np.concatenate([pose.reshape(*batch, -1), velocity.reshape(*batch, -1)], -1).astype(np.float32)
+
+
+@dataclass
+class Match:
+    """The nearest real frame of a label: its index in ``frames`` and the mean joint distance (m)."""
+
+    index: int
+    distance_m: float
+
+
+class MotionDatabase:
+    """Real frames per label with nearest-window search and root-aligned windows.
+
+    Attributes:
+        frames: (F, J, 3) float32 metres.
+        segments: (S, 6) int64 ``[label, start, first, stop, end, cycle]``.
+        label_names: labels indexed by ``segments[:, 0]``.
+        skeleton: joint order.
+        fps: frame rate of ``frames``.
+        seed_frames: frames before a candidate (the seed window :meth:`window` returns).
+        future_frames: frames after a candidate (the real continuation :meth:`window` can add).
+
+    """
+
+    def __init__(self, frames, segments, label_names, skeleton: Skeleton, fps: float, seed_frames: int,
+                 future_frames: int):
+        self.frames = np.ascontiguousarray(frames, dtype=np.float32)
+        self.segments = np.asarray(segments, dtype=np.int64).reshape(-1, 6)
+        self.label_names = list(label_names)
+        self.skeleton = skeleton
+        self.fps = float(fps)
+        self.seed_frames = int(seed_frames)
+        self.future_frames = int(future_frames)
+        if self.frames.ndim != 3 or self.frames.shape[1:] != (skeleton.num_joints, 3):
+            raise ValueError(f'motion database frames must be (F, {skeleton.num_joints}, 3), '
+                             f'got {self.frames.shape}')
+        label, start, first, stop, end, _ = self.segments.T if len(self.segments) else [np.zeros(0, int)] * 6
+        if len(self.segments) and (label.min() < 0 or label.max() >= len(self.label_names) or start.min() < 0
+                                   or end.max() > len(self.frames) or np.any(first - start < seed_frames - 1)
+                                   or np.any(first < start + 1) or np.any(stop <= first)
+                                   or np.any(end - stop < self.future_frames - 1)):
+            raise ValueError('motion database segments are inconsistent with its frames or seed length')
+        self._candidates: dict[str, np.ndarray] = {}
+        self._features: dict[str, np.ndarray] = {}
+        self._poses: dict[str, np.ndarray] = {}
+        self.speed_range: dict[str, tuple[float, float]] = {}
+        self.pelvis_height: dict[str, float] = {}
+        for index, name in enumerate(self.label_names):
+            rows = self.segments[self.segments[:, 0] == index]
+            if not len(rows):
+                continue
+            candidates = np.concatenate([np.arange(row[2], row[3]) for row in rows])
+            windows = self.frames[np.stack([candidates - 1, candidates], axis=1)]       # (C, 2, J, 3)
+            self._candidates[name] = candidates
+            self._features[name] = _features(windows, skeleton, self.fps)
+            self._poses[name] = canonical_poses(self.frames[candidates], skeleton)
+            self.pelvis_height[name] = float(np.median(self.frames[candidates, 0, 2]))
+            self.speed_range[name] = self._speed_range(rows)
+
+    def _speed_range(self, rows: np.ndarray) -> tuple[float, float]:
+        """(min, max) limb speed over the label's one-second stretches (a whole segment if shorter)."""
+        span = max(int(round(self.fps)), 2)
+        speeds = []
+        for _, _, first, stop, _, _ in rows:
+            motion = self.frames[first - 1:stop]
+            if len(motion) <= span:
+                speeds.append(limb_speed(motion, self.fps))
+                continue
+            speeds.extend(limb_speed(motion[offset:offset + span], self.fps)
+                          for offset in range(0, len(motion) - span + 1, max(span // 3, 1)))
+        return float(min(speeds)), float(max(speeds))
+
+    # -- construction and storage -------------------------------------------------------------------
+    @classmethod
+    def from_clips(cls, clips, label_names, fps: float, seed_frames: int, future_frames: int) -> MotionDatabase:
+        """Build from real clips (any rate) resampled to ``fps``.
+
+        A cyclic clip is continued cycle after cycle, so windows wrap and every
+        phase of one cycle is a candidate. A non-cyclic one (a one-shot action)
+        gets ``seed_frames - 1`` copies of its first pose in front and its last
+        pose held after; its candidates stop half the clip (at most a horizon)
+        before its end, so a re-anchored action starts over rather than holding
+        its final pose.
+        """
+        from motion_synth_node.data.timeline import repeat_cycles, resample
+
+        clips = list(clips)
+        if not clips:
+            raise ValueError('no clips for the motion database')
+        lead, tail = max(int(seed_frames) - 1, 1), max(int(future_frames), 1)
+        parts, segments, total = [], [], 0
+        for clip in clips:
+            clip = resample(clip, fps)
+            if clip.cyclic and clip.num_frames >= 2:
+                frames = repeat_cycles(clip, clip.num_frames + lead + tail).positions
+                first, stop = lead, lead + clip.num_frames - 1      # one cycle of candidates
+                cycle = clip.num_frames - 1
+            else:
+                frames = np.concatenate([np.repeat(clip.positions[:1], lead, axis=0), clip.positions,
+                                         np.repeat(clip.positions[-1:], tail, axis=0)])
+                first = lead
+                stop = lead + max(clip.num_frames - min(tail, clip.num_frames // 2), 1)
+                cycle = 0
+            parts.append(frames.astype(np.float32))
+            segments.append([list(label_names).index(clip.label), total, total + first, total + stop,
+                             total + len(frames), cycle])
+            total += len(frames)
+        return cls(np.concatenate(parts), np.asarray(segments), label_names, clips[0].skeleton, fps,
+                   seed_frames, future_frames)
+
+    def to_tensors(self) -> tuple[dict, dict]:
+        """Return (tensors {motion_db.frames, motion_db.segments} as torch tensors, JSON metadata)."""
+        import torch
+
+        tensors = {TENSOR_PREFIX + 'frames': torch.from_numpy(self.frames.copy()),
+                   TENSOR_PREFIX + 'segments': torch.from_numpy(self.segments.copy())}
+        return tensors, {'label_names': self.label_names, 'fps': self.fps, 'seed_frames': self.seed_frames,
+                         'future_frames': self.future_frames, 'frames': int(len(self.frames)),
+                         'segments': int(len(self.segments))}
+
+    @classmethod
+    def from_tensors(cls, tensors: dict, meta: dict, skeleton: Skeleton) -> MotionDatabase | None:
+        """Inverse of :meth:`to_tensors`; None when ``tensors`` hold no database."""
+        if TENSOR_PREFIX + 'frames' not in tensors or not meta:
+            return None
+        return cls(tensors[TENSOR_PREFIX + 'frames'].numpy(), tensors[TENSOR_PREFIX + 'segments'].numpy(),
+                   meta['label_names'], skeleton, meta['fps'], meta['seed_frames'], meta['future_frames'])
+
+    # -- queries ------------------------------------------------------------------------------------
+    def has_label(self, label: str | None) -> bool:
+        """Whether the database holds real frames of ``label``."""
+        return label in self._candidates
+
+    def nearest(self, label: str, recent: np.ndarray) -> Match:
+        """Return the real frame of ``label`` whose pose and velocity best match the end of ``recent``.
+
+        Args:
+            label: a label the database holds.
+            recent: (T >= 2, J, 3) metres, the motion so far (any world frame).
+
+        """
+        query = _features(np.asarray(recent[-2:], dtype=np.float32), self.skeleton, self.fps)
+        cost = ((self._features[label] - query) ** 2).sum(-1)
+        best = int(np.argmin(cost))
+        joints = self.skeleton.num_joints
+        pose = query[:joints * 3].reshape(joints, 3)
+        distance = float(np.linalg.norm(self._poses[label][best] - pose, axis=-1).mean())
+        return Match(int(self._candidates[label][best]), distance)
+
+    def advance(self, index: int, frames: int) -> int:
+        """Return the frame ``frames`` after ``index`` in real playback: a cycle wraps, a one-shot starts over."""
+        row = self.segments[(self.segments[:, 1] <= index) & (index < self.segments[:, 4])][0]
+        _, _, first, stop, end, cycle = (int(value) for value in row)
+        later = index + int(frames)
+        if cycle:
+            while later >= stop:
+                later -= cycle
+            return later
+        return later if later + self.future_frames <= end - self.future_frames else first   # real frames only
+
+    def pose_distance(self, label: str, motion: np.ndarray) -> np.ndarray:
+        """Return (T,) per-frame mean joint distance (m) of motion (T, J, 3) to the label's nearest real pose."""
+        poses = canonical_poses(motion, self.skeleton)                          # (T, J, 3)
+        bank = self._poses[label]                                               # (C, J, 3)
+        distance = np.linalg.norm(poses[:, None] - bank[None], axis=-1).mean(-1)   # (T, C)
+        return distance.min(axis=1)
+
+    def window(self, index: int, onto: np.ndarray, future: int = 0) -> np.ndarray:
+        """Return the real window of frames ``index - seed_frames + 1 .. index + future``, placed onto ``onto``.
+
+        (seed_frames + future, J, 3), ``future`` <= future_frames: the seed window
+        ending at candidate ``index`` and its real continuation, moved rigidly
+        (ground translation and yaw) so that frame ``index`` has the root x, y and
+        heading of pose ``onto`` (J, 3); heights stay real.
+        """
+        if not 0 <= future <= self.future_frames:
+            raise ValueError(f'future must be in 0..{self.future_frames}, got {future}')
+        window = self.frames[index - self.seed_frames + 1:index + 1 + future].astype(np.float64)
+        origin, yaw = heading_frame(window[self.seed_frames - 1], self.skeleton)
+        target_origin, target_yaw = heading_frame(np.asarray(onto, dtype=np.float64), self.skeleton)
+        return to_world(to_local(window, origin, yaw), target_origin, target_yaw).astype(np.float32)
