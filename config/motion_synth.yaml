@@ -17,6 +17,13 @@
     latency_compensation: true  # skip the predicted past of input horizons (needs horizon_s < model horizon)
     blend_s: 0.3                # ease a horizon seeded from input in from where the output is (0 = off)
     max_blend_m: 2.0            # a larger mismatch is a real jump: not blended
+    # run-time motion-matching guards (read on configure; need a model with a motion-matching database)
+    motion_matching: true       # false = the bare network
+    match_on_switch: true       # after a label switch, seed from the nearest real window of the new label
+    max_pose_distance_m: 0.06   # a horizon further from real poses of the label has drifted (0 = never)
+    speed_tolerance: 0.25       # ... or one whose limb speed leaves the label's real range by this fraction
+    match_blend_s: 0.5          # a re-anchored horizon eases in over this long
+    real_fallback: true         # a prediction from a matched window that drifts too: play real motion
     # frames and control
     frame_id: world             # output frame; seeds must carry it (or an empty frame_id)
     default_label: walk         # label on start-up ('' = walk if the model has it, else its first label)

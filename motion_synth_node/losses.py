@@ -12,6 +12,7 @@ from motion_synth_node.models.bones import bone_lengths, bone_vectors
 from motion_synth_node.skeleton import Skeleton
 
 SKELETON_LOSS_FORMS = ('length', 'vector')
+BLEND_LOSS_FORMS = ('pose', 'velocity')
 
 
 def _interpolate(real: torch.Tensor, fake: torch.Tensor, generator=None) -> torch.Tensor:
@@ -101,15 +102,27 @@ def skeleton_loss(seed: torch.Tensor, future: torch.Tensor, skeleton: Skeleton,
     raise ValueError(f'skeleton loss form must be one of {SKELETON_LOSS_FORMS}, got {form!r}')
 
 
-def blend_loss(seed: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
-    """Return L_blend = E[||x_T - z_0||^2], last seed pose vs first future pose (eq. 10).
+def blend_loss(seed: torch.Tensor, future: torch.Tensor, form: str = 'pose') -> torch.Tensor:
+    """Return the seam term of the first future pose z_0.
+
+    ``'pose'``: L_blend = E[||x_T - z_0||^2] against the last seed pose (eq. 10,
+    the paper's form; it pulls z_0 onto x_T, so the seam nearly stops).
+    ``'velocity'``: E[||(2 x_T - x_{T-1}) - z_0||^2] against the constant-velocity
+    continuation of the seed, what the synthesizer's run-time blend aims at.
 
     Args:
-        seed: (B, T_s, J, 3) metres.
+        seed: (B, T_s >= 2, J, 3) metres.
         future: (B, T_f, J, 3) metres.
+        form: 'pose' or 'velocity'.
 
     """
-    return ((seed[:, -1] - future[:, 0]) ** 2).sum(dim=(1, 2)).mean()
+    if form == 'pose':
+        expected = seed[:, -1]
+    elif form == 'velocity':
+        expected = 2.0 * seed[:, -1] - seed[:, -2]
+    else:
+        raise ValueError(f'blend loss form must be one of {BLEND_LOSS_FORMS}, got {form!r}')
+    return ((expected - future[:, 0]) ** 2).sum(dim=(1, 2)).mean()
 
 
 def classification_loss(logits: torch.Tensor, control: torch.Tensor) -> torch.Tensor:
@@ -148,7 +161,8 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
                    skeleton: Skeleton, weights: dict, logits: torch.Tensor | None = None,
                    control: torch.Tensor | None = None, target: torch.Tensor | None = None,
                    skeleton_form: str = 'length', reference: torch.Tensor | None = None,
-                   target_weight: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
+                   target_weight: torch.Tensor | None = None,
+                   blend_form: str = 'pose') -> tuple[torch.Tensor, dict]:
     """Return L_gen = -w_adv E[D(f)] + w_skel L_skel + w_blend L_blend + w_class L_class + w_mse MSE (eq. 8).
 
     Plus w_vel times the velocity MSE when ``weights['velocity']`` is set.
@@ -167,6 +181,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         skeleton_form: 'length' or 'vector'.
         reference: (B, 1, J, 3) metres, the skeleton-loss reference pose; default the first seed frame.
         target_weight: (B,) per-sample weights of the reconstruction term (default all 1).
+        blend_form: 'pose' (eq. 10) or 'velocity' (constant-velocity continuation), see blend_loss.
 
     Returns:
         (loss, {term name: float}).
@@ -179,7 +194,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         terms['skeleton'] = skeleton_loss(seed if reference is None else reference, future, skeleton,
                                           skeleton_form)
     if weights.get('blend', 0):
-        terms['blend'] = blend_loss(seed, future)
+        terms['blend'] = blend_loss(seed, future, blend_form)
     if logits is not None and weights.get('class', 0):
         terms['class'] = classification_loss(logits, control)
     if target is not None and weights.get('reconstruction', 0):

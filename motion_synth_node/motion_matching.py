@@ -10,8 +10,9 @@ Storage: ``frames`` (F, J, 3) float32 metres (each clip in its own world
 frame, clips back to back) and ``segments`` (S, 6) int64 rows ``[label, start,
 first, stop, end, cycle]``: a segment's frames are ``frames[start:end]``; the
 candidate frames ``first .. stop - 1`` each have a whole seed window before
-them and a whole horizon after them in the segment; ``cycle`` is the cycle
-length of a cyclic clip (0 for a one-shot action). In a checkpoint they are the tensors
+them and a whole horizon after them in the segment; ``cycle`` frames from
+``first`` on are the real clip once (real playback wraps after them: a cyclic
+clip's next cycle, or a one-shot action looped). In a checkpoint they are the tensors
 ``motion_db.frames`` / ``motion_db.segments``, with the label names and fps in
 the JSON metadata (``motion_db``).
 """
@@ -59,6 +60,21 @@ def _features(window: np.ndarray, skeleton: Skeleton, fps: float) -> np.ndarray:
     velocity = (local[..., -1, :, :] - local[..., -2, :, :]) * fps * VELOCITY_WEIGHT_S
     batch = pose.shape[:-2]
     return np.concatenate([pose.reshape(*batch, -1), velocity.reshape(*batch, -1)], -1).astype(np.float32)
+
+
+LOOP_FADE_FRAMES = 10
+
+
+def _looped(positions: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+    """Return positions (T, J, 3) again, placed on the heading frame of their last frame, cross-faded in."""
+    positions = positions.astype(np.float64)
+    origin, yaw = heading_frame(positions[0], skeleton)
+    last_origin, last_yaw = heading_frame(positions[-1], skeleton)
+    again = to_world(to_local(positions, origin, yaw), last_origin, last_yaw)
+    fade = min(LOOP_FADE_FRAMES, len(again))
+    weight = (np.arange(1, fade + 1) / (fade + 1))[:, None, None]
+    again[:fade] = weight * again[:fade] + (1.0 - weight) * positions[-1]
+    return again.astype(np.float32)
 
 
 @dataclass
@@ -114,16 +130,29 @@ class MotionDatabase:
             windows = self.frames[np.stack([candidates - 1, candidates], axis=1)]       # (C, 2, J, 3)
             self._candidates[name] = candidates
             self._features[name] = _features(windows, skeleton, self.fps)
-            self._poses[name] = canonical_poses(self.frames[candidates], skeleton)
-            self.pelvis_height[name] = float(np.median(self.frames[candidates, 0, 2]))
+            real = self.real_frames(name)
+            self._poses[name] = canonical_poses(self.frames[real], skeleton)
+            self.pelvis_height[name] = float(np.median(self.frames[real, 0, 2]))
             self.speed_range[name] = self._speed_range(rows)
+
+    @staticmethod
+    def _real_range(row) -> tuple[int, int]:
+        """Frames [begin, stop) of a segment that are real, once each: one cycle or the one-shot clip."""
+        first, cycle = int(row[2]), int(row[5])
+        return first, first + cycle
+
+    def real_frames(self, label: str) -> np.ndarray:
+        """Return the indices of the label's real frames, each once (no held or repeated frames)."""
+        rows = self.segments[self.segments[:, 0] == self.label_names.index(label)]
+        return np.concatenate([np.arange(*self._real_range(row)) for row in rows])
 
     def _speed_range(self, rows: np.ndarray) -> tuple[float, float]:
         """(min, max) limb speed over the label's one-second stretches (a whole segment if shorter)."""
         span = max(int(round(self.fps)), 2)
         speeds = []
-        for _, _, first, stop, _, _ in rows:
-            motion = self.frames[first - 1:stop]
+        for row in rows:
+            begin, stop = self._real_range(row)
+            motion = self.frames[begin - 1:stop]
             if len(motion) <= span:
                 speeds.append(limb_speed(motion, self.fps))
                 continue
@@ -133,15 +162,17 @@ class MotionDatabase:
 
     # -- construction and storage -------------------------------------------------------------------
     @classmethod
-    def from_clips(cls, clips, label_names, fps: float, seed_frames: int, future_frames: int) -> MotionDatabase:
+    def from_clips(cls, clips, label_names, fps: float, seed_frames: int,
+                   future_frames: int) -> MotionDatabase:
         """Build from real clips (any rate) resampled to ``fps``.
 
         A cyclic clip is continued cycle after cycle, so windows wrap and every
         phase of one cycle is a candidate. A non-cyclic one (a one-shot action)
-        gets ``seed_frames - 1`` copies of its first pose in front and its last
-        pose held after; its candidates stop half the clip (at most a horizon)
-        before its end, so a re-anchored action starts over rather than holding
-        its final pose.
+        gets ``seed_frames - 1`` copies of its first pose in front and is followed
+        by itself again (placed on its last frame's heading frame, the first
+        LOOP_FADE_FRAMES cross-faded from its last pose), so an action asked for
+        longer than it lasts starts over; its candidates stop half the clip (at
+        most a horizon) before its end.
         """
         from motion_synth_node.data.timeline import repeat_cycles, resample
 
@@ -158,10 +189,11 @@ class MotionDatabase:
                 cycle = clip.num_frames - 1
             else:
                 frames = np.concatenate([np.repeat(clip.positions[:1], lead, axis=0), clip.positions,
+                                         _looped(clip.positions, clip.skeleton),
                                          np.repeat(clip.positions[-1:], tail, axis=0)])
                 first = lead
                 stop = lead + max(clip.num_frames - min(tail, clip.num_frames // 2), 1)
-                cycle = 0
+                cycle = clip.num_frames
             parts.append(frames.astype(np.float32))
             segments.append([list(label_names).index(clip.label), total, total + first, total + stop,
                              total + len(frames), cycle])
@@ -209,25 +241,23 @@ class MotionDatabase:
         return Match(int(self._candidates[label][best]), distance)
 
     def advance(self, index: int, frames: int) -> int:
-        """Return the frame ``frames`` after ``index`` in real playback: a cycle wraps, a one-shot starts over."""
+        """Return the frame ``frames`` after ``index`` in real playback (cycles and looped one-shots wrap)."""
         row = self.segments[(self.segments[:, 1] <= index) & (index < self.segments[:, 4])][0]
-        _, _, first, stop, end, cycle = (int(value) for value in row)
+        first, cycle = int(row[2]), int(row[5])
         later = index + int(frames)
-        if cycle:
-            while later >= stop:
-                later -= cycle
-            return later
-        return later if later + self.future_frames <= end - self.future_frames else first   # real frames only
+        while later >= first + cycle:
+            later -= cycle
+        return later
 
     def pose_distance(self, label: str, motion: np.ndarray) -> np.ndarray:
-        """Return (T,) per-frame mean joint distance (m) of motion (T, J, 3) to the label's nearest real pose."""
+        """Return (T,) per-frame mean joint distance (m) of motion (T, J, 3) to the nearest real pose."""
         poses = canonical_poses(motion, self.skeleton)                          # (T, J, 3)
         bank = self._poses[label]                                               # (C, J, 3)
         distance = np.linalg.norm(poses[:, None] - bank[None], axis=-1).mean(-1)   # (T, C)
         return distance.min(axis=1)
 
     def window(self, index: int, onto: np.ndarray, future: int = 0) -> np.ndarray:
-        """Return the real window of frames ``index - seed_frames + 1 .. index + future``, placed onto ``onto``.
+        """Return real frames ``index - seed_frames + 1 .. index + future``, placed onto pose ``onto``.
 
         (seed_frames + future, J, 3), ``future`` <= future_frames: the seed window
         ending at candidate ``index`` and its real continuation, moved rigidly

@@ -130,6 +130,24 @@ PARAMETERS = {
                                  constraints='read on configure')),
     'max_blend_m': (2.0, _descriptor('a larger mismatch (any joint) is a real jump and is not blended',
                                      low=0.0, high=1000.0, constraints='read on configure')),
+    'motion_matching': (True, _descriptor(
+        "run-time guards on the model's motion-matching database (real frames per label): after a label "
+        'switch, and when the own roll-out drifts from real motion, seed from the nearest real window of '
+        'the label; false = the bare network', constraints='read on configure')),
+    'match_on_switch': (True, _descriptor('guard: after a label switch, seed from the nearest real window of '
+                                          'the new label', constraints='read on configure')),
+    'max_pose_distance_m': (0.06, _descriptor(
+        'guard: a horizon whose median nearest-pose distance to real poses of the label exceeds this has '
+        'drifted and is re-anchored (0 = never by pose)', low=0.0, high=10.0,
+        constraints='read on configure')),
+    'speed_tolerance': (0.25, _descriptor(
+        "guard: a horizon whose limb speed is outside the label's real one-second range widened by this "
+        'fraction has drifted (0 = never by speed)', low=0.0, high=100.0, constraints='read on configure')),
+    'match_blend_s': (0.5, _descriptor('a horizon re-anchored on real motion eases in over this long',
+                                       low=0.0, high=10.0, constraints='read on configure')),
+    'real_fallback': (True, _descriptor(
+        'guard: where the prediction from a matched real window drifts too, play its real continuation',
+        constraints='read on configure')),
     'latency_compensation': (True, _descriptor(
         'skip the predicted past: a horizon seeded from input starts at the moment it is shown (needs '
         "horizon_s below the model's horizon, e.g. 0.5)", constraints='read on configure')),
@@ -194,6 +212,12 @@ class NodeSettings:
     frame_id: str
     default_label: str
     blend_s: float
+    motion_matching: bool
+    match_on_switch: bool
+    max_pose_distance_m: float
+    speed_tolerance: float
+    match_blend_s: float
+    real_fallback: bool
     latency_compensation: bool
     max_blend_m: float
     seed_timeout_s: float
@@ -283,6 +307,12 @@ class MotionSynthNode(LifecycleNode):
                                       max_joint_speed_m_s=settings.max_joint_speed_m_s,
                                       blend_frames=int(round(settings.blend_s * predictor.fps)),
                                       max_blend_m=settings.max_blend_m,
+                                      motion_matching=settings.motion_matching,
+                                      match_on_switch=settings.match_on_switch,
+                                      max_pose_distance_m=settings.max_pose_distance_m,
+                                      speed_tolerance=settings.speed_tolerance,
+                                      match_blend_frames=int(round(settings.match_blend_s * predictor.fps)),
+                                      real_fallback=settings.real_fallback,
                                       random_seed=settings.random_seed if settings.random_seed >= 0 else None)
             label = self.get_parameter('label').value
             if label:
@@ -299,7 +329,11 @@ class MotionSynthNode(LifecycleNode):
             f'configured: {getattr(predictor, "name", type(predictor).__name__)} model '
             f'({settings.checkpoint or "shipped default"}), {predictor.skeleton.num_joints} joints, '
             f'labels {", ".join(predictor.label_names)}; label {synthesizer.label()}, '
-            f'{settings.fps:g} fps, horizon {synthesizer.horizon_s:g} s, {synthesizer.num_streams} stream(s)')
+            f'{settings.fps:g} fps, horizon {synthesizer.horizon_s:g} s, {synthesizer.num_streams} '
+            f'stream(s); motion-matching guards {"on" if synthesizer.guards_active else "off"}')
+        if settings.motion_matching and not synthesizer.guards_active:
+            self.get_logger().info('the model has no motion-matching database: the bare network is served '
+                                   '(scripts/add_motion_db.py adds one to a checkpoint)')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:

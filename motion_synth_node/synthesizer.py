@@ -377,8 +377,10 @@ class Synthesizer:
         return self.motion_db is not None
 
     def anchor_counts(self, stream: int = 0) -> dict[str, int]:
-        """Return how often ``stream`` was re-anchored on real motion: after a switch, on drift, and
-        how many horizons played real motion (the fallback)."""
+        """Return how often ``stream`` was re-anchored on real motion, by reason.
+
+        Keys: after a switch, on drift, and horizons that played real motion (the fallback).
+        """
         with self._lock:
             return dict(self._stream(stream).anchors)
 
@@ -489,7 +491,7 @@ class Synthesizer:
                 for state, source in zip(self._streams, sources, strict=True)]
 
     def _matched_seed(self, state: _Stream) -> np.ndarray:
-        """The nearest real window (T_s, J, 3) of the stream's label to its output end, placed there."""
+        """Return the nearest real window (T_s, J, 3) of the label to the output's end, placed there."""
         match = self.motion_db.nearest(state.label, state.history[-2:])
         state.match_index = match.index
         return self.motion_db.window(match.index, state.history[-1])
@@ -540,8 +542,10 @@ class Synthesizer:
                 state = self._streams[index]
                 if index in playing:
                     state.match_index = self.motion_db.advance(playing[index], self.horizon_frames)
-                real = self.motion_db.window(state.match_index, state.history[-1], self.predictor.future_frames)
-                seed[index], future[index] = real[:self.predictor.seed_frames], real[self.predictor.seed_frames:]
+                seed_frames = self.predictor.seed_frames
+                real = self.motion_db.window(state.match_index, state.history[-1],
+                                             self.predictor.future_frames)
+                seed[index], future[index] = real[:seed_frames], real[seed_frames:]
                 frames[index] = future[index, :self.horizon_frames]
                 sources[index] = SOURCE_REAL
         return elapsed
@@ -556,7 +560,7 @@ class Synthesizer:
 
     # -- helpers ------------------------------------------------------------------------------------
     def _blend(self, frames: np.ndarray, previous: np.ndarray, count: int):
-        """Ease (H, J, 3) ``frames`` in over ``count`` frames from the previous output's end (2, J, 3), in place."""
+        """Ease (H, J, 3) ``frames`` in over ``count`` frames from the previous output's end (2, J, 3)."""
         if count <= 0:
             return
         expected = 2.0 * previous[-1] - previous[-2]              # the previous motion, one frame on

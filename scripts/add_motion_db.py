@@ -29,7 +29,8 @@ def add_motion_db(path, data=None) -> dict:
         raise SystemExit(f'{path}: the checkpoint stores no data config; pass --data CONFIG')
     dataset = prepare_dataset(config, progress=False)
     if dataset.label_names != meta['label_names']:
-        raise SystemExit(f'{path}: the data has labels {dataset.label_names}, the model {meta["label_names"]}')
+        raise SystemExit(f'{path}: the data has labels {dataset.label_names}, '
+                         f'the model {meta["label_names"]}')
     db_tensors, meta['motion_db'] = dataset.motion_db.to_tensors()
     kept = {name: value for name, value in tensors.items() if not name.startswith(TENSOR_PREFIX)}
     meta = {key: value for key, value in meta.items() if key not in ('format', 'format_version')}
@@ -38,6 +39,7 @@ def add_motion_db(path, data=None) -> dict:
 
 
 def main(argv=None) -> int:
+    """Command line: rewrite one checkpoint; print what was added."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('checkpoint', nargs='?', default=str(default_checkpoint_path()))
     parser.add_argument('--data', help='data config YAML (default: the one stored in the checkpoint)')

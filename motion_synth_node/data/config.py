@@ -21,6 +21,7 @@ DEFAULTS = {
     'wrap_cyclic': True,       # windows of looping clips run on into the next cycle
     'pad_short': True,         # non-cyclic clips shorter than a window hold their end poses
     'mirror_splits': ['train'],  # splits augmented with left/right mirror images
+    'time_warp': [],             # train clips also played this many times faster (e.g. [0.8, 1.2]); [] = off
     'split': {
         'seed': 0,
         'val_fraction': 0.15,  # of a take's duration, when a take is split by time
@@ -87,6 +88,11 @@ def _check(config: dict, where: str):
         config['sources'] = [config['sources']]
     if not config['sources']:
         raise ConfigError(f'{where}: sources is empty')
+    if not isinstance(config['time_warp'], list) or any(
+            isinstance(factor, bool) or not isinstance(factor, (int, float)) or factor <= 0
+            for factor in config['time_warp']):
+        raise ConfigError(f'{where}: time_warp must be a list of positive speed factors, '
+                          f'got {config["time_warp"]!r}')
     unknown = set(config['mirror_splits']) - {'train', 'val', 'test'}
     if unknown:
         raise ConfigError(f'{where}: mirror_splits names unknown splits {sorted(unknown)}')

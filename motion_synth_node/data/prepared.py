@@ -174,6 +174,13 @@ def check_same_skeleton(clips: list[Clip]) -> Skeleton:
     return first.skeleton
 
 
+def time_warped(clip: Clip, factor: float, fps: float) -> Clip:
+    """Return ``clip`` played ``factor`` times faster, resampled to ``fps``."""
+    from motion_synth_node.data.timeline import resample
+
+    return resample(clip.with_positions(clip.positions, fps=clip.fps * float(factor)), fps)
+
+
 def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] | None = None,
                     progress: bool = True) -> PreparedDataset:
     """Load, resample, split, window, canonicalise and mirror clips; fit the normaliser on train.
@@ -204,6 +211,8 @@ def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] |
     seed_frames = config['seed_frames']
     collected = {name: ([], [], [], []) for name in SPLITS}
     jobs = [(name, clip) for name in SPLITS for clip in splits[name]]
+    jobs += [('train', time_warped(clip, factor, config['fps']))
+             for factor in config['time_warp'] for clip in splits['train']]
     for name, clip in tqdm(jobs, desc='windows', unit='clip', disable=not progress):
         world = clip_windows(clip, length, config['stride'], wrap=config['wrap_cyclic'],
                              pad_short=config['pad_short'])

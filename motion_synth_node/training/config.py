@@ -23,6 +23,7 @@ DEFAULTS = {
         'adversarial': 1.0,              # weight of -E[D(f)] in the generator loss
         'skeleton': 10.0,                # w_skel (metres^2)
         'skeleton_form': 'length',       # length | vector (eq. 9 as printed)
+        'blend_form': 'pose',            # pose (eq. 10: z_0 onto x_T) | velocity (z_0 onto 2 x_T - x_T-1)
         'blend': 10.0,                   # w_blend (metres^2)
         'class': 0.1,                    # w_class
         'reconstruction': 100.0,         # MSE to the real future (metres^2), during and after warm-up
@@ -44,6 +45,9 @@ DEFAULTS = {
         'rollout_windows': 2,            # k windows generated autoregressively per sample (<= dataset K)
         'detach_rollout': False,         # cut gradients between rollout windows
         'control_swap_fraction': 0.0,    # generator rows given another label (no MSE; critic + class only)
+        'transition_fraction': 0.0,      # generator rows whose future is a real clip of another label
+        'critic_long': False,            # the critic scores the whole rollout (seed + k futures) at once
+        'body_scale': 0.0,               # each window scaled by a random factor in 1 +- this (bone lengths)
         'seed': 0,
         'num_threads': 1,                # torch threads per process
         'log_every': 10,                 # steps between CSV / event-log rows
@@ -136,6 +140,10 @@ def _check(config: dict, where: str) -> None:
         raise ConfigError(f'{where}: model.kind must be one of {MODEL_KINDS}, got {model["kind"]!r}')
     if loss['skeleton_form'] not in ('length', 'vector'):
         raise ConfigError(f'{where}: loss.skeleton_form must be length or vector')
+    if loss['blend_form'] not in ('pose', 'velocity'):
+        raise ConfigError(f'{where}: loss.blend_form must be pose or velocity')
+    if not 0 <= training['transition_fraction'] <= 1 or not 0 <= training['body_scale'] < 1:
+        raise ConfigError(f'{where}: training.transition_fraction must be in [0, 1] and body_scale in [0, 1)')
     for key in ('steps', 'batch_size', 'n_critic', 'n_generator', 'rollout_windows', 'log_every',
                 'checkpoint_every', 'num_threads'):
         if training[key] < 1:

@@ -70,7 +70,8 @@ class GeneratorObjective(nn.Module):
     """
 
     def __init__(self, network: nn.Module, critic, classifier, normalizer, skeleton, seed_frames: int,
-                 future_frames: int, skeleton_form: str = 'length'):
+                 future_frames: int, skeleton_form: str = 'length', blend_form: str = 'pose',
+                 critic_long: bool = False):
         super().__init__()
         self.network = network
         self._others = (critic, classifier)          # a tuple: not registered as submodules
@@ -79,6 +80,8 @@ class GeneratorObjective(nn.Module):
         self.seed_frames = seed_frames
         self.future_frames = future_frames
         self.skeleton_form = skeleton_form
+        self.blend_form = blend_form
+        self.critic_long = critic_long      # score the whole rollout (seed + k futures) in one go
 
     def forward(self, windows: torch.Tensor, control: torch.Tensor, weights: dict, num_windows: int,
                 detach: bool = False, swap_fraction: float = 0.0):
@@ -101,14 +104,25 @@ class GeneratorObjective(nn.Module):
                            self.future_frames, num_windows, detach)
             seed_n = self.normalizer.normalize(roll.seed)
             future_n = self.normalizer.normalize(roll.future)
-            scores = critic(torch.cat([seed_n, future_n], 1), roll.control) if use_critic else None
+            if not use_critic:
+                scores = None
+            elif self.critic_long:
+                long = long_motion(windows, roll, self.seed_frames)
+                scores = critic(self.normalizer.normalize(long), control)
+            else:
+                scores = critic(torch.cat([seed_n, future_n], 1), roll.control)
             logits = classifier(future_n) if use_classifier else None
             # the skeleton loss compares every window with the real first seed frame of the data window
             loss, terms = generator_loss(scores, roll.seed, roll.future, self.skeleton, weights,
                                          logits=logits, control=roll.control, target=roll.target,
                                          skeleton_form=self.skeleton_form, reference=roll.reference,
-                                         target_weight=target_weight)
+                                         target_weight=target_weight, blend_form=self.blend_form)
         return loss, terms, roll
+
+
+def long_motion(windows: torch.Tensor, roll, seed_frames: int) -> torch.Tensor:
+    """Return the real first seed and every generated window (B, T_s + k T_f, J, 3), data window frame."""
+    return torch.cat([windows[:, :seed_frames], roll.generated], 1)
 
 
 def swap_labels(control: torch.Tensor, fraction: float) -> tuple[torch.Tensor, torch.Tensor]:

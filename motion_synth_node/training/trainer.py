@@ -28,7 +28,13 @@ from motion_synth_node.models import (
     LSTMForecaster,
 )
 from motion_synth_node.training.distributed import DistributedContext, replicas_identical, wrap
-from motion_synth_node.training.objectives import ClassifierObjective, CriticObjective, GeneratorObjective
+from motion_synth_node.training.levers import scale_bodies, transition_windows
+from motion_synth_node.training.objectives import (
+    ClassifierObjective,
+    CriticObjective,
+    GeneratorObjective,
+    long_motion,
+)
 from motion_synth_node.training.rollout import rollout
 
 CSV_COLUMNS = ('step', 'wall_s', 'stage', 'generator_total', 'adversarial', 'skeleton', 'blend', 'class',
@@ -106,7 +112,8 @@ class Trainer:
         betas = tuple(train['betas'])
         self.generator_objective = wrap(GeneratorObjective(
             self.network, self.critic, self.classifier, self.normalizer, self.skeleton, self.seed_frames,
-            self.future_frames, loss['skeleton_form']), self.context)
+            self.future_frames, loss['skeleton_form'], loss['blend_form'], train['critic_long']),
+            self.context)
         self.optimizers = {'network': torch.optim.Adam(self.network.parameters(), train['lr_generator'],
                                                        betas=betas)}
         if self.critic is not None:
@@ -122,11 +129,20 @@ class Trainer:
 
     # ---- data -----------------------------------------------------------------------------------------
 
-    def sample_batch(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Return windows (B, T_s + k T_f, J, 3) metres and one-hot control (B, L), drawn with replacement."""
-        index = torch.randint(len(self.windows), (self.config['training']['batch_size'],),
-                              generator=self.data_rng)
-        return self.windows[index].to(self.device), self.eye[self.labels[index]].to(self.device)
+    def sample_batch(self, transitions: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Return windows (B, T_s + k T_f, J, 3) metres and one-hot control (B, L), drawn with replacement.
+
+        Bodies are scaled by ``training.body_scale``; with ``transitions``, a
+        ``training.transition_fraction`` of the rows become label-switch windows.
+        """
+        train = self.config['training']
+        index = torch.randint(len(self.windows), (train['batch_size'],), generator=self.data_rng)
+        windows = scale_bodies(self.windows[index], train['body_scale'], self.data_rng)
+        labels = self.labels[index]
+        if transitions and train['transition_fraction'] > 0:
+            windows, labels = transition_windows(windows, labels, train['transition_fraction'],
+                                                 self.seed_frames, self.data_rng)
+        return windows.to(self.device), self.eye[labels].to(self.device)
 
     def loss_weights(self, step: int) -> dict:
         """Return the generator loss weights at ``step`` (warm-up, then decaying reconstruction)."""
@@ -150,9 +166,14 @@ class Trainer:
             with torch.no_grad():
                 roll = rollout(self.network, windows, control, self.normalizer, self.skeleton,
                                self.seed_frames, self.future_frames, self.num_windows)
-                real = self.normalizer.normalize(roll.real)
-                fake = self.normalizer.normalize(torch.cat([roll.seed, roll.future], 1))
-            loss, stats = self.critic_objective(real, fake, roll.control)
+                if self.config['training']['critic_long']:
+                    real, fake = windows, long_motion(windows, roll, self.seed_frames)
+                    scored_control = control
+                else:
+                    real, fake = roll.real, torch.cat([roll.seed, roll.future], 1)
+                    scored_control = roll.control
+                real, fake = self.normalizer.normalize(real), self.normalizer.normalize(fake)
+            loss, stats = self.critic_objective(real, fake, scored_control)
             self.optimizers['critic'].zero_grad(set_to_none=True)
             loss.backward()
             self.optimizers['critic'].step()
@@ -182,7 +203,7 @@ class Trainer:
         for group in self.optimizers['network'].param_groups:
             group['lr'] = self.generator_lr(step)
         for _ in range(self.config['training']['n_generator']):
-            windows, control = self.sample_batch()
+            windows, control = self.sample_batch(transitions=True)
             loss, terms, _ = self.generator_objective(windows, control, weights, self.num_windows,
                                                       self.config['training']['detach_rollout'],
                                                       self.config['training']['control_swap_fraction'])

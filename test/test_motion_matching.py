@@ -1,0 +1,170 @@
+"""Motion-matching database and the synthesizer's run-time guards: real pybullet clips, the shipped model."""
+import numpy as np
+import pytest
+import torch
+
+from motion_synth_node.checkpoint import (
+    default_checkpoint_path,
+    load_predictor,
+    read_container,
+    save_checkpoint,
+)
+from motion_synth_node.data import load_clips, pybullet_clip_paths
+from motion_synth_node.data.canonical import heading_frame
+from motion_synth_node.motion_matching import MotionDatabase, canonical_poses, limb_speed
+from motion_synth_node.synthesizer import (
+    ANCHOR_DRIFT,
+    ANCHOR_SWITCH,
+    SOURCE_FEEDBACK,
+    SOURCE_MATCHED,
+    SOURCE_REAL,
+    Synthesizer,
+)
+
+
+@pytest.fixture(scope='module')
+def shipped():
+    return load_predictor()
+
+
+@pytest.fixture(scope='module')
+def database():
+    clips = load_clips(pybullet_clip_paths())
+    labels = sorted({clip.label for clip in clips})
+    return MotionDatabase.from_clips(clips, labels, 30.0, 30, 30)
+
+
+def test_every_real_frame_of_a_label_is_found_as_its_own_nearest(database):
+    for label in ('walk', 'run', 'kick', 'getup_faceup'):
+        for index in database._candidates[label][::7]:
+            match = database.nearest(label, database.frames[index - 1:index + 1])
+            assert match.distance_m < 1e-6
+            np.testing.assert_allclose(canonical_poses(database.frames[match.index], database.skeleton),
+                                       canonical_poses(database.frames[index], database.skeleton), atol=1e-5)
+
+
+def test_a_window_is_placed_on_the_root_and_heading_of_the_current_pose(database):
+    index = int(database._candidates['run'][5])
+    onto = database.frames[int(database._candidates['walk'][3])].copy()
+    onto[:, :2] += np.array([5.0, -3.0], np.float32)                    # somewhere else in the world
+    window = database.window(index, onto, future=30)
+    assert window.shape == (60, database.skeleton.num_joints, 3)
+    origin, yaw = heading_frame(window[29], database.skeleton)
+    target_origin, target_yaw = heading_frame(onto, database.skeleton)
+    np.testing.assert_allclose(origin, target_origin, atol=1e-5)
+    assert np.cos(yaw - target_yaw) == pytest.approx(1.0, abs=1e-6)
+    np.testing.assert_allclose(window[:, :, 2], database.frames[index - 29:index + 31, :, 2], atol=1e-5)
+    # the window is the real motion moved rigidly: distances between frames are kept
+    real = database.frames[index - 29:index + 31]
+    np.testing.assert_allclose(np.linalg.norm(np.diff(window, axis=0), axis=-1),
+                               np.linalg.norm(np.diff(real, axis=0), axis=-1), atol=1e-5)
+
+
+def test_real_playback_wraps_inside_real_frames(database):
+    for label in ('walk', 'kick'):
+        row = database.segments[database.segments[:, 0] == database.label_names.index(label)][0]
+        first, cycle = int(row[2]), int(row[5])
+        index = int(database._candidates[label][0])
+        for _ in range(20):
+            index = database.advance(index, 30)
+            assert first <= index < first + cycle
+            database.window(index, database.frames[index], future=30)        # a whole horizon follows
+
+
+def test_the_database_travels_in_the_checkpoint_and_the_shipped_model_has_one(shipped, tmp_path):
+    db = shipped.motion_db
+    assert db is not None and set(db.label_names) == set(shipped.label_names)
+    assert all(db.has_label(label) for label in shipped.label_names)
+    assert db.frames.nbytes < 1_000_000                                 # a few hundred KB
+    tensors, meta = read_container(default_checkpoint_path())
+    assert meta['motion_db']['frames'] == len(db.frames)
+    path = save_checkpoint(tmp_path / 'model.safetensors', kind='gan', network=shipped.network,
+                           network_config=meta['network_config'], skeleton=shipped.skeleton,
+                           normalizer=shipped.normalizer, label_names=shipped.label_names, fps=shipped.fps,
+                           seed_frames=shipped.seed_frames, future_frames=shipped.future_frames,
+                           seed_windows=shipped.seed_windows, motion_db=db)
+    again = load_predictor(path).motion_db
+    np.testing.assert_array_equal(again.frames, db.frames)
+    np.testing.assert_array_equal(again.segments, db.segments)
+    without = save_checkpoint(tmp_path / 'bare.safetensors', kind='gan', network=shipped.network,
+                              network_config=meta['network_config'], skeleton=shipped.skeleton,
+                              normalizer=shipped.normalizer, label_names=shipped.label_names, fps=shipped.fps,
+                              seed_frames=shipped.seed_frames, future_frames=shipped.future_frames,
+                              seed_windows=shipped.seed_windows)
+    assert load_predictor(without).motion_db is None
+    assert not Synthesizer(load_predictor(without)).guards_active
+
+
+def _roll(predictor, label, start, horizons, **options):
+    synth = Synthesizer(predictor, default_label=start, random_seed=0, clock=lambda: 0.0, **options)
+    out = []
+    if start != label:
+        out.append(synth.next_horizon(now=0.0))
+        synth.set_label(label)
+    out += [synth.next_horizon(now=0.0) for _ in range(horizons)]
+    return out, synth
+
+
+def test_a_switch_seeds_from_the_nearest_real_window_of_the_new_label(shipped):
+    db = shipped.motion_db
+    (walk, first_run, *_), synth = _roll(shipped, 'run', 'walk', 2)
+    assert first_run.anchors[0] == ANCHOR_SWITCH and first_run.sources[0] in (SOURCE_MATCHED, SOURCE_REAL)
+    assert db.pose_distance('run', first_run.seeds[0]).max() < 1e-4       # the seed is real running
+    # root position and heading carry on from where the walk ended
+    origin, yaw = heading_frame(first_run.seeds[0, -1], shipped.skeleton)
+    end_origin, end_yaw = heading_frame(walk.frames[0, -1], shipped.skeleton)
+    np.testing.assert_allclose(origin, end_origin, atol=1e-4)
+    assert np.cos(yaw - end_yaw) == pytest.approx(1.0, abs=1e-5)
+    # the first frame continues the walk's last step (the seam keeps its speed)
+    expected = 2 * walk.frames[0, -1] - walk.frames[0, -2]
+    np.testing.assert_allclose(first_run.frames[0, 0], expected, atol=1e-4)
+    assert synth.anchor_counts()[ANCHOR_SWITCH] == 1
+
+
+def test_guards_keep_run_human_where_the_bare_network_collapses(shipped):
+    db = shipped.motion_db
+    bare, _ = _roll(shipped, 'run', 'run', 8, motion_matching=False)
+    guarded, synth = _roll(shipped, 'run', 'run', 8)
+    assert all(horizon.sources[0] == SOURCE_FEEDBACK for horizon in bare[1:])
+
+    def quantities(horizons):
+        motion = np.concatenate([horizon.frames[0] for horizon in horizons[4:]])
+        return (float(np.median(db.pose_distance('run', motion))),
+                float(np.median(motion[:, 0, 2])) / db.pelvis_height['run'])
+
+    bare_pose, bare_height = quantities(bare)
+    pose, height = quantities(guarded)
+    assert bare_pose > 0.2 and bare_height < 0.7                     # the issue's collapse, measured
+    assert pose < 0.07 and 0.9 < height < 1.1
+    assert synth.anchor_counts()[ANCHOR_DRIFT] >= 1
+
+
+def test_bare_path_is_the_network_alone(shipped):
+    horizons, synth = _roll(shipped, 'walk', 'walk', 3, motion_matching=False)
+    assert not synth.guards_active
+    generator = torch.Generator().manual_seed(0)
+    seed = horizons[0].seeds
+    for horizon in horizons:
+        np.testing.assert_allclose(horizon.seeds, seed, atol=1e-5)
+        expected = shipped.predict(seed, horizon.controls, generator=generator)
+        np.testing.assert_allclose(horizon.frames, expected, atol=1e-4)
+        seed = horizon.frames
+
+
+def test_guarded_seams_keep_the_speed_of_real_motion(shipped):
+    db = shipped.motion_db
+    for label in ('walk', 'turn_left', 'run'):
+        horizons, _ = _roll(shipped, label, label, 6)
+        real = db.real_frames(label)
+        real_step = np.linalg.norm(db.frames[real] - db.frames[real - 1], axis=-1).mean()
+        seams = [np.linalg.norm(b.frames[0, 0] - a.frames[0, -1], axis=-1).mean() / real_step
+                 for a, b in zip(horizons[:-1], horizons[1:], strict=True)]
+        assert 0.8 <= np.median(seams) <= 1.2, (label, seams)
+        motion = np.concatenate([horizon.frames[0] for horizon in horizons[3:]])
+        real_speed = np.mean([limb_speed(db.frames[[i - 1, i]], db.fps) for i in real])
+        assert 0.8 <= limb_speed(motion, db.fps) / real_speed <= 1.2, label
+
+
+def test_guard_options_are_checked(shipped):
+    with pytest.raises(ValueError, match='max_pose_distance_m'):
+        Synthesizer(shipped, max_pose_distance_m=-1)

@@ -1,0 +1,114 @@
+"""Issue 9 training levers on the real pybullet data: seam term forms, transition windows, body scaling,
+time warping, long rollouts with a long-window critic."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from motion_synth_node.checkpoint import load_predictor
+from motion_synth_node.cli import main
+from motion_synth_node.data.config import load_data_config
+from motion_synth_node.data.prepared import prepare_dataset
+from motion_synth_node.errors import ConfigError
+from motion_synth_node.losses import blend_loss
+from motion_synth_node.models.bones import bone_lengths
+from motion_synth_node.training.config import load_train_config
+from motion_synth_node.training.levers import TRANSITION_BLEND_FRAMES, scale_bodies, transition_windows
+from motion_synth_node.training.trainer import load_dataset
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT = REPO / 'config' / 'train' / 'attention_wgan_gp.yaml'
+DATA = REPO / 'config' / 'data'
+TINY = ['model.generator.hidden=16', 'model.critic.hidden=16', 'model.classifier.hidden=16',
+        'training.batch_size=8', 'training.num_threads=1', 'training.sample_every=0']
+
+
+@pytest.fixture(scope='module')
+def dataset():
+    return load_dataset(str(DATA / 'pybullet.yaml'), progress=False)
+
+
+def test_seam_term_forms_aim_at_the_last_pose_or_its_constant_velocity_continuation(dataset):
+    windows = torch.from_numpy(dataset.split('train').windows[:4])
+    seed = windows[:, :30]
+    held = seed[:, -1:].repeat(1, 30, 1, 1)                                 # z_0 = x_T
+    moving = (seed[:, -1:] + torch.arange(1, 31)[None, :, None, None] * (seed[:, -1:] - seed[:, -2:-1]))
+    assert blend_loss(seed, held, 'pose') == 0
+    assert blend_loss(seed, moving, 'velocity') < 1e-10
+    assert blend_loss(seed, held, 'velocity') > 0 and blend_loss(seed, moving, 'pose') > 0
+    with pytest.raises(ValueError, match='blend loss form'):
+        blend_loss(seed, held, 'nearest')
+
+
+def test_transition_windows_join_a_real_seed_to_another_labels_real_future(dataset):
+    split = dataset.split('train')
+    generator = torch.Generator().manual_seed(0)
+    index = torch.randint(len(split), (64,), generator=generator)
+    windows = torch.from_numpy(split.windows[index.numpy()])
+    labels = torch.from_numpy(split.labels[index.numpy()])
+    mixed, new_labels = transition_windows(windows, labels, 0.5, 30, generator)
+    changed = torch.nonzero(new_labels != labels).flatten()
+    assert 16 <= len(changed) <= 48
+    assert torch.equal(mixed[:, :30], windows[:, :30])                      # seeds stay real
+    for row in changed.tolist():
+        tail = 30 + TRANSITION_BLEND_FRAMES
+        partners = [j for j in range(64) if labels[j] == new_labels[row]
+                    and torch.equal(mixed[row, tail:], windows[j, tail:])]
+        assert partners                                                    # the future is another real clip's
+        expected = 2 * windows[row, 29] - windows[row, 28]                 # eased in at constant velocity
+        torch.testing.assert_close(mixed[row, 30], expected, atol=1e-5, rtol=0)
+    untouched = new_labels == labels
+    assert torch.equal(mixed[untouched], windows[untouched])
+
+
+def test_body_scaling_scales_every_bone_within_the_range(dataset):
+    windows = torch.from_numpy(dataset.split('train').windows[:32])
+    scaled = scale_bodies(windows, 0.15, torch.Generator().manual_seed(1))
+    ratio = bone_lengths(scaled, dataset.skeleton) / bone_lengths(windows, dataset.skeleton)
+    per_window = ratio.flatten(1)
+    assert torch.allclose(per_window, per_window[:, :1], atol=1e-4)         # one factor per window
+    assert per_window.min() >= 0.85 - 1e-6 and per_window.max() <= 1.15 + 1e-6
+    assert per_window.std() > 0.02
+    assert scale_bodies(windows, 0.0) is windows
+
+
+def test_time_warp_adds_faster_and_slower_train_windows(dataset):
+    warped = prepare_dataset(DATA / 'pybullet_augment.yaml', progress=False)
+    assert len(warped.split('train')) > 2.5 * len(dataset.split('train'))
+    assert len(warped.split('val')) == len(dataset.split('val'))         # held-out data stays real
+    assert len(warped.split('test')) == len(dataset.split('test'))
+    walk = warped.label_names.index('walk')
+
+    def speed(windows):
+        return np.linalg.norm(np.diff(windows[:, :, 0, :2], axis=1), axis=-1).mean(1)   # root m/frame
+
+    plain = speed(dataset.split('train').windows[dataset.split('train').labels == walk])
+    mixed = speed(warped.split('train').windows[warped.split('train').labels == walk])
+    assert mixed.max() > 1.15 * plain.max() and mixed.min() < 0.85 * plain.min()
+    with pytest.raises(ConfigError, match='time_warp'):
+        load_data_config({'sources': ['pybullet'], 'time_warp': [0.0]})
+
+
+def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database(tmp_path):
+    out = tmp_path / 'levers'
+    sets = [*TINY, 'training.steps=3', 'training.warmup_steps=1', f'data={DATA / "pybullet_long.yaml"}',
+            'training.rollout_windows=4', 'training.critic_long=true', 'training.transition_fraction=0.5',
+            'training.body_scale=0.15', 'loss.blend_form=velocity', 'training.control_swap_fraction=0.25']
+    assert main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
+                 *[part for item in sets for part in ('--set', item)]]) == 0
+    predictor = load_predictor(out / 'model.safetensors')
+    assert predictor.metadata['train_config']['training']['critic_long'] is True
+    assert predictor.motion_db is not None and predictor.motion_db.has_label('run')
+    with pytest.raises(ConfigError, match='blend_form'):
+        load_train_config(DEFAULT, ['loss.blend_form=nearest'])
+    with pytest.raises(ConfigError, match='transition_fraction'):
+        load_train_config(DEFAULT, ['training.transition_fraction=2'])
+
+
+def test_default_recipe_keeps_every_lever_off():
+    config = load_train_config(DEFAULT)
+    assert config['loss']['blend_form'] == 'pose'
+    assert config['training']['transition_fraction'] == 0 and config['training']['body_scale'] == 0
+    assert config['training']['critic_long'] is False and config['training']['rollout_windows'] == 2
+    assert load_data_config(DATA / 'pybullet.yaml')['time_warp'] == []
