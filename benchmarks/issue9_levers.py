@@ -1,22 +1,19 @@
-"""Issue 9 levers: the served motion per label with the run-time guards off and on, and training ablations.
+"""Issue 9 levers: realism of the served motion with the run-time guards off and on, and training ablations.
 
     # the shipped model, guards off (bare network) and on, 10 s and 60 s:
     nice -n 10 .venv/bin/python benchmarks/issue9_levers.py measure --seconds 10 60
     # reduced training ablations (each lever alone on the default recipe, REDUCED_STEPS steps), then measure:
-    nice -n 10 .venv/bin/python benchmarks/issue9_levers.py train --runs /tmp/issue9_runs --jobs 2
+    nice -n 10 .venv/bin/python benchmarks/issue9_levers.py train --runs /tmp/issue9_runs --jobs 6
     nice -n 10 .venv/bin/python benchmarks/issue9_levers.py measure --runs /tmp/issue9_runs --seconds 10
 
-Served path: the ROS-free Synthesizer (what the node runs), simulated clock,
-no input; each label from its own stored seed window ("own"), and after a
-switch from walk (from run for walk itself) one horizon in ("switch"). The
-quantities are issue 9's, measured over the last half of the roll-out against
-the label's real train frames (the model's motion-matching database):
-nearest-pose distance (root-relative in the ground plane, hip axis turned to one
-heading; median of the per-frame mean joint distance), speed ratio (mean limb
-speed relative to the joint mean, generated / real), pelvis-height ratio
-(median generated / median real), seam step ratio (median over horizon seams of
-the step into a horizon / the mean real frame step). A quick probe until the
-realism evaluation of ``motion-synth evaluate`` replaces it.
+Measured with the realism evaluation of ``motion-synth evaluate``
+(``evaluation/realism.py``, definitions in docs/evaluation.md): the served
+path (the ROS-free Synthesizer the node runs, simulated clock, no input), each
+label from its own stored seed window and 2 s after a switch from walk, run,
+punch and dance_a; the last half of each rollout against the real training
+frames of the label (nearest-pose distance, speed, pelvis-height and seam step
+ratios, independent recogniser). Variant ``served``: the guards as shipped;
+``bare``: ``motion_matching=False``, the network alone.
 """
 from __future__ import annotations
 
@@ -32,8 +29,6 @@ import numpy as np
 import torch
 
 from motion_synth_node.checkpoint import load_predictor
-from motion_synth_node.motion_matching import limb_speed
-from motion_synth_node.synthesizer import Synthesizer
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -53,60 +48,50 @@ VARIANTS = {
                        'training.critic_long=true'],
     'E_augment': [f'data={REPO / "config" / "data" / "pybullet_augment.yaml"}', 'training.body_scale=0.15'],
 }
-THRESHOLDS = {'pose_mm': (None, 60.0), 'speed_ratio': (0.8, 1.2), 'height_ratio': (0.9, 1.1),
-              'seam_ratio': (0.8, 1.2)}
+SUMMARY_KEYS = ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'recognizer_ratio')
 
 
-def served(predictor, label: str, start_label: str, seconds: float, guards: bool, random_seed: int = 0):
-    """Return (horizons (S, H, J, 3), synthesizer): ``seconds`` of ``label``, started on ``start_label``."""
-    synth = Synthesizer(predictor, default_label=start_label, random_seed=random_seed, motion_matching=guards,
-                        clock=lambda: 0.0)
-    count = int(np.ceil(seconds * predictor.fps / synth.horizon_frames))
-    if start_label != label:
-        synth.next_horizon(now=0.0)
-        synth.set_label(label)
-    return np.stack([synth.next_horizon(now=0.0).frames[0] for _ in range(count)]), synth
+class Realism:
+    """The evaluation's real data, recogniser and realism reference, built once."""
 
+    def __init__(self, recognizer_path: Path):
+        from motion_synth_node.evaluation.cli import load_eval_config, obtain_recognizer
+        from motion_synth_node.evaluation.evaluate import build_references, load_eval_data
 
-def realism(db, label: str, horizons: np.ndarray) -> dict:
-    """Issue 9's quantities of horizons (S, H, J, 3) of ``label`` against the database's real frames."""
-    real = db.real_frames(label)
-    real_steps = np.linalg.norm(db.frames[real] - db.frames[real - 1], axis=-1).mean()
-    real_speed = np.mean([limb_speed(db.frames[[index - 1, index]], db.fps) for index in real])
-    motion = np.concatenate(horizons)
-    half = motion[len(motion) // 2:]
-    seams = [np.linalg.norm(horizons[i + 1][0] - horizons[i][-1], axis=-1).mean() / real_steps
-             for i in range(len(horizons) - 1)]
-    return {'pose_mm': round(1000 * float(np.median(db.pose_distance(label, half))), 1),
-            'speed_ratio': round(limb_speed(half, db.fps) / real_speed, 3),
-            'height_ratio': round(float(np.median(half[:, 0, 2]) / db.pelvis_height[label]), 3),
-            'seam_ratio': round(float(np.median(seams)), 3)}
+        self.config = load_eval_config(REPO / 'config' / 'eval' / 'default.yaml')
+        self.data = load_eval_data(self.config, data_config=str(REPO / 'config' / 'data' / 'pybullet.yaml'))
+        self.recognizer = obtain_recognizer(recognizer_path, self.data, self.config, progress=False)
+        self.references = build_references(self.data, self.recognizer, self.config)
 
+    def measure(self, predictor, seconds) -> dict:
+        """Return {variant: {summary, failing rows}} for the served (guards) and bare variants."""
+        from motion_synth_node.evaluation.realism import OWN, SWITCH, RealismConfig, evaluate_realism
 
-def passes(row: dict) -> bool:
-    """Whether a row meets every issue 9 threshold."""
-    return all((low is None or row[key] >= low) and (high is None or row[key] <= high)
-               for key, (low, high) in THRESHOLDS.items())
-
-
-def measure_model(path, seconds: float, guards: bool) -> dict:
-    """Per label and start (own / switch): the quantities, plus summary counts."""
-    predictor = load_predictor(path)
-    db = predictor.motion_db
-    rows = {}
-    for mode in ('own', 'switch'):
-        for label in predictor.label_names:
-            start = label if mode == 'own' else ('walk' if label != 'walk' else 'run')
-            horizons, synth = served(predictor, label, start, seconds, guards)
-            row = realism(db, label, horizons)
-            row['anchors'] = synth.anchor_counts()
-            rows[f'{mode}/{label}'] = row
-    summary = {key: round(float(np.median([row[key] for row in rows.values()])), 3) for key in THRESHOLDS}
-    summary['rows_passing'] = f'{sum(passes(row) for row in rows.values())}/{len(rows)}'
-    extra = predictor.metadata.get('extra', {}).get('eval', {})
-    summary.update({key: round(extra[key], 1) for key in ('test_mm_first_frame', 'test_mm_mean',
-                                                            'test_mm_last_frame') if key in extra})
-    return {'summary': summary, 'rows': rows}
+        config = RealismConfig.from_dict({**self.config.realism, 'seconds': list(seconds),
+                                          'synthesizer_options': {},
+                                          'variants': {'bare': {'motion_matching': False}}})
+        results = evaluate_realism(predictor, self.references.realism, self.recognizer, config)
+        out = {}
+        for variant, rows in results.items():
+            summary = {}
+            for condition in (OWN, SWITCH):
+                for length in config.lengths(condition):
+                    chosen = [row for row in rows
+                              if row['condition'] == condition and row['seconds'] == length]
+                    tag = f'{condition}@{length:g}s'
+                    for key in SUMMARY_KEYS:
+                        values = np.array([row[key] for row in chosen], float)
+                        values = values[np.isfinite(values)]
+                        summary[f'{key}_{tag}'] = round(float(np.median(values)), 3) if values.size else None
+                    summary[f'pass_{tag}'] = f'{sum(row["pass"] for row in chosen)}/{len(chosen)}'
+            failing = [{key: (round(row[key], 3) if isinstance(row[key], float) else row[key])
+                        for key in ('condition', 'source', 'label', 'seconds', *SUMMARY_KEYS)}
+                       for row in rows if not row['pass']]
+            out[variant] = {'summary': summary, 'failing': failing}
+        extra = predictor.metadata.get('extra', {}).get('eval', {})
+        out['training_eval'] = {key: round(extra[key], 1) for key in (
+            'test_mm_first_frame', 'test_mm_mean', 'test_mm_last_frame') if key in extra}
+        return out
 
 
 def train(runs: Path, jobs: int, names):
@@ -139,6 +124,8 @@ def main(argv=None) -> int:
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--seconds', type=float, nargs='*', default=[10.0])
     parser.add_argument('--out', type=Path)
+    parser.add_argument('--recognizer', type=Path, default=Path('/tmp/issue9_recognizer.safetensors'),
+                        help='cached independent recogniser (trained on the real train windows if absent)')
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     if args.command == 'train':
@@ -154,12 +141,13 @@ def main(argv=None) -> int:
                   'wall_s': {name: float((args.runs / f'{name}.wall_s').read_text())
                              for name in args.variants if (args.runs / f'{name}.wall_s').is_file()}},
               'models': {}}
+    realism = Realism(args.recognizer)
     for name, path in models.items():
-        for seconds in args.seconds:
-            for guards in (False, True):
-                key = f'{name}/{seconds:g}s/guards_{"on" if guards else "off"}'
-                result['models'][key] = measure_model(path, seconds, guards)
-                print(key, json.dumps(result['models'][key]['summary']), flush=True)
+        start = time.time()
+        result['models'][name] = realism.measure(load_predictor(path), args.seconds)
+        print(name, f'{time.time() - start:.0f} s', json.dumps({variant: value['summary'] for variant, value
+                                                               in result['models'][name].items()
+                                                               if 'summary' in value}), flush=True)
     out = args.out or HERE / ('issue9_guards.json' if args.runs is None else 'issue9_levers.json')
     out.write_text(json.dumps(result, indent=1) + '\n')
     print(f'wrote {out}')

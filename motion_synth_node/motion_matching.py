@@ -22,30 +22,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motion_synth_node.data.canonical import heading_frame, to_local, to_world
+from motion_synth_node.data.canonical import heading_frame, to_local
+from motion_synth_node.evaluation.realism import limb_speed
+from motion_synth_node.pose_match import PoseBank, align_to
 from motion_synth_node.skeleton import Skeleton
 
 TENSOR_PREFIX = 'motion_db.'
 #: weight of the velocity (m/s) against the pose (m) in the matching feature
 VELOCITY_WEIGHT_S = 0.1
-
-
-def canonical_poses(positions: np.ndarray, skeleton: Skeleton) -> np.ndarray:
-    """Return poses (..., J, 3) root-relative in the ground plane and turned to one heading.
-
-    The root's x, y are subtracted (its height kept) and each pose is turned
-    so that its hip axis points along +y (x forward): the space in which the
-    nearest-pose distance is measured.
-    """
-    positions = np.asarray(positions, dtype=np.float32)
-    origin, yaw = heading_frame(positions, skeleton)
-    return to_local(positions[..., None, :, :], origin, yaw)[..., 0, :, :].astype(np.float32)
-
-
-def limb_speed(motion: np.ndarray, fps: float) -> float:
-    """Return the mean joint speed (m/s) relative to the joint mean of motion (T, J, 3), T >= 2."""
-    relative = motion - motion.mean(axis=-2, keepdims=True)
-    return float(np.linalg.norm(np.diff(relative, axis=0), axis=-1).mean() * fps)
 
 
 def _features(window: np.ndarray, skeleton: Skeleton, fps: float) -> np.ndarray:
@@ -62,16 +46,11 @@ def _features(window: np.ndarray, skeleton: Skeleton, fps: float) -> np.ndarray:
     return np.concatenate([pose.reshape(*batch, -1), velocity.reshape(*batch, -1)], -1).astype(np.float32)
 
 
-LOOP_FADE_FRAMES = 10
-
-
-def _looped(positions: np.ndarray, skeleton: Skeleton) -> np.ndarray:
-    """Return positions (T, J, 3) again, placed on the heading frame of their last frame, cross-faded in."""
+def _looped(positions: np.ndarray, skeleton: Skeleton, fade: int) -> np.ndarray:
+    """Return positions (T, J, 3) again, on their last frame's heading frame, cross-faded in over ``fade``."""
     positions = positions.astype(np.float64)
-    origin, yaw = heading_frame(positions[0], skeleton)
-    last_origin, last_yaw = heading_frame(positions[-1], skeleton)
-    again = to_world(to_local(positions, origin, yaw), last_origin, last_yaw)
-    fade = min(LOOP_FADE_FRAMES, len(again))
+    again = align_to(positions, 0, positions[-1], skeleton)
+    fade = min(fade, len(again))
     weight = (np.arange(1, fade + 1) / (fade + 1))[:, None, None]
     again[:fade] = weight * again[:fade] + (1.0 - weight) * positions[-1]
     return again.astype(np.float32)
@@ -119,8 +98,8 @@ class MotionDatabase:
             raise ValueError('motion database segments are inconsistent with its frames or seed length')
         self._candidates: dict[str, np.ndarray] = {}
         self._features: dict[str, np.ndarray] = {}
-        self._poses: dict[str, np.ndarray] = {}
-        self.speed_range: dict[str, tuple[float, float]] = {}
+        self.speed: dict[str, float] = {}                 # label -> mean limb speed (m/s) of real frames
+        self._pose_bank: PoseBank | None = None
         self.pelvis_height: dict[str, float] = {}
         for index, name in enumerate(self.label_names):
             rows = self.segments[self.segments[:, 0] == index]
@@ -131,9 +110,9 @@ class MotionDatabase:
             self._candidates[name] = candidates
             self._features[name] = _features(windows, skeleton, self.fps)
             real = self.real_frames(name)
-            self._poses[name] = canonical_poses(self.frames[real], skeleton)
             self.pelvis_height[name] = float(np.median(self.frames[real, 0, 2]))
-            self.speed_range[name] = self._speed_range(rows)
+            self.speed[name] = float(np.mean([limb_speed(self.frames[begin - 1:stop], self.fps)
+                                              for begin, stop in map(self._real_range, rows)]))
 
     @staticmethod
     def _real_range(row) -> tuple[int, int]:
@@ -142,39 +121,26 @@ class MotionDatabase:
         return first, first + cycle
 
     def real_frames(self, label: str) -> np.ndarray:
-        """Return the indices of the label's real frames, each once (no held or repeated frames)."""
+        """Return the indices of the label's real frames, each once (no repeated cycle or loop)."""
         rows = self.segments[self.segments[:, 0] == self.label_names.index(label)]
         return np.concatenate([np.arange(*self._real_range(row)) for row in rows])
 
-    def _speed_range(self, rows: np.ndarray) -> tuple[float, float]:
-        """(min, max) limb speed over the label's one-second stretches (a whole segment if shorter)."""
-        span = max(int(round(self.fps)), 2)
-        speeds = []
-        for row in rows:
-            begin, stop = self._real_range(row)
-            motion = self.frames[begin - 1:stop]
-            if len(motion) <= span:
-                speeds.append(limb_speed(motion, self.fps))
-                continue
-            speeds.extend(limb_speed(motion[offset:offset + span], self.fps)
-                          for offset in range(0, len(motion) - span + 1, max(span // 3, 1)))
-        return float(min(speeds)), float(max(speeds))
-
     # -- construction and storage -------------------------------------------------------------------
     @classmethod
-    def from_clips(cls, clips, label_names, fps: float, seed_frames: int,
-                   future_frames: int) -> MotionDatabase:
+    def from_clips(cls, clips, label_names, fps: float, seed_frames: int, future_frames: int,
+                   min_frames: int = 0) -> MotionDatabase:
         """Build from real clips (any rate) resampled to ``fps``.
 
         A cyclic clip is continued cycle after cycle, so windows wrap and every
         phase of one cycle is a candidate. A non-cyclic one (a one-shot action)
-        gets ``seed_frames - 1`` copies of its first pose in front and is followed
-        by itself again (placed on its last frame's heading frame, the first
-        LOOP_FADE_FRAMES cross-faded from its last pose), so an action asked for
-        longer than it lasts starts over; its candidates stop half the clip (at
-        most a horizon) before its end.
+        is first held at both ends to ``min_frames`` (as training windows pad
+        short clips, ``pad_short``), gets ``seed_frames - 1`` copies of its first
+        pose in front and is followed by itself again (placed on its last frame's
+        heading frame, its first third, at most a horizon, cross-faded from its
+        last pose), so an action asked for longer than it lasts starts over; its
+        candidates stop half the clip (at most a horizon) before its end.
         """
-        from motion_synth_node.data.timeline import repeat_cycles, resample
+        from motion_synth_node.data.timeline import pad_hold, repeat_cycles, resample
 
         clips = list(clips)
         if not clips:
@@ -188,8 +154,10 @@ class MotionDatabase:
                 first, stop = lead, lead + clip.num_frames - 1      # one cycle of candidates
                 cycle = clip.num_frames - 1
             else:
+                clip = pad_hold(clip, min_frames)
+                fade = min(tail, clip.num_frames // 3)
                 frames = np.concatenate([np.repeat(clip.positions[:1], lead, axis=0), clip.positions,
-                                         _looped(clip.positions, clip.skeleton),
+                                         _looped(clip.positions, clip.skeleton, fade),
                                          np.repeat(clip.positions[-1:], tail, axis=0)])
                 first = lead
                 stop = lead + max(clip.num_frames - min(tail, clip.num_frames // 2), 1)
@@ -234,11 +202,9 @@ class MotionDatabase:
         """
         query = _features(np.asarray(recent[-2:], dtype=np.float32), self.skeleton, self.fps)
         cost = ((self._features[label] - query) ** 2).sum(-1)
-        best = int(np.argmin(cost))
-        joints = self.skeleton.num_joints
-        pose = query[:joints * 3].reshape(joints, 3)
-        distance = float(np.linalg.norm(self._poses[label][best] - pose, axis=-1).mean())
-        return Match(int(self._candidates[label][best]), distance)
+        best = int(self._candidates[label][int(np.argmin(cost))])
+        distance = self.pose_distance(label, self.frames[best:best + 1]).item()
+        return Match(best, distance)
 
     def advance(self, index: int, frames: int) -> int:
         """Return the frame ``frames`` after ``index`` in real playback (cycles and looped one-shots wrap)."""
@@ -249,12 +215,18 @@ class MotionDatabase:
             later -= cycle
         return later
 
+    @property
+    def pose_bank(self) -> PoseBank:
+        """The real frames of every label (mirror images included) as a :class:`PoseBank`."""
+        if self._pose_bank is None:
+            self._pose_bank = PoseBank.from_sequences(
+                self.skeleton, self.fps, {label: [self.frames[self.real_frames(label)]]
+                                          for label in self._candidates}, mirrored=True)
+        return self._pose_bank
+
     def pose_distance(self, label: str, motion: np.ndarray) -> np.ndarray:
-        """Return (T,) per-frame mean joint distance (m) of motion (T, J, 3) to the nearest real pose."""
-        poses = canonical_poses(motion, self.skeleton)                          # (T, J, 3)
-        bank = self._poses[label]                                               # (C, J, 3)
-        distance = np.linalg.norm(poses[:, None] - bank[None], axis=-1).mean(-1)   # (T, C)
-        return distance.min(axis=1)
+        """Return (T,) the nearest-pose distance (m) of each frame of motion (T, J, 3) to real ones."""
+        return self.pose_bank.nearest(label, motion)[0] / 1000.0
 
     def window(self, index: int, onto: np.ndarray, future: int = 0) -> np.ndarray:
         """Return real frames ``index - seed_frames + 1 .. index + future``, placed onto pose ``onto``.
@@ -266,7 +238,5 @@ class MotionDatabase:
         """
         if not 0 <= future <= self.future_frames:
             raise ValueError(f'future must be in 0..{self.future_frames}, got {future}')
-        window = self.frames[index - self.seed_frames + 1:index + 1 + future].astype(np.float64)
-        origin, yaw = heading_frame(window[self.seed_frames - 1], self.skeleton)
-        target_origin, target_yaw = heading_frame(np.asarray(onto, dtype=np.float64), self.skeleton)
-        return to_world(to_local(window, origin, yaw), target_origin, target_yaw).astype(np.float32)
+        window = self.frames[index - self.seed_frames + 1:index + 1 + future]
+        return align_to(window, self.seed_frames - 1, onto, self.skeleton).astype(np.float32)

@@ -141,7 +141,7 @@ PARAMETERS = {
         'drifted and is re-anchored (0 = never by pose)', low=0.0, high=10.0,
         constraints='read on configure')),
     'speed_tolerance': (0.25, _descriptor(
-        "guard: a horizon whose limb speed is outside the label's real one-second range widened by this "
+        "guard: a horizon whose limb speed is off the label's mean real limb speed by more than this "
         'fraction has drifted (0 = never by speed)', low=0.0, high=100.0, constraints='read on configure')),
     'match_blend_s': (0.5, _descriptor('a horizon re-anchored on real motion eases in over this long',
                                        low=0.0, high=10.0, constraints='read on configure')),

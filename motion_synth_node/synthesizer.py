@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motion_synth_node.motion_matching import limb_speed
+from motion_synth_node.evaluation.realism import limb_speed
 from motion_synth_node.predictor import MotionPredictor
 
 # Where a stream's seed window came from.
@@ -251,8 +251,8 @@ class Synthesizer:
             max_pose_distance_m: guard: a horizon of the own roll-out whose median
                 nearest-pose distance to the label's real poses exceeds this has drifted
                 (0 = never by pose).
-            speed_tolerance: guard: a horizon whose limb speed is outside the label's real
-                one-second range widened by this fraction has drifted (0 = never by speed).
+            speed_tolerance: guard: a horizon whose limb speed is off the label's mean real
+                limb speed by more than this fraction has drifted (0 = never by speed).
             match_blend_frames: frames over which a horizon seeded from matched real motion
                 is eased in from the output's constant-velocity continuation.
             seam_blend: ease every horizon continuing the own output in from the
@@ -503,9 +503,8 @@ class Synthesizer:
                 float(np.median(db.pose_distance(label, frames))) > self.max_pose_distance_m:
             return True
         if self.speed_tolerance > 0 and len(frames) >= 2:
-            low, high = db.speed_range[label]
-            speed = limb_speed(frames, self.fps)
-            return not low * (1.0 - self.speed_tolerance) <= speed <= high * (1.0 + self.speed_tolerance)
+            ratio = limb_speed(frames, self.fps) / db.speed[label]
+            return not 1.0 - self.speed_tolerance <= ratio <= 1.0 + self.speed_tolerance
         return False
 
     def _reanchor_drifted(self, seed, controls, future, frames, sources, anchors, labels) -> float:

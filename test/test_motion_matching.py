@@ -11,7 +11,9 @@ from motion_synth_node.checkpoint import (
 )
 from motion_synth_node.data import load_clips, pybullet_clip_paths
 from motion_synth_node.data.canonical import heading_frame
-from motion_synth_node.motion_matching import MotionDatabase, canonical_poses, limb_speed
+from motion_synth_node.evaluation.realism import limb_speed
+from motion_synth_node.motion_matching import MotionDatabase
+from motion_synth_node.pose_match import canonical_poses
 from motion_synth_node.synthesizer import (
     ANCHOR_DRIFT,
     ANCHOR_SWITCH,

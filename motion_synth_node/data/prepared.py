@@ -242,7 +242,7 @@ def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] |
     meta = {'sources': sorted({clip.source for clip in clips}), 'takes': takes, 'split': summary,
             'config': config}
     motion_db = MotionDatabase.from_clips(splits['train'], label_names, config['fps'], seed_frames,
-                                          config['future_frames'])
+                                          config['future_frames'], length if config['pad_short'] else 0)
     return PreparedDataset(skeleton=skeleton, label_names=label_names, fps=float(config['fps']),
                            seed_frames=seed_frames, future_frames=config['future_frames'],
                            rollout_windows=config['rollout_windows'],
