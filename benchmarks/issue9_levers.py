@@ -4,7 +4,8 @@
     nice -n 10 .venv/bin/python benchmarks/issue9_levers.py measure --seconds 10 60
     # reduced training ablations (each lever alone on the default recipe, REDUCED_STEPS steps), then measure:
     nice -n 10 .venv/bin/python benchmarks/issue9_levers.py train --runs /tmp/issue9_runs --jobs 6
-    nice -n 10 .venv/bin/python benchmarks/issue9_levers.py measure --runs /tmp/issue9_runs --seconds 10
+    nice -n 10 .venv/bin/python benchmarks/issue9_levers.py measure --runs /tmp/issue9_runs --seconds 10 \
+        --switch-from walk
 
 Measured with the realism evaluation of ``motion-synth evaluate``
 (``evaluation/realism.py``, definitions in docs/evaluation.md): the served
@@ -63,11 +64,12 @@ class Realism:
         self.recognizer = obtain_recognizer(recognizer_path, self.data, self.config, progress=False)
         self.references = build_references(self.data, self.recognizer, self.config)
 
-    def measure(self, predictor, seconds) -> dict:
+    def measure(self, predictor, seconds, switch_from=None) -> dict:
         """Return {variant: {summary, failing rows}} for the served (guards) and bare variants."""
         from motion_synth_node.evaluation.realism import OWN, SWITCH, RealismConfig, evaluate_realism
 
-        config = RealismConfig.from_dict({**self.config.realism, 'seconds': list(seconds),
+        chosen_sources = {'switch_from': list(switch_from)} if switch_from else {}
+        config = RealismConfig.from_dict({**self.config.realism, **chosen_sources, 'seconds': list(seconds),
                                           'synthesizer_options': {},
                                           'variants': {'bare': {'motion_matching': False}}})
         results = evaluate_realism(predictor, self.references.realism, self.recognizer, config)
@@ -88,10 +90,59 @@ class Realism:
                         for key in ('condition', 'source', 'label', 'seconds', *SUMMARY_KEYS)}
                        for row in rows if not row['pass']]
             out[variant] = {'summary': summary, 'failing': failing}
+        out['horizon_sources'] = horizon_sources(predictor)
+        out['horizon_cost'] = horizon_cost(predictor)
         extra = predictor.metadata.get('extra', {}).get('eval', {})
         out['training_eval'] = {key: round(extra[key], 1) for key in (
             'test_mm_first_frame', 'test_mm_mean', 'test_mm_last_frame') if key in extra}
         return out
+
+
+def horizon_sources(predictor, horizons: int = 30) -> dict:
+    """Where the served horizons came from (own seed, every label, after the first): share per source.
+
+    ``feedback``: the network continuing its own output; ``matched``: the network from a
+    matched real window (a guard re-anchored it); ``real_motion``: the database's real
+    continuation (the last-resort guard); the bare network is all ``feedback``.
+    """
+    from collections import Counter
+
+    from motion_synth_node.synthesizer import Synthesizer
+
+    labels = predictor.label_names
+    synth = Synthesizer(predictor, num_streams=len(labels), random_seed=0, clock=lambda: 0.0)
+    for stream, label in enumerate(labels):
+        synth.set_label(label, stream=stream)
+        synth.reset(stream=stream)
+    synth.next_horizon(now=0.0)
+    total, per_label = Counter(), {label: Counter() for label in labels}
+    for _ in range(horizons - 1):
+        for label, source in zip(labels, synth.next_horizon(now=0.0).sources, strict=True):
+            total[source] += 1
+            per_label[label][source] += 1
+    count = sum(total.values())
+    return {'all': {source: round(value / count, 3) for source, value in sorted(total.items())},
+            'per_label': {label: dict(sorted(values.items())) for label, values in per_label.items()}}
+
+
+def horizon_cost(predictor, calls: int = 30) -> dict:
+    """Wall time (ms) of one served horizon (one stream, one thread), guards off and on, per label."""
+    from motion_synth_node.synthesizer import Synthesizer
+
+    result = {}
+    for guards in (False, True):
+        for label in ('walk', 'kick', 'run'):
+            synth = Synthesizer(predictor, default_label=label, random_seed=0, clock=lambda: 0.0,
+                                motion_matching=guards)
+            synth.next_horizon(now=0.0)
+            times = []
+            for _ in range(calls):
+                start = time.perf_counter()
+                synth.next_horizon(now=0.0)
+                times.append(time.perf_counter() - start)
+            result[f'guards_{"on" if guards else "off"}/{label}'] = {
+                'median_ms': round(1000 * float(np.median(times)), 1), 'max_ms': round(1000 * max(times), 1)}
+    return result
 
 
 def train(runs: Path, jobs: int, names):
@@ -123,6 +174,8 @@ def main(argv=None) -> int:
     parser.add_argument('--variants', nargs='*', default=list(VARIANTS))
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--seconds', type=float, nargs='*', default=[10.0])
+    parser.add_argument('--switch-from', nargs='*', help='switch sources (default: the eval config: walk, '
+                                                         'run, punch, dance_a)')
     parser.add_argument('--out', type=Path)
     parser.add_argument('--recognizer', type=Path, default=Path('/tmp/issue9_recognizer.safetensors'),
                         help='cached independent recogniser (trained on the real train windows if absent)')
@@ -144,7 +197,7 @@ def main(argv=None) -> int:
     realism = Realism(args.recognizer)
     for name, path in models.items():
         start = time.time()
-        result['models'][name] = realism.measure(load_predictor(path), args.seconds)
+        result['models'][name] = realism.measure(load_predictor(path), args.seconds, args.switch_from)
         print(name, f'{time.time() - start:.0f} s', json.dumps({variant: value['summary'] for variant, value
                                                                in result['models'][name].items()
                                                                if 'summary' in value}), flush=True)
