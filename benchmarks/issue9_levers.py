@@ -166,6 +166,30 @@ def train(runs: Path, jobs: int, names):
             (runs / f'{name}.wall_s').write_text(str(wall))
 
 
+def markdown(result: dict) -> str:
+    """Return the ablation table (one row per model and variant) of a measure result."""
+    lines = ['# Issue 9 levers: ablation rows', '', f'Command: `{result["command"]}`', '',
+             f'Machine: {result["machine"]}.', '']
+    reduced = result.get('reduced_training')
+    if reduced:
+        lines += [f'Reduced training: {reduced["steps"]} steps ({", ".join(reduced["overrides"])}), '
+                  'each lever alone on the default recipe (config/train/attention_wgan_gp.yaml); wall time '
+                  f'(s, 6 runs at once): {reduced["wall_s"]}. One seed each: differences of a few mm or '
+                  'hundredths are noise.', '']
+    columns = [key for key in next(iter(result['models'].values()))['served']['summary']]
+    lines += ['| model | variant | test MPJPE first / mean / last frame (mm) | '
+              + ' | '.join(columns) + ' |', '|' + '---|' * (3 + len(columns))]
+    for name, model in result['models'].items():
+        test = model.get('training_eval', {})
+        mpjpe = ' / '.join(str(test.get(key, '-')) for key in ('test_mm_first_frame', 'test_mm_mean',
+                                                               'test_mm_last_frame'))
+        for variant in ('bare', 'served'):
+            summary = model[variant]['summary']
+            lines.append(f'| {name} | {variant} | {mpjpe} | '
+                         + ' | '.join(str(summary[key]) for key in columns) + ' |')
+    return '\n'.join(lines) + '\n'
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('command', choices=['train', 'measure'])
@@ -203,6 +227,7 @@ def main(argv=None) -> int:
                                                                if 'summary' in value}), flush=True)
     out = args.out or HERE / ('issue9_guards.json' if args.runs is None else 'issue9_levers.json')
     out.write_text(json.dumps(result, indent=1) + '\n')
+    out.with_suffix('.md').write_text(markdown(result))
     print(f'wrote {out}')
     return 0
 
