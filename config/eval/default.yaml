@@ -41,7 +41,8 @@ realism:                         # the served path (Synthesizer.next_horizon) ag
   switch_seconds: null           # lengths of the switch rollouts (null: seconds); e.g. [10] for the matrix
   switch_lead_s: 2.0             # seconds under the source label (from its stored seed) before set_label
   synthesizer_options: {}        # keyword options of Synthesizer(...) for the served rows (run-time guards)
-  variants: {}                   # extra rows: name -> options over synthesizer_options (e.g. a guard off)
+  variants:                      # extra rows: name -> options over synthesizer_options
+    bare: {motion_matching: false}   # the network alone, run-time guards off (the paper-comparable rows)
   recognizer_stride: 10          # frames between recogniser windows on the last half
   targets:                       # issue 9's pass bounds: quantity -> [low, high] (null: unbounded)
     pose_mm: [null, 60]
