@@ -4,8 +4,10 @@
     nice -n 10 .venv/bin/python benchmarks/issue9_levers.py measure --seconds 10 60
     # reduced training ablations (each lever alone on the default recipe, REDUCED_STEPS steps), then measure:
     nice -n 10 .venv/bin/python benchmarks/issue9_levers.py train --runs /tmp/issue9_runs --jobs 6
-    nice -n 10 .venv/bin/python benchmarks/issue9_levers.py measure --runs /tmp/issue9_runs --seconds 10 \
+    nice -n 10 .venv/bin/python benchmarks/issue9_levers.py measure --runs /tmp/issue9_runs --seconds 10 60 \
         --switch-from walk
+    # (the runs' databases first made alike: scripts/add_motion_db.py RUN/model.safetensors
+    #  --data config/data/pybullet.yaml, so the served rows differ only by the network)
 
 Measured with the realism evaluation of ``motion-synth evaluate``
 (``evaluation/realism.py``, definitions in docs/evaluation.md): the served
