@@ -34,6 +34,7 @@ training take against the unmirrored one.
 """
 from __future__ import annotations
 
+import copy
 import math
 import re
 from dataclasses import dataclass, field, fields
@@ -41,7 +42,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from motion_synth_node.errors import ConfigError
-from motion_synth_node.pose_match import PoseBank, canonical_poses
+from motion_synth_node.pose_match import PoseBank, align_to, canonical_poses
+from motion_synth_node.predictor import MotionPredictor
 
 OWN = 'own_seed'
 SWITCH = 'switch'
@@ -63,6 +65,7 @@ class RealismConfig:
     switch_from: list | str = field(default_factory=lambda: ['walk', 'run', 'punch', 'dance_a'])
     switch_lead_s: float = 2.0
     switch_seconds: list | None = None
+    matrix_seconds: list = field(default_factory=lambda: [10])
     synthesizer_options: dict = field(default_factory=dict)
     variants: dict = field(default_factory=dict)
     recognizer_stride: int = 10
@@ -88,6 +91,10 @@ class RealismConfig:
                 not isinstance(s, (int, float)) or s <= 0 for s in config.switch_seconds)):
             raise ConfigError(f'{source}: switch_seconds must be null or positive numbers, '
                               f'got {config.switch_seconds!r}')
+        if not isinstance(config.matrix_seconds, list) or any(
+                not isinstance(s, (int, float)) or s <= 0 for s in config.matrix_seconds):
+            raise ConfigError(f'{source}: matrix_seconds must be a list of positive numbers (or []), '
+                              f'got {config.matrix_seconds!r}')
         if config.switch_lead_s < 0:
             raise ConfigError(f'{source}: switch_lead_s must be >= 0, got {config.switch_lead_s}')
         for name, options in {'synthesizer_options': config.synthesizer_options, **config.variants}.items():
@@ -102,10 +109,12 @@ class RealismConfig:
         return config
 
     def lengths(self, condition: str) -> list[float]:
-        """Rollout lengths (s) measured for ``condition`` (switches: ``switch_seconds`` if set)."""
-        switch = condition == SWITCH and self.switch_seconds is not None
-        chosen = self.switch_seconds if switch else self.seconds
-        return [float(s) for s in chosen]
+        """Rollout lengths (s) measured for ``condition`` (switches: from switch_from and the matrix)."""
+        if condition == OWN:
+            return [float(s) for s in self.seconds]
+        switch = self.seconds if self.switch_seconds is None else self.switch_seconds
+        matrix = [] if self.switch_from == 'all' else self.matrix_seconds
+        return sorted({float(s) for s in [*switch, *matrix]})
 
     def variant_options(self) -> dict:
         """Return variant name -> Synthesizer options: ``served`` first, then each of ``variants``."""
@@ -176,28 +185,66 @@ class RealismReference:
 
 def build_reference(data, recognizer_real_per_label: dict) -> RealismReference:
     """Return the real statistics of every label of ``data`` (an EvalData) and the real-against-real rows."""
-    skeleton, fps = data.skeleton, data.fps
     mirrored = getattr(data, 'train_mirrored', None)
     if mirrored is None:
         mirrored = np.zeros(len(data.train_labels), dtype=bool)
+    reference = label_reference(data.train_windows, data.train_labels, mirrored, data.label_names,
+                                data.skeleton, data.fps)
+    reference.recognizer_real = dict(recognizer_real_per_label)
+    reference.rows = _real_rows(data, reference, mirrored)
+    return reference
+
+
+def label_reference(windows: np.ndarray, labels: np.ndarray, mirrored: np.ndarray, label_names, skeleton,
+                    fps: float) -> RealismReference:
+    """Return the real statistics per label of real training windows (N, T, J, 3) with labels (N,).
+
+    ``mirrored`` (N,) marks mirror-augmented windows: in the pose bank (as in
+    training), left out of speed, height and step. No real rows, no recogniser.
+    """
     frames, speed, pelvis, step = {}, {}, {}, {}
-    for index, label in enumerate(data.label_names):
-        rows = data.train_labels == index
+    for index, label in enumerate(label_names):
+        rows = labels == index
         if not rows.any():
             continue
-        windows = data.train_windows[rows]
-        frames[label] = _unique_frames(windows, skeleton)
-        plain = windows[~mirrored[rows]] if (~mirrored[rows]).any() else windows
+        chosen = windows[rows]
+        frames[label] = _unique_frames(chosen, skeleton)
+        plain = chosen[~mirrored[rows]] if (~mirrored[rows]).any() else chosen
         speed[label] = limb_speed(plain, fps)
         pelvis[label] = float(np.median(plain[..., 0, 2]))
         step[label] = frame_step(plain)
     bank = PoseBank.from_sequences(skeleton, fps, frames, mirrored=False)
-    feet = foot_joints(skeleton, data.train_windows)
-    floor_z = float(data.train_windows[..., list(feet), 2].min())
-    reference = RealismReference(bank=bank, speed=speed, pelvis_height=pelvis, step=step, floor_z=floor_z,
-                                 feet=feet, recognizer_real=dict(recognizer_real_per_label), rows=[])
-    reference.rows = _real_rows(data, reference, mirrored)
-    return reference
+    feet = foot_joints(skeleton, windows)
+    return RealismReference(bank=bank, speed=speed, pelvis_height=pelvis, step=step,
+                            floor_z=float(windows[..., list(feet), 2].min()), feet=feet, recognizer_real={},
+                            rows=[])
+
+
+def reference_for_predictor(predictor, data_config=None) -> RealismReference:
+    """Return the real statistics of the predictor's training data (its checkpoint's data config).
+
+    ``data_config`` overrides; without either, ``config/data/pybullet.yaml``'s
+    defaults (the shipped model's data). MotionDataError / ConfigError when
+    that data cannot be prepared here.
+    """
+    from motion_synth_node.data.prepared import prepare_dataset
+
+    if data_config is None:
+        summary = (getattr(predictor, 'metadata', None) or {}).get('data_summary') or {}
+        data_config = summary.get('data_config') or {'sources': ['pybullet']}
+    dataset = prepare_dataset(data_config, progress=False)
+    train = dataset.split('train')
+    return label_reference(np.asarray(train.windows), np.asarray(train.labels),
+                           np.asarray(train.mirrored, dtype=bool), dataset.label_names, dataset.skeleton,
+                           dataset.fps)
+
+
+def frames_realism(frames: np.ndarray, label: str, reference: RealismReference, fps: float) -> dict:
+    """Return nearest-pose distance (median, mm), speed and pelvis-height ratios of frames (F, J, 3)."""
+    distance, _ = reference.bank.nearest(label, frames)
+    return {'pose_mm': float(np.median(distance)),
+            'speed_ratio': limb_speed(frames, fps) / reference.speed[label],
+            'pelvis_ratio': float(np.median(frames[:, 0, 2])) / reference.pelvis_height[label]}
 
 
 def _real_rows(data, reference: RealismReference, mirrored: np.ndarray) -> list:
@@ -230,6 +277,37 @@ def _real_rows(data, reference: RealismReference, mirrored: np.ndarray) -> list:
     return rows
 
 
+class ReplayPredictor(MotionPredictor):
+    """Real motion behind the predictor interface: the reference for the served path's targets.
+
+    Each horizon is the real continuation (:meth:`PoseBank.window`, placed
+    with :func:`align_to`) after the real frame of the asked label nearest
+    to the last seed frame; stored seed windows are the clips' first
+    seconds. Rolled out through the Synthesizer, it shows what real motion
+    scores on every quantity (seams included).
+    """
+
+    name = 'real_replay'
+
+    def __init__(self, clips, fps: float = 30.0, seed_frames: int = 30, future_frames: int = 30):
+        from motion_synth_node.synthesizer import clip_seed_windows
+
+        self.bank = PoseBank(clips, fps=fps)
+        super().__init__(self.bank.skeleton, self.bank.labels, fps, seed_frames, future_frames,
+                         clip_seed_windows(self.bank.clips, fps, seed_frames))
+
+    def predict(self, seed, control, generator=None):
+        """Return (B, T_f, J, 3): real frames after the nearest real pose of the strongest label."""
+        seed, control = self.check_inputs(seed, control)
+        futures = []
+        for window, weights in zip(seed, control, strict=True):
+            label = self.label_names[int(np.argmax(weights))]
+            _, index = self.bank.nearest(label, window[-1])
+            real = self.bank.window(label, int(index), 0, 1 + self.future_frames)
+            futures.append(align_to(real, 0, window[-1], self.skeleton)[1:])
+        return np.stack(futures).astype(np.float32)
+
+
 # -- served rollouts ---------------------------------------------------------------------------------
 @dataclass
 class Plan:
@@ -239,14 +317,27 @@ class Plan:
     source: str
     label: str
     lead: int
+    lengths: tuple = ()     # rollout lengths (s) measured
 
 
 def plans_for(labels, config: RealismConfig, horizon_s: float) -> list[Plan]:
-    """Own-seed plans for every label, then switch plans (sources from ``switch_from``, those present)."""
-    plans = [Plan(OWN, label, label, 0) for label in labels]
+    """Own-seed plans for every label, switch plans from ``switch_from``, then the rest of the matrix.
+
+    Own seeds are measured at ``seconds``; switches from ``switch_from`` (the
+    sources the data has) at ``switch_seconds`` (default ``seconds``); switches
+    from every other label (the L x L matrix) at ``matrix_seconds``.
+    """
+    own = tuple(float(s) for s in config.seconds)
+    switch = own if config.switch_seconds is None else tuple(float(s) for s in config.switch_seconds)
     sources = labels if config.switch_from == 'all' else [s for s in config.switch_from if s in labels]
     lead = int(round(config.switch_lead_s / horizon_s))
-    plans += [Plan(SWITCH, source, label, lead) for source in sources for label in labels if label != source]
+    plans = [Plan(OWN, label, label, 0, own) for label in labels]
+    plans += [Plan(SWITCH, source, label, lead, switch)
+              for source in sources for label in labels if label != source]
+    matrix = tuple(float(s) for s in config.matrix_seconds)
+    if matrix and config.switch_from != 'all':
+        plans += [Plan(SWITCH, source, label, lead, matrix)
+                  for source in labels if source not in sources for label in labels if label != source]
     return plans
 
 
@@ -293,8 +384,8 @@ def measure(frames: np.ndarray, horizon: int, label: str, start: int, stop: int,
             reference: RealismReference, recognizer, distances: np.ndarray, stride: int, fps: float) -> dict:
     """Return the quantities of frames[start:stop] of a stream (F, J, 3); distances (F,): nearest-pose mm."""
     part = frames[start:stop]
-    seams = np.arange(horizon, stop, horizon)
-    seams = seams[seams > start]
+    seams = np.arange(horizon, stop, horizon)            # first frames of horizons (seam: frame s-1 -> s)
+    seams = seams[seams >= start]
     seam = (np.linalg.norm(frames[seams] - frames[seams - 1], axis=-1).mean() / reference.step[label]
             if seams.size else float('nan'))
     depth = foot_depth_mm(part, reference.feet, reference.floor_z)
@@ -313,18 +404,25 @@ def measure(frames: np.ndarray, horizon: int, label: str, start: int, stop: int,
 
 
 def evaluate_realism(predictor, reference: RealismReference, recognizer, config: RealismConfig,
-                     random_seed: int = 0) -> dict:
-    """Return {variant: rows} for the predictor, one row per plan and rollout length; see the module doc."""
+                     random_seed: int = 0, fallback_seeds: dict | None = None) -> dict:
+    """Return {variant: rows} for the predictor, one row per plan and rollout length; see the module doc.
+
+    ``fallback_seeds`` (label -> (T_s, J, 3) real window) stands in for the
+    stored seed windows a predictor lacks (a shallow copy gets them; the
+    caller's predictor is untouched).
+    """
+    missing = {label: window for label, window in (fallback_seeds or {}).items()
+               if label not in predictor.seed_windows}
+    if missing:
+        predictor = copy.copy(predictor)
+        predictor.seed_windows = {**missing, **predictor.seed_windows}
     labels = [label for label in predictor.label_names if label in reference.speed]
     plans = plans_for(labels, config, predictor.future_frames / predictor.fps)
     results = {}
     for variant, options in config.variant_options().items():
         rows = []
-        for condition in (OWN, SWITCH):
-            chosen = [plan for plan in plans if plan.condition == condition]
-            lengths = config.lengths(condition)
-            if not chosen:
-                continue
+        for lengths in sorted({plan.lengths for plan in plans}, key=max):
+            chosen = [plan for plan in plans if plan.lengths == lengths]
             frames, horizon = served_rollouts(predictor, chosen, max(lengths), options, random_seed)
             for stream, plan in enumerate(chosen):
                 distances, _ = reference.bank.nearest(plan.label, frames[stream])
