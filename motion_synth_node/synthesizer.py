@@ -249,8 +249,9 @@ class Synthesizer:
                 limb speed by more than this fraction has drifted (0 = never by speed).
             match_blend_frames: frames over which a horizon seeded from matched real motion
                 is eased in from the output's constant-velocity continuation.
-            seam_blend: ease every horizon continuing the own output in from the
-                constant-velocity continuation over ``blend_frames`` (the seam keeps its speed).
+            seam_blend: guard: ease every horizon continuing the own output in from the
+                constant-velocity continuation over ``blend_frames`` (the seam keeps its speed);
+                like every guard, only with the guards active (a model with a database).
             real_fallback: guard: where the prediction from a matched real window drifts
                 too, play that window's real continuation instead (motion matching proper).
 
@@ -277,7 +278,7 @@ class Synthesizer:
         self.max_pose_distance_m = float(max_pose_distance_m)
         self.speed_tolerance = float(speed_tolerance)
         self.match_blend_frames = max(0, min(int(match_blend_frames), horizon_frames))
-        self.seam_blend = bool(seam_blend) and motion_matching
+        self.seam_blend = bool(seam_blend) and self.motion_db is not None   # part of the guards
         self.real_fallback = bool(real_fallback)
         self.clock = clock
         if generator is None and random_seed is not None:
