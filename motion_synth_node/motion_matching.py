@@ -1,0 +1,242 @@
+"""Motion-matching database: real frames per label that travel with a model (ROS-free).
+
+The run-time guards of the :class:`~motion_synth_node.synthesizer.Synthesizer`
+search it (Clavet 2016, "motion matching"; Holden et al. 2020): on a label
+switch, or when the roll-out drifts away from real motion, the next horizon is
+seeded from the nearest real window of the label, placed at the current root
+position and heading.
+
+Storage: ``frames`` (F, J, 3) float32 metres (each clip in its own world
+frame, clips back to back) and ``segments`` (S, 6) int64 rows ``[label, start,
+first, stop, end, cycle]``: a segment's frames are ``frames[start:end]``; the
+candidate frames ``first .. stop - 1`` each have a whole seed window before
+them and a whole horizon after them in the segment; ``cycle`` frames from
+``first`` on are the real clip once (real playback wraps after them: a cyclic
+clip's next cycle, or a one-shot action looped). In a checkpoint they are the tensors
+``motion_db.frames`` / ``motion_db.segments``, with the label names and fps in
+the JSON metadata (``motion_db``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from motion_synth_node.data.canonical import heading_frame, to_local
+from motion_synth_node.evaluation.realism import limb_speed
+from motion_synth_node.pose_match import PoseBank, align_to
+from motion_synth_node.skeleton import Skeleton
+
+TENSOR_PREFIX = 'motion_db.'
+#: weight of the velocity (m/s) against the pose (m) in the matching feature
+VELOCITY_WEIGHT_S = 0.1
+
+
+def _features(window: np.ndarray, skeleton: Skeleton, fps: float) -> np.ndarray:
+    """Return the matching features (..., 2 J 3) of the last frame of windows (..., T >= 2, J, 3).
+
+    Pose of the last frame and its velocity (last two frames, m/s), both in
+    the last frame's heading frame; the velocity weighted by VELOCITY_WEIGHT_S.
+    """
+    origin, yaw = heading_frame(window[..., -1, :, :], skeleton)
+    local = to_local(window[..., -2:, :, :], origin, yaw)
+    pose = local[..., -1, :, :]
+    velocity = (local[..., -1, :, :] - local[..., -2, :, :]) * fps * VELOCITY_WEIGHT_S
+    batch = pose.shape[:-2]
+    return np.concatenate([pose.reshape(*batch, -1), velocity.reshape(*batch, -1)], -1).astype(np.float32)
+
+
+def _looped(positions: np.ndarray, skeleton: Skeleton, fade: int) -> np.ndarray:
+    """Return positions (T, J, 3) again, on their last frame's heading frame, cross-faded in over ``fade``."""
+    positions = positions.astype(np.float64)
+    again = align_to(positions, 0, positions[-1], skeleton)
+    fade = min(fade, len(again))
+    weight = (np.arange(1, fade + 1) / (fade + 1))[:, None, None]
+    again[:fade] = weight * again[:fade] + (1.0 - weight) * positions[-1]
+    return again.astype(np.float32)
+
+
+@dataclass
+class Match:
+    """The nearest real frame of a label: its index in ``frames`` and the mean joint distance (m)."""
+
+    index: int
+    distance_m: float
+
+
+class MotionDatabase:
+    """Real frames per label with nearest-window search and root-aligned windows.
+
+    Attributes:
+        frames: (F, J, 3) float32 metres.
+        segments: (S, 6) int64 ``[label, start, first, stop, end, cycle]``.
+        label_names: labels indexed by ``segments[:, 0]``.
+        skeleton: joint order.
+        fps: frame rate of ``frames``.
+        seed_frames: frames before a candidate (the seed window :meth:`window` returns).
+        future_frames: frames after a candidate (the real continuation :meth:`window` can add).
+
+    """
+
+    def __init__(self, frames, segments, label_names, skeleton: Skeleton, fps: float, seed_frames: int,
+                 future_frames: int):
+        self.frames = np.ascontiguousarray(frames, dtype=np.float32)
+        self.segments = np.asarray(segments, dtype=np.int64).reshape(-1, 6)
+        self.label_names = list(label_names)
+        self.skeleton = skeleton
+        self.fps = float(fps)
+        self.seed_frames = int(seed_frames)
+        self.future_frames = int(future_frames)
+        if self.frames.ndim != 3 or self.frames.shape[1:] != (skeleton.num_joints, 3):
+            raise ValueError(f'motion database frames must be (F, {skeleton.num_joints}, 3), '
+                             f'got {self.frames.shape}')
+        label, start, first, stop, end, _ = self.segments.T if len(self.segments) else [np.zeros(0, int)] * 6
+        if len(self.segments) and (label.min() < 0 or label.max() >= len(self.label_names) or start.min() < 0
+                                   or end.max() > len(self.frames) or np.any(first - start < seed_frames - 1)
+                                   or np.any(first < start + 1) or np.any(stop <= first)
+                                   or np.any(end - stop < self.future_frames - 1)):
+            raise ValueError('motion database segments are inconsistent with its frames or seed length')
+        self._candidates: dict[str, np.ndarray] = {}
+        self._features: dict[str, np.ndarray] = {}
+        self.speed: dict[str, float] = {}                 # label -> mean limb speed (m/s) of real frames
+        self._pose_bank: PoseBank | None = None
+        self.pelvis_height: dict[str, float] = {}
+        for index, name in enumerate(self.label_names):
+            rows = self.segments[self.segments[:, 0] == index]
+            if not len(rows):
+                continue
+            candidates = np.concatenate([np.arange(row[2], row[3]) for row in rows])
+            windows = self.frames[np.stack([candidates - 1, candidates], axis=1)]       # (C, 2, J, 3)
+            self._candidates[name] = candidates
+            self._features[name] = _features(windows, skeleton, self.fps)
+            real = self.real_frames(name)
+            self.pelvis_height[name] = float(np.median(self.frames[real, 0, 2]))
+            self.speed[name] = float(np.mean([limb_speed(self.frames[begin - 1:stop], self.fps)
+                                              for begin, stop in map(self._real_range, rows)]))
+
+    @staticmethod
+    def _real_range(row) -> tuple[int, int]:
+        """Frames [begin, stop) of a segment that are real, once each: one cycle or the one-shot clip."""
+        first, cycle = int(row[2]), int(row[5])
+        return first, first + cycle
+
+    def real_frames(self, label: str) -> np.ndarray:
+        """Return the indices of the label's real frames, each once (no repeated cycle or loop)."""
+        rows = self.segments[self.segments[:, 0] == self.label_names.index(label)]
+        return np.concatenate([np.arange(*self._real_range(row)) for row in rows])
+
+    # -- construction and storage -------------------------------------------------------------------
+    @classmethod
+    def from_clips(cls, clips, label_names, fps: float, seed_frames: int, future_frames: int,
+                   min_frames: int = 0) -> MotionDatabase:
+        """Build from real clips (any rate) resampled to ``fps``.
+
+        A cyclic clip is continued cycle after cycle, so windows wrap and every
+        phase of one cycle is a candidate. A non-cyclic one (a one-shot action)
+        is first held at both ends to ``min_frames`` (as training windows pad
+        short clips, ``pad_short``), gets ``seed_frames - 1`` copies of its first
+        pose in front and is followed by itself again (placed on its last frame's
+        heading frame, its first third, at most a horizon, cross-faded from its
+        last pose), so an action asked for longer than it lasts starts over; its
+        candidates stop half the clip (at most a horizon) before its end.
+        """
+        from motion_synth_node.data.timeline import pad_hold, repeat_cycles, resample
+
+        clips = list(clips)
+        if not clips:
+            raise ValueError('no clips for the motion database')
+        lead, tail = max(int(seed_frames) - 1, 1), max(int(future_frames), 1)
+        parts, segments, total = [], [], 0
+        for clip in clips:
+            clip = resample(clip, fps)
+            if clip.cyclic and clip.num_frames >= 2:
+                frames = repeat_cycles(clip, clip.num_frames + lead + tail).positions
+                first, stop = lead, lead + clip.num_frames - 1      # one cycle of candidates
+                cycle = clip.num_frames - 1
+            else:
+                clip = pad_hold(clip, min_frames)
+                fade = min(tail, clip.num_frames // 3)
+                frames = np.concatenate([np.repeat(clip.positions[:1], lead, axis=0), clip.positions,
+                                         _looped(clip.positions, clip.skeleton, fade),
+                                         np.repeat(clip.positions[-1:], tail, axis=0)])
+                first = lead
+                stop = lead + max(clip.num_frames - min(tail, clip.num_frames // 2), 1)
+                cycle = clip.num_frames
+            parts.append(frames.astype(np.float32))
+            segments.append([list(label_names).index(clip.label), total, total + first, total + stop,
+                             total + len(frames), cycle])
+            total += len(frames)
+        return cls(np.concatenate(parts), np.asarray(segments), label_names, clips[0].skeleton, fps,
+                   seed_frames, future_frames)
+
+    def to_tensors(self) -> tuple[dict, dict]:
+        """Return (tensors {motion_db.frames, motion_db.segments} as torch tensors, JSON metadata)."""
+        import torch
+
+        tensors = {TENSOR_PREFIX + 'frames': torch.from_numpy(self.frames.copy()),
+                   TENSOR_PREFIX + 'segments': torch.from_numpy(self.segments.copy())}
+        return tensors, {'label_names': self.label_names, 'fps': self.fps, 'seed_frames': self.seed_frames,
+                         'future_frames': self.future_frames, 'frames': int(len(self.frames)),
+                         'segments': int(len(self.segments))}
+
+    @classmethod
+    def from_tensors(cls, tensors: dict, meta: dict, skeleton: Skeleton) -> MotionDatabase | None:
+        """Inverse of :meth:`to_tensors`; None when ``tensors`` hold no database."""
+        if TENSOR_PREFIX + 'frames' not in tensors or not meta:
+            return None
+        return cls(tensors[TENSOR_PREFIX + 'frames'].numpy(), tensors[TENSOR_PREFIX + 'segments'].numpy(),
+                   meta['label_names'], skeleton, meta['fps'], meta['seed_frames'], meta['future_frames'])
+
+    # -- queries ------------------------------------------------------------------------------------
+    def has_label(self, label: str | None) -> bool:
+        """Whether the database holds real frames of ``label``."""
+        return label in self._candidates
+
+    def nearest(self, label: str, recent: np.ndarray) -> Match:
+        """Return the real frame of ``label`` whose pose and velocity best match the end of ``recent``.
+
+        Args:
+            label: a label the database holds.
+            recent: (T >= 2, J, 3) metres, the motion so far (any world frame).
+
+        """
+        query = _features(np.asarray(recent[-2:], dtype=np.float32), self.skeleton, self.fps)
+        cost = ((self._features[label] - query) ** 2).sum(-1)
+        best = int(self._candidates[label][int(np.argmin(cost))])
+        distance = self.pose_distance(label, self.frames[best:best + 1]).item()
+        return Match(best, distance)
+
+    def advance(self, index: int, frames: int) -> int:
+        """Return the frame ``frames`` after ``index`` in real playback (cycles and looped one-shots wrap)."""
+        row = self.segments[(self.segments[:, 1] <= index) & (index < self.segments[:, 4])][0]
+        first, cycle = int(row[2]), int(row[5])
+        later = index + int(frames)
+        while later >= first + cycle:
+            later -= cycle
+        return later
+
+    @property
+    def pose_bank(self) -> PoseBank:
+        """The real frames of every label (mirror images included) as a :class:`PoseBank`."""
+        if self._pose_bank is None:
+            self._pose_bank = PoseBank.from_sequences(
+                self.skeleton, self.fps, {label: [self.frames[self.real_frames(label)]]
+                                          for label in self._candidates}, mirrored=True)
+        return self._pose_bank
+
+    def pose_distance(self, label: str, motion: np.ndarray) -> np.ndarray:
+        """Return (T,) the nearest-pose distance (m) of each frame of motion (T, J, 3) to real ones."""
+        return self.pose_bank.nearest(label, motion)[0] / 1000.0
+
+    def window(self, index: int, onto: np.ndarray, future: int = 0) -> np.ndarray:
+        """Return real frames ``index - seed_frames + 1 .. index + future``, placed onto pose ``onto``.
+
+        (seed_frames + future, J, 3), ``future`` <= future_frames: the seed window
+        ending at candidate ``index`` and its real continuation, moved rigidly
+        (ground translation and yaw) so that frame ``index`` has the root x, y and
+        heading of pose ``onto`` (J, 3); heights stay real.
+        """
+        if not 0 <= future <= self.future_frames:
+            raise ValueError(f'future must be in 0..{self.future_frames}, got {future}')
+        window = self.frames[index - self.seed_frames + 1:index + 1 + future]
+        return align_to(window, self.seed_frames - 1, onto, self.skeleton).astype(np.float32)
