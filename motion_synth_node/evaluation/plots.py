@@ -85,14 +85,7 @@ def horizon_error_figure(path, curves: dict, fps: float,
     for name, curve in curves.items():
         milliseconds = 1000.0 * (np.arange(len(curve)) + 1) / fps
         axis.plot(milliseconds, curve, marker='.', color=colours[name], label=name)
-    axis.set_xlabel('time after the last seed frame (ms)')
-    axis.set_ylabel('MPJPE (mm)')
-    axis.set_title(title)
-    axis.set_ylim(bottom=0)
-    axis.grid(alpha=0.3)
-    axis.legend(fontsize=8)
-    figure.tight_layout()
-    return _save(figure, path)
+    return _save_error_figure(figure, axis, path, 'time after the last seed frame (ms)', title)
 
 
 def error_timeline_figure(path, series: dict, labels=(), title: str = 'error over the recording') -> Path:
@@ -114,7 +107,12 @@ def error_timeline_figure(path, series: dict, labels=(), title: str = 'error ove
     for seconds, label in labels:
         axis.axvline(seconds, color='0.6', linestyle=':', linewidth=1.0)
         axis.text(seconds, axis.get_ylim()[1], f' {label}', fontsize=7, va='top', color='0.35')
-    axis.set_xlabel('recording time (s)')
+    return _save_error_figure(figure, axis, path, 'recording time (s)', title)
+
+
+def _save_error_figure(figure, axis, path, xlabel: str, title: str) -> Path:
+    """Label an MPJPE-over-time axis (mm from 0, grid, legend) and save its figure as a PNG."""
+    axis.set_xlabel(xlabel)
     axis.set_ylabel('MPJPE (mm)')
     axis.set_title(title)
     axis.set_ylim(bottom=0)
