@@ -17,16 +17,19 @@ EXECUTABLE_MODULES = {'motion_synth_node': 'motion_synth_node.node',
 
 
 class BackgroundNode:
-    """An rclpy node in its own context, spun by a daemon thread until :meth:`close`."""
+    """An rclpy node in its own context, spun by a daemon thread until :meth:`close`.
 
-    def __init__(self, name: str):
+    ``make_node(context)`` builds another kind of node (default: a plain node named ``name``).
+    """
+
+    def __init__(self, name: str, make_node=None):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
         self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, context=self.context)
+        self.node = (make_node or (lambda context: rclpy.create_node(name, context=context)))(self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -43,7 +46,7 @@ class BackgroundNode:
         """Stop spinning and shut the node and its context down."""
         self.executor.shutdown()
         self.node.destroy_node()
-        self._rclpy.shutdown(context=self.context)
+        self._rclpy.try_shutdown(context=self.context)
         self._thread.join(timeout=2.0)
 
 

@@ -20,7 +20,6 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -33,25 +32,13 @@ REPO = Path(__file__).resolve().parents[1]
 BASELINE = 'zero_velocity'           # a real predictor without the GAN: fast to load
 
 
-class InProcessNode:
+class InProcessNode(BackgroundNode):
     """A MotionSynthNode with ``parameters`` in a context of its own, spun by a thread."""
 
     def __init__(self, **parameters):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
         overrides = [Parameter(name, value=value) for name, value in parameters.items()]
-        self.node = MotionSynthNode(context=self.context, parameter_overrides=overrides, enable_rosout=False)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - shut down under us
-                return
+        super().__init__('motion_synth', lambda context: MotionSynthNode(
+            context=context, parameter_overrides=overrides, enable_rosout=False))
 
     def wait_state(self, label, timeout=10.0):
         deadline = time.monotonic() + timeout
@@ -62,10 +49,7 @@ class InProcessNode:
     def close(self):
         if self.node.lifecycle_state() not in ('finalized', 'unconfigured'):
             self.node.trigger_shutdown()
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(2.0)
+        super().close()
 
 
 @pytest.fixture
