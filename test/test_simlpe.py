@@ -61,6 +61,35 @@ def test_output_depends_on_label_and_only_on_the_past():
     assert torch.equal(net(seed, torch.eye(4)), future)                  # deterministic without noise
 
 
+def test_chunked_output_is_the_rollout_of_one_chunk_passes():
+    torch.manual_seed(2)
+    config = dict(num_joints=4, num_labels=3, seed_frames=12, future_frames=10, hidden=16, layers=2,
+                  init_gain=1.0, channel_mixing=True)
+    net = SiMLPe(SiMLPeConfig(**config, chunk_frames=4))
+    seed, control = torch.randn(2, 12, 4, 3), torch.eye(3)[[0, 1]]
+    future = net(seed, control)
+    assert future.shape == (2, 10, 4, 3)
+    one_pass = SiMLPe(SiMLPeConfig(**{**config, 'future_frames': 4}))   # same weights, one chunk per call
+    one_pass.load_state_dict(net.state_dict())
+    window, expected = seed, []
+    for _ in range(3):                                                     # 4 + 4 + 2 frames
+        expected.append(one_pass(window, control))
+        window = torch.cat([window, expected[-1]], dim=1)[:, -12:]
+    torch.testing.assert_close(future, torch.cat(expected, dim=1)[:, :10])
+    with pytest.raises(ValueError, match='chunk_frames'):
+        SiMLPe(SiMLPeConfig(**config, chunk_frames=11))
+
+
+def test_channel_mixing_adds_channel_layers_and_still_starts_at_zero_velocity():
+    plain = SiMLPe(SiMLPeConfig(5, 2, 8, 8, hidden=16, layers=3))
+    mixed = SiMLPe(SiMLPeConfig(5, 2, 8, 8, hidden=16, layers=3, channel_mixing=True))
+    extra = sum(p.numel() for p in mixed.parameters()) - sum(p.numel() for p in plain.parameters())
+    assert extra == 3 * (16 * 16 + 16 + 2 * 16)                           # per block: W_c, b_c, LayerNorm
+    seed = torch.randn(3, 8, 5, 3)
+    torch.testing.assert_close(mixed(seed, torch.eye(2)[[0, 1, 1]]), seed[:, -1:].expand(-1, 8, -1, -1),
+                               atol=1e-6, rtol=0)
+
+
 def test_backbone_generator_takes_noise_and_trains(dataset):
     torch.manual_seed(0)
     net = Generator(GeneratorConfig(15, 3, 30, 30, noise_dim=8, backbone='simlpe',
@@ -132,7 +161,8 @@ def test_gan_with_simlpe_backbone_trains_adversarially_and_round_trips(tmp_path)
     predictor = load_predictor(out / 'model.safetensors')
     assert isinstance(predictor, GANPredictor)
     assert predictor.metadata['network_config']['backbone'] == 'simlpe'
-    assert predictor.metadata['network_config']['simlpe'] == {'hidden': 16, 'layers': 2, 'init_gain': 1e-8}
+    assert predictor.metadata['network_config']['simlpe'] == {'hidden': 16, 'layers': 2, 'init_gain': 1e-8,
+                                                               'chunk_frames': 0, 'channel_mixing': False}
     assert isinstance(predictor.network.core, SiMLPe)
     lines = (out / 'losses.csv').read_text().splitlines()
     assert lines[-1].split(',')[2] == 'adversarial'                      # the critic ran

@@ -50,6 +50,12 @@ class SiMLPeConfig:
             set when siMLPe is the GAN generator's backbone).
         init_gain: xavier gain of every block's and the output layer's weights (the paper: 1e-8, so the
             network starts as the zero-velocity baseline).
+        chunk_frames: frames the network predicts per pass (0: all T_f at once); a shorter chunk is
+            rolled out autoregressively to T_f frames inside forward, the latest T_s frames as the next
+            pass's seed (the paper predicts 10 frames and rolls out longer horizons this way).
+        channel_mixing: every block also mixes the C channels, ``x + LayerNorm(W_c x + b)`` after the
+            temporal step (MLP-Mixer style); the paper's blocks mix time only, so the channels (and the
+            control features in them) meet only in the input and output layers.
 
     """
 
@@ -61,6 +67,8 @@ class SiMLPeConfig:
     layers: int = 48
     noise_dim: int = 0
     init_gain: float = 1e-8
+    chunk_frames: int = 0
+    channel_mixing: bool = False
 
 
 class TemporalBlock(nn.Module):
@@ -71,18 +79,29 @@ class TemporalBlock(nn.Module):
     and the norm one fused op.
     """
 
-    def __init__(self, channels: int, length: int, init_gain: float):
+    def __init__(self, channels: int, length: int, init_gain: float, channel_mixing: bool = False):
         super().__init__()
         self.fc = nn.Linear(length, length)
         self.norm = nn.LayerNorm(channels)
         nn.init.xavier_uniform_(self.fc.weight, gain=init_gain)
         nn.init.zeros_(self.fc.bias)
+        if channel_mixing:
+            self.channel_fc = nn.Linear(channels, channels)
+            self.channel_norm = nn.LayerNorm(channels)
+            nn.init.xavier_uniform_(self.channel_fc.weight, gain=init_gain)
+            nn.init.zeros_(self.channel_fc.bias)
+        else:
+            self.channel_fc = self.channel_norm = None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Return the block's output (N, B, C)."""
         mixed = torch.addmm(self.fc.bias.unsqueeze(1), self.fc.weight, x.flatten(1))          # (N, B C)
         norm = self.norm                      # functional call: a quarter of the block's time at batch 1
-        return x + F.layer_norm(mixed.view_as(x), norm.normalized_shape, norm.weight, norm.bias, norm.eps)
+        x = x + F.layer_norm(mixed.view_as(x), norm.normalized_shape, norm.weight, norm.bias, norm.eps)
+        if self.channel_fc is None:
+            return x
+        norm = self.channel_norm
+        return x + F.layer_norm(self.channel_fc(x), norm.normalized_shape, norm.weight, norm.bias, norm.eps)
 
 
 class SiMLPe(nn.Module):
@@ -96,13 +115,16 @@ class SiMLPe(nn.Module):
         self.config = c = config
         if c.seed_frames < 1 or c.future_frames < 1:
             raise ValueError('siMLPe needs at least one seed and one future frame')
-        self.length = max(c.seed_frames, c.future_frames)
+        if not 0 <= c.chunk_frames <= c.future_frames:
+            raise ValueError(f'siMLPe chunk_frames must be in [0, future_frames], got {c.chunk_frames}')
+        self.chunk = c.chunk_frames or c.future_frames
+        self.length = max(c.seed_frames, self.chunk)
         dct = torch.from_numpy(dct_matrix(self.length)).float()
         self.register_buffer('dct', dct, persistent=False)                # (N, N), derived: not saved
         self.register_buffer('idct', dct.T.contiguous(), persistent=False)
         features = 3 * c.num_joints
         self.fc_in = nn.Linear(features + c.num_labels + c.noise_dim, c.hidden)
-        self.blocks = nn.Sequential(*[TemporalBlock(c.hidden, self.length, c.init_gain)
+        self.blocks = nn.Sequential(*[TemporalBlock(c.hidden, self.length, c.init_gain, c.channel_mixing)
                                       for _ in range(c.layers)])
         self.fc_out = nn.Linear(c.hidden, features)
         nn.init.xavier_uniform_(self.fc_out.weight, gain=c.init_gain)
@@ -116,19 +138,28 @@ class SiMLPe(nn.Module):
                 generator: torch.Generator | None = None) -> torch.Tensor:
         """Return the future (B, T_f, J, 3) of seed (B, T_s, J, 3) under control (B, L)."""
         c = self.config
+        if c.noise_dim and noise is None:
+            noise = self.sample_noise(seed.shape[0], seed.device, generator)      # one per window
+        if self.chunk == c.future_frames:
+            return self._pass(seed, control, noise)
+        chunks, window = [], seed
+        for _ in range(-(-c.future_frames // self.chunk)):
+            chunks.append(self._pass(window, control, noise))
+            window = torch.cat([window, chunks[-1]], dim=1)[:, -c.seed_frames:]
+        return torch.cat(chunks, dim=1)[:, :c.future_frames]
+
+    def _pass(self, seed: torch.Tensor, control: torch.Tensor, noise: torch.Tensor | None) -> torch.Tensor:
+        """One pass of the network: (B, T_s, J, 3) -> the next chunk (B, chunk, J, 3)."""
+        c = self.config
         batch = seed.shape[0]
         last = seed[:, -1:]                                                         # (B, 1, J, 3)
         frames = seed.flatten(2)                                                    # (B, T_s, 3J)
         if c.seed_frames < self.length:                                             # pad in front
             frames = torch.cat([frames[:, :1].expand(-1, self.length - c.seed_frames, -1), frames], 1)
-        condition = control
-        if c.noise_dim:
-            if noise is None:
-                noise = self.sample_noise(batch, seed.device, generator)
-            condition = torch.cat([control, noise], dim=1)                         # (B, L + Z)
+        condition = control if noise is None else torch.cat([control, noise], dim=1)   # (B, L [+ Z])
         coefficients = self.dct @ frames                                            # (B, N, 3J)
         x = torch.cat([coefficients, condition[:, None].expand(-1, self.length, -1)], dim=2)
         x = self.fc_in(x).transpose(0, 1).contiguous()                              # (N, B, H)
         x = self.fc_out(self.blocks(x).transpose(0, 1))                             # (B, N, 3J)
-        offsets = (self.idct @ x)[:, :c.future_frames]                              # (B, T_f, 3J)
-        return last + offsets.reshape(batch, c.future_frames, c.num_joints, 3)
+        offsets = (self.idct @ x)[:, :self.chunk]                                   # (B, chunk, 3J)
+        return last + offsets.reshape(batch, self.chunk, c.num_joints, 3)

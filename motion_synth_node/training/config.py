@@ -18,7 +18,8 @@ DEFAULTS = {
         'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
-        'simlpe': {'hidden': 64, 'layers': 48, 'init_gain': 1.0e-8},   # kind simlpe, or backbone simlpe
+        'simlpe': {'hidden': 64, 'layers': 48, 'init_gain': 1.0e-8, 'chunk_frames': 0,
+                   'channel_mixing': False},   # kind simlpe, or backbone simlpe
     },
     'loss': {
         'gp_weight': 10.0,               # lambda of the gradient penalty
