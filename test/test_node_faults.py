@@ -199,7 +199,8 @@ def test_diagnostics_report_frames_drops_inference_and_mode(nodes, client):
     alice = {value.key: value.value for value in statuses['motion_synth: alice'].values}
     assert int(bob['dropped_joint_count']) >= 1 and alice['dropped_total'] == '0'
     # frames_skipped counts frames the timer dropped when the OS starved it (by design under load)
-    assert int(bob['frames_published']) >= 30 and 0 <= int(bob['frames_skipped']) < int(bob['frames_published'])
+    published = int(bob['frames_published'])
+    assert published >= 30 and 0 <= int(bob['frames_skipped']) < published
     assert 0 <= float(bob['inference_ms_p50']) <= float(bob['inference_ms_p99'])
     assert alice['mode'] == 'played (own output)' and alice['seed_age_s'] == 'none'
     assert statuses['motion_synth: bob'].level == DiagnosticStatus.OK
