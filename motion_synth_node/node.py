@@ -93,9 +93,6 @@ SOURCE_MESSAGES = {
 }
 DEVICE_PATTERN = re.compile(r'^(cpu|cuda(:\d+)?|mps)$')
 THREAD_JOIN_TIMEOUT_S = 2.0
-# The GIL passes between the executor, frame and generation threads at most every switch interval
-# (Python's default 5 ms): 1 ms keeps a woken thread from waiting a whole 5 ms slice (docs/node.md).
-GIL_SWITCH_INTERVAL_S = 0.001
 DDS_PROFILE = Path(__file__).with_name('fastdds_dynamic_memory.xml')
 INFERENCE_WINDOW = 300                           # inference times kept for the diagnostics percentiles
 
@@ -998,7 +995,6 @@ def use_dynamic_dds_memory():
 def main(argv=None) -> int:
     """Run the node until SIGINT/SIGTERM or the shutdown transition; return 1 if autostart failed."""
     use_dynamic_dds_memory()
-    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     stop = ShutdownSignal()    # Ctrl-C under ros2 launch arrives twice: one clean shutdown
     rclpy.init(args=argv if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)

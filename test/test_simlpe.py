@@ -12,7 +12,7 @@ from motion_synth_node.cli import main
 from motion_synth_node.errors import ConfigError
 from motion_synth_node.losses import reconstruction_loss, velocity_loss
 from motion_synth_node.models import Generator, GeneratorConfig, SiMLPe, SiMLPeConfig
-from motion_synth_node.models.simlpe import dct_matrix
+from motion_synth_node.models.simlpe import dct_matrix, turn_continuation
 from motion_synth_node.predictor import GANPredictor, SiMLPePredictor
 from motion_synth_node.training.config import load_train_config
 from motion_synth_node.training.trainer import Trainer, load_dataset
@@ -90,6 +90,63 @@ def test_channel_mixing_adds_channel_layers_and_still_starts_at_zero_velocity():
                                atol=1e-6, rtol=0)
 
 
+def _walker(frames: int, speed: float, rate: float, start_yaw: float = 0.3) -> torch.Tensor:
+    """A rigid 3-joint body (root, left hip, right hip) walking forward at speed m/frame, turning at rate."""
+    body = torch.tensor([[0.0, 0.0, 0.9], [0.0, 0.1, 0.9], [0.0, -0.1, 0.9]], dtype=torch.float64)  # x fwd
+    yaw = start_yaw + rate * torch.arange(frames, dtype=torch.float64)
+    if rate:
+        radius = speed / rate             # centre to the left of the start; position on the circle
+        root = torch.stack([radius * (torch.sin(yaw) - np.sin(start_yaw)),
+                            -radius * (torch.cos(yaw) - np.cos(start_yaw))], -1)
+    else:
+        root = torch.arange(frames, dtype=torch.float64)[:, None] * speed * torch.tensor(
+            [np.cos(start_yaw), np.sin(start_yaw)])
+    cos, sin = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
+    x, y = body[None, :, 0], body[None, :, 1]
+    return torch.stack([root[:, None, 0] + cos * x - sin * y, root[:, None, 1] + sin * x + cos * y,
+                        body[None, :, 2].expand(frames, -1)], -1)[None]                    # (1, T, 3, 3)
+
+
+@pytest.mark.parametrize('rate', [0.0, 0.05, -0.02])
+def test_turn_continuation_carries_a_rigid_walk_and_turn_on_exactly(rate):
+    motion = _walker(50, 0.04, rate)
+    future = turn_continuation(motion[:, :30], 20, heading_joints=(1, 2))
+    torch.testing.assert_close(future, motion[:, 30:], atol=1e-9, rtol=0)
+    # without heading joints: no turn, the mean root velocity continued, the pose kept
+    straight = turn_continuation(motion[:, :30], 20)
+    step = (motion[0, 29, 0, :2] - motion[0, 0, 0, :2]) / 29
+    torch.testing.assert_close(straight[0, :, 0, :2], motion[0, 29, 0, :2] + step * torch.arange(
+        1, 21, dtype=torch.float64)[:, None])
+    torch.testing.assert_close(straight[0] - straight[0, :, :1], (motion[0, 29] - motion[0, 29, :1])[None]
+                               .expand(20, -1, -1))
+
+
+def test_turn_prior_starts_as_the_continuation_in_normalised_coordinates_and_trains(dataset, tmp_path):
+    mean, std = torch.tensor([[0.1, -0.2, 0.9]]).repeat(3, 1), torch.tensor([[0.5, 0.4, 0.2]]).repeat(3, 1)
+    net = SiMLPe(SiMLPeConfig(3, 2, 30, 20, hidden=16, layers=2, prior='turn', heading_joints=(1, 2)))
+    net.set_normalizer(mean, std)
+    motion = _walker(50, 0.04, 0.03).float()
+    out = net((motion[:, :30] - mean) / std, torch.eye(2)[:1]) * std + mean
+    torch.testing.assert_close(out, motion[:, 30:], atol=1e-4, rtol=0)
+    assert {'norm_mean', 'norm_std'} <= set(net.state_dict())            # saved with the weights
+    with pytest.raises(ValueError, match='prior'):
+        SiMLPe(SiMLPeConfig(3, 2, 30, 20, prior='cv'))
+    with pytest.raises(ConfigError, match='model.simlpe.prior must be one of'):
+        load_train_config(CONFIG, ['model.simlpe.prior=cv'])
+    # trained through the CLI: the checkpoint carries the normaliser and the heading joints
+    out_dir = tmp_path / 'turn'
+    assert main(['train', str(CONFIG), *[a for s in SMALL for a in ('--set', s)], '--set', 'training.steps=3',
+                 '--set', 'model.simlpe.prior=turn', '--out', str(out_dir), '--no-progress']) == 0
+    predictor = load_predictor(out_dir / 'model.safetensors')
+    network = predictor.network
+    assert network.config.prior == 'turn'
+    assert tuple(network.config.heading_joints) == dataset.skeleton.heading_joints
+    np.testing.assert_allclose(network.norm_mean.numpy(), dataset.normalizer.mean, atol=1e-6)
+    seed = dataset.split('test').windows[:2, :30].astype(np.float32)
+    future = predictor.predict(seed, np.eye(len(dataset.label_names), dtype=np.float32)[[0, 1]])
+    assert np.isfinite(future).all() and future.shape == (2, 30, dataset.skeleton.num_joints, 3)
+
+
 def test_backbone_generator_takes_noise_and_trains(dataset):
     torch.manual_seed(0)
     net = Generator(GeneratorConfig(15, 3, 30, 30, noise_dim=8, backbone='simlpe',
@@ -161,8 +218,9 @@ def test_gan_with_simlpe_backbone_trains_adversarially_and_round_trips(tmp_path)
     predictor = load_predictor(out / 'model.safetensors')
     assert isinstance(predictor, GANPredictor)
     assert predictor.metadata['network_config']['backbone'] == 'simlpe'
-    assert predictor.metadata['network_config']['simlpe'] == {'hidden': 16, 'layers': 2, 'init_gain': 1e-8,
-                                                               'chunk_frames': 0, 'channel_mixing': False}
+    assert predictor.metadata['network_config']['simlpe'] == {
+        'hidden': 16, 'layers': 2, 'init_gain': 1e-8, 'chunk_frames': 0, 'channel_mixing': False,
+        'prior': 'last', 'heading_joints': list(predictor.skeleton.heading_joints)}
     assert isinstance(predictor.network.core, SiMLPe)
     lines = (out / 'losses.csv').read_text().splitlines()
     assert lines[-1].split(',')[2] == 'adversarial'                      # the critic ran

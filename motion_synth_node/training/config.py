@@ -18,8 +18,10 @@ DEFAULTS = {
         'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
+        # kind simlpe, or backbone simlpe; prior: last (zero-velocity start) | turn (the seed's walk and
+        # turn carried on; models/simlpe.py)
         'simlpe': {'hidden': 64, 'layers': 48, 'init_gain': 1.0e-8, 'chunk_frames': 0,
-                   'channel_mixing': False},   # kind simlpe, or backbone simlpe
+                   'channel_mixing': False, 'prior': 'last'},
     },
     'loss': {
         'gp_weight': 10.0,               # lambda of the gradient penalty
@@ -68,6 +70,7 @@ DEFAULTS = {
 
 MODEL_KINDS = ('gan', 'lstm', 'simlpe')
 GENERATOR_BACKBONES = ('conv', 'simlpe')
+SIMLPE_PRIORS = ('last', 'turn')                 # as motion_synth_node.models.simlpe.PRIORS
 DISTANCES = ('squared', 'euclidean')
 
 
@@ -154,6 +157,9 @@ def _check(config: dict, where: str) -> None:
                           f'got {model["generator"]["backbone"]!r}')
     if model['simlpe']['layers'] < 0 or model['simlpe']['hidden'] < 1:
         raise ConfigError(f'{where}: model.simlpe needs hidden >= 1 and layers >= 0')
+    if model['simlpe']['prior'] not in SIMLPE_PRIORS:
+        raise ConfigError(f'{where}: model.simlpe.prior must be one of {SIMLPE_PRIORS}, '
+                          f'got {model["simlpe"]["prior"]!r}')
     if loss['blend_form'] not in ('pose', 'velocity'):
         raise ConfigError(f'{where}: loss.blend_form must be pose or velocity')
     if not 0 <= training['transition_fraction'] <= 1 or not 0 <= training['body_scale'] < 1:

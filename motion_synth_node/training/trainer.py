@@ -24,6 +24,7 @@ from motion_synth_node.models import (
     CriticConfig,
     GeneratorConfig,
     LSTMConfig,
+    SiMLPe,
     SiMLPeConfig,
 )
 from motion_synth_node.training.distributed import DistributedContext, replicas_identical, wrap
@@ -96,11 +97,17 @@ class Trainer:
         config_class, section = {'gan': (GeneratorConfig, 'generator'), 'lstm': (LSTMConfig, 'lstm'),
                                  'simlpe': (SiMLPeConfig, 'simlpe')}[self.kind]
         options = dict(model[section])
-        if self.kind == 'gan' and options['backbone'] == 'simlpe':
-            options['simlpe'] = dict(model['simlpe'])
+        simlpe = dict(model['simlpe'], heading_joints=self.skeleton.heading_joints)   # the 'turn' prior's
+        if self.kind == 'simlpe':
+            options = simlpe
+        elif self.kind == 'gan' and options['backbone'] == 'simlpe':
+            options['simlpe'] = simlpe
         self.network_config = asdict(config_class(joints, labels, self.seed_frames, self.future_frames,
                                                   **options))
         self.network = ckpt.build_network(self.kind, self.network_config)
+        for module in self.network.modules():
+            if isinstance(module, SiMLPe):
+                module.set_normalizer(self.normalizer.mean, self.normalizer.std)
         if self.kind == 'gan':
             self.critic = Critic(CriticConfig(joints, labels, **model['critic']))
             self.classifier = Classifier(ClassifierConfig(joints, labels, **model['classifier']))
