@@ -60,6 +60,22 @@ def test_extrapolating_generator_starts_as_constant_velocity():
     torch.testing.assert_close(future, seed[:, -1:] + steps * (seed[:, -1:] - seed[:, -2:-1]))
 
 
+def test_turn_prior_generator_starts_as_the_turn_continuation():
+    from motion_synth_node.models.simlpe import turn_continuation
+
+    seed = torch.randn(2, 10, 4, 3) * 0.1 + torch.linspace(0, 0.5, 10)[None, :, None, None]
+    mean, std = torch.full((4, 3), 0.2), torch.full((4, 3), 0.5)
+    net = Generator(GeneratorConfig(4, 2, 10, 6, hidden=8, prior='turn', heading_joints=(1, 2)))
+    net.set_normalizer(mean, std)
+    future = net((seed - mean) / std, torch.eye(2)) * std + mean           # the head starts at zero
+    torch.testing.assert_close(future, turn_continuation(seed, 6, (1, 2)), atol=1e-5, rtol=0)
+    assert {'norm_mean', 'norm_std'} <= set(net.state_dict())
+    with pytest.raises(ValueError, match="prior 'turn' needs residual"):
+        Generator(GeneratorConfig(4, 2, 10, 6, prior='turn', extrapolate=True))
+    with pytest.raises(ValueError, match='prior must be one of'):
+        Generator(GeneratorConfig(4, 2, 10, 6, prior='ctrv'))
+
+
 def test_generator_noise_is_reproducible_with_a_torch_generator():
     net = Generator(GeneratorConfig(4, 2, 8, 8, hidden=8, residual=False))
     seed, control = torch.randn(2, 8, 4, 3), torch.eye(2)

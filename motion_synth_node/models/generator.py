@@ -12,7 +12,7 @@ from motion_synth_node.models.layers import (
     channels_to_motion,
     motion_to_channels,
 )
-from motion_synth_node.models.simlpe import SiMLPe, SiMLPeConfig
+from motion_synth_node.models.simlpe import PRIORS, SiMLPe, SiMLPeConfig, turn_continuation
 
 BACKBONES = ('conv', 'simlpe')
 
@@ -40,6 +40,11 @@ class GeneratorConfig:
             siMLPe network of :mod:`motion_synth_node.models.simlpe`, conditioned on control and noise;
             hidden, layers, kernel_size, attention, residual, velocity and extrapolate are then unused).
         simlpe: with backbone 'simlpe', the SiMLPeConfig options (hidden, layers, init_gain).
+        prior: with ``residual`` (conv backbone), what the output is added to: 'last' (the last seed
+            frame: the untrained network is zero-velocity) or 'turn' (the last seed pose carried along the
+            seed's mean walk and heading rate, :func:`~motion_synth_node.models.simlpe.turn_continuation`;
+            needs the normaliser, stored by the trainer with :meth:`Generator.set_normalizer`).
+        heading_joints: the skeleton's (left, right) heading joints, for ``prior='turn'``.
 
     """
 
@@ -57,6 +62,8 @@ class GeneratorConfig:
     extrapolate: bool = False
     backbone: str = 'conv'
     simlpe: dict | None = None
+    prior: str = 'last'
+    heading_joints: tuple | None = None
 
 
 class Generator(nn.Module):
@@ -79,6 +86,13 @@ class Generator(nn.Module):
             return
         if c.extrapolate and c.seed_frames < 2:
             raise ValueError('extrapolate needs at least 2 seed frames')
+        if c.prior not in PRIORS:
+            raise ValueError(f'generator prior must be one of {PRIORS}, got {c.prior!r}')
+        if c.prior == 'turn' and (c.extrapolate or not c.residual):
+            raise ValueError("generator prior 'turn' needs residual and excludes extrapolate")
+        if c.prior == 'turn':           # saved with the weights: the prior works in metres
+            self.register_buffer('norm_mean', torch.zeros(c.num_joints, 3))
+            self.register_buffer('norm_std', torch.ones(c.num_joints, 3))
         condition = c.num_labels + c.noise_dim
         encoder = []
         for i in range(c.layers):
@@ -100,6 +114,14 @@ class Generator(nn.Module):
         """Return (B, Z) standard normal noise."""
         return torch.randn(batch, self.config.noise_dim, device=device, generator=generator)
 
+    def set_normalizer(self, mean, std):
+        """Store the data normaliser's mean and std (J, 3) metres (used by ``prior='turn'``)."""
+        if self.config.backbone == 'simlpe':
+            self.core.set_normalizer(mean, std)
+        elif self.config.prior == 'turn':
+            self.norm_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+            self.norm_std.copy_(torch.as_tensor(std, dtype=torch.float32))
+
     def forward(self, seed: torch.Tensor, control: torch.Tensor, noise: torch.Tensor | None = None,
                 generator: torch.Generator | None = None) -> torch.Tensor:
         """Return the future (B, T_f, J, 3) of seed (B, T_s, J, 3) under control (B, L)."""
@@ -118,4 +140,8 @@ class Generator(nn.Module):
             return out
         if c.velocity and c.extrapolate:
             out = out + (seed[:, -1:] - seed[:, -2:-1])               # + the seed's last velocity
-        return seed[:, -1:] + (out.cumsum(dim=1) if c.velocity else out)
+        change = out.cumsum(dim=1) if c.velocity else out
+        if c.prior == 'last':
+            return seed[:, -1:] + change
+        base = turn_continuation(seed * self.norm_std + self.norm_mean, c.future_frames, c.heading_joints)
+        return (base - self.norm_mean) / self.norm_std + change

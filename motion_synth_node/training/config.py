@@ -14,7 +14,8 @@ DEFAULTS = {
         'kind': 'gan',                   # gan | lstm | simlpe
         'generator': {'hidden': 128, 'layers': 2, 'kernel_size': 5, 'attention': True, 'noise_dim': 8,
                       'residual': True, 'velocity': True, 'extrapolate': False,
-                      'backbone': 'conv'},   # conv (the paper's) | simlpe (model.simlpe's network + noise)
+                      'backbone': 'conv',    # conv (the paper's) | simlpe (model.simlpe's network + noise)
+                      'prior': 'last'},      # last (zero-velocity start) | turn (the seed's walk and turn on)
         'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
@@ -70,7 +71,7 @@ DEFAULTS = {
 
 MODEL_KINDS = ('gan', 'lstm', 'simlpe')
 GENERATOR_BACKBONES = ('conv', 'simlpe')
-SIMLPE_PRIORS = ('last', 'turn')                 # as motion_synth_node.models.simlpe.PRIORS
+SIMLPE_PRIORS = ('last', 'turn')                 # model.*.prior; as motion_synth_node.models.simlpe.PRIORS
 DISTANCES = ('squared', 'euclidean')
 
 
@@ -157,6 +158,12 @@ def _check(config: dict, where: str) -> None:
                           f'got {model["generator"]["backbone"]!r}')
     if model['simlpe']['layers'] < 0 or model['simlpe']['hidden'] < 1:
         raise ConfigError(f'{where}: model.simlpe needs hidden >= 1 and layers >= 0')
+    if model['generator']['prior'] not in SIMLPE_PRIORS:
+        raise ConfigError(f'{where}: model.generator.prior must be one of {SIMLPE_PRIORS}, '
+                          f'got {model["generator"]["prior"]!r}')
+    if model['generator']['prior'] == 'turn' and (model['generator']['extrapolate']
+                                                  or not model['generator']['residual']):
+        raise ConfigError(f"{where}: model.generator.prior 'turn' needs residual true, extrapolate false")
     if model['simlpe']['prior'] not in SIMLPE_PRIORS:
         raise ConfigError(f'{where}: model.simlpe.prior must be one of {SIMLPE_PRIORS}, '
                           f'got {model["simlpe"]["prior"]!r}')

@@ -24,7 +24,6 @@ from motion_synth_node.models import (
     CriticConfig,
     GeneratorConfig,
     LSTMConfig,
-    SiMLPe,
     SiMLPeConfig,
 )
 from motion_synth_node.training.distributed import DistributedContext, replicas_identical, wrap
@@ -100,14 +99,15 @@ class Trainer:
         simlpe = dict(model['simlpe'], heading_joints=self.skeleton.heading_joints)   # the 'turn' prior's
         if self.kind == 'simlpe':
             options = simlpe
-        elif self.kind == 'gan' and options['backbone'] == 'simlpe':
-            options['simlpe'] = simlpe
+        elif self.kind == 'gan':
+            options['heading_joints'] = self.skeleton.heading_joints
+            if options['backbone'] == 'simlpe':
+                options['simlpe'] = simlpe
         self.network_config = asdict(config_class(joints, labels, self.seed_frames, self.future_frames,
                                                   **options))
         self.network = ckpt.build_network(self.kind, self.network_config)
-        for module in self.network.modules():
-            if isinstance(module, SiMLPe):
-                module.set_normalizer(self.normalizer.mean, self.normalizer.std)
+        if hasattr(self.network, 'set_normalizer'):            # the 'turn' prior works in metres
+            self.network.set_normalizer(self.normalizer.mean, self.normalizer.std)
         if self.kind == 'gan':
             self.critic = Critic(CriticConfig(joints, labels, **model['critic']))
             self.classifier = Classifier(ClassifierConfig(joints, labels, **model['classifier']))
