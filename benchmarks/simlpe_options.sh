@@ -37,7 +37,13 @@ variant steps_8000 --set training.steps=8000
 variant time_warp --set data="$PWD/config/data/pybullet_augment.yaml"
 variant chunk_10 --set model.simlpe.chunk_frames=10
 variant channel_mixing --set model.simlpe.channel_mixing=true
+variant channel_mixing_h128 --set model.simlpe.channel_mixing=true --set model.simlpe.hidden=128
 variant channel_mixing_chunk_10 --set model.simlpe.channel_mixing=true --set model.simlpe.chunk_frames=10
 variant mse --set loss.distance=squared --set loss.reconstruction=100 --set loss.velocity=0
 variant chunk_10_mse --set model.simlpe.chunk_frames=10 --set loss.distance=squared \
   --set loss.reconstruction=100 --set loss.velocity=100
+for seed in 0 1 2; do
+  variant turn_seed$seed --set model.simlpe.prior=turn --set training.seed=$seed
+  variant turn_8000_seed$seed --set model.simlpe.prior=turn --set training.steps=8000 --set training.seed=$seed
+done
+variant turn_channel_mixing --set model.simlpe.prior=turn --set model.simlpe.channel_mixing=true

@@ -139,6 +139,10 @@ PARAMETERS = {
                                          '(starved CPU), the frames whose time has passed are skipped so the '
                                          'output stays on time (0 = never skip: the output lags)',
                                          low=0.0, high=10.0, constraints='read on configure')),
+    'frame_thread_priority': (20, _descriptor(
+        'real-time (SCHED_FIFO) priority of the frame thread, so other load on the machine cannot delay a '
+        'frame; needs CAP_SYS_NICE or an rtprio limit (ulimit -r), else a warning and normal priority '
+        '(0 = normal priority)', low=0, high=99, constraints='read on configure')),
     'frame_id': ('world', _descriptor('frame of the output and of accepted seeds (seeds with an empty '
                                       'frame_id are taken as this frame)', constraints='read on configure')),
     'default_label': ('', _descriptor("label on start-up; empty = walk if the model has it, else the model's "
@@ -243,6 +247,7 @@ class NodeSettings:
     horizon_s: float
     generation_lead_s: float
     max_frame_lag_s: float
+    frame_thread_priority: int
     frame_id: str
     default_label: str
     blend_s: float
@@ -345,6 +350,7 @@ class MotionSynthNode(LifecycleNode):
         self.horizons = 0                             # plans generated since activation (played + re-plans)
         self.replans = 0                              # receding-horizon re-plans since activation
         self.frames_skipped = 0                       # frames skipped because the frame thread ran late
+        self.frame_thread_realtime = False            # the frame thread got SCHED_FIFO (frame_thread_priority)
         self.inference_failures = 0                   # consecutive failed inference calls
         self.fault_reason = ''                        # why the node deactivated itself, if it did
         self.last_horizon = None
@@ -655,9 +661,23 @@ class MotionSynthNode(LifecycleNode):
             self._stop.wait(min(remaining_s, 0.005) if simulated else remaining_s)
         return False
 
+    def _raise_frame_thread_priority(self, priority: int):
+        """Make the calling (frame) thread SCHED_FIFO at ``priority``; a warning where not permitted."""
+        if priority <= 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))   # 0: the calling thread
+        except (PermissionError, OSError, AttributeError) as error:
+            self._warn('priority', f'frame_thread_priority {priority}: real-time scheduling not permitted '
+                                   f'({error.__class__.__name__}: needs CAP_SYS_NICE or an rtprio limit, '
+                                   "ulimit -r); the frame thread runs at normal priority", level='warning')
+            return
+        self.frame_thread_realtime = True
+
     def _frame_loop(self):
         """Publish frame k at start + k / fps; over max_frame_lag_s late, skip the frames now past."""
         settings, playback = self.settings, self.playback
+        self._raise_frame_thread_priority(settings.frame_thread_priority)
         period_ns = 1e9 / settings.fps
         publish = self._guarded(self._publish_frame)
         if not self._start_ns:                       # sim time, no /clock yet: start at the first one
@@ -923,6 +943,7 @@ class MotionSynthNode(LifecycleNode):
                 'mode': mode,
                 'frames_published': playback.frames_out if playback else 0,
                 'frames_skipped': self.frames_skipped,
+                'frame_thread_realtime': str(self.frame_thread_realtime).lower(),
                 'underruns': playback.underruns if playback else 0,
                 'plans': self.horizons, 'replans': self.replans,
                 'inference_ms_p50': f'{np.percentile(times, 50):.2f}',

@@ -203,6 +203,10 @@ def test_diagnostics_report_frames_drops_inference_and_mode(nodes, client):
     assert published >= 30 and 0 <= int(bob['frames_skipped']) < published
     assert 0 <= float(bob['inference_ms_p50']) <= float(bob['inference_ms_p99'])
     assert alice['mode'] == 'played (own output)' and alice['seed_age_s'] == 'none'
+    # frame_thread_priority (20 by default): SCHED_FIFO where permitted, and the status says which
+    policy = os.sched_getscheduler(node.node._frame_thread.native_id)
+    assert bob['frame_thread_realtime'] == str(policy == os.SCHED_FIFO).lower()
+    assert bob['frame_thread_realtime'] == str(node.node.frame_thread_realtime).lower()
     assert statuses['motion_synth: bob'].level == DiagnosticStatus.OK
     assert statuses['motion_synth: bob'].hardware_id == '/motion_synth'
     stamps = [ros_convert.time_to_seconds(array.header.stamp) for array in arrays[since:]]
@@ -272,3 +276,16 @@ def test_hostile_input_never_starves_the_frame_stream(tmp_path):
     assert result['rss_mb']['growth'] <= 20, result
     for reason in ('joint_count', 'not_finite', 'empty', 'frame_id', 'joint_names', 'too_large'):
         assert f'dropped bad message ({reason})' in log, reason
+
+
+def test_frame_thread_priority_falls_back_with_a_warning_where_not_permitted(nodes, monkeypatch, capfd):
+    node = nodes(checkpoint=BASELINE)
+    assert node.wait_state('active') == 'active'
+
+    def refuse(*args):
+        raise PermissionError(1, 'Operation not permitted')
+    monkeypatch.setattr('motion_synth_node.node.os.sched_setscheduler', refuse)
+    node.node.frame_thread_realtime = False
+    node.node._raise_frame_thread_priority(20)
+    assert not node.node.frame_thread_realtime
+    assert 'frame_thread_priority 20: real-time scheduling not permitted' in capfd.readouterr().err
