@@ -670,7 +670,7 @@ class MotionSynthNode(LifecycleNode):
         except (PermissionError, OSError, AttributeError) as error:
             self._warn('priority', f'frame_thread_priority {priority}: real-time scheduling not permitted '
                                    f'({error.__class__.__name__}: needs CAP_SYS_NICE or an rtprio limit, '
-                                   "ulimit -r); the frame thread runs at normal priority", level='warning')
+                                   'ulimit -r); the frame thread runs at normal priority', level='warning')
             return
         self.frame_thread_realtime = True
 
