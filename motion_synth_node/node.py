@@ -350,7 +350,7 @@ class MotionSynthNode(LifecycleNode):
         self.horizons = 0                             # plans generated since activation (played + re-plans)
         self.replans = 0                              # receding-horizon re-plans since activation
         self.frames_skipped = 0                       # frames skipped because the frame thread ran late
-        self.frame_thread_realtime = False            # the frame thread got SCHED_FIFO (frame_thread_priority)
+        self.frame_thread_realtime = False            # the frame thread runs SCHED_FIFO
         self.inference_failures = 0                   # consecutive failed inference calls
         self.fault_reason = ''                        # why the node deactivated itself, if it did
         self.last_horizon = None
