@@ -778,8 +778,8 @@ class MotionSynthNode(LifecycleNode):
         """Receding horizon: re-plan the streams with new seeds; what plays blends into the new plan."""
         with self._plan_lock():
             synthesizer, playback, settings = self.synthesizer, self.playback, self.settings
-            if synthesizer is None or playback is None:
-                return
+            if synthesizer is None or playback is None or not playback.started:
+                return        # sim time before the first /clock: the frame thread appends the first plan
             horizon = synthesizer.replan(recent=playback.recent(synthesizer.predictor.seed_frames),
                                          play_at=self._play_at(playback) if settings.latency_compensation
                                          else None)

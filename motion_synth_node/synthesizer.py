@@ -740,6 +740,11 @@ class Playback:
                 self._frames[stream] = np.concatenate([timeline, horizon], axis=0)
             return starts
 
+    @property
+    def started(self) -> bool:
+        """True once the first horizon was appended (replace needs something to blend from)."""
+        return self._frames is not None
+
     def replace(self, frames: np.ndarray, streams, blend_frames: int = 0, max_blend_m: float = np.inf) -> int:
         """Play (n, F, J, 3) from the next output frame on for ``streams`` (n indices), not their queue.
 

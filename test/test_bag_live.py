@@ -75,7 +75,8 @@ def test_bag_played_into_the_node_is_recorded_and_scored(tmp_path):
     assert stream['scored'] >= 0.8 * counts['/synthesized/pose_array'] - 40, shown
     assert stream['rate_hz_stamps'] == pytest.approx(30.0, rel=0.01), shown
     # it followed the walk: after the best time shift (its lag) a few hundred mm at most
-    assert 0.0 <= stream['lag_s'] <= 0.6 and stream['mpjpe_mm_median_at_lag'] < 300.0, shown
+    # latency compensation shows the predicted present: the best lag may be a frame early
+    assert -0.1 <= stream['lag_s'] <= 0.6 and stream['mpjpe_mm_median_at_lag'] < 300.0, shown
     assert results['recorded_output']['trajectory']['scored'] >= 3, shown
     assert results['predictions']['scored'] >= 3, shown
     assert (tmp_path / 'eval' / 'report.md').is_file()

@@ -123,7 +123,7 @@ def test_a_switch_seeds_from_the_nearest_real_window_of_the_new_label(shipped):
     assert synth.anchor_counts()[ANCHOR_SWITCH] == 1
 
 
-def test_guards_keep_run_human_where_the_bare_network_collapses(shipped):
+def test_guards_keep_run_on_real_poses_where_the_bare_network_drifts(shipped):
     db = shipped.motion_db
     bare, _ = _roll(shipped, 'run', 'run', 8, motion_matching=False)
     guarded, synth = _roll(shipped, 'run', 'run', 8)
@@ -136,7 +136,9 @@ def test_guards_keep_run_human_where_the_bare_network_collapses(shipped):
 
     bare_pose, bare_height = quantities(bare)
     pose, height = quantities(guarded)
-    assert bare_pose > 0.2 and bare_height < 0.7                     # the issue's collapse, measured
+    # the bare network drifts from real run poses (the paper-form model of the issue also sank to 0.47
+    # of the pelvis height; the turn-prior default keeps the height but not the poses: 145 mm here)
+    assert bare_pose > 0.1
     assert pose < 0.07 and 0.9 < height < 1.1
     assert synth.anchor_counts()[ANCHOR_DRIFT] >= 1
 

@@ -310,10 +310,13 @@ def test_label_change_changes_the_motion_within_one_horizon(node, client, walk):
 
     as_switched, as_before = predicted(switch_label), predicted('walk')
     assert np.abs(as_switched - as_before).mean() > 0.005, 'the model ignores the label'
-    # the first horizon after the switch is the model's motion for the new label, from the same seed
-    error_switched = np.abs(generated - as_switched).mean()
-    error_before = np.abs(generated - as_before).mean()
-    assert error_switched < 0.7 * error_before, (error_switched, error_before)
+    # the first horizon after the switch is motion of the new label (its second half: the first eases in
+    # from what played; with the guards on it is seeded from the nearest real window of the new label)
+    db = predictor.motion_db
+    settled = generated[len(generated) // 2:]
+    to_new = float(np.median(db.pose_distance(switch_label, settled)))
+    to_old = float(np.median(db.pose_distance('walk', settled)))
+    assert to_new < 0.7 * to_old, (to_new, to_old)
     # the label shown above the head switches when that horizon starts playing
     markers = client.wait_for('synthesized/markers', since=trajectory[0] + 0.5)[-1][1].markers
     assert markers[2].text == switch_label

@@ -106,9 +106,14 @@ def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database
         load_train_config(DEFAULT, ['training.transition_fraction=2'])
 
 
-def test_default_recipe_keeps_every_lever_off():
+def test_default_recipe_ships_lever_b_and_the_turn_prior_and_keeps_the_other_levers_off():
     config = load_train_config(DEFAULT)
-    assert config['loss']['blend_form'] == 'pose'
+    assert config['loss']['blend_form'] == 'velocity' and config['model']['generator']['prior'] == 'turn'
+    paper = load_train_config(DEFAULT.with_name('attention_wgan_gp_paper.yaml'))
+    assert paper['loss']['blend_form'] == 'pose' and paper['model']['generator']['prior'] == 'last'
+    assert {**paper, 'loss': config['loss'], 'model': config['model']} == config   # nothing else differs
+    assert {k: v for k, v in paper['loss'].items() if k != 'blend_form'} == \
+        {k: v for k, v in config['loss'].items() if k != 'blend_form'}
     assert config['training']['transition_fraction'] == 0 and config['training']['body_scale'] == 0
     assert config['training']['critic_long'] is False and config['training']['rollout_windows'] == 2
     assert load_data_config(DATA / 'pybullet.yaml')['time_warp'] == []

@@ -1,12 +1,17 @@
 # The default model: Attention WGAN-GP (paper section II) with the lessons of DESIGN.md built in:
 # canonical frame + dataset normalizer, residual generator conditioned on the label, MSE warm-up then a
 # decaying reconstruction term, 2-window autoregressive rollouts, a cheap critic (n_critic 1, lr 4x,
-# betas (0, 0.9)) with label projection, bone-length re-projection at inference.
+# betas (0, 0.9)) with label projection, bone-length re-projection at inference. Since issue 9 two
+# departures from the paper's form (config/train/attention_wgan_gp_paper.yaml keeps it): the generator's
+# output is added to the seed's walk and turn carried on (prior: turn, docs/training.md), and the blend
+# term pulls the first frame onto the constant-velocity continuation instead of onto the last seed frame
+# (blend_form: velocity). Held-out MPJPE 80 ms / 1 s: 35.5 / 197 mm -> 16.9 / 62.3 mm (MODEL_CARD.md).
 # motion-synth train config/train/attention_wgan_gp.yaml
 data: ../data/pybullet.yaml
 model:
   kind: gan
-  generator: {hidden: 128, layers: 2, kernel_size: 5, attention: true, noise_dim: 8, residual: true}
+  generator: {hidden: 128, layers: 2, kernel_size: 5, attention: true, noise_dim: 8, residual: true,
+              prior: turn}
   critic: {hidden: 64, layers: 2, kernel_size: 5, attention: true, label_projection: true}
   classifier: {hidden: 64, layers: 2, kernel_size: 5}
 loss:
@@ -15,6 +20,7 @@ loss:
   skeleton: 10.0
   skeleton_form: length
   blend: 10.0
+  blend_form: velocity
   class: 0.1
   reconstruction: 100.0
   reconstruction_final: 10.0

@@ -15,7 +15,7 @@ DEFAULTS = {
         'generator': {'hidden': 128, 'layers': 2, 'kernel_size': 5, 'attention': True, 'noise_dim': 8,
                       'residual': True, 'velocity': True, 'extrapolate': False,
                       'backbone': 'conv',    # conv (the paper's) | simlpe (model.simlpe's network + noise)
-                      'prior': 'last'},      # last (zero-velocity start) | turn (the seed's walk and turn on)
+                      'prior': 'turn'},      # turn (the seed's walk and turn carried on) | last (the paper's)
         'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
@@ -29,7 +29,7 @@ DEFAULTS = {
         'adversarial': 1.0,              # weight of -E[D(f)] in the generator loss
         'skeleton': 10.0,                # w_skel (metres^2)
         'skeleton_form': 'length',       # length | vector (eq. 9 as printed)
-        'blend_form': 'pose',            # pose (eq. 10: z_0 onto x_T) | velocity (z_0 onto 2 x_T - x_T-1)
+        'blend_form': 'velocity',        # velocity (z_0 onto 2 x_T - x_T-1) | pose (eq. 10 printed: x_T)
         'blend': 10.0,                   # w_blend (metres^2)
         'class': 0.1,                    # w_class
         'reconstruction': 100.0,         # MSE to the real future (metres^2), during and after warm-up
