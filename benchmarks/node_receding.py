@@ -1,6 +1,7 @@
 """How fast the node follows live input: seed -> first frame / JointTrajectory using it, and a 1 m step.
 
-    .venv/bin/python benchmarks/node_receding.py [--steps 20] [--step-period-s 1.5] [--out FILE]
+    .venv/bin/python benchmarks/node_receding.py [--steps 20] [--step-period-s 1.5] [--modes receding,played]
+        [--node-param NAME:=VALUE ...] [--out FILE]
 
 For each planning mode (receding, the default, and played) the installed node
 runs with the shipped model; a client process (it does nothing else) streams
@@ -74,7 +75,8 @@ def one_mode(planning: str, args, log_path: Path) -> dict:
     client.node.create_subscription(PoseArray, 'synthesized/pose_array', on_frame, reliable)
     client.node.create_subscription(JointTrajectory, 'synthesized/trajectory', on_trajectory, reliable)
     seed = client.node.create_publisher(PoseArray, 'seed/pose_array', 10)
-    command = [*executable('motion_synth_node'), '--ros-args', '-p', f'planning:={planning}']
+    command = [*executable('motion_synth_node'), '--ros-args', '-p', f'planning:={planning}',
+               *[item for value in args.node_param for item in ('-p', value)]]
     node = start_process_group(command, log_path)
     sent = np.zeros(total)
     try:
@@ -145,6 +147,8 @@ def main():
     parser.add_argument('--step-period-s', type=float, default=1.5)
     parser.add_argument('--warmup-s', type=float, default=2.0)
     parser.add_argument('--modes', default='receding,played')
+    parser.add_argument('--node-param', action='append', default=[], help='NAME:=VALUE for the node '
+                        '(e.g. checkpoint:=FILE to compare models)')
     parser.add_argument('--log-dir', default='/tmp/node_receding')
     parser.add_argument('--out', default='')
     args = parser.parse_args()

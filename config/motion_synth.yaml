@@ -15,7 +15,7 @@
     horizon_s: 1.0              # seconds of each prediction played (<= the model's horizon)
     generation_lead_s: 0.25     # generate the next horizon when this much queued motion is left
     max_frame_lag_s: 0.1        # timer further behind the clock (starved CPU): skip past frames (0 = never)
-    frame_thread_priority: 20   # SCHED_FIFO priority of the frame thread (needs CAP_SYS_NICE / ulimit -r; 0 = off)
+    frame_thread_priority: 0    # 1-99: SCHED_FIFO frame thread (needs CAP_SYS_NICE / ulimit -r); 0 = normal
     seed_timeout_s: 0.5         # input older than this is stale: continue from own output
     latency_compensation: true  # skip the predicted past of input horizons (needs horizon_s < model horizon)
     blend_s: 0.3                # ease a horizon seeded from input in from where the output is (0 = off)

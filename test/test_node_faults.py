@@ -177,7 +177,7 @@ def test_topics_exist_while_inactive_and_frames_flow_only_while_active(nodes, cl
 def test_diagnostics_report_frames_drops_inference_and_mode(nodes, client):
     arrays = []
     client.node.create_subscription(DiagnosticArray, '/diagnostics', arrays.append, 10)
-    node = nodes(checkpoint=BASELINE, streams=['alice', 'bob'])
+    node = nodes(checkpoint=BASELINE, streams=['alice', 'bob'], frame_thread_priority=10)
     seed = client.node.create_publisher(PoseArray, 'bob/seed/pose_array', 10)
     deadline = time.monotonic() + 10.0
     while seed.get_subscription_count() < 1 and time.monotonic() < deadline:
@@ -203,7 +203,7 @@ def test_diagnostics_report_frames_drops_inference_and_mode(nodes, client):
     assert published >= 30 and 0 <= int(bob['frames_skipped']) < published
     assert 0 <= float(bob['inference_ms_p50']) <= float(bob['inference_ms_p99'])
     assert alice['mode'] == 'played (own output)' and alice['seed_age_s'] == 'none'
-    # frame_thread_priority (20 by default): SCHED_FIFO where permitted, and the status says which
+    # frame_thread_priority 10: SCHED_FIFO where permitted (root, CAP_SYS_NICE), and the status says which
     policy = os.sched_getscheduler(node.node._frame_thread.native_id)
     assert bob['frame_thread_realtime'] == str(policy == os.SCHED_FIFO).lower()
     assert bob['frame_thread_realtime'] == str(node.node.frame_thread_realtime).lower()
