@@ -16,7 +16,7 @@ start=$(date +%s)
 "$bin/python" benchmarks/own_mocap_capture.py --out data/own_mocap
 "$bin/motion-synth" data prepare config/data/own_mocap_walk.yaml --out "$out/prepared" --no-progress
 nice -n 10 "$bin/motion-synth" train config/train/attention_wgan_gp.yaml --out "$out/gan" --no-progress \
-    --set data="$PWD/$out/prepared" --set training.steps="$steps" --set training.warmup_steps="$warmup" \
+    --set data="$(realpath "$out/prepared")" --set training.steps="$steps" --set training.warmup_steps="$warmup" \
     --set training.sample_every=0
 nice -n 10 "$bin/motion-synth" evaluate --checkpoint "gan=$out/gan/model.safetensors" --baseline zero_velocity \
     --data config/data/own_mocap_walk.yaml --set 'recognizer={steps: 100, ensemble: 1}' --out "$out/results" --no-progress
