@@ -7,7 +7,7 @@ predicted frame: the root (pelvis) position error, the root-relative pose error 
 the pose with its root subtracted) and the full MPJPE, in mm, at 3 / 6 / 12 / 18 / 30 frames (100 /
 200 / 400 / 600 / 1000 ms). Besides the checkpoints: the last seed pose held (zero velocity), the
 root moved on at the velocity of its last k frames (k = 1, 10, 29), and the ``turn`` prior alone
-(:func:`motion_synth_node.models.simlpe.turn_continuation`). Prints a Markdown table.
+(:func:`motion_synth_node.models.priors.turn_continuation`). Prints a Markdown table.
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import torch
 
 from motion_synth_node.checkpoint import load_predictor
 from motion_synth_node.evaluation.evaluate import EvalConfig, load_eval_data
-from motion_synth_node.models.simlpe import turn_continuation
+from motion_synth_node.models.priors import turn_continuation
 
 FRAMES = (3, 6, 12, 18, 30)
 

@@ -443,8 +443,8 @@ class MotionSynthNode(LifecycleNode):
         """Queue the first horizon and start the frame and generation threads."""
         settings = self.settings
         try:
-            self.playback = Playback(self.synthesizer.fps, settings.fps,
-                                     history_frames=self.synthesizer.predictor.seed_frames)
+            # no played history kept: re-plans pad young tracks with the synthesizer's own plans
+            self.playback = Playback(self.synthesizer.fps, settings.fps)
             self.horizons = self.replans = self.frames_skipped = self.inference_failures = 0
             self.inference_ms.clear()
             self.fault_reason = ''

@@ -61,7 +61,7 @@ def test_extrapolating_generator_starts_as_constant_velocity():
 
 
 def test_turn_prior_generator_starts_as_the_turn_continuation():
-    from motion_synth_node.models.simlpe import turn_continuation
+    from motion_synth_node.models.priors import turn_continuation
 
     seed = torch.randn(2, 10, 4, 3) * 0.1 + torch.linspace(0, 0.5, 10)[None, :, None, None]
     mean, std = torch.full((4, 3), 0.2), torch.full((4, 3), 0.5)

@@ -12,7 +12,8 @@ from motion_synth_node.cli import main
 from motion_synth_node.errors import ConfigError
 from motion_synth_node.losses import reconstruction_loss, velocity_loss
 from motion_synth_node.models import Generator, GeneratorConfig, SiMLPe, SiMLPeConfig
-from motion_synth_node.models.simlpe import dct_matrix, turn_continuation
+from motion_synth_node.models.priors import turn_continuation
+from motion_synth_node.models.simlpe import dct_matrix
 from motion_synth_node.predictor import GANPredictor, SiMLPePredictor
 from motion_synth_node.training.config import load_train_config
 from motion_synth_node.training.trainer import Trainer, load_dataset

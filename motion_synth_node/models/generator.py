@@ -12,7 +12,8 @@ from motion_synth_node.models.layers import (
     channels_to_motion,
     motion_to_channels,
 )
-from motion_synth_node.models.simlpe import PRIORS, SiMLPe, SiMLPeConfig, turn_continuation
+from motion_synth_node.models.priors import PriorMixin
+from motion_synth_node.models.simlpe import SiMLPe, SiMLPeConfig
 
 BACKBONES = ('conv', 'simlpe')
 
@@ -42,7 +43,7 @@ class GeneratorConfig:
         simlpe: with backbone 'simlpe', the SiMLPeConfig options (hidden, layers, init_gain).
         prior: with ``residual`` (conv backbone), what the output is added to: 'last' (the last seed
             frame: the untrained network is zero-velocity) or 'turn' (the last seed pose carried along the
-            seed's mean walk and heading rate, :func:`~motion_synth_node.models.simlpe.turn_continuation`;
+            seed's mean walk and heading rate, :func:`~motion_synth_node.models.priors.turn_continuation`;
             needs the normaliser, stored by the trainer with :meth:`Generator.set_normalizer`).
         heading_joints: the skeleton's (left, right) heading joints, for ``prior='turn'``.
 
@@ -66,7 +67,7 @@ class GeneratorConfig:
     heading_joints: tuple | None = None
 
 
-class Generator(nn.Module):
+class Generator(PriorMixin, nn.Module):
     """Conv encoder over the seed, a learnt T_s -> T_f temporal map, conv decoder; conditioned on control.
 
     With ``backbone='simlpe'`` the whole network is a :class:`SiMLPe` (``self.core``) instead.
@@ -86,13 +87,9 @@ class Generator(nn.Module):
             return
         if c.extrapolate and c.seed_frames < 2:
             raise ValueError('extrapolate needs at least 2 seed frames')
-        if c.prior not in PRIORS:
-            raise ValueError(f'generator prior must be one of {PRIORS}, got {c.prior!r}')
+        self._init_prior(c.prior, c.num_joints, 'generator')
         if c.prior == 'turn' and (c.extrapolate or not c.residual):
             raise ValueError("generator prior 'turn' needs residual and excludes extrapolate")
-        if c.prior == 'turn':           # saved with the weights: the prior works in metres
-            self.register_buffer('norm_mean', torch.zeros(c.num_joints, 3))
-            self.register_buffer('norm_std', torch.ones(c.num_joints, 3))
         condition = c.num_labels + c.noise_dim
         encoder = []
         for i in range(c.layers):
@@ -115,12 +112,11 @@ class Generator(nn.Module):
         return torch.randn(batch, self.config.noise_dim, device=device, generator=generator)
 
     def set_normalizer(self, mean, std):
-        """Store the data normaliser's mean and std (J, 3) metres (used by ``prior='turn'``)."""
+        """Store the data normaliser's mean and std (J, 3) metres (the 'turn' prior, or the core's)."""
         if self.config.backbone == 'simlpe':
             self.core.set_normalizer(mean, std)
-        elif self.config.prior == 'turn':
-            self.norm_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
-            self.norm_std.copy_(torch.as_tensor(std, dtype=torch.float32))
+        else:
+            super().set_normalizer(mean, std)
 
     def forward(self, seed: torch.Tensor, control: torch.Tensor, noise: torch.Tensor | None = None,
                 generator: torch.Generator | None = None) -> torch.Tensor:
@@ -141,7 +137,4 @@ class Generator(nn.Module):
         if c.velocity and c.extrapolate:
             out = out + (seed[:, -1:] - seed[:, -2:-1])               # + the seed's last velocity
         change = out.cumsum(dim=1) if c.velocity else out
-        if c.prior == 'last':
-            return seed[:, -1:] + change
-        base = turn_continuation(seed * self.norm_std + self.norm_mean, c.future_frames, c.heading_joints)
-        return (base - self.norm_mean) / self.norm_std + change
+        return self._prior_base(seed, c.future_frames, c.prior, c.heading_joints) + change

@@ -24,6 +24,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from motion_synth_node.models.priors import PriorMixin
+
 
 def dct_matrix(length: int) -> np.ndarray:
     """Return the orthonormal DCT-II matrix D (N, N): ``D @ x`` transforms x (N, ...) along time.
@@ -58,7 +60,7 @@ class SiMLPeConfig:
             rigidly along the seed's mean walk: its root velocity in the heading frame and its heading
             rate, both over the whole seed window, kept; the untrained network continues a walk or a
             turn). 'turn' works in metres: the trainer stores the normaliser in the network
-            (:meth:`SiMLPe.set_normalizer`).
+            (``set_normalizer``, :mod:`motion_synth_node.models.priors`).
         heading_joints: the skeleton's (left, right) heading joints, for ``prior='turn'`` (None: no
             heading, the rate is 0).
         channel_mixing: every block also mixes the C channels, ``x + LayerNorm(W_c x + b)`` after the
@@ -79,51 +81,6 @@ class SiMLPeConfig:
     channel_mixing: bool = False
     prior: str = 'last'
     heading_joints: tuple | None = None
-
-
-PRIORS = ('last', 'turn')
-
-
-def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None) -> torch.Tensor:
-    """Carry the last seed pose rigidly along the seed's mean walk: (B, T_s, J, 3) metres -> (B, F, J, 3).
-
-    The root moves on with its mean velocity over the seed expressed in the turning heading frame, and
-    the pose turns about the root at the seed's mean heading rate (z up); heights are kept. A straight
-    walk continues straight, a turn keeps turning. Without heading joints the rate is 0.
-    """
-    span = seed.shape[1] - 1
-    last = seed[:, -1]                                                                  # (B, J, 3)
-    steps = torch.arange(1, frames + 1, dtype=seed.dtype, device=seed.device)         # (F,)
-    if heading_joints is None or span < 1:
-        rate = seed.new_zeros(seed.shape[0])
-    else:
-        left, right = heading_joints
-        across = seed[:, :, left] - seed[:, :, right]                                   # (B, T_s, 3)
-        yaw = torch.atan2(-across[..., 0], across[..., 1])                             # (B, T_s)
-        turned = yaw[:, -1] - yaw[:, 0]
-        rate = torch.atan2(torch.sin(turned), torch.cos(turned)) / span               # (B,) rad/frame
-    if span < 1:
-        velocity = seed.new_zeros(seed.shape[0], 2)
-    else:
-        moved = (seed[:, -1, 0, :2] - seed[:, 0, 0, :2]) / span                       # (B, 2) per frame
-        half = rate * span / 2             # the chord points along the mid-seed heading: turn it to the last
-        turning = half.abs() > 1e-6    # a frame's chord / the mean chord = span sin(rate/2) / sin(half)
-        safe = torch.where(turning, half, torch.ones_like(half))           # no 0 / 0, not even unused
-        arc = torch.where(turning, span * torch.sin(safe / span) / torch.sin(safe), torch.ones_like(half))
-        cos, sin = torch.cos(half), torch.sin(half)
-        velocity = arc[:, None] * torch.stack([cos * moved[:, 0] - sin * moved[:, 1],
-                                               sin * moved[:, 0] + cos * moved[:, 1]], -1)
-    angle = rate[:, None] * (steps[None] - 0.5)                                         # (B, F)
-    cos, sin = torch.cos(angle), torch.sin(angle)
-    travel = torch.cumsum(torch.stack([cos * velocity[:, None, 0] - sin * velocity[:, None, 1],
-                                       sin * velocity[:, None, 0] + cos * velocity[:, None, 1]], -1), 1)
-    turn = rate[:, None] * steps[None]                                                   # (B, F)
-    cos, sin = torch.cos(turn)[..., None], torch.sin(turn)[..., None]                  # (B, F, 1)
-    relative = (last - last[:, :1])[:, None]                                            # (B, 1, J, 3)
-    x, y = relative[..., 0], relative[..., 1]
-    root = last[:, None, 0, :2] + travel                                                 # (B, F, 2)
-    return torch.stack([root[..., None, 0] + cos * x - sin * y, root[..., None, 1] + sin * x + cos * y,
-                        last[:, None, :, 2].expand(-1, frames, -1)], -1)
 
 
 class TemporalBlock(nn.Module):
@@ -159,7 +116,7 @@ class TemporalBlock(nn.Module):
         return x + F.layer_norm(self.channel_fc(x), norm.normalized_shape, norm.weight, norm.bias, norm.eps)
 
 
-class SiMLPe(nn.Module):
+class SiMLPe(PriorMixin, nn.Module):
     """DCT -> spatial FC -> temporal MLP blocks -> spatial FC -> IDCT, plus the last seed frame.
 
     Shapes: seed (B, T_s, J, 3) + control (B, L) [+ noise (B, Z)] -> future (B, T_f, J, 3).
@@ -184,17 +141,7 @@ class SiMLPe(nn.Module):
         self.fc_out = nn.Linear(c.hidden, features)
         nn.init.xavier_uniform_(self.fc_out.weight, gain=c.init_gain)
         nn.init.zeros_(self.fc_out.bias)
-        if c.prior not in PRIORS:
-            raise ValueError(f'siMLPe prior must be one of {PRIORS}, got {c.prior!r}')
-        if c.prior == 'turn':           # saved with the weights: the prior needs metres
-            self.register_buffer('norm_mean', torch.zeros(c.num_joints, 3))
-            self.register_buffer('norm_std', torch.ones(c.num_joints, 3))
-
-    def set_normalizer(self, mean, std):
-        """Store the data normaliser's mean and std (J, 3) metres (used by ``prior='turn'``)."""
-        if self.config.prior == 'turn':
-            self.norm_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
-            self.norm_std.copy_(torch.as_tensor(std, dtype=torch.float32))
+        self._init_prior(c.prior, c.num_joints, 'siMLPe')
 
     def sample_noise(self, batch: int, device, generator: torch.Generator | None = None) -> torch.Tensor:
         """Return (B, Z) standard normal noise."""
@@ -218,7 +165,6 @@ class SiMLPe(nn.Module):
         """One pass of the network: (B, T_s, J, 3) -> the next chunk (B, chunk, J, 3)."""
         c = self.config
         batch = seed.shape[0]
-        last = seed[:, -1:]                                                         # (B, 1, J, 3)
         frames = seed.flatten(2)                                                    # (B, T_s, 3J)
         if c.seed_frames < self.length:                                             # pad in front
             frames = torch.cat([frames[:, :1].expand(-1, self.length - c.seed_frames, -1), frames], 1)
@@ -229,8 +175,4 @@ class SiMLPe(nn.Module):
         x = self.fc_out(self.blocks(x).transpose(0, 1))                             # (B, N, 3J)
         offsets = (self.idct @ x)[:, :self.chunk]                                   # (B, chunk, 3J)
         offsets = offsets.reshape(batch, self.chunk, c.num_joints, 3)
-        if c.prior == 'last':
-            return last + offsets
-        metres = seed * self.norm_std + self.norm_mean
-        base = turn_continuation(metres, self.chunk, c.heading_joints)
-        return (base - self.norm_mean) / self.norm_std + offsets
+        return self._prior_base(seed, self.chunk, c.prior, c.heading_joints) + offsets

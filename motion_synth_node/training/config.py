@@ -71,7 +71,7 @@ DEFAULTS = {
 
 MODEL_KINDS = ('gan', 'lstm', 'simlpe')
 GENERATOR_BACKBONES = ('conv', 'simlpe')
-SIMLPE_PRIORS = ('last', 'turn')                 # model.*.prior; as motion_synth_node.models.simlpe.PRIORS
+PRIORS = ('last', 'turn')                        # model.generator/simlpe.prior; as models.priors.PRIORS
 DISTANCES = ('squared', 'euclidean')
 
 
@@ -158,14 +158,14 @@ def _check(config: dict, where: str) -> None:
                           f'got {model["generator"]["backbone"]!r}')
     if model['simlpe']['layers'] < 0 or model['simlpe']['hidden'] < 1:
         raise ConfigError(f'{where}: model.simlpe needs hidden >= 1 and layers >= 0')
-    if model['generator']['prior'] not in SIMLPE_PRIORS:
-        raise ConfigError(f'{where}: model.generator.prior must be one of {SIMLPE_PRIORS}, '
+    if model['generator']['prior'] not in PRIORS:
+        raise ConfigError(f'{where}: model.generator.prior must be one of {PRIORS}, '
                           f'got {model["generator"]["prior"]!r}')
     if model['generator']['prior'] == 'turn' and (model['generator']['extrapolate']
                                                   or not model['generator']['residual']):
         raise ConfigError(f"{where}: model.generator.prior 'turn' needs residual true, extrapolate false")
-    if model['simlpe']['prior'] not in SIMLPE_PRIORS:
-        raise ConfigError(f'{where}: model.simlpe.prior must be one of {SIMLPE_PRIORS}, '
+    if model['simlpe']['prior'] not in PRIORS:
+        raise ConfigError(f'{where}: model.simlpe.prior must be one of {PRIORS}, '
                           f'got {model["simlpe"]["prior"]!r}')
     if loss['blend_form'] not in ('pose', 'velocity'):
         raise ConfigError(f'{where}: loss.blend_form must be pose or velocity')
