@@ -20,7 +20,7 @@ DEFAULTS = {
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
         # kind simlpe, or backbone simlpe; prior: last (zero-velocity start) | turn (the seed's walk and
-        # turn carried on; models/simlpe.py)
+        # turn carried on; models/priors.py)
         'simlpe': {'hidden': 64, 'layers': 48, 'init_gain': 1.0e-8, 'chunk_frames': 0,
                    'channel_mixing': False, 'prior': 'last'},
     },
