@@ -14,7 +14,10 @@ wrong and 100 kB frame ids, JointStates up to 10,000 positions, unknown or
 duplicate names, strings up to 2 MB, control vectors up to 500,000 floats and
 a few good seeds. This process samples the node's RSS and writes the summary:
 frames received during the flood / expected, the largest receive interval, the
-node's own skipped frames (stamp jumps), RSS growth, whether the node lived.
+node's own skipped frames (stamp jumps), RSS growth, whether the node lived,
+and the machine's own stalls: the longest oversleep of a 5 ms sleep loop in
+this process during the flood. A pause that stalls that loop too (a shared CI
+host, a suspended VM) is the machine's, not the input's doing.
 
 The test suite runs a short version (test_node_faults.py).
 """
@@ -26,6 +29,7 @@ import os
 import platform
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -165,6 +169,29 @@ def rss_mb(pid: int) -> float:
     return float('nan')
 
 
+class StallProbe:
+    """A thread that sleeps 5 ms at a time and records (monotonic time, oversleep s) of each wake-up."""
+
+    def __init__(self):
+        self.samples: list[tuple[float, float]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            before = time.monotonic()
+            time.sleep(0.005)
+            after = time.monotonic()
+            self.samples.append((after, after - before - 0.005))
+
+    def longest_ms(self, start: float, end: float) -> float:
+        self._stop.set()
+        self._thread.join(1.0)
+        gaps = [gap for at, gap in self.samples if start <= at <= end]
+        return round(max(gaps, default=0.0) * 1e3, 1)
+
+
 def one_run(args, work: Path) -> dict:
     from motion_synth_node.ros_client import start_process_group, stop_process_group
 
@@ -187,6 +214,7 @@ def one_run(args, work: Path) -> dict:
                                str(args.rate), '--burst', str(args.burst), '--ready', str(files['ready']),
                                '--report', str(files['sender.json'])])
     rss = [rss_before]
+    probe = StallProbe()
     while sender.poll() is None:
         if node.poll() is None:
             rss.append(rss_mb(node.pid))
@@ -214,6 +242,7 @@ def one_run(args, work: Path) -> dict:
             'frames_skipped_by_node': int(np.maximum(steps - 1, 0).sum()),
             'rss_mb': {'before': round(rss_before, 1), 'max': round(float(np.nanmax(rss)), 1),
                        'after': round(rss_after, 1), 'growth': round(rss_after - rss_before, 1)},
+            'machine_stall_ms_max': probe.longest_ms(sent['start'], sent['end']),
             'node_alive_after': alive, 'node_exit_code': code,
             'node_tracebacks': log.count('Traceback')}
 
