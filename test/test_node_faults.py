@@ -34,7 +34,7 @@ BASELINE = 'zero_velocity'           # a real predictor without the GAN: fast to
 
 def assert_on_stamp_grid(stamps, start_s, fps, frames_skipped):
     """Frame k is stamped ``start_s + k / fps``; k only ever grows, and it jumps only over frames the node
-    counted as skipped (a starved CPU, which a shared CI machine may be: skipping keeps the stream on time)."""
+    counted as skipped (on a starved CPU, as a shared CI host may be: skipping keeps the stream on time)."""
     index = (np.asarray(stamps) - start_s) * fps
     np.testing.assert_allclose(index, np.round(index), atol=1e-4)
     steps = np.diff(np.round(index).astype(int))
@@ -274,8 +274,9 @@ def test_hostile_input_never_starves_the_frame_stream(tmp_path):
     """A short version of benchmarks/node_input_hostile.py: 1,500 hostile messages (up to 2 MB) at 400/s."""
     def flood():
         out = tmp_path / 'hostile.json'
-        subprocess.run([sys.executable, str(REPO / 'benchmarks' / 'node_input_hostile.py'), '--messages',
-                        '1500', '--work', str(tmp_path), '--out', str(out)], check=True, timeout=180, cwd=REPO)
+        command = [sys.executable, str(REPO / 'benchmarks' / 'node_input_hostile.py'), '--messages', '1500',
+                   '--work', str(tmp_path), '--out', str(out)]
+        subprocess.run(command, check=True, timeout=180, cwd=REPO)
         return json.loads(out.read_text())
     result = flood()
     on_time = result['frames_skipped_by_node'] == 0 and result['receive_interval_ms']['max'] <= 2e3 / 30
