@@ -13,7 +13,9 @@ of the first moved seed:
 - ``frame_latency_ms``: to the first received frame whose root moved > 0.1 m
   towards the step (the first frame that used the new seed; frames blend into
   it, the first blended frame moves ~0.25 m);
-- ``trajectory_latency_ms``: to the first JointTrajectory whose first point did;
+- ``trajectory_latency_ms``: to the first JointTrajectory whose first point did,
+  as delivered to the client (raw subscription, stamped before its Python
+  deserialization); ``trajectory_latency_decoded_ms``: the same after it;
 - ``follow_ms``: to the first frame whose root is within 0.1 m (in y) of the
   seed's and stays so for 5 frames.
 """
@@ -36,6 +38,7 @@ FPS = 30.0
 def one_mode(planning: str, args, log_path: Path) -> dict:
     from geometry_msgs.msg import PoseArray
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
     from trajectory_msgs.msg import JointTrajectory
 
     from motion_synth_node import ros_convert
@@ -65,15 +68,22 @@ def one_mode(planning: str, args, log_path: Path) -> dict:
     frames, trajectories = [], []
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
-    def on_frame(message):
+    # raw subscriptions: the receive time is taken when the message is delivered, before this client's
+    # Python deserialization (~1 ms for a trajectory on a cold CPU); the decoded time is recorded too
+    def on_frame(data):
+        received = time.monotonic()
+        message = deserialize_message(data, PoseArray)
         with lock:
-            frames.append((time.monotonic(), message.poses[0].position.y))
+            frames.append((received, message.poses[0].position.y))
 
-    def on_trajectory(message):
+    def on_trajectory(data):
+        received = time.monotonic()
+        message = deserialize_message(data, JointTrajectory)
         with lock:
-            trajectories.append((time.monotonic(), message.points[0].positions[1]))
-    client.node.create_subscription(PoseArray, 'synthesized/pose_array', on_frame, reliable)
-    client.node.create_subscription(JointTrajectory, 'synthesized/trajectory', on_trajectory, reliable)
+            trajectories.append((received, message.points[0].positions[1], time.monotonic()))
+    client.node.create_subscription(PoseArray, 'synthesized/pose_array', on_frame, reliable, raw=True)
+    client.node.create_subscription(JointTrajectory, 'synthesized/trajectory', on_trajectory, reliable,
+                                    raw=True)
     seed = client.node.create_publisher(PoseArray, 'seed/pose_array', 10)
     command = [*executable('motion_synth_node'), '--ros-args', '-p', f'planning:={planning}',
                *[item for value in args.node_param for item in ('-p', value)]]
@@ -97,9 +107,10 @@ def one_mode(planning: str, args, log_path: Path) -> dict:
         stop_process_group(node)
         client.close()
     frame_t, frame_y = np.array(frames).T
-    trajectory_t, trajectory_y = np.array(trajectories).T
+    trajectory_t, trajectory_y, trajectory_decoded_t = np.array(trajectories).T
     seed_y = seeds[:, 0, 1]
-    results = {'frame_latency_ms': [], 'trajectory_latency_ms': [], 'follow_ms': []}
+    results = {'frame_latency_ms': [], 'trajectory_latency_ms': [], 'trajectory_latency_decoded_ms': [],
+               'follow_ms': []}
     for step in range(args.steps):
         first = int(round((args.warmup_s + step * args.step_period_s) * walk.fps))
         t0 = sent[first]
@@ -116,6 +127,8 @@ def one_mode(planning: str, args, log_path: Path) -> dict:
         moved_t = np.flatnonzero(after_t & (direction * (trajectory_y - base) > 0.1))
         results['trajectory_latency_ms'].append(
             (trajectory_t[moved_t[0]] - t0) * 1e3 if len(moved_t) else np.inf)
+        results['trajectory_latency_decoded_ms'].append(
+            (trajectory_decoded_t[moved_t[0]] - t0) * 1e3 if len(moved_t) else np.inf)
         # the seed's y at each frame's receive time (the latest seed sent before it)
         latest = np.clip(np.searchsorted(sent, frame_t, side='right') - 1, 0, total - 1)
         close = after & (np.abs(frame_y - seed_y[latest]) <= 0.1)
@@ -134,7 +147,8 @@ def one_mode(planning: str, args, log_path: Path) -> dict:
         return {'n': int(len(values)), 'missed': int((~np.isfinite(values)).sum()),
                 'p50': round(float(np.percentile(finite, 50)), 1),
                 'p99': round(float(np.percentile(finite, 99)), 1),
-                'max': round(float(finite.max()), 1)}
+                'max': round(float(finite.max()), 1),
+                'per_step': [round(float(value), 2) if np.isfinite(value) else None for value in values]}
     summary = {name: spread(values) for name, values in results.items()}
     follow = np.asarray(results['follow_ms'])
     summary['steps_followed_within_0.5_s'] = f'{int((follow <= 500).sum())}/{len(follow)}'

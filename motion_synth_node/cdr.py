@@ -182,59 +182,52 @@ class JointStateEncoder(_Encoder):
         return bytes(self._payload)
 
 
-class _Writer:
-    """Little-endian XCDR1 writer (alignment from the end of the encapsulation header)."""
+class JointTrajectoryEncoder:
+    """Serialized JointTrajectory of fixed ``names`` (3J): ``encode(sec, nanosec, (H, J, 3))`` -> bytes.
 
-    def __init__(self):
-        self.parts = [b'\x00\x01\x00\x00']
-        self.size = 0                                  # bytes after the encapsulation header
-
-    def _align(self, size: int):
-        pad = -self.size % size
-        if pad:
-            self.parts.append(b'\x00' * pad)
-            self.size += pad
-
-    def raw(self, data: bytes, align: int):
-        self._align(align)
-        self.parts.append(data)
-        self.size += len(data)
-
-    def uint32(self, value: int):
-        self.raw(struct.pack('<I', value), 4)
-
-    def string(self, text: str):
-        encoded = text.encode() + b'\x00'
-        self.uint32(len(encoded))
-        self.raw(encoded, 1)
-
-    def float64s(self, values: np.ndarray):
-        self.uint32(len(values))
-        if len(values):
-            self.raw(np.ascontiguousarray(values, '<f8').tobytes(), 8)
-
-    def bytes(self) -> bytes:
-        return b''.join(self.parts)
-
-
-def encode_joint_trajectory(sec: int, nanosec: int, frame_id: str, names: list[str], frames: np.ndarray,
-                            fps: float) -> bytes:
-    """Return serialized the JointTrajectory ros_convert.horizon_to_trajectory builds of (H, J, 3) frames.
-
-    Point k: positions of frame k, finite-difference velocities, ``time_from_start`` k / fps.
+    What ros_convert.horizon_to_trajectory builds: point k has the positions
+    of frame k, finite-difference velocities and ``time_from_start`` k / fps.
+    One preallocated message per horizon length H (names, durations and
+    padding written once); encode writes only the stamp and the numbers.
     """
-    positions, velocities = skeleton_messages.horizon_positions_velocities(frames, fps)
-    writer = _Writer()
-    writer.raw(struct.pack('<iI', sec, nanosec), 4)
-    writer.string(frame_id)
-    writer.uint32(len(names))
-    for name in names:
-        writer.string(name)
-    writer.uint32(len(positions))
-    for index, (position, velocity) in enumerate(zip(positions, velocities, strict=True)):
-        writer.float64s(position)
-        writer.float64s(velocity)
-        writer.uint32(0)                               # accelerations
-        writer.uint32(0)                               # effort
-        writer.raw(struct.pack('<iI', *divmod(int(round(index / fps * 1e9)), 1_000_000_000)), 4)
-    return writer.bytes()
+
+    def __init__(self, names: list[str], frame_id: str, fps: float):
+        self.names, self.frame_id, self.fps = list(names), frame_id, float(fps)
+        self._templates: dict[int, tuple[bytearray, np.ndarray]] = {}
+
+    def _template(self, points: int) -> tuple[bytearray, np.ndarray]:
+        """Return the H-point message and the (2, H, 3J) float64 indices of its positions, velocities."""
+        if points not in self._templates:
+            values = len(self.names)
+            payload = _header_bytes(self.frame_id)
+            _pad(payload, 4)
+            payload += struct.pack('<I', values)
+            for name in self.names:
+                _pad(payload, 4)
+                encoded = name.encode() + b'\x00'
+                payload += struct.pack('<I', len(encoded)) + encoded
+            _pad(payload, 4)
+            payload += struct.pack('<I', points)
+            starts = np.zeros((2, points), dtype=np.int64)   # float64 index of each point's numbers
+            for index in range(points):
+                for column in range(2):                      # positions, velocities
+                    _pad(payload, 4)
+                    payload += struct.pack('<I', values)
+                    _pad(payload, 8)
+                    starts[column, index] = (len(payload) - HEADER_BYTES) // 8
+                    payload += b'\x00' * (8 * values)
+                _pad(payload, 4)
+                payload += struct.pack('<II', 0, 0)          # no accelerations, no effort
+                payload += struct.pack('<iI', *divmod(int(round(index / self.fps * 1e9)), 1_000_000_000))
+            self._templates[points] = (payload, starts[..., None] + np.arange(values))
+        return self._templates[points]
+
+    def encode(self, sec: int, nanosec: int, frames: np.ndarray) -> bytes:
+        """Return the message stamped (sec, nanosec) for the (H, J, 3) ``frames``."""
+        positions, velocities = skeleton_messages.horizon_positions_velocities(frames, self.fps)
+        payload, indices = self._template(len(positions))
+        struct.pack_into('<iI', payload, HEADER_BYTES, sec, nanosec)
+        words = np.frombuffer(payload, '<f8', (len(payload) - HEADER_BYTES) // 8, HEADER_BYTES)
+        words[indices[0]] = positions
+        words[indices[1]] = velocities
+        return bytes(payload)

@@ -119,6 +119,9 @@ PARAMETERS = {
                                   'warning)', constraints='cpu, cuda, cuda:N or mps; read on configure')),
     'num_threads': (1, _descriptor('torch CPU threads for inference (0 = torch default)', low=0, high=256,
                                    constraints='read on configure')),
+    'traced_inference': (True, _descriptor(
+        'run the network as a frozen TorchScript trace: the same numbers in about half the CPU time per '
+        'horizon; false = eager PyTorch', constraints='read on configure')),
     'random_seed': (-1, _descriptor("seed of the model's noise (GAN), for reproducible output; -1 = random",
                                     low=-1, high=2**31 - 1, constraints='read on configure')),
     'fps': (30.0, _descriptor('output frame rate (Hz); frames are interpolated if it differs from the '
@@ -240,6 +243,7 @@ class NodeSettings:
     checkpoint: str
     device: str
     num_threads: int
+    traced_inference: bool
     random_seed: int
     fps: float
     planning: str
@@ -327,6 +331,7 @@ class _StreamOutputs:
     markers: object
     pose_encoder: cdr.PoseArrayEncoder
     joints_encoder: cdr.JointStateEncoder
+    trajectory_encoder: cdr.JointTrajectoryEncoder
     marker_namespace: str
     texts: deque                   # (first output frame index, marker text) of plans not yet playing
     text: str = ''
@@ -392,6 +397,8 @@ class MotionSynthNode(LifecycleNode):
             settings = self._read_settings()
             settings.device = self._usable_device(settings.device)
             predictor = load_synthesis_predictor(settings.checkpoint, settings.device, settings.num_threads)
+            if settings.traced_inference and hasattr(predictor, 'trace'):
+                self._trace(predictor)
             horizon_frames = int(round(settings.horizon_s * predictor.fps))
             if not 1 <= horizon_frames <= predictor.future_frames:
                 raise MotionSynthError(f'horizon_s {settings.horizon_s} is beyond the model horizon of '
@@ -503,6 +510,15 @@ class MotionSynthNode(LifecycleNode):
         with self._generate_lock:
             self.synthesizer = self.predictor = self.playback = self.settings = None
 
+    def _trace(self, predictor):
+        """Trace the predictor (same numbers, less CPU); eager PyTorch with a warning if that fails."""
+        try:
+            predictor.trace()
+        except Exception as error:  # noqa: BLE001 - an untraceable model still serves, only slower
+            predictor.traced = None
+            self.get_logger().warning(f'traced_inference: tracing the model failed ({error!r}); running it '
+                                      'in eager PyTorch')
+
     def lifecycle_state(self) -> str:
         """Return the current lifecycle state label (unconfigured, inactive, active, finalized)."""
         return self._state_machine.current_state[1]
@@ -595,6 +611,8 @@ class MotionSynthNode(LifecycleNode):
                 markers=publisher(MarkerArray, topic('markers_topic')),
                 pose_encoder=cdr.PoseArrayEncoder(num_joints, settings.frame_id),
                 joints_encoder=cdr.JointStateEncoder(self.joint_names, settings.frame_id),
+                trajectory_encoder=cdr.JointTrajectoryEncoder(self.joint_names, settings.frame_id,
+                                                              self.synthesizer.fps),
                 marker_namespace=f'{settings.marker_namespace}/{name}' if name else settings.marker_namespace,
                 texts=deque())
             self._outputs.append(outputs)
@@ -813,11 +831,12 @@ class MotionSynthNode(LifecycleNode):
         self.inference_ms.append(horizon.inference_s * 1e3)
         for row, (stream, start) in enumerate(zip(streams, starts, strict=True)):
             outputs = self._outputs[stream]
-            outputs.texts.append((start, self._control_text(horizon, row)))
             if outputs.trajectory.get_subscription_count():
                 sec, nanosec = divmod(self._stamp_ns(start), 1_000_000_000)
-                outputs.trajectory.publish(cdr.encode_joint_trajectory(
-                    sec, nanosec, settings.frame_id, self.joint_names, horizon.frames[row], synthesizer.fps))
+                encoder = outputs.trajectory_encoder
+                outputs.trajectory.publish(encoder.encode(sec, nanosec, horizon.frames[row]))
+        for row, (stream, start) in enumerate(zip(streams, starts, strict=True)):     # after: not urgent
+            self._outputs[stream].texts.append((start, self._control_text(horizon, row)))
         if not horizon.streams and horizon.sources != self._last_source:
             for stream, source in enumerate(horizon.sources):
                 if self._last_source is None or self._last_source[stream] != source:
@@ -886,11 +905,11 @@ class MotionSynthNode(LifecycleNode):
         except InputRejected as error:
             self._drop(stream, error.reason, f'{topic}: {error}')
             return
+        if settings.planning == 'receding':
+            self._wake.set()                          # before the log line: it costs the re-plan ~1 ms
         if synthesizer.seed_restarts(stream) != restarts:
             self._warn('seed_restart', f'{topic}: a gap or a jump in the input: the seed starts afresh',
                        level='info')
-        if settings.planning == 'receding':
-            self._wake.set()
 
     def _on_control_label(self, stream: int, topic: str, message: String):
         synthesizer, settings = self.synthesizer, self.settings

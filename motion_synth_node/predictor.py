@@ -94,6 +94,7 @@ class NetworkPredictor(MotionPredictor):
     predict(): canonicalise the seed on its last frame, normalise, run the
     network, denormalise, optionally re-project every bone (root outwards) onto
     the seed's mean bone lengths, and map back to the seed's world frame.
+    After :meth:`trace` that whole path runs as one frozen TorchScript graph.
     Built by ``motion_synth_node.checkpoint.load_predictor``.
     """
 
@@ -110,19 +111,69 @@ class NetworkPredictor(MotionPredictor):
         self.normalizer = normalizer
         self.reproject_bones = bool(reproject_bones)
         self.metadata = {}
+        self.traced = None               # the frozen TorchScript graph of the predict path, after trace()
 
-    def predict_tensor(self, seed, control, generator=None):
+    def sample_noise(self, batch: int, generator=None):
+        """Return the (B, Z) noise the network would draw itself, or None for a network without noise."""
+        if not getattr(self.network.config, 'noise_dim', 0):
+            return None
+        return self.network.sample_noise(batch, self.device, generator)
+
+    def predict_tensor(self, seed, control, generator=None, noise=None):
         """Torch path of :meth:`predict`: seed (B, T_s, J, 3), control (B, L) tensors -> (B, T_f, J, 3)."""
         from motion_synth_node.data.canonical import canonicalize, to_world
         from motion_synth_node.models.bones import bone_lengths, reproject_bone_lengths
 
         local, origin, yaw = canonicalize(seed, self.seed_frames - 1, self.skeleton)
         future = self.normalizer.denormalize(
-            self.network(self.normalizer.normalize(local), control, generator=generator))
+            self.network(self.normalizer.normalize(local), control, noise=noise, generator=generator))
         if self.reproject_bones:
             lengths = bone_lengths(local, self.skeleton).mean(dim=1, keepdim=True)       # (B, 1, S)
             future = reproject_bone_lengths(future, lengths, self.skeleton)
         return to_world(future, origin, yaw)
+
+    def trace(self):
+        """Run :meth:`predict` through a frozen TorchScript trace of :meth:`predict_tensor` from now on.
+
+        The same numbers for every batch size (the noise is drawn outside the
+        graph, from the same generator), in about half the CPU time of batch 1
+        (docs/node.md, Measured). The network's weights stop requiring
+        gradients: a traced predictor is for inference only. torch.jit is
+        deprecated upstream for torch.compile, which needs a C++ compiler on
+        the robot; the pinned torch still has it, and a failure here is the
+        caller's to catch (the node then runs eager).
+        """
+        import warnings
+
+        import torch
+
+        predictor = self
+
+        class PredictPath(torch.nn.Module):
+            def __init__(self):
+                super().__init__()
+                self.network = predictor.network
+
+            def forward(self, seed, control, noise=None):
+                return predictor.predict_tensor(seed, control, noise=noise)
+
+        self.network.requires_grad_(False)
+        example = np.repeat(self.seed_windows[self.label_names[0]][None], 2, axis=0) if self.seed_windows \
+            else np.zeros((2, self.seed_frames, self.skeleton.num_joints, 3), np.float32)
+        seed = torch.from_numpy(np.ascontiguousarray(example, dtype=np.float32)).to(self.device)
+        control = np.repeat(self.label_vector(self.label_names[0])[None], 2, axis=0)
+        control = torch.from_numpy(control).to(self.device)
+        noise = self.sample_noise(2)
+        inputs = (seed, control) if noise is None else (seed, control, noise)
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter('ignore', torch.jit.TracerWarning)     # shapes are fixed but the batch
+            warnings.simplefilter('ignore', DeprecationWarning)
+            traced = torch.jit.trace(PredictPath().eval(), inputs, check_trace=False)
+            traced = torch.jit.optimize_for_inference(torch.jit.freeze(traced))
+            for _ in range(3):                                           # the profiling runs
+                traced(*inputs)
+        self.traced = traced
+        return self
 
     def predict(self, seed, control, generator=None):
         """Return the future (B, T_f, J, 3) metres in the seed's frame; see :class:`MotionPredictor`."""
@@ -130,8 +181,12 @@ class NetworkPredictor(MotionPredictor):
 
         seed, control = self.check_inputs(seed, control)
         with torch.inference_mode():
-            future = self.predict_tensor(torch.from_numpy(seed).to(self.device),
-                                         torch.from_numpy(control).to(self.device), generator)
+            seed, control = torch.from_numpy(seed).to(self.device), torch.from_numpy(control).to(self.device)
+            if self.traced is None:
+                future = self.predict_tensor(seed, control, generator)
+            else:
+                noise = self.sample_noise(seed.shape[0], generator)
+                future = self.traced(seed, control) if noise is None else self.traced(seed, control, noise)
         return future.cpu().numpy().astype(np.float32)
 
 

@@ -88,7 +88,9 @@ def test_encoders_write_what_rclpy_reads():
 def test_the_trajectory_encoder_writes_what_horizon_to_trajectory_builds():
     from trajectory_msgs.msg import JointTrajectory
 
-    frames = np.random.default_rng(4).normal(size=(7, J, 3))
-    expected = ros_convert.horizon_to_trajectory(frames, NAMES, 30.0, STAMP, 'world')
-    data = cdr.encode_joint_trajectory(12, 250_000_000, 'world', NAMES, frames, 30.0)
-    assert deserialize_message(data, JointTrajectory) == expected
+    encoder = cdr.JointTrajectoryEncoder(NAMES, 'world', 30.0)
+    for points, seed in ((7, 4), (1, 5), (30, 6), (7, 7)):     # horizon lengths change; a template is reused
+        frames = np.random.default_rng(seed).normal(size=(points, J, 3))
+        expected = ros_convert.horizon_to_trajectory(frames, NAMES, 30.0, STAMP, 'world')
+        data = encoder.encode(12, 250_000_000, frames)
+        assert deserialize_message(data, JointTrajectory) == expected

@@ -98,6 +98,27 @@ def test_round_trip_reproduces_outputs_exactly(tmp_path, skeleton, kind):
     assert isinstance(loaded, {'gan': GANPredictor, 'lstm': LSTMPredictor, 'simlpe': SiMLPePredictor}[kind])
 
 
+@pytest.mark.parametrize('kind', ['gan', 'lstm', 'simlpe', 'shipped'])
+def test_traced_predictor_gives_the_eager_numbers_for_every_batch_size(tmp_path, skeleton, kind):
+    if kind == 'shipped':                    # residual, turn prior, attention, bone re-projection
+        predictor = load_predictor(None, num_threads=1)
+        seeds = np.stack([predictor.seed_windows[label] for label in predictor.label_names[:5]])
+    else:
+        _save(tmp_path / 'model.safetensors', skeleton, kind)
+        predictor = load_predictor(tmp_path / 'model.safetensors', num_threads=1)
+        seeds = _seeds(skeleton, 5, seed=7)
+    controls = np.eye(predictor.num_labels, dtype=np.float32)[np.arange(5) % predictor.num_labels]
+    eager = {batch: predictor.predict(seeds[:batch], controls[:batch], torch.Generator().manual_seed(batch))
+             for batch in (1, 2, 5)}
+    assert predictor.trace() is predictor and predictor.traced is not None
+    for batch, expected in eager.items():
+        traced = predictor.predict(seeds[:batch], controls[:batch], torch.Generator().manual_seed(batch))
+        np.testing.assert_allclose(traced, expected, atol=1e-5)
+    if kind in ('gan', 'shipped'):           # the noise still comes from the generator
+        a, b = (predictor.predict(seeds[:2], controls[:2], torch.Generator().manual_seed(s)) for s in (1, 2))
+        assert not np.allclose(a, b)
+
+
 def test_predictor_works_in_the_seed_frame_and_keeps_bone_lengths(tmp_path, skeleton):
     path = tmp_path / 'model.safetensors'
     _save(path, skeleton, reproject_bones=True)

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+import torch
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from rclpy.parameter import Parameter
@@ -100,6 +101,29 @@ def test_a_missing_or_corrupt_checkpoint_leaves_the_node_unconfigured_with_the_r
     log = capfd.readouterr().err
     reason = 'no such checkpoint file' if content is None else 'not a readable safetensors file'
     assert 'configure failed' in log and str(path) in log and reason in log, log
+
+
+def test_the_model_is_traced_unless_told_not_to_and_a_failed_trace_runs_eager(nodes, monkeypatch, capfd):
+    traced = nodes(autostart=False)                   # the shipped GAN
+    traced.node.trigger_configure()
+    assert traced.node.predictor.traced is not None
+    eager = nodes(autostart=False, traced_inference=False)
+    eager.node.trigger_configure()
+    assert eager.node.predictor.traced is None
+    seed = traced.node.predictor.seed_windows['walk'][None]
+    control = traced.node.predictor.label_vector('walk')[None]
+    np.testing.assert_allclose(traced.node.predictor.predict(seed, control, torch.Generator().manual_seed(0)),
+                               eager.node.predictor.predict(seed, control, torch.Generator().manual_seed(0)),
+                               atol=1e-5)
+
+    def refuse(self):
+        raise RuntimeError('untraceable')
+    monkeypatch.setattr('motion_synth_node.predictor.NetworkPredictor.trace', refuse)
+    fallback = nodes()
+    assert fallback.wait_state('active') == 'active' and fallback.node.predictor.traced is None
+    log = capfd.readouterr().err
+    assert "traced_inference: tracing the model failed (RuntimeError('untraceable')); running it in eager " \
+           'PyTorch' in log, log
 
 
 def test_cuda_without_a_gpu_falls_back_to_the_cpu_with_a_warning(nodes, capfd):
