@@ -49,10 +49,13 @@ def test_reference_holds_the_real_statistics_and_real_against_real_rows(setting)
         assert rows[label]['source'].startswith('another take')
         assert 15 < rows[label]['pose_mm'] < 45
         assert 0.85 < rows[label]['speed_ratio'] < 1.05
+        assert 0.8 < rows[label]['energy_ratio'] < 1.2               # travel included
         assert rows[label]['pelvis_ratio'] == pytest.approx(1.0, abs=0.02)
         assert rows[label]['foot_depth_max_mm'] == 0.0
     assert rows['kick']['source'].startswith('mirrored')
     assert rows['kick']['speed_ratio'] == pytest.approx(1.0)
+    assert rows['kick']['energy_ratio'] == pytest.approx(1.0)              # a mirror moves as much
+    assert reference.energy['run'] > reference.energy['walk'] > reference.speed['walk']
 
 
 def test_real_motion_through_the_synthesizer_meets_the_targets(setting, replay):
@@ -69,6 +72,7 @@ def test_real_motion_through_the_synthesizer_meets_the_targets(setting, replay):
     for label in ('walk', 'run', 'turn_left', 'dance_a'):       # cyclic, even pace: real pace continues
         for row in (own[label], switched.get(label, own[label])):
             assert row['speed_ratio'] == pytest.approx(1.0, abs=0.2), row
+            assert row['energy_ratio'] == pytest.approx(1.0, abs=0.2), row
             assert row['pelvis_ratio'] == pytest.approx(1.0, abs=0.05), row
             # two seams in the last 2 s: real steps at two phases of the cycle against the mean step
             assert row['seam_ratio'] == pytest.approx(1.0, abs=0.3), row
@@ -103,6 +107,7 @@ def test_a_frozen_pose_scores_zero_distance_but_fails_on_speed_and_seams(setting
         assert row['pose_mm'] < (1.0 if data.reference_split[row['label']] == 'train' else 45.0), row
     for row in rows:
         assert row['speed_ratio'] == 0.0 and row['seam_ratio'] == 0.0 and not row['pass'], row
+        assert row['energy_ratio'] == 0.0, row
     walk_to_run = next(r for r in rows if r['condition'] == realism.SWITCH and r['label'] == 'run')
     assert walk_to_run['pose_mm'] > 50.0                                # a walking pose is not a running one
 

@@ -42,13 +42,14 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from motion_synth_node.errors import ConfigError
+from motion_synth_node.evaluation.metrics import motion_energy
 from motion_synth_node.pose_match import PoseBank, align_to, canonical_poses
 from motion_synth_node.predictor import MotionPredictor
 
 OWN = 'own_seed'
 SWITCH = 'switch'
 REAL = 'real'
-QUANTITIES = ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'foot_depth_mean_mm',
+QUANTITIES = ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'energy_ratio', 'foot_depth_mean_mm',
               'foot_depth_max_mm', 'recognizer_ratio')
 #: the targets of issue 9 (``realism.targets`` overrides): quantity -> (low, high), None = unbounded
 DEFAULT_TARGETS = {'pose_mm': [None, 60.0], 'speed_ratio': [0.8, 1.2], 'pelvis_ratio': [0.9, 1.1],
@@ -167,6 +168,7 @@ class RealismReference:
     Attributes:
         bank: PoseBank of the distinct real training frames per label (mirror-augmented ones included).
         speed, pelvis_height, step: label -> limb speed (m/s), median root height (m), mean frame step (m).
+        energy: label -> motion energy (m/s, the evaluation's energy ratio's: travel included).
         floor_z: lowest foot-joint height of the real training frames (m); feet: the foot joints.
         recognizer_real: label -> the recogniser's accuracy on the label's real held-out windows.
         rows: real-against-real rows (one per label).
@@ -177,6 +179,7 @@ class RealismReference:
     speed: dict
     pelvis_height: dict
     step: dict
+    energy: dict
     floor_z: float
     feet: tuple
     recognizer_real: dict
@@ -202,7 +205,7 @@ def label_reference(windows: np.ndarray, labels: np.ndarray, mirrored: np.ndarra
     ``mirrored`` (N,) marks mirror-augmented windows: in the pose bank (as in
     training), left out of speed, height and step. No real rows, no recogniser.
     """
-    frames, speed, pelvis, step = {}, {}, {}, {}
+    frames, speed, pelvis, step, energy = {}, {}, {}, {}, {}
     for index, label in enumerate(label_names):
         rows = labels == index
         if not rows.any():
@@ -213,9 +216,10 @@ def label_reference(windows: np.ndarray, labels: np.ndarray, mirrored: np.ndarra
         speed[label] = limb_speed(plain, fps)
         pelvis[label] = float(np.median(plain[..., 0, 2]))
         step[label] = frame_step(plain)
+        energy[label] = motion_energy(plain, fps)
     bank = PoseBank.from_sequences(skeleton, fps, frames, mirrored=False)
     feet = foot_joints(skeleton, windows)
-    return RealismReference(bank=bank, speed=speed, pelvis_height=pelvis, step=step,
+    return RealismReference(bank=bank, speed=speed, pelvis_height=pelvis, step=step, energy=energy,
                             floor_z=float(windows[..., list(feet), 2].min()), feet=feet, recognizer_real={},
                             rows=[])
 
@@ -272,7 +276,9 @@ def _real_rows(data, reference: RealismReference, mirrored: np.ndarray) -> list:
                      'pose_mm': float(np.median(distance)),
                      'speed_ratio': limb_speed(query, data.fps) / reference.speed[label],
                      'pelvis_ratio': float(np.median(query[..., 0, 2])) / reference.pelvis_height[label],
-                     'seam_ratio': None, 'foot_depth_mean_mm': float(depth.mean()),
+                     'seam_ratio': None,
+                     'energy_ratio': motion_energy(query, data.fps) / reference.energy[label],
+                     'foot_depth_mean_mm': float(depth.mean()),
                      'foot_depth_max_mm': float(depth.max()), 'recognizer_ratio': None})
     return rows
 
@@ -398,7 +404,8 @@ def measure(frames: np.ndarray, horizon: int, label: str, start: int, stop: int,
     return {'pose_mm': float(np.median(distances[start:stop])),
             'speed_ratio': limb_speed(part, fps) / reference.speed[label],
             'pelvis_ratio': float(np.median(part[:, 0, 2])) / reference.pelvis_height[label],
-            'seam_ratio': float(seam), 'foot_depth_mean_mm': float(depth.mean()),
+            'seam_ratio': float(seam), 'energy_ratio': motion_energy(part, fps) / reference.energy[label],
+            'foot_depth_mean_mm': float(depth.mean()),
             'foot_depth_max_mm': float(depth.max()), 'recognizer_accuracy': accuracy,
             'recognizer_ratio': recognizer_ratio}
 
@@ -467,7 +474,8 @@ def summary_metrics(results: dict, config: RealismConfig) -> dict:
                 if not chosen:
                     continue
                 tag = f'{condition}@{float(seconds):g}s'
-                for key in ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'recognizer_ratio'):
+                for key in ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'energy_ratio',
+                            'recognizer_ratio'):
                     values = np.array([r[key] for r in chosen], dtype=np.float64)
                     values = values[np.isfinite(values)]
                     metrics[f'{prefix}_{key}_{tag}'] = float(np.median(values)) if values.size else math.nan
