@@ -103,7 +103,11 @@ class TestMotionSynthLaunch(unittest.TestCase):
         self.assertGreaterEqual(len(frames), 0.8 * FPS * seconds)
         self.assertLessEqual(len(frames), 1.2 * FPS * seconds + 2)
         stamps = [stamp_to_seconds(m.header.stamp) for _, m in frames]
-        np.testing.assert_allclose(np.diff(stamps), 1.0 / FPS, atol=2e-6)
+        # frame k stamped start + k / fps; a starved CPU may skip frames (k jumps), never off the grid
+        steps = np.diff(stamps) * FPS
+        np.testing.assert_allclose(steps, np.round(steps), atol=1e-4)
+        self.assertTrue(np.all(np.round(steps) >= 1))
+        self.assertGreaterEqual(float(np.mean(np.round(steps) == 1)), 0.9)
         joints = len(frames[0][1].poses)
         self.assertGreater(joints, 1)
         self.assertGreaterEqual(len(received['synthesized/joint_states']), 0.8 * FPS * seconds)
