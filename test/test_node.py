@@ -395,7 +395,8 @@ def test_a_stalled_node_skips_the_frames_it_missed_and_stays_on_time(node, clien
     resumed = time.monotonic()
     after = client.wait_for('synthesized/pose_array', count=15, since=resumed + 0.3)
     # without skipping, every later frame would arrive 0.6 s behind its stamp; half of that separates
-    # skipping from not (one CI run saw 0.21 s; 9 runs here stayed under 1 ms: cause not found)
+    # skipping from not (one CI run saw 0.21 s, 9 runs here under 1 ms; a step of the VM's wall clock
+    # would do it: stamps are wall time, receive times monotonic)
     assert abs(stamp_lag(after) - stamp_lag(before)) < 0.3, (stamp_lag(before), stamp_lag(after))
     across = client.messages('synthesized/pose_array', before[-1][0])
     steps = np.round(np.diff([stamp_seconds(m) for _, m in across]) * FPS)
