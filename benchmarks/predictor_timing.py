@@ -1,9 +1,14 @@
 """Milliseconds per 1 s horizon of trained predictors: batch 1, one torch thread, interleaved in one process.
 
-    .venv/bin/python benchmarks/predictor_timing.py NAME=CHECKPOINT ... [--rounds 300] [--out FILE.json]
+    .venv/bin/python benchmarks/predictor_timing.py NAME=CHECKPOINT[:traced] ... [--rounds 300]
+        [--gap-ms 0] [--out FILE.json]
 
-CHECKPOINT "default" is the shipped model. Each round calls every predictor once (``predict`` on a
-real stored seed window, with the label's one-hot control, as the synthesizer does) in a shuffled
+CHECKPOINT "default" is the shipped model; ``:traced`` runs it through
+``NetworkPredictor.trace()`` (the node's ``traced_inference``). ``--gap-ms``
+sleeps that long before each call, as the node's generation thread idles between
+seeds (33 ms at 30 Hz): a call after an idle gap finds the CPU cold. Each round
+calls every predictor once (``predict`` on a real stored seed window, with the
+label's one-hot control, as the synthesizer does) in a shuffled
 order, so a load spike on the shared machine hits all of them alike; reported are the median and
 the 10th / 90th percentiles over the rounds, the ratio of medians to the first model, and the load
 average before and after.
@@ -27,13 +32,17 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument('models', nargs='+', metavar='NAME=CHECKPOINT')
     parser.add_argument('--rounds', type=int, default=300)
+    parser.add_argument('--gap-ms', type=float, default=0.0, help='idle time before each call')
     parser.add_argument('--out', default=str(REPO / 'benchmarks' / 'predictor_timing.json'))
     args = parser.parse_args()
     torch.set_num_threads(1)
     predictors = {}
     for item in args.models:
         name, _, path = item.partition('=')
+        path, _, mode = path.partition(':')
         predictors[name] = load_predictor(None if path == 'default' else path, num_threads=1)
+        if mode == 'traced':
+            predictors[name].trace()
     inputs = {}
     for name, predictor in predictors.items():
         label = 'walk' if 'walk' in predictor.seed_windows else next(iter(predictor.seed_windows))
@@ -48,6 +57,8 @@ def main():
         rng.shuffle(order)
         for name in order:
             generator = torch.Generator().manual_seed(0)
+            if args.gap_ms:
+                time.sleep(args.gap_ms / 1000)
             start = time.perf_counter()
             predictors[name].predict(*inputs[name], generator=generator)
             times[name].append(1000 * (time.perf_counter() - start))
@@ -64,8 +75,8 @@ def main():
     for row in rows.values():
         row[f'median_ratio_to_{first}'] = round(row['ms_median'] / rows[first]['ms_median'], 2)
     result = {'command': 'python benchmarks/predictor_timing.py ' + ' '.join(args.models)
-              + f' --rounds {args.rounds}',
-              'batch': 1, 'torch_threads': 1, 'rounds': args.rounds,
+              + f' --rounds {args.rounds} --gap-ms {args.gap_ms:g}',
+              'batch': 1, 'torch_threads': 1, 'rounds': args.rounds, 'gap_ms': args.gap_ms,
               'load_average_1_5_15_before': [round(v, 2) for v in load_before],
               'load_average_1_5_15_after': [round(v, 2) for v in load_after],
               'models': rows}

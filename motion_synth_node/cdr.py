@@ -133,6 +133,16 @@ def _pad(payload: bytearray, size: int):
     payload += b'\x00' * ((-(len(payload) - HEADER_BYTES)) % size)
 
 
+def _append_strings(payload: bytearray, names: list[str]):
+    """Append a CDR sequence<string> of ``names``."""
+    _pad(payload, 4)
+    payload += struct.pack('<I', len(names))
+    for name in names:
+        _pad(payload, 4)
+        encoded = name.encode() + b'\x00'
+        payload += struct.pack('<I', len(encoded)) + encoded
+
+
 class PoseArrayEncoder(_Encoder):
     """Serialized PoseArray of J joints (identity orientations): ``encode(sec, nanosec, (J, 3))`` -> bytes."""
 
@@ -161,12 +171,7 @@ class JointStateEncoder(_Encoder):
 
     def __init__(self, names: list[str], frame_id: str):
         payload = _header_bytes(frame_id)
-        _pad(payload, 4)
-        payload += struct.pack('<I', len(names))
-        for name in names:
-            _pad(payload, 4)
-            encoded = name.encode() + b'\x00'
-            payload += struct.pack('<I', len(encoded)) + encoded
+        _append_strings(payload, names)
         _pad(payload, 4)
         payload += struct.pack('<I', len(names))
         _pad(payload, 8)
@@ -200,12 +205,7 @@ class JointTrajectoryEncoder:
         if points not in self._templates:
             values = len(self.names)
             payload = _header_bytes(self.frame_id)
-            _pad(payload, 4)
-            payload += struct.pack('<I', values)
-            for name in self.names:
-                _pad(payload, 4)
-                encoded = name.encode() + b'\x00'
-                payload += struct.pack('<I', len(encoded)) + encoded
+            _append_strings(payload, self.names)
             _pad(payload, 4)
             payload += struct.pack('<I', points)
             starts = np.zeros((2, points), dtype=np.int64)   # float64 index of each point's numbers

@@ -158,9 +158,11 @@ class NetworkPredictor(MotionPredictor):
                 return predictor.predict_tensor(seed, control, noise=noise)
 
         self.network.requires_grad_(False)
-        example = np.repeat(self.seed_windows[self.label_names[0]][None], 2, axis=0) if self.seed_windows \
-            else np.zeros((2, self.seed_frames, self.skeleton.num_joints, 3), np.float32)
-        seed = torch.from_numpy(np.ascontiguousarray(example, dtype=np.float32)).to(self.device)
+        window = next(iter(self.seed_windows.values()), None)     # any real pose traces the same graph
+        if window is None:
+            window = np.zeros((self.seed_frames, self.skeleton.num_joints, 3), np.float32)
+        example = np.repeat(np.asarray(window, dtype=np.float32)[None], 2, axis=0)
+        seed = torch.from_numpy(example).to(self.device)
         control = np.repeat(self.label_vector(self.label_names[0])[None], 2, axis=0)
         control = torch.from_numpy(control).to(self.device)
         noise = self.sample_noise(2)
