@@ -56,7 +56,8 @@ def test_two_process_ddp_replicas_stay_identical(tmp_path):
                  'training.num_threads=1', 'training.sample_every=0', 'training.checkpoint_every=2',
                  'model.generator.hidden=16', 'model.critic.hidden=16', 'model.classifier.hidden=16']
     command = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node', '2',
-               str(script), str(tmp_path), str(REPO / 'config/train/attention_wgan_gp.yaml'), *overrides]
+               '--tee', '3', str(script), str(tmp_path), str(REPO / 'config/train/attention_wgan_gp.yaml'),
+               *overrides]
     code, stdout, stderr = run_torchrun(command)
     assert code == 0, stdout[-3000:] + stderr[-3000:]
     for name in ('network', 'critic', 'classifier'):

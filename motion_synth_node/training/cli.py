@@ -37,8 +37,10 @@ def run_train(args) -> int:
         dataset = load_dataset(config['data'], progress=context.is_main and not args.no_progress)
         trainer = Trainer(config, dataset, out, context, progress=not args.no_progress)
         summary = trainer.run(resume=args.resume)
-    finally:
-        teardown_distributed()
+    except BaseException:
+        teardown_distributed(synchronize=False)
+        raise
+    teardown_distributed()
     if context.is_main:
         print(json.dumps(summary, indent=2))
         print(f'model: {out / "model.safetensors"}')

@@ -51,9 +51,17 @@ def wrap(module: torch.nn.Module, context: DistributedContext) -> torch.nn.Modul
     return torch.nn.parallel.DistributedDataParallel(module, device_ids=device_ids)
 
 
-def teardown_distributed() -> None:
-    """Destroy the process group if one was created."""
+def teardown_distributed(synchronize: bool = True) -> None:
+    """Destroy the process group if one was created.
+
+    With ``synchronize`` every process first waits at a barrier, so no process tears its gloo
+    connections down while a peer is still working: a peer left alone has been seen to abort
+    ("terminate called without an active exception"). Pass False after an error, when the peers
+    may never reach the barrier.
+    """
     if torch.distributed.is_available() and torch.distributed.is_initialized():
+        if synchronize:
+            torch.distributed.barrier()
         torch.distributed.destroy_process_group()
 
 
