@@ -46,6 +46,11 @@ def _features(window: np.ndarray, skeleton: Skeleton, fps: float) -> np.ndarray:
     return np.concatenate([pose.reshape(*batch, -1), velocity.reshape(*batch, -1)], -1).astype(np.float32)
 
 
+def _loop_fade(clip_frames: int, future_frames: int) -> int:
+    """Frames over which a one-shot clip's second performance is cross-faded in from its last pose."""
+    return min(max(int(future_frames), 1), int(clip_frames) // 3)
+
+
 def _looped(positions: np.ndarray, skeleton: Skeleton, fade: int) -> np.ndarray:
     """Return positions (T, J, 3) again, on their last frame's heading frame, cross-faded in over ``fade``."""
     positions = positions.astype(np.float64)
@@ -155,7 +160,7 @@ class MotionDatabase:
                 cycle = clip.num_frames - 1
             else:
                 clip = pad_hold(clip, min_frames)
-                fade = min(tail, clip.num_frames // 3)
+                fade = _loop_fade(clip.num_frames, future_frames)
                 frames = np.concatenate([np.repeat(clip.positions[:1], lead, axis=0), clip.positions,
                                          _looped(clip.positions, clip.skeleton, fade),
                                          np.repeat(clip.positions[-1:], tail, axis=0)])
@@ -209,9 +214,13 @@ class MotionDatabase:
     def advance(self, index: int, frames: int) -> int:
         """Return the frame ``frames`` after ``index`` in real playback (cycles and looped one-shots wrap)."""
         row = self.segments[(self.segments[:, 1] <= index) & (index < self.segments[:, 4])][0]
-        first, cycle = int(row[2]), int(row[5])
+        first, stop, cycle = int(row[2]), int(row[3]), int(row[5])
+        # a one-shot clip (its candidates stop before its end) is stored twice, the second time
+        # cross-faded in from its last pose: play that fade whole before wrapping to the first copy,
+        # where the same phase lies unfaded (wrapping earlier jumps to the clip's start pose)
+        fade = _loop_fade(cycle, self.future_frames) if stop - first < cycle else 0
         later = index + int(frames)
-        while later >= first + cycle:
+        while later >= first + cycle + fade:
             later -= cycle
         return later
 

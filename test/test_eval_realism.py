@@ -44,6 +44,15 @@ def test_reference_holds_the_real_statistics_and_real_against_real_rows(setting)
     assert 2 * 38 <= len(walk) <= 100
     assert 0.8 < reference.pelvis_height['walk'] < 0.95 and reference.pelvis_height['crawl'] < 0.6
     assert reference.speed['run'] > reference.speed['walk'] > 0
+    # the real motion as trained (90-frame windows), not the evaluation's 120-frame ground truth: kick,
+    # shorter than a window, is held to 90 frames in training, not to 120
+    windows, labels, mirrored = data.as_trained
+    assert windows.shape[1] == 90 and data.train_windows.shape[1] == 120
+    kick = data.label_names.index('kick')
+    trained_kick = windows[(labels == kick) & ~mirrored]
+    longer_kick = data.train_windows[(data.train_labels == kick) & ~data.train_mirrored]
+    assert reference.speed['kick'] == pytest.approx(realism.limb_speed(trained_kick, data.fps))
+    assert reference.speed['kick'] > 1.2 * realism.limb_speed(longer_kick, data.fps)
     rows = {row['label']: row for row in reference.rows}
     for label in ('walk', 'turn_left', 'turn_right'):          # another take of the same action
         assert rows[label]['source'].startswith('another take')

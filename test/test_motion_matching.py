@@ -62,15 +62,31 @@ def test_a_window_is_placed_on_the_root_and_heading_of_the_current_pose(database
                                np.linalg.norm(np.diff(real, axis=0), axis=-1), atol=1e-5)
 
 
-def test_real_playback_wraps_inside_real_frames(database):
-    for label in ('walk', 'kick'):
+def test_real_playback_wraps_inside_real_frames_without_a_jump(database):
+    for label in ('walk', 'kick', 'getup_faceup'):
         row = database.segments[database.segments[:, 0] == database.label_names.index(label)][0]
-        first, cycle = int(row[2]), int(row[5])
+        first, stop, cycle = int(row[2]), int(row[3]), int(row[5])
+        one_shot = stop - first < cycle
+        fade = min(30, cycle // 3) if one_shot else 0        # a one-shot's second copy fades in this long
+        assert one_shot == (label != 'walk')
         index = int(database._candidates[label][0])
         for _ in range(20):
             index = database.advance(index, 30)
-            assert first <= index < first + cycle
+            assert first <= index < first + cycle + fade
             database.window(index, database.frames[index], future=30)        # a whole horizon follows
+        # frame by frame: the wrap lands on the same pose (canonical: ground position and heading
+        # aside), where a one-shot's cross-fade from its last pose back to its first is played whole
+        poses = canonical_poses(database.frames, database.skeleton)
+        real_step = np.linalg.norm(np.diff(poses[first:first + cycle], axis=0), axis=-1).max()
+        index, wraps = first, 0
+        for _ in range(3 * cycle):
+            later = database.advance(index, 1)
+            if later != index + 1:
+                wraps += 1
+                assert later == index + 1 - cycle
+                assert np.linalg.norm(poses[later] - poses[index], axis=-1).max() <= real_step + 1e-4, label
+            index = later
+        assert wraps >= 2
 
 
 def test_the_database_travels_in_the_checkpoint_and_the_shipped_model_has_one(shipped, tmp_path):

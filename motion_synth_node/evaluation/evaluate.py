@@ -105,6 +105,10 @@ class EvalData:
         train_windows, train_labels: the real training windows (for the recogniser).
         train_mirrored: (N_train,) bool, True for the mirror-augmented training windows.
         summary: where the data came from (JSON-able).
+        as_trained: (windows, labels, mirrored) of the training split at the data config's own
+            window length, the motion the model trained on (``pad_short`` holds a one-shot
+            clip to that length, not to the evaluation's K horizons); the realism
+            reference's real motion. None: the same as ``train_windows``.
 
     """
 
@@ -122,6 +126,7 @@ class EvalData:
     train_labels: np.ndarray
     summary: dict
     train_mirrored: np.ndarray | None = None
+    as_trained: tuple | None = None
 
     @property
     def future_frames(self) -> int:
@@ -153,7 +158,16 @@ def load_eval_data(config: EvalConfig, data_config=None, dataset_dir=None) -> Ev
         source = str(data_config) if not isinstance(data_config, dict) else 'data config (dict)'
     else:
         raise ConfigError('evaluation needs a data config (--data) or a prepared dataset (--dataset)')
-    return eval_data_from_dataset(dataset, config, source)
+    data = eval_data_from_dataset(dataset, config, source)
+    if data_config is not None and dataset_dir is None:
+        from motion_synth_node.data.config import load_data_config
+        own = load_data_config(data_config)
+        if int(own['rollout_windows']) != int(config.rollout_windows):
+            train = prepare_dataset(own).split('train')
+            data.as_trained = (np.asarray(train.windows, dtype=np.float32),
+                               np.asarray(train.labels, dtype=np.int64),
+                               np.asarray(train.mirrored, dtype=bool))
+    return data
 
 
 def _with_rollout_windows(data_config, rollout_windows: int) -> dict:

@@ -191,10 +191,12 @@ def build_reference(data, recognizer_real_per_label: dict) -> RealismReference:
     mirrored = getattr(data, 'train_mirrored', None)
     if mirrored is None:
         mirrored = np.zeros(len(data.train_labels), dtype=bool)
-    reference = label_reference(data.train_windows, data.train_labels, mirrored, data.label_names,
-                                data.skeleton, data.fps)
+    # the real motion as trained: the evaluation's longer windows hold short one-shot clips longer
+    windows, labels, trained_mirrored = getattr(data, 'as_trained', None) or (
+        data.train_windows, data.train_labels, mirrored)
+    reference = label_reference(windows, labels, trained_mirrored, data.label_names, data.skeleton, data.fps)
     reference.recognizer_real = dict(recognizer_real_per_label)
-    reference.rows = _real_rows(data, reference, mirrored)
+    reference.rows = _real_rows(data, reference, windows, labels, trained_mirrored)
     return reference
 
 
@@ -251,8 +253,12 @@ def frames_realism(frames: np.ndarray, label: str, reference: RealismReference, 
             'pelvis_ratio': float(np.median(frames[:, 0, 2])) / reference.pelvis_height[label]}
 
 
-def _real_rows(data, reference: RealismReference, mirrored: np.ndarray) -> list:
-    """Real against real: a held-out take against the training frames, else mirrored against unmirrored."""
+def _real_rows(data, reference: RealismReference, train_windows, train_labels, mirrored) -> list:
+    """Real against real: a held-out take against the training frames, else mirrored against unmirrored.
+
+    ``train_windows`` (N, T, J, 3), ``train_labels`` (N,), ``mirrored`` (N,): the training
+    windows the reference was built from.
+    """
     rows = []
     split = data.reference_split
     for index, label in enumerate(data.label_names):
@@ -262,7 +268,7 @@ def _real_rows(data, reference: RealismReference, mirrored: np.ndarray) -> list:
             query = data.reference_windows[data.reference_labels == index]
             bank, what = reference.bank, f'another take ({split[label]} split) against the training take'
         else:
-            train = data.train_windows[(data.train_labels == index) & ~mirrored]
+            train = train_windows[(train_labels == index) & ~mirrored]
             if not len(train):
                 continue
             from motion_synth_node.data.canonical import mirror
