@@ -8,6 +8,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from motion_synth_node.data.timeline import constant_velocity_next
 from motion_synth_node.models.bones import bone_lengths, bone_vectors
 from motion_synth_node.skeleton import Skeleton
 
@@ -119,7 +120,7 @@ def blend_loss(seed: torch.Tensor, future: torch.Tensor, form: str = 'pose') -> 
     if form == 'pose':
         expected = seed[:, -1]
     elif form == 'velocity':
-        expected = 2.0 * seed[:, -1] - seed[:, -2]
+        expected = constant_velocity_next(seed)
     else:
         raise ValueError(f'blend loss form must be one of {BLEND_LOSS_FORMS}, got {form!r}')
     return ((expected - future[:, 0]) ** 2).sum(dim=(1, 2)).mean()

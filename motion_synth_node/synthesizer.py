@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motion_synth_node.data.timeline import interpolate
+from motion_synth_node.data.timeline import constant_velocity_next, interpolate
 from motion_synth_node.evaluation.realism import limb_speed
 from motion_synth_node.predictor import MotionPredictor
 
@@ -655,7 +655,7 @@ class Synthesizer:
         """Ease (H, J, 3) ``frames`` in over ``count`` frames from the previous output's end (2, J, 3)."""
         if count <= 0:
             return
-        expected = 2.0 * previous[-1] - previous[-2]              # the previous motion, one frame on
+        expected = constant_velocity_next(previous)               # the previous motion, one frame on
         offset = expected - frames[0]                             # (J, 3)
         if np.linalg.norm(offset, axis=-1).max() > self.max_blend_m:
             return

@@ -46,3 +46,15 @@ def test_with_a_skeleton_bones_keep_their_length():
     # the same with a stream axis between time and joints
     batched = interpolate(np.stack([values, values], axis=1), [0.0, 1.0], [0.5], skeleton=CHAIN)
     np.testing.assert_allclose(batched[:, 1], kept)
+
+
+def test_the_constant_velocity_continuation_is_one_frame_on_for_numpy_and_torch():
+    import torch
+
+    from motion_synth_node.data.timeline import constant_velocity_next
+
+    frames = np.arange(2 * 3 * 4 * 3, dtype=np.float32).reshape(2, 3, 4, 3) ** 1.5     # (B, T, J, 3)
+    expected = frames[:, -1] + (frames[:, -1] - frames[:, -2])
+    np.testing.assert_allclose(constant_velocity_next(frames), expected, rtol=1e-6)
+    np.testing.assert_allclose(constant_velocity_next(torch.from_numpy(frames)).numpy(), expected, rtol=1e-6)
+    np.testing.assert_allclose(constant_velocity_next(frames[0]), expected[0], rtol=1e-6)   # (T, J, 3)

@@ -13,6 +13,16 @@ def nominal_fps(fps: float) -> float:
     return float(round(fps)) if round(fps) > 0 and abs(fps - round(fps)) < 1e-3 * fps else fps
 
 
+def constant_velocity_next(frames):
+    """Return the frame after the last of motion (..., T >= 2, J, 3) at constant velocity: (..., J, 3).
+
+    2 x_T - x_{T-1}, for numpy arrays and torch tensors alike: the continuation
+    the seam blends of the synthesizer, the velocity-form L_blend and the
+    transition windows ease from.
+    """
+    return 2.0 * frames[..., -1, :, :] - frames[..., -2, :, :]
+
+
 def interpolate(values: np.ndarray, times: np.ndarray, new_times: np.ndarray, skeleton=None) -> np.ndarray:
     """Sample ``values`` (T, ...) given at increasing ``times`` (T,) at ``new_times`` (T',) -> (T', ...).
 

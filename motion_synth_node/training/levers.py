@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import torch
 
+from motion_synth_node.data.timeline import constant_velocity_next
+
 #: frames over which a transition window eases the partner's future in from the seed's motion
 TRANSITION_BLEND_FRAMES = 10
 
@@ -46,7 +48,7 @@ def transition_windows(windows: torch.Tensor, labels: torch.Tensor, fraction: fl
         return windows, labels
     seed = windows[rows, :seed_frames]
     future = windows[partner[rows], seed_frames:].clone()
-    offset = (2.0 * seed[:, -1] - seed[:, -2]) - future[:, 0]                          # (R, J, 3)
+    offset = constant_velocity_next(seed) - future[:, 0]                               # (R, J, 3)
     ease = (1.0 - torch.arange(future.shape[1], dtype=future.dtype) / TRANSITION_BLEND_FRAMES).clamp_min(0)
     windows[rows, seed_frames:] = future + ease[None, :, None, None] * offset[:, None]
     labels[rows] = labels[partner[rows]]
