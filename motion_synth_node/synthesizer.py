@@ -579,15 +579,13 @@ class Synthesizer:
             received = self._stream(stream).seeds.latest_received
         return None if received is None else now - received
 
-    def replan(self, recent: np.ndarray | None = None, now: float | None = None, play_at: float | None = None,
-               streams=None) -> Horizon | None:
+    def replan(self, now: float | None = None, play_at: float | None = None, streams=None) -> Horizon | None:
         """Re-plan, in one batched predict call, every stream with fresh input that no re-plan has used yet.
 
         The seed window is the latest second of real input; where the input
         track is younger than a second (it just started or restarted), the
-        window is padded in front with ``recent`` (N, T_s, J, 3), the output
-        played last (default: the synthesizer's own history), moved so that it
-        ends on the track's first frame. With ``play_at`` (the clock time at
+        window is padded in front with the synthesizer's own recent output,
+        moved so that it ends on the track's first frame. With ``play_at`` (the clock time at
         which the first frame is shown), prediction frames for moments already
         past are skipped (up to half the model's horizon). Returns the
         prediction from the first frame to play on, ``frames`` (n, F, J, 3)
@@ -604,8 +602,7 @@ class Synthesizer:
             seeds, skips = [], []
             for index in targets:
                 state = self._streams[index]
-                pad = state.history if recent is None else np.asarray(recent[index], dtype=np.float32)
-                seeds.append(self._padded_input_window(state.seeds, pad))
+                seeds.append(self._padded_input_window(state.seeds, state.history))
                 late = 0 if play_at is None else int(round((play_at - state.seeds.latest_received) * fps)) - 1
                 skips.append(min(max(late, 0), predictor.future_frames // 2))
                 state.planned_input = state.seeds.latest_received
@@ -706,18 +703,16 @@ class Playback:
     (:meth:`replace`). :meth:`next_frame` samples every timeline every
     1/output_fps (linear interpolation between model frames). When a timeline
     runs dry its last frame is held and ``underruns`` counts it; playback
-    resumes where it stopped once new frames arrive. ``history_frames`` played
-    model frames are kept for :meth:`recent`. ``frame_index`` is the index of
+    resumes where it stopped once new frames arrive. ``frame_index`` is the index of
     the next output frame (frames played + skipped), read and advanced under
     the same lock as the timelines, so a start index is never stale.
     """
 
-    def __init__(self, model_fps: float, output_fps: float, history_frames: int = 0):
+    def __init__(self, model_fps: float, output_fps: float):
         if model_fps <= 0 or output_fps <= 0:
             raise ValueError(f'frame rates must be > 0, got {model_fps} and {output_fps}')
         self.step = float(model_fps) / float(output_fps)   # model frames per output frame
         self.model_fps = float(model_fps)
-        self.history_frames = int(history_frames)
         self._frames: list[np.ndarray] | None = None       # per stream (F, J, 3)
         self._positions: list[float] = []                  # per stream: index of the next output frame
         self.underruns = 0
@@ -770,7 +765,7 @@ class Playback:
                         new[:len(old)] = (1.0 - weights) * old + weights * new[:len(old)]
                 timeline = self._frames[stream]
                 played = min(int(np.floor(position)), len(timeline))
-                past = timeline[max(played - self.history_frames - 1, 0):played]
+                past = timeline[max(played - 1, 0):played]            # the frame played last
                 self._frames[stream] = np.concatenate([past, new], axis=0)
                 self._positions[stream] = float(len(past))
             return self.frame_index
@@ -817,18 +812,6 @@ class Playback:
                 self._positions[stream] = min(self._positions[stream] + count * self.step,
                                               len(timeline) - 1 + self.step)
 
-    def recent(self, count: int) -> np.ndarray | None:
-        """Return (N, count, J, 3), the model frames played last (the oldest held where fewer), or None."""
-        with self._lock:
-            if self._frames is None:
-                return None
-            windows = []
-            for timeline, position in zip(self._frames, self._positions, strict=True):
-                last = int(np.clip(np.floor(position - self.step + 1e-9), 0, len(timeline) - 1))
-                window = timeline[max(last - count + 1, 0):last + 1]
-                windows.append(np.concatenate([np.repeat(window[:1], count - len(window), axis=0), window]))
-            return np.stack(windows)
-
     def clear(self):
         """Drop every queued frame."""
         with self._lock:
@@ -846,8 +829,8 @@ class Playback:
         return int(round((len(timeline) - position) / self.step))
 
     def _trimmed(self, stream: int) -> np.ndarray:
-        """Return the timeline of ``stream`` without frames older than the history (+1 to interpolate)."""
-        drop = max(int(np.floor(self._positions[stream])) - 1 - self.history_frames, 0)
+        """Return the timeline of ``stream`` without the frames played (the last one kept to interpolate)."""
+        drop = max(int(np.floor(self._positions[stream])) - 1, 0)
         self._positions[stream] -= drop
         return self._frames[stream][drop:]
 

@@ -418,27 +418,26 @@ def test_latency_compensation_skips_the_predicted_past_of_an_input_horizon():
 def test_replan_uses_each_new_seed_once_padding_a_young_track_with_recent_output():
     synth, predictor, clock = make()
     synth.next_horizon()                                    # start-up horizon from the stored seed
-    recent = walk_window(start_x=5.0)[None]                 # (1, T, J, 3): what the node played last
-    assert synth.replan(recent) is None                     # no input yet
+    assert synth.replan() is None                           # no input yet
     synth.push_seed(pose(20.0, 3.0), stamp=1.0)             # one frame of a new track, far away
-    horizon = synth.replan(recent)
+    horizon = synth.replan()
     assert horizon.streams == (0,) and horizon.sources == (SOURCE_INPUT,)
     seed = horizon.seeds[0]
     np.testing.assert_allclose(seed[-1], pose(20.0, 3.0))  # the window ends on the new input ...
-    # ... and before it, the recent output moved to end there: same motion, no jump
+    # ... and before it, the synthesizer's recent output moved to end there: same motion, no jump
     np.testing.assert_allclose(np.diff(seed[:, 0, 0]), 1.0 / FPS, atol=1e-5)
     np.testing.assert_allclose(seed[:, 0, 1], 3.0, atol=1e-6)
     assert horizon.frames[0, 0, 0, 0] == pytest.approx(20.0 + 1.0 / FPS, abs=1e-5)
-    assert synth.replan(recent) is None                     # that seed is used
+    assert synth.replan() is None                           # that seed is used
     clock.now += 1.0 / FPS
     synth.push_seed(pose(20.0 + 1.0 / FPS, 3.0), stamp=1.0 + 1.0 / FPS)
     assert synth.has_new_input()
-    again = synth.replan(recent)
+    again = synth.replan()
     np.testing.assert_allclose(again.seeds[0, -2:, 0, 0], [20.0, 20.0 + 1.0 / FPS], atol=1e-5)
     clock.now += 1.0                                        # stale input: nothing to re-plan
     synth.push_seed(pose(21.0, 3.0), stamp=1.1)
     clock.now += 1.0
-    assert synth.replan(recent) is None
+    assert synth.replan() is None
 
 
 def test_replan_compensates_latency_and_batches_only_streams_with_new_input():
@@ -458,12 +457,11 @@ def test_replan_compensates_latency_and_batches_only_streams_with_new_input():
     assert follow.seeds[1, -1, 0, 0] == pytest.approx(horizon.frames[0, -1, 0, 0], abs=1e-5)
 
 
-def test_playback_replace_blends_into_the_new_frames_and_keeps_history():
-    playback = Playback(model_fps=30, output_fps=30, history_frames=T)
+def test_playback_replace_blends_into_the_new_frames():
+    playback = Playback(model_fps=30, output_fps=30)
     playback.append(walk_window(start_x=0.0)[None])        # x = 0, 1/30, ...
-    for _ in range(10):
-        playback.next_frame()
-    np.testing.assert_allclose(playback.recent(5)[0, :, 0, 0], np.arange(5, 10) / FPS, atol=1e-6)
+    first = np.array([playback.next_frame()[0, 0, 0] for _ in range(10)])
+    np.testing.assert_allclose(first, np.arange(10) / FPS, atol=1e-6)
     new = walk_window(start_x=1.0)[None]                   # a 1 m step, blended over 3 frames
     assert playback.replace(new, [0], blend_frames=3) == 10
     played = np.array([playback.next_frame()[0, 0, 0] for _ in range(6)])
@@ -473,9 +471,6 @@ def test_playback_replace_blends_into_the_new_frames_and_keeps_history():
                                atol=1e-6)
     np.testing.assert_allclose(played[3:], target[3:], atol=1e-6)
     assert playback.remaining_s == pytest.approx((T - 6) / FPS)
-    recent = playback.recent(12)[0, :, 0, 0]               # what played: old frames, then the blend
-    np.testing.assert_allclose(recent[:6], np.arange(4, 10) / FPS, atol=1e-6)
-    np.testing.assert_allclose(recent[6:], played, atol=1e-6)
     assert playback.replace(walk_window(start_x=50.0)[None], [0], blend_frames=3, max_blend_m=2.0) == 16
     assert playback.next_frame()[0, 0, 0] == pytest.approx(50.0)   # a real jump is not blended
 
