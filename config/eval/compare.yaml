@@ -4,12 +4,9 @@
 # then all checkpoints and the baselines are evaluated together and reported (mean ± std over seeds).
 # 6 kinds x 3 seeds: the GANs with the default model's schedule at half length (2250 steps: 1500 warm-up
 # steps, then adversarial), the LSTM 2250 steps, siMLPe 3000 steps; 2 trainings at once. Measured here
-# for the first 4 kinds (results/compare, 2026-12-13): 490-1070 s per training, 80 min of wall time for
-# those 12 (the first 40 min beside a CI run on the same 2 cores), evaluation 1 min. The siMLPe rows
-# (added later) were not timed in a full comparison; one siMLPe step cost a fifth or less of an LSTM
-# step in the same period (docs/training.md). The realism evaluation (issue 9, the `realism` block of
-# default.yaml) adds about 20 s per evaluated run (shipped GAN: 19-22 s, zero-velocity 12 s, measured on
-# these 2 cores at a load of 14), i.e. about 7 min for the 20 runs; `evaluation.set` can trim it
+# (results/compare, 2026-12-15/16; the first 10 min beside a test run on the same 2 cores): siMLPe
+# 159-176 s, GANs 540-930 s, LSTM 1050-1144 s per training, 108 min of wall time for the 18; evaluation
+# of the 20 runs (realism included) 11 min. `evaluation.set` can trim the realism evaluation
 # (realism.seconds=[10]: ~5 s per run; realism.matrix_seconds=[]; realism.enabled=false).
 out: results/compare
 data: config/data/pybullet.yaml
