@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motion_synth_node.data.canonical import heading_frame, to_local
+from motion_synth_node.data.canonical import heading_frame, to_local, to_world
 from motion_synth_node.evaluation.realism import limb_speed
 from motion_synth_node.pose_match import PoseBank, align_to
 from motion_synth_node.skeleton import Skeleton
@@ -205,11 +205,20 @@ class MotionDatabase:
             recent: (T >= 2, J, 3) metres, the motion so far (any world frame).
 
         """
-        query = _features(np.asarray(recent[-2:], dtype=np.float32), self.skeleton, self.fps)
-        cost = ((self._features[label] - query) ** 2).sum(-1)
-        best = int(self._candidates[label][int(np.argmin(cost))])
+        best = int(self.nearest_indices(label, np.asarray(recent)[None])[0])
         distance = self.pose_distance(label, self.frames[best:best + 1]).item()
         return Match(best, distance)
+
+    def nearest_indices(self, label: str, recent: np.ndarray) -> np.ndarray:
+        """Return (n,) the frame index of :meth:`nearest` for each of n motions (n, T >= 2, J, 3), batched."""
+        query = _features(np.asarray(recent[:, -2:], dtype=np.float32), self.skeleton, self.fps)    # (n, D)
+        features = self._features[label]                                                            # (C, D)
+        best = np.empty(len(query), dtype=np.int64)
+        block = max(1, (1 << 22) // max(1, features.size))       # exact squared distances, a block at a time
+        for start in range(0, len(query), block):
+            cost = ((features[None] - query[start:start + block, None]) ** 2).sum(-1)               # (b, C)
+            best[start:start + block] = np.argmin(cost, axis=1)
+        return self._candidates[label][best]
 
     def advance(self, index: int, frames: int) -> int:
         """Return the frame ``frames`` after ``index`` in real playback (cycles and looped one-shots wrap)."""
@@ -245,7 +254,14 @@ class MotionDatabase:
         (ground translation and yaw) so that frame ``index`` has the root x, y and
         heading of pose ``onto`` (J, 3); heights stay real.
         """
+        return self.windows(np.asarray([index]), np.asarray(onto)[None], future)[0]
+
+    def windows(self, indices: np.ndarray, onto: np.ndarray, future: int = 0) -> np.ndarray:
+        """:meth:`window` for n candidates at once: indices (n,), poses onto (n, J, 3) -> (n, T, J, 3)."""
         if not 0 <= future <= self.future_frames:
             raise ValueError(f'future must be in 0..{self.future_frames}, got {future}')
-        window = self.frames[index - self.seed_frames + 1:index + 1 + future]
-        return align_to(window, self.seed_frames - 1, onto, self.skeleton).astype(np.float32)
+        offsets = np.arange(-self.seed_frames + 1, future + 1)
+        frames = self.frames[np.asarray(indices, dtype=np.int64)[:, None] + offsets].astype(np.float64)
+        origin, yaw = heading_frame(frames[:, self.seed_frames - 1], self.skeleton)        # (n, 3), (n,)
+        target_origin, target_yaw = heading_frame(np.asarray(onto, dtype=np.float64), self.skeleton)
+        return to_world(to_local(frames, origin, yaw), target_origin, target_yaw).astype(np.float32)

@@ -93,6 +93,7 @@ SOURCE_MESSAGES = {
 }
 DEVICE_PATTERN = re.compile(r'^(cpu|cuda(:\d+)?|mps)$')
 THREAD_JOIN_TIMEOUT_S = 2.0
+GIL_SWITCH_INTERVAL_S = 1e-4        # sys.setswitchinterval while active (see on_activate)
 DDS_PROFILE = Path(__file__).with_name('fastdds_dynamic_memory.xml')
 INFERENCE_WINDOW = 300                           # inference times kept for the diagnostics percentiles
 
@@ -471,8 +472,10 @@ class MotionSynthNode(LifecycleNode):
             super().on_deactivate(state)
             return TransitionCallbackReturn.FAILURE
         self._active = True
-        # the frame thread waits at most 1 ms for the GIL held by an input callback (default 5 ms)
-        sys.setswitchinterval(min(sys.getswitchinterval(), 0.001))
+        # the frame thread waits at most 0.1 ms for the GIL held by another thread (default 5 ms); it
+        # gives the GIL up in every publish call, so with 100 streams a 1 ms interval cost up to 100 ms
+        # per frame while the generation thread ran Python (measured: publish p50 7 -> 4.5 ms)
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL_S))
         self._start_threads()
         topics = ', '.join(outputs.pose.topic_name for outputs in self._outputs)
         self.get_logger().info(f'active: streaming {settings.fps:g} Hz on {topics}')

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motion_synth_node.data.timeline import constant_velocity_next, interpolate
-from motion_synth_node.evaluation.realism import limb_speed
+from motion_synth_node.data.timeline import constant_velocity_next, interpolate, interpolate_frame
+from motion_synth_node.evaluation.realism import limb_speeds
 from motion_synth_node.predictor import MotionPredictor
 
 # Where a stream's seed window came from.
@@ -443,9 +443,11 @@ class Synthesizer:
                     seeds.append(state.history)
                     sources.append(SOURCE_FEEDBACK if state.started else SOURCE_STORED)
             anchors = self._switch_anchors(sources)
-            for index, reason in enumerate(anchors):
-                if reason is not None:
-                    seeds[index], sources[index] = self._matched_seed(self._streams[index]), SOURCE_MATCHED
+            switched = [index for index, reason in enumerate(anchors) if reason is not None]
+            if switched:
+                matched = self._matched_seeds([self._streams[index] for index in switched])
+                for row, index in enumerate(switched):
+                    seeds[index], sources[index] = matched[row], SOURCE_MATCHED
             seed = np.stack(seeds).astype(np.float32)                   # (N, T_s, J, 3)
             controls = np.stack([state.control for state in self._streams])   # (N, L)
             labels = tuple(state.label for state in self._streams)
@@ -492,22 +494,41 @@ class Synthesizer:
                                   and state.label != state.generated_label) else None
                 for state, source in zip(self._streams, sources, strict=True)]
 
-    def _matched_seed(self, state: _Stream) -> np.ndarray:
-        """Return the nearest real window (T_s, J, 3) of the label to the output's end, placed there."""
-        match = self.motion_db.nearest(state.label, state.history[-2:])
-        state.match_index = match.index
-        return self.motion_db.window(match.index, state.history[-1])
+    def _matched_seeds(self, states: list[_Stream]) -> np.ndarray:
+        """Return the nearest real window (n, T_s, J, 3) of each stream's label to its output's end.
 
-    def _drifted(self, label: str, frames: np.ndarray) -> bool:
-        """Whether a horizon (H, J, 3) is away from real motion of ``label`` (pose or limb speed)."""
-        db = self.motion_db
-        if self.max_pose_distance_m > 0 and \
-                float(np.median(db.pose_distance(label, frames))) > self.max_pose_distance_m:
-            return True
-        if self.speed_tolerance > 0 and len(frames) >= 2:
-            ratio = limb_speed(frames, self.fps) / db.speed[label]
-            return not 1.0 - self.speed_tolerance <= ratio <= 1.0 + self.speed_tolerance
-        return False
+        Each window is placed on the stream's last output pose; batched per label;
+        each stream's match is recorded in ``match_index``.
+        """
+        seeds = np.empty((len(states), self.predictor.seed_frames, self.predictor.skeleton.num_joints, 3),
+                         dtype=np.float32)
+        for label in dict.fromkeys(state.label for state in states):
+            rows = [row for row, state in enumerate(states) if state.label == label]
+            recent = np.stack([states[row].history[-2:] for row in rows])                 # (n, 2, J, 3)
+            indices = self.motion_db.nearest_indices(label, recent)
+            seeds[rows] = self.motion_db.windows(indices, recent[:, -1])
+            for row, index in zip(rows, indices, strict=True):
+                states[row].match_index = int(index)
+        return seeds
+
+    def _drifted(self, labels: list[str], frames: np.ndarray) -> np.ndarray:
+        """(n,) bool: whether each horizon frames[i] (H, J, 3) is away from real motion of ``labels[i]``.
+
+        Away: the median nearest-pose distance over ``max_pose_distance_m``, or the
+        limb speed outside ``1 +- speed_tolerance`` of the label's real speed.
+        Batched per label.
+        """
+        db, labels = self.motion_db, list(labels)
+        drifted = np.zeros(len(labels), dtype=bool)
+        for label in dict.fromkeys(labels):
+            rows = [row for row, name in enumerate(labels) if name == label]
+            if self.max_pose_distance_m > 0:
+                distance = np.median(db.pose_distance(label, frames[rows]), axis=-1)               # (n,)
+                drifted[rows] |= distance > self.max_pose_distance_m
+            if self.speed_tolerance > 0 and frames.shape[1] >= 2:
+                ratio = limb_speeds(frames[rows], self.fps) / db.speed[label]
+                drifted[rows] |= np.abs(ratio - 1.0) > self.speed_tolerance
+        return drifted
 
     def _reanchor_drifted(self, seed, controls, future, frames, sources, anchors, labels) -> float:
         """Re-anchor drifted horizons of own-output streams on real motion, in place; return the wall time.
@@ -517,18 +538,23 @@ class Synthesizer:
         seeded so after a switch, the window's real continuation is played
         (``real_fallback``).
         """
-        drifted = [index for index, (state, source) in enumerate(zip(self._streams, sources, strict=True))
+        checked = [index for index, (state, source) in enumerate(zip(self._streams, sources, strict=True))
                    if source in (SOURCE_FEEDBACK, SOURCE_MATCHED) and self._guarded(state)
-                   and state.label == labels[index] and self._drifted(labels[index], frames[index])]
+                   and state.label == labels[index]]
+        if not checked:
+            return 0.0
+        away = self._drifted([labels[index] for index in checked], frames[checked])
+        drifted = [index for index, flag in zip(checked, away, strict=True) if flag]
         if not drifted:
             return 0.0
         again_rows = [index for index in drifted if sources[index] == SOURCE_FEEDBACK]
         playing = {index: self._streams[index].match_index for index in drifted   # real playback goes on
                    if self._streams[index].source == SOURCE_REAL and anchors[index] != ANCHOR_SWITCH}
         elapsed = 0.0
+        recovered = set()
         if again_rows:
             with self._lock:
-                matched = np.stack([self._matched_seed(self._streams[index]) for index in again_rows])
+                matched = self._matched_seeds([self._streams[index] for index in again_rows])
             start = time.perf_counter()
             again = self._predict(matched, controls[again_rows])
             elapsed = time.perf_counter() - start
@@ -536,17 +562,21 @@ class Synthesizer:
                 seed[index], future[index] = matched[row], again[row]
                 frames[index] = again[row, :self.horizon_frames]
                 sources[index], anchors[index] = SOURCE_MATCHED, ANCHOR_DRIFT
-        if self.real_fallback:
-            for index in drifted:
-                if index in again_rows and not self._drifted(labels[index], frames[index]):
-                    continue
-                state = self._streams[index]
+            if self.real_fallback:
+                still = self._drifted([labels[index] for index in again_rows], frames[again_rows])
+                recovered = {index for index, flag in zip(again_rows, still, strict=True) if not flag}
+        fallback = [index for index in drifted if index not in recovered] if self.real_fallback else []
+        if fallback:
+            for index in fallback:
                 if index in playing:
-                    state.match_index = self.motion_db.advance(playing[index], self.horizon_frames)
-                seed_frames = self.predictor.seed_frames
-                real = self.motion_db.window(state.match_index, state.history[-1],
-                                             self.predictor.future_frames)
-                seed[index], future[index] = real[:seed_frames], real[seed_frames:]
+                    self._streams[index].match_index = self.motion_db.advance(playing[index],
+                                                                              self.horizon_frames)
+            seed_frames = self.predictor.seed_frames
+            real = self.motion_db.windows(np.array([self._streams[index].match_index for index in fallback]),
+                                          np.stack([self._streams[index].history[-1] for index in fallback]),
+                                          self.predictor.future_frames)
+            for row, index in enumerate(fallback):
+                seed[index], future[index] = real[row, :seed_frames], real[row, seed_frames:]
                 frames[index] = future[index, :self.horizon_frames]
                 sources[index] = SOURCE_REAL
         return elapsed
@@ -819,8 +849,7 @@ class Playback:
 
     def _sample(self, stream: int, position: float) -> np.ndarray:
         """Return the (J, 3) frame of ``stream`` at model-frame ``position`` (interpolated; last held)."""
-        timeline = self._frames[stream]
-        return interpolate(timeline, np.arange(len(timeline)), [position])[0]
+        return interpolate_frame(self._frames[stream], position)
 
     def _output_frames_left(self, stream: int) -> int:
         timeline, position = self._frames[stream], self._positions[stream]

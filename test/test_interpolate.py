@@ -1,8 +1,8 @@
-"""data.timeline.interpolate: the one resampling helper (clips, the seed buffer, playback)."""
+"""data.timeline.interpolate (the one resampling helper) and interpolate_frame, its one-sample form."""
 import numpy as np
 import pytest
 
-from motion_synth_node.data.timeline import interpolate
+from motion_synth_node.data.timeline import interpolate, interpolate_frame
 from motion_synth_node.skeleton import Skeleton
 
 CHAIN = Skeleton(joint_names=('root', 'a', 'b'), parents=(-1, 0, 1))
@@ -58,3 +58,15 @@ def test_the_constant_velocity_continuation_is_one_frame_on_for_numpy_and_torch(
     np.testing.assert_allclose(constant_velocity_next(frames), expected, rtol=1e-6)
     np.testing.assert_allclose(constant_velocity_next(torch.from_numpy(frames)).numpy(), expected, rtol=1e-6)
     np.testing.assert_allclose(constant_velocity_next(frames[0]), expected[0], rtol=1e-6)   # (T, J, 3)
+
+
+def test_one_frame_sampling_gives_the_numbers_of_interpolate():
+    rng = np.random.default_rng(3)
+    for frames in (1, 2, 7):
+        values = rng.normal(size=(frames, 15, 3)).astype(np.float32)
+        for position in (-1.0, 0.0, 0.25, 1.0, frames - 1.5, frames - 1.0, frames - 0.2, frames + 3.0):
+            expected = interpolate(values, np.arange(frames), [position])[0]
+            sampled = interpolate_frame(values, position)
+            assert sampled.dtype == expected.dtype == np.float32
+            np.testing.assert_array_equal(sampled, expected)
+    np.testing.assert_array_equal(interpolate_frame(np.arange(3), 1.5), 1.5)      # integers -> float64

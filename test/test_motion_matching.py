@@ -13,7 +13,7 @@ from motion_synth_node.data import load_clips, pybullet_clip_paths
 from motion_synth_node.data.canonical import heading_frame
 from motion_synth_node.evaluation.realism import limb_speed
 from motion_synth_node.motion_matching import MotionDatabase
-from motion_synth_node.pose_match import canonical_poses
+from motion_synth_node.pose_match import align_to, canonical_poses
 from motion_synth_node.synthesizer import (
     ANCHOR_DRIFT,
     ANCHOR_SWITCH,
@@ -188,3 +188,19 @@ def test_guarded_seams_keep_the_speed_of_real_motion(shipped):
 def test_guard_options_are_checked(shipped):
     with pytest.raises(ValueError, match='max_pose_distance_m'):
         Synthesizer(shipped, max_pose_distance_m=-1)
+
+
+def test_batched_queries_give_the_numbers_of_one_at_a_time(database):
+    rng = np.random.default_rng(0)
+    for label in ('walk', 'kick', 'getup_faceup'):
+        picks = rng.choice(database._candidates['run'], 5)
+        recent = np.stack([database.frames[index - 1:index + 1] for index in picks])      # other motion
+        recent[:, :, :, :2] += rng.normal(size=(5, 1, 1, 2)).astype(np.float32)          # elsewhere
+        indices = database.nearest_indices(label, recent)
+        assert [database.nearest(label, motion).index for motion in recent] == list(indices)
+        windows = database.windows(indices, recent[:, -1], future=10)
+        assert windows.shape == (5, 40, database.skeleton.num_joints, 3)
+        for row, index in enumerate(indices):        # each the real frames moved rigidly onto its pose
+            real = database.frames[index - 29:index + 11]
+            np.testing.assert_allclose(windows[row], align_to(real, 29, recent[row, -1], database.skeleton),
+                                       atol=1e-5)

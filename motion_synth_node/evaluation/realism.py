@@ -131,6 +131,13 @@ def limb_speed(frames: np.ndarray, fps: float) -> float:
     return float(fps * np.linalg.norm(np.diff(relative, axis=-3), axis=-1).mean())
 
 
+def limb_speeds(frames: np.ndarray, fps: float) -> np.ndarray:
+    """Return the :func:`limb_speed` (...) of each motion of frames (..., T, J, 3)."""
+    frames = np.asarray(frames, dtype=np.float64)
+    relative = frames - frames.mean(axis=-2, keepdims=True)
+    return fps * np.linalg.norm(np.diff(relative, axis=-3), axis=-1).mean(axis=(-2, -1))
+
+
 def frame_step(frames: np.ndarray) -> float:
     """Return the mean joint displacement per frame (m) of motion (..., T, J, 3)."""
     return float(np.linalg.norm(np.diff(np.asarray(frames, dtype=np.float64), axis=-3), axis=-1).mean())
