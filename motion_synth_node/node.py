@@ -473,8 +473,9 @@ class MotionSynthNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self._active = True
         # the frame thread waits at most 0.1 ms for the GIL held by another thread (default 5 ms); it
-        # gives the GIL up in every publish call, so with 100 streams a 1 ms interval cost up to 100 ms
-        # per frame while the generation thread ran Python (measured: publish p50 7 -> 4.5 ms)
+        # gives the GIL up in every publish call, so with 100 streams a 1 ms interval could add up to
+        # 100 ms to a frame while the generation thread ran Python (measured, 100 streams: publishing
+        # a frame p50 7 -> 4.5 ms, p99 25-33 -> 19 ms)
         sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL_S))
         self._start_threads()
         topics = ', '.join(outputs.pose.topic_name for outputs in self._outputs)
