@@ -474,8 +474,7 @@ class MotionSynthNode(LifecycleNode):
         self._active = True
         # the frame thread waits at most 0.1 ms for the GIL held by another thread (default 5 ms); it
         # gives the GIL up in every publish call, so with 100 streams a 1 ms interval could add up to
-        # 100 ms to a frame while the generation thread ran Python (measured, 100 streams: publishing
-        # a frame p50 7 -> 4.5 ms, p99 25-33 -> 19 ms)
+        # 100 ms to a frame while the generation thread runs Python (docs/node.md, Many skeletons)
         sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL_S))
         self._start_threads()
         topics = ', '.join(outputs.pose.topic_name for outputs in self._outputs)

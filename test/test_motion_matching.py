@@ -12,7 +12,7 @@ from motion_synth_node.checkpoint import (
 from motion_synth_node.data import load_clips, pybullet_clip_paths
 from motion_synth_node.data.canonical import heading_frame
 from motion_synth_node.evaluation.realism import limb_speed
-from motion_synth_node.motion_matching import MotionDatabase
+from motion_synth_node.motion_matching import MotionDatabase, _features
 from motion_synth_node.pose_match import align_to, canonical_poses
 from motion_synth_node.synthesizer import (
     ANCHOR_DRIFT,
@@ -198,6 +198,10 @@ def test_batched_queries_give_the_numbers_of_one_at_a_time(database):
         recent[:, :, :, :2] += rng.normal(size=(5, 1, 1, 2)).astype(np.float32)          # elsewhere
         indices = database.nearest_indices(label, recent)
         assert [database.nearest(label, motion).index for motion in recent] == list(indices)
+        query = _features(recent, database.skeleton, database.fps)                    # brute force, per row
+        for row, index in enumerate(indices):
+            cost = ((database._features[label] - query[row]) ** 2).sum(-1)
+            assert index == database._candidates[label][np.argmin(cost)]
         windows = database.windows(indices, recent[:, -1], future=10)
         assert windows.shape == (5, 40, database.skeleton.num_joints, 3)
         for row, index in enumerate(indices):        # each the real frames moved rigidly onto its pose

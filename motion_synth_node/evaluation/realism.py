@@ -124,18 +124,21 @@ class RealismConfig:
 
 
 # -- real motion of every label ---------------------------------------------------------------------
-def limb_speed(frames: np.ndarray, fps: float) -> float:
-    """Return the limb speed (m/s) of motion (..., T, J, 3): mean of |d/dt (x_j - mean_k x_k)|."""
+def _limb_steps(frames: np.ndarray) -> np.ndarray:
+    """Return |x_j - mean_k x_k| per frame step (..., T - 1, J) in m of motion (..., T, J, 3)."""
     frames = np.asarray(frames, dtype=np.float64)
     relative = frames - frames.mean(axis=-2, keepdims=True)
-    return float(fps * np.linalg.norm(np.diff(relative, axis=-3), axis=-1).mean())
+    return np.linalg.norm(np.diff(relative, axis=-3), axis=-1)
+
+
+def limb_speed(frames: np.ndarray, fps: float) -> float:
+    """Return the limb speed (m/s) of motion (..., T, J, 3): mean of |d/dt (x_j - mean_k x_k)|."""
+    return float(fps * _limb_steps(frames).mean())
 
 
 def limb_speeds(frames: np.ndarray, fps: float) -> np.ndarray:
     """Return the :func:`limb_speed` (...) of each motion of frames (..., T, J, 3)."""
-    frames = np.asarray(frames, dtype=np.float64)
-    relative = frames - frames.mean(axis=-2, keepdims=True)
-    return fps * np.linalg.norm(np.diff(relative, axis=-3), axis=-1).mean(axis=(-2, -1))
+    return fps * _limb_steps(frames).mean(axis=(-2, -1))
 
 
 def frame_step(frames: np.ndarray) -> float:
