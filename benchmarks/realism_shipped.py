@@ -34,6 +34,7 @@ from motion_synth_node.evaluation.realism_report import label_table
 from motion_synth_node.synthesizer import load_synthesis_predictor
 
 REPO = Path(__file__).resolve().parents[1]
+SEAM_TARGET = realism.DEFAULT_TARGETS['seam_ratio']
 #: the issue's first measurement (shipped model, predictor API, 10 s, switch from the walk seed at once)
 ISSUE_BASELINE = {'own_median_mm': 123, 'own_ok': 9, 'switch_median_mm': 267, 'switch_ok': 0,
                   'run_pelvis_own': 0.47, 'run_pelvis_switch': 0.17, 'walk_speed_own': 0.45}
@@ -52,7 +53,14 @@ def _rows_summary(rows, condition, seconds):
             'pose_mm_median': float(np.median([r['pose_mm'] for r in chosen])),
             'issue_ok': int(sum(r['pose_mm'] <= 150 and 0.6 <= r['speed_ratio'] <= 1.5 for r in chosen)),
             'failing': {q: int(sum(not realism.passes(r, {q: b}) for r in chosen))
-                        for q, b in realism.DEFAULT_TARGETS.items()}}
+                        for q, b in realism.DEFAULT_TARGETS.items()},
+            # seam misses where the motion still flows through the seam (continuity 0.8-1.2: the seams
+            # sit on slow or fast phases of the motion, not a stop or a jump at the seam itself)
+            'seam_fail_flowing': int(sum(not realism.passes(r, {'seam_ratio': SEAM_TARGET})
+                                         and realism.passes(r, {'seam_continuity': SEAM_TARGET})
+                                         for r in chosen)),
+            'seam_continuity_median': float(np.nanmedian([np.nan if r.get('seam_continuity') is None
+                                                          else r['seam_continuity'] for r in chosen]))}
 
 
 def main():
@@ -98,13 +106,16 @@ def main():
     timings['model_s'] = time.perf_counter() - start
     replay = None
     if not args.no_replay:
-        from motion_synth_node.data.config import load_data_config
-        held_out = load_data_config(str(REPO / 'config/data/pybullet.yaml'))['split']['held_out_takes']
-        held = {take for takes in held_out.values() for take in takes}        # replay training takes only
-        clips = [clip for clip in load_clips(['pybullet']) if clip.take not in held]
+        from motion_synth_node.data.config import load_data_config, window_frames
+        data_config = load_data_config(str(REPO / 'config/data/pybullet.yaml'))
+        held = {take for takes in data_config['split']['held_out_takes'].values() for take in takes}
+        clips = [clip for clip in load_clips(['pybullet']) if clip.take not in held]   # training takes only
+        replayed = realism.ReplayPredictor(clips, fps=data.fps, seed_frames=data.seed_frames,
+                                           future_frames=data.step_frames,
+                                           min_frames=window_frames(data_config) if data_config['pad_short']
+                                           else 0)
         start = time.perf_counter()
-        replay = realism.evaluate_realism(realism.ReplayPredictor(clips, fps=data.fps), reference, recognizer,
-                                          realism_config, random_seed=6)
+        replay = realism.evaluate_realism(replayed, reference, recognizer, realism_config, random_seed=6)
         timings['replay_s'] = time.perf_counter() - start
     # the issue's first measurement: 10 s, switch from the walk seed window at once (no lead-in)
     issue_config = realism.RealismConfig.from_dict({**config.realism, 'seconds': [10],
@@ -153,8 +164,12 @@ def main():
              f'(model {timings["model_s"]:.0f} s). Definitions: docs/evaluation.md; targets: '
              'pose <= 60 mm, speed 0.8-1.2, pelvis 0.9-1.1, seam 0.8-1.2, recogniser >= 0.9 of real.', '',
              '## Targets met (rows passing every target / rows; rows failing each target)', '',
+             'Seam misses flowing through: rows missing the seam target whose seam continuity (the seam '
+             'step against the steps just before and after it; docs/evaluation.md) is in 0.8-1.2: the '
+             'seams fall on slow or fast phases of the motion, with no stop or jump at the seam itself.', '',
              '| rows | synthesizer | rollout | pass | median pose mm | <=150 mm & speed 0.6-1.5 | '
-             'failing: pose / speed / pelvis / seam / recog. |', '|---|---|---|---|---|---|---|']
+             'failing: pose / speed / pelvis / seam / recog. | seam misses flowing through | '
+             'median seam continuity |', '|---|---|---|---|---|---|---|---|---|']
     tables = [(f'model ({name})', name, rows) for name, rows in summary.items()]
     if replay is not None:
         tables.append(('real replay', 'served', document['replay_summary']))
@@ -165,7 +180,9 @@ def main():
                 lines.append(f'| {what} | {name} | {key} | {row["pass"]}/{row["rows"]} | '
                              f'{row["pose_mm_median"]:.0f} | {row["issue_ok"]}/{row["rows"]} | '
                              + ' / '.join(str(failing[q]) for q in ('pose_mm', 'speed_ratio', 'pelvis_ratio',
-                                                                    'seam_ratio', 'recognizer_ratio')) + ' |')
+                                                                    'seam_ratio', 'recognizer_ratio'))
+                             + f' | {row["seam_fail_flowing"]}/{failing["seam_ratio"]} | '
+                             f'{row["seam_continuity_median"]:.2f} |')
     lines += ['', "## The issue's first measurement redone (10 s, switch from the walk seed at once)", '',
               '| quantity | issue (predictor API) | here (served path) |', '|---|---|---|']
     for key, value in ISSUE_BASELINE.items():

@@ -26,11 +26,16 @@ def setting(tmp_path_factory):
     return config, data, recognizer, ev.build_references(data, recognizer, config)
 
 
+def replay_clips():
+    """The training takes (pybullet.yaml holds out 0walk_forward, turn_left1, turn_right1)."""
+    held_out = {'0walk_forward', 'turn_left1', 'turn_right1'}
+    return [clip for clip in load_clips(['pybullet']) if clip.take not in held_out]
+
+
 @pytest.fixture(scope='module')
 def replay():
-    """Replays the training takes (pybullet.yaml holds out 0walk_forward, turn_left1, turn_right1)."""
-    held_out = {'0walk_forward', 'turn_left1', 'turn_right1'}
-    return realism.ReplayPredictor([clip for clip in load_clips(['pybullet']) if clip.take not in held_out])
+    """Replays the training takes; kick and punch held to 90 frames, as training windows pad them."""
+    return realism.ReplayPredictor(replay_clips(), min_frames=90)
 
 
 def test_reference_holds_the_real_statistics_and_real_against_real_rows(setting):
@@ -75,9 +80,14 @@ def test_real_motion_through_the_synthesizer_meets_the_targets(setting, replay):
     own = {row['label']: row for row in rows if row['condition'] == realism.OWN}
     switched = {row['label']: row for row in rows if row['condition'] == realism.SWITCH}
     assert len(own) == 17 and len(switched) == 16 and all(r['source'] == 'walk' for r in switched.values())
+    one_shots = ('getup_facedown', 'getup_faceup', 'kick', 'punch')
     for row in [*own.values(), *switched.values()]:
-        assert row['pose_mm'] < 1.0, row                     # real frames of the asked label
+        # real frames of the asked label; a one-shot action loops through a cross-fade (blended poses)
+        assert row['pose_mm'] < (20.0 if row['label'] in one_shots else 1.0), row
         assert row['foot_depth_max_mm'] < 1.0
+    for label in one_shots:                # played on past the clip's end (looped), not frozen on its end
+        assert own[label]['speed_ratio'] > 0.5 and switched[label]['speed_ratio'] > 0.5, label
+        assert own[label]['seam_ratio'] > 0.2 and switched[label]['seam_ratio'] > 0.2, label
     for label in ('walk', 'run', 'turn_left', 'dance_a'):       # cyclic, even pace: real pace continues
         for row in (own[label], switched.get(label, own[label])):
             assert row['speed_ratio'] == pytest.approx(1.0, abs=0.2), row
@@ -85,6 +95,11 @@ def test_real_motion_through_the_synthesizer_meets_the_targets(setting, replay):
             assert row['pelvis_ratio'] == pytest.approx(1.0, abs=0.05), row
             # two seams in the last 2 s: real steps at two phases of the cycle against the mean step
             assert row['seam_ratio'] == pytest.approx(1.0, abs=0.3), row
+    # real playback flows through the seams; single rows stray where a seam falls by a fast change
+    # of speed (roll's clip starts with a near-still frame: 3.5 mm, then 46 mm)
+    continuity = [row['seam_continuity'] for row in [*own.values(), *switched.values()]]
+    assert np.median(continuity) == pytest.approx(1.0, abs=0.05)
+    assert all(0.7 < value < 1.4 for value in continuity), continuity
     assert own['walk']['pass'], own['walk']
     # every target met where the seams fall at typical phases (2 seams per 2 s: phase noise) and the quick
     # recogniser reads the label
@@ -116,9 +131,31 @@ def test_a_frozen_pose_scores_zero_distance_but_fails_on_speed_and_seams(setting
         assert row['pose_mm'] < (1.0 if data.reference_split[row['label']] == 'train' else 45.0), row
     for row in rows:
         assert row['speed_ratio'] == 0.0 and row['seam_ratio'] == 0.0 and not row['pass'], row
+        assert np.isnan(row['seam_continuity']), row                 # no step on either side of a seam
         assert row['energy_ratio'] == 0.0, row
     walk_to_run = next(r for r in rows if r['condition'] == realism.SWITCH and r['label'] == 'run')
     assert walk_to_run['pose_mm'] > 50.0                                # a walking pose is not a running one
+
+
+def test_replay_plays_a_one_shot_action_on_through_its_loop(replay):
+    """Fed its own output back, the replay plays the whole kick and starts it again, with no jump."""
+    from motion_synth_node.pose_match import PoseBank
+
+    control = replay.label_vector('kick')[None]
+    seed = replay.seed_windows['kick'][None]                                        # (1, 30, J, 3)
+    played = [seed[0]]
+    for _ in range(5):                                           # 150 frames: the 90-frame loop and more
+        future = replay.predict(np.concatenate(played)[None, -30:], control)[0]
+        played.append(future)
+    played = np.concatenate(played)
+    step = np.linalg.norm(np.diff(played, axis=0), axis=-1).mean(-1)                # (179,) m per frame
+    assert step[29:].max() < 0.15                                                   # no restart jump
+    kick = next(clip for clip in replay_clips() if clip.label == 'kick')
+    output = PoseBank.from_sequences(replay.skeleton, replay.fps, {'kick': [played]}, mirrored=False)
+    distance, _ = output.nearest('kick', kick.positions)
+    assert distance.max() < 1.0                               # every real frame of the kick was shown (mm)
+    moving = step[30:] > 0.002
+    assert moving.mean() > 0.5 and moving[-60:].any()    # still moving after the clip's end: not frozen
 
 
 def test_synthesizer_options_reach_the_synthesizer(setting, replay):

@@ -21,6 +21,12 @@ frames of the label. Definitions (also in ``docs/evaluation.md``):
 - seam step ratio: mean over the horizon seams of the mean joint step from the
   last played frame of a horizon to the first frame of the next, divided by
   the mean real frame step (mean joint displacement per frame) of the label.
+- seam continuity (not a target): the same mean seam step divided by the mean of
+  the steps just before and just after each seam; 1 where the motion flows
+  through the seams whatever its speed there, < 1 where it stops at them, > 1
+  where it jumps. Where the seams keep falling on the same phases of a motion
+  (a loop of a whole number of horizons), the step ratio reads that phase's
+  speed and this one still reads the seam.
 - foot-below-floor depth (mm): per frame, max(0, floor - lowest foot joint
   height); the floor is the lowest height any foot joint reaches in the real
   training frames (all labels): real motion scores 0. Mean and max over the frames.
@@ -43,14 +49,14 @@ import numpy as np
 
 from motion_synth_node.errors import ConfigError
 from motion_synth_node.evaluation.metrics import motion_energy
-from motion_synth_node.pose_match import PoseBank, align_to, canonical_poses
+from motion_synth_node.pose_match import PoseBank, canonical_poses
 from motion_synth_node.predictor import MotionPredictor
 
 OWN = 'own_seed'
 SWITCH = 'switch'
 REAL = 'real'
-QUANTITIES = ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'energy_ratio', 'foot_depth_mean_mm',
-              'foot_depth_max_mm', 'recognizer_ratio')
+QUANTITIES = ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'seam_continuity', 'energy_ratio',
+              'foot_depth_mean_mm', 'foot_depth_max_mm', 'recognizer_ratio')
 #: the targets of issue 9 (``realism.targets`` overrides): quantity -> (low, high), None = unbounded
 DEFAULT_TARGETS = {'pose_mm': [None, 60.0], 'speed_ratio': [0.8, 1.2], 'pelvis_ratio': [0.9, 1.1],
                    'seam_ratio': [0.8, 1.2], 'recognizer_ratio': [0.9, None]}
@@ -292,7 +298,7 @@ def _real_rows(data, reference: RealismReference, train_windows, train_labels, m
                      'pose_mm': float(np.median(distance)),
                      'speed_ratio': limb_speed(query, data.fps) / reference.speed[label],
                      'pelvis_ratio': float(np.median(query[..., 0, 2])) / reference.pelvis_height[label],
-                     'seam_ratio': None,
+                     'seam_ratio': None, 'seam_continuity': None,
                      'energy_ratio': motion_energy(query, data.fps) / reference.energy[label],
                      'foot_depth_mean_mm': float(depth.mean()),
                      'foot_depth_max_mm': float(depth.max()), 'recognizer_ratio': None})
@@ -302,31 +308,55 @@ def _real_rows(data, reference: RealismReference, train_windows, train_labels, m
 class ReplayPredictor(MotionPredictor):
     """Real motion behind the predictor interface: the reference for the served path's targets.
 
-    Each horizon is the real continuation (:meth:`PoseBank.window`, placed
-    with :func:`align_to`) after the real frame of the asked label nearest
-    to the last seed frame; stored seed windows are the clips' first
-    seconds. Rolled out through the Synthesizer, it shows what real motion
-    scores on every quantity (seams included).
+    Each horizon is real playback. Where the seed ends on a frame this replay
+    returned (the Synthesizer fed its own output back), the clip plays on from
+    there: a cyclic clip into its next cycle, a one-shot clip looped as the
+    motion database loops it (held to ``min_frames``, as training windows pad
+    short clips, then cross-faded into itself again). Otherwise (a stored seed,
+    a switch to another label) it starts from the real frame of the asked
+    label that best matches the seed's last two frames (pose and velocity,
+    :meth:`MotionDatabase.nearest_indices`), placed at the seed's root and
+    heading. Stored seed windows are the clips' first seconds. Rolled out
+    through the Synthesizer, it shows what real motion scores on every quantity
+    (seams included). Within a held pose the played frame is ambiguous; the
+    replay then plays on from the hold's last returned frame.
     """
 
     name = 'real_replay'
+    #: returned frames remembered for playing on (oldest forgotten first)
+    MEMORY_FRAMES = 1 << 16
 
-    def __init__(self, clips, fps: float = 30.0, seed_frames: int = 30, future_frames: int = 30):
+    def __init__(self, clips, fps: float = 30.0, seed_frames: int = 30, future_frames: int = 30,
+                 min_frames: int = 0):
+        from collections import OrderedDict
+
+        from motion_synth_node.data.timeline import resample
+        from motion_synth_node.motion_matching import MotionDatabase
         from motion_synth_node.synthesizer import clip_seed_windows
 
-        self.bank = PoseBank(clips, fps=fps)
-        super().__init__(self.bank.skeleton, self.bank.labels, fps, seed_frames, future_frames,
-                         clip_seed_windows(self.bank.clips, fps, seed_frames))
+        clips = [resample(clip, fps) for clip in clips]
+        labels = sorted({clip.label for clip in clips})
+        self.database = MotionDatabase.from_clips(clips, labels, fps, seed_frames, future_frames, min_frames)
+        self._playing: OrderedDict = OrderedDict()      # (label, frame bytes) -> database frame index
+        super().__init__(clips[0].skeleton, labels, fps, seed_frames, future_frames,
+                         clip_seed_windows(clips, fps, seed_frames))
 
     def predict(self, seed, control, generator=None):
-        """Return (B, T_f, J, 3): real frames after the nearest real pose of the strongest label."""
+        """Return (B, T_f, J, 3): real playback after each seed's end under its strongest label."""
         seed, control = self.check_inputs(seed, control)
-        futures = []
+        database, futures = self.database, []
         for window, weights in zip(seed, control, strict=True):
             label = self.label_names[int(np.argmax(weights))]
-            _, index = self.bank.nearest(label, window[-1])
-            real = self.bank.window(label, int(index), 0, 1 + self.future_frames)
-            futures.append(align_to(real, 0, window[-1], self.skeleton)[1:])
+            index = self._playing.get((label, window[-1].astype(np.float32).tobytes()))
+            if index is None:
+                index = int(database.nearest_indices(label, window[None, -2:])[0])
+            future = database.windows(np.array([index]), window[None, -1], self.future_frames)[0]
+            future = future[self.seed_frames:]                                       # (T_f, J, 3)
+            for step, frame in enumerate(future, start=1):
+                self._playing[(label, frame.tobytes())] = database.advance(index, step)
+            while len(self._playing) > self.MEMORY_FRAMES:
+                self._playing.popitem(last=False)
+            futures.append(future)
         return np.stack(futures).astype(np.float32)
 
 
@@ -408,8 +438,14 @@ def measure(frames: np.ndarray, horizon: int, label: str, start: int, stop: int,
     part = frames[start:stop]
     seams = np.arange(horizon, stop, horizon)            # first frames of horizons (seam: frame s-1 -> s)
     seams = seams[seams >= start]
-    seam = (np.linalg.norm(frames[seams] - frames[seams - 1], axis=-1).mean() / reference.step[label]
-            if seams.size else float('nan'))
+
+    def steps(at):                                       # (n,) mean joint step, frame at - 1 -> at
+        return np.linalg.norm(frames[at] - frames[at - 1], axis=-1).mean(-1)
+
+    seam = steps(seams).mean() / reference.step[label] if seams.size else float('nan')
+    inner = seams[(seams >= 2) & (seams + 1 < len(frames))]             # seams with a step on both sides
+    around = 0.5 * (steps(inner - 1) + steps(inner + 1)).mean() if inner.size else 0.0
+    continuity = steps(inner).mean() / around if around > 0 else float('nan')
     depth = foot_depth_mm(part, reference.feet, reference.floor_z)
     recognizer_ratio = accuracy = float('nan')
     if recognizer is not None and stop - start >= recognizer.window_frames:
@@ -420,7 +456,8 @@ def measure(frames: np.ndarray, horizon: int, label: str, start: int, stop: int,
     return {'pose_mm': float(np.median(distances[start:stop])),
             'speed_ratio': limb_speed(part, fps) / reference.speed[label],
             'pelvis_ratio': float(np.median(part[:, 0, 2])) / reference.pelvis_height[label],
-            'seam_ratio': float(seam), 'energy_ratio': motion_energy(part, fps) / reference.energy[label],
+            'seam_ratio': float(seam), 'seam_continuity': float(continuity),
+            'energy_ratio': motion_energy(part, fps) / reference.energy[label],
             'foot_depth_mean_mm': float(depth.mean()),
             'foot_depth_max_mm': float(depth.max()), 'recognizer_accuracy': accuracy,
             'recognizer_ratio': recognizer_ratio}
@@ -490,8 +527,8 @@ def summary_metrics(results: dict, config: RealismConfig) -> dict:
                 if not chosen:
                     continue
                 tag = f'{condition}@{float(seconds):g}s'
-                for key in ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'energy_ratio',
-                            'recognizer_ratio'):
+                for key in ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'seam_continuity',
+                            'energy_ratio', 'recognizer_ratio'):
                     values = np.array([r[key] for r in chosen], dtype=np.float64)
                     values = values[np.isfinite(values)]
                     metrics[f'{prefix}_{key}_{tag}'] = float(np.median(values)) if values.size else math.nan
