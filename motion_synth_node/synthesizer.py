@@ -456,9 +456,10 @@ class Synthesizer:
         inference_s = time.perf_counter() - start
         frames = np.stack([future[index, skip:skip + self.horizon_frames]
                            for index, skip in enumerate(skips)])                 # (N, H, J, 3)
-        inference_s += self._reanchor_drifted(seed, controls, future, frames, sources, anchors, labels)
+        elapsed, playing_on = self._reanchor_drifted(seed, controls, future, frames, sources, anchors, labels)
+        inference_s += elapsed
         for index, source in enumerate(sources):
-            if self._streams[index].started:
+            if self._streams[index].started and index not in playing_on:   # real playback needs no easing
                 self._blend(frames[index], previous[index], self._seam_blend_frames(source))
         with self._lock:
             for index, state in enumerate(self._streams):
@@ -530,23 +531,25 @@ class Synthesizer:
                 drifted[rows] |= np.abs(ratio - 1.0) > self.speed_tolerance
         return drifted
 
-    def _reanchor_drifted(self, seed, controls, future, frames, sources, anchors, labels) -> float:
-        """Re-anchor drifted horizons of own-output streams on real motion, in place; return the wall time.
+    def _reanchor_drifted(self, seed, controls, future, frames, sources, anchors, labels) -> tuple[float, set]:
+        """Re-anchor drifted horizons of own-output streams on real motion, in place.
 
         A drifted horizon is predicted again (one batched call) from the nearest
         real window of its label. Where that drifts too, or the horizon was already
         seeded so after a switch, the window's real continuation is played
-        (``real_fallback``).
+        (``real_fallback``). Returns the wall time of the predict call and the
+        streams whose real playback plays on from the previous horizon's last
+        frame (their seam is a real frame step, so no easing).
         """
         checked = [index for index, (state, source) in enumerate(zip(self._streams, sources, strict=True))
                    if source in (SOURCE_FEEDBACK, SOURCE_MATCHED) and self._guarded(state)
                    and state.label == labels[index]]
         if not checked:
-            return 0.0
+            return 0.0, set()
         away = self._drifted([labels[index] for index in checked], frames[checked])
         drifted = [index for index, flag in zip(checked, away, strict=True) if flag]
         if not drifted:
-            return 0.0
+            return 0.0, set()
         again_rows = [index for index in drifted if sources[index] == SOURCE_FEEDBACK]
         playing = {index: self._streams[index].match_index for index in drifted   # real playback goes on
                    if self._streams[index].source == SOURCE_REAL and anchors[index] != ANCHOR_SWITCH}
@@ -579,7 +582,7 @@ class Synthesizer:
                 seed[index], future[index] = real[row, :seed_frames], real[row, seed_frames:]
                 frames[index] = future[index, :self.horizon_frames]
                 sources[index] = SOURCE_REAL
-        return elapsed
+        return elapsed, {index for index in fallback if index in playing}
 
     def _seam_blend_frames(self, source: str) -> int:
         """Frames over which a horizon from ``source`` is eased in from the previous output (0 = not)."""

@@ -185,6 +185,24 @@ def test_guarded_seams_keep_the_speed_of_real_motion(shipped):
         assert 0.8 <= limb_speed(motion, db.fps) / real_speed <= 1.2, label
 
 
+def test_real_playback_plays_on_across_seams_frame_for_frame(shipped):
+    """Once a stream plays real motion, the next horizon is the next real frames: no easing at the seam."""
+    db = shipped.motion_db
+    horizons, synth = _roll(shipped, 'kick', 'kick', 6)           # the network drifts: kick plays real frames
+    playing = [k for k in range(1, len(horizons)) if horizons[k - 1].sources[0] == SOURCE_REAL
+               and horizons[k].sources[0] == SOURCE_REAL and horizons[k].anchors[0] != ANCHOR_SWITCH]
+    assert len(playing) >= 3
+    row = db.segments[db.segments[:, 0] == db.label_names.index('kick')][0]
+    stored = np.arange(row[1] + db.seed_frames - 1, row[4] - db.future_frames)       # every stored kick frame
+    for k in playing:
+        before, after = horizons[k - 1].frames[0], horizons[k].frames[0]
+        # some stored frame, placed on the last played pose, continues into exactly this horizon
+        onto = np.repeat(before[None, -1], len(stored), axis=0)
+        real = db.windows(stored, onto, db.future_frames)[:, db.seed_frames:db.seed_frames + len(after)]
+        error = np.abs(real - after[None]).max(axis=(1, 2, 3))
+        assert error.min() < 1e-4, (k, error.min())
+
+
 def test_guard_options_are_checked(shipped):
     with pytest.raises(ValueError, match='max_pose_distance_m'):
         Synthesizer(shipped, max_pose_distance_m=-1)
