@@ -531,7 +531,8 @@ class Synthesizer:
                 drifted[rows] |= np.abs(ratio - 1.0) > self.speed_tolerance
         return drifted
 
-    def _reanchor_drifted(self, seed, controls, future, frames, sources, anchors, labels) -> tuple[float, set]:
+    def _reanchor_drifted(self, seed, controls, future, frames, sources, anchors,
+                          labels) -> tuple[float, set]:
         """Re-anchor drifted horizons of own-output streams on real motion, in place.
 
         A drifted horizon is predicted again (one batched call) from the nearest
