@@ -76,6 +76,29 @@ def test_turn_prior_generator_starts_as_the_turn_continuation():
         Generator(GeneratorConfig(4, 2, 10, 6, prior='ctrv'))
 
 
+def test_travel_blind_generator_sees_the_poses_not_the_travel():
+    """travel_input=False: seeds that differ only in how far the root went give the same future."""
+    torch.manual_seed(0)
+    mean, std = torch.full((4, 3), 0.2), torch.full((4, 3), 0.5)
+    net = Generator(GeneratorConfig(4, 2, 10, 6, hidden=8, travel_input=False, noise_dim=0))
+    net.set_normalizer(mean, std)
+    torch.nn.init.normal_(net.head.weight, std=0.1)                # a network that is not the identity
+    seed = torch.randn(2, 10, 4, 3) * 0.1
+    ramp = torch.linspace(-1.0, 0.0, 10)[None, :, None, None] * torch.tensor([0.7, -0.3, 0.0])   # travel
+    walked = seed + ramp                                              # same last frame, another travel
+    control = torch.eye(2)
+
+    def future(x):
+        return net((x - mean) / std, control) * std + mean
+
+    torch.testing.assert_close(future(walked), future(seed), atol=1e-5, rtol=0)
+    climbed = seed + torch.linspace(-1.0, 0.0, 10)[None, :, None, None] * torch.tensor([0.0, 0.0, 0.3])
+    assert (future(climbed) - future(seed)).abs().max() > 1e-3       # heights are poses, not travel
+    assert {'norm_mean', 'norm_std'} <= set(net.state_dict())
+    with pytest.raises(ValueError, match="travel_input false needs prior 'last'"):
+        Generator(GeneratorConfig(4, 2, 10, 6, travel_input=False, prior='turn'))
+
+
 def test_generator_noise_is_reproducible_with_a_torch_generator():
     net = Generator(GeneratorConfig(4, 2, 8, 8, hidden=8, residual=False))
     seed, control = torch.randn(2, 8, 4, 3), torch.eye(2)

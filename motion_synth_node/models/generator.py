@@ -46,6 +46,12 @@ class GeneratorConfig:
             seed's mean walk and heading rate, :func:`~motion_synth_node.models.priors.turn_continuation`;
             needs the normaliser, stored by the trainer with :meth:`Generator.set_normalizer`).
         heading_joints: the skeleton's (left, right) heading joints, for ``prior='turn'``.
+        travel_input: whether the network sees the seed's travel (conv backbone). False: every seed
+            frame is first moved on the ground so that its root stands where the last frame's root
+            stands, so the network sees the poses and their turning but not how far the body went;
+            the future's travel then comes from the poses alone and cannot feed on the travel of
+            earlier output in a long rollout (issue 9's root runaway). Needs ``prior='last'`` (the
+            'turn' prior carries the seed's travel on) and the normaliser, as 'turn' does.
 
     """
 
@@ -65,6 +71,7 @@ class GeneratorConfig:
     simlpe: dict | None = None
     prior: str = 'last'
     heading_joints: tuple | None = None
+    travel_input: bool = True
 
 
 class Generator(PriorMixin, nn.Module):
@@ -87,9 +94,11 @@ class Generator(PriorMixin, nn.Module):
             return
         if c.extrapolate and c.seed_frames < 2:
             raise ValueError('extrapolate needs at least 2 seed frames')
-        self._init_prior(c.prior, c.num_joints, 'generator')
+        self._init_prior(c.prior, c.num_joints, 'generator', normalizer=not c.travel_input)
         if c.prior == 'turn' and (c.extrapolate or not c.residual):
             raise ValueError("generator prior 'turn' needs residual and excludes extrapolate")
+        if not c.travel_input and (c.prior != 'last' or not c.residual):
+            raise ValueError("generator travel_input false needs prior 'last' and residual")
         condition = c.num_labels + c.noise_dim
         encoder = []
         for i in range(c.layers):
@@ -127,7 +136,8 @@ class Generator(PriorMixin, nn.Module):
         if noise is None:
             noise = self.sample_noise(seed.shape[0], seed.device, generator)
         condition = torch.cat([control, noise], dim=1)                               # (B, L + Z)
-        x = torch.cat([motion_to_channels(seed), broadcast_condition(condition, c.seed_frames)], 1)
+        seen = seed if c.travel_input else self._without_travel(seed)
+        x = torch.cat([motion_to_channels(seen), broadcast_condition(condition, c.seed_frames)], 1)
         x = self.encoder(x)                                                          # (B, H, T_s)
         x = self.time_map(x)                                                         # (B, H, T_f)
         x = self.decoder(torch.cat([x, broadcast_condition(condition, c.future_frames)], 1))

@@ -59,11 +59,14 @@ def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None) -> t
 class PriorMixin:
     """The prior of an ``nn.Module`` network: buffers, normaliser, base motion (normalised coordinates)."""
 
-    def _init_prior(self: nn.Module, prior: str, num_joints: int, what: str):
-        """Check ``prior``; with 'turn', register the normaliser buffers (J, 3) (set by the trainer)."""
+    def _init_prior(self: nn.Module, prior: str, num_joints: int, what: str, normalizer: bool = False):
+        """Check ``prior``; with 'turn' (or ``normalizer``), register the normaliser buffers (J, 3).
+
+        The trainer sets them (:meth:`set_normalizer`); they are saved with the weights.
+        """
         if prior not in PRIORS:
             raise ValueError(f'{what} prior must be one of {PRIORS}, got {prior!r}')
-        if prior == 'turn':
+        if prior == 'turn' or normalizer:
             self.register_buffer('norm_mean', torch.zeros(num_joints, 3))
             self.register_buffer('norm_std', torch.ones(num_joints, 3))
 
@@ -72,6 +75,17 @@ class PriorMixin:
         if hasattr(self, 'norm_mean'):
             self.norm_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
             self.norm_std.copy_(torch.as_tensor(std, dtype=torch.float32))
+
+    def _without_travel(self, seed: torch.Tensor) -> torch.Tensor:
+        """Return the poses of seed (B, T, J, 3), normalised, without its travel.
+
+        Every frame is moved on the ground (x, y) so that its root (joint 0) stands where the last
+        frame's root stands.
+        """
+        metres = seed * self.norm_std + self.norm_mean
+        travel = metres[:, :, :1, :2] - metres[:, -1:, :1, :2]                          # (B, T, 1, 2)
+        metres = torch.cat([metres[..., :2] - travel, metres[..., 2:]], dim=-1)
+        return (metres - self.norm_mean) / self.norm_std
 
     def _prior_base(self, seed: torch.Tensor, frames: int, prior: str, heading_joints) -> torch.Tensor:
         """Return the base the output is added to: (B, 1, J, 3) for 'last', (B, F, J, 3) for 'turn'."""

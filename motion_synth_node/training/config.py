@@ -15,7 +15,8 @@ DEFAULTS = {
         'generator': {'hidden': 128, 'layers': 2, 'kernel_size': 5, 'attention': True, 'noise_dim': 8,
                       'residual': True, 'velocity': True, 'extrapolate': False,
                       'backbone': 'conv',    # conv (the paper's) | simlpe (model.simlpe's network + noise)
-                      'prior': 'turn'},      # turn (the seed's walk and turn carried on) | last (the paper's)
+                      'prior': 'turn',       # turn (the seed's walk and turn carried on) | last (the paper's)
+                      'travel_input': True},  # false: the network sees the seed's poses, not its travel
         'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
@@ -164,6 +165,9 @@ def _check(config: dict, where: str) -> None:
     if model['generator']['prior'] == 'turn' and (model['generator']['extrapolate']
                                                   or not model['generator']['residual']):
         raise ConfigError(f"{where}: model.generator.prior 'turn' needs residual true, extrapolate false")
+    if not model['generator']['travel_input'] and (model['generator']['prior'] != 'last'
+                                                   or not model['generator']['residual']):
+        raise ConfigError(f"{where}: model.generator.travel_input false needs prior 'last' and residual true")
     if model['simlpe']['prior'] not in PRIORS:
         raise ConfigError(f'{where}: model.simlpe.prior must be one of {PRIORS}, '
                           f'got {model["simlpe"]["prior"]!r}')
