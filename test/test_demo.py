@@ -46,7 +46,8 @@ def test_demo_streams_switches_labels_and_writes_a_gif_and_summary(tmp_path):
     realism = {phase['label']: phase for phase in summary['realism']['labels']}   # from the ROS frames
     assert set(realism) == {'walk', 'run'}, shown
     for phase in realism.values():
-        assert phase['frames_measured'] >= 20 and 0.0 < phase['pose_mm'] < 1000.0, shown
+        # served with the guards: near real poses of the label (issue 9's target; real playback is 0)
+        assert phase['frames_measured'] >= 20 and 0.0 <= phase['pose_mm'] <= 60.0, shown
         assert 0.0 <= phase['speed_ratio'] < 5.0 and 0.1 < phase['pelvis_ratio'] < 3.0, shown
     gif = Image.open(out / 'motion.gif')
     assert gif.n_frames >= summary['frames'] // 3 - 1
