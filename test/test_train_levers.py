@@ -94,16 +94,45 @@ def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database
     out = tmp_path / 'levers'
     sets = [*TINY, 'training.steps=3', 'training.warmup_steps=1', f'data={DATA / "pybullet_long.yaml"}',
             'training.rollout_windows=4', 'training.critic_long=true', 'training.transition_fraction=0.5',
-            'training.body_scale=0.15', 'loss.blend_form=velocity', 'training.control_swap_fraction=0.25']
+            'training.body_scale=0.15', 'loss.blend_form=velocity', 'training.control_swap_fraction=0.25',
+            'training.seed_noise_m=0.02']
     assert main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
                  *[part for item in sets for part in ('--set', item)]]) == 0
     predictor = load_predictor(out / 'model.safetensors')
     assert predictor.metadata['train_config']['training']['critic_long'] is True
+    assert predictor.metadata['train_config']['training']['seed_noise_m'] == 0.02
     assert predictor.motion_db is not None and predictor.motion_db.has_label('run')
     with pytest.raises(ConfigError, match='blend_form'):
         load_train_config(DEFAULT, ['loss.blend_form=nearest'])
     with pytest.raises(ConfigError, match='transition_fraction'):
         load_train_config(DEFAULT, ['training.transition_fraction=2'])
+    with pytest.raises(ConfigError, match='seed_noise_m'):
+        load_train_config(DEFAULT, ['training.seed_noise_m=-0.1'])
+
+
+def test_seed_noise_moves_the_seed_and_leaves_the_real_windows(dataset):
+    """training.seed_noise_m: the rollout starts from the perturbed pose; the real windows stay real."""
+    from motion_synth_node.training.rollout import rollout
+
+    seed_frames, future_frames = dataset.seed_frames, dataset.future_frames
+    windows = torch.from_numpy(dataset.split('train').windows[:4]).float()          # canonical, metres
+    control = torch.eye(len(dataset.label_names))[torch.from_numpy(dataset.split('train').labels[:4])]
+
+    def hold(seed, control):                           # the network holds the last seed pose still
+        return seed[:, -1:].expand(-1, future_frames, -1, -1)
+
+    offset = torch.randn(4, 1, *windows.shape[2:], generator=torch.Generator().manual_seed(0)) * 0.02
+    args = (hold, windows, control, dataset.normalizer, dataset.skeleton, seed_frames, future_frames, 2)
+    clean, noisy = rollout(*args), rollout(*args, seed_offset=offset)
+    torch.testing.assert_close(clean.generated[:, 0], windows[:, seed_frames - 1], atol=1e-5, rtol=0)
+    torch.testing.assert_close(noisy.generated[:, 0], windows[:, seed_frames - 1] + offset[:, 0],
+                               atol=1e-5, rtol=0)
+    torch.testing.assert_close(noisy.real, clean.real)                 # what the rollout is scored on
+    # the skeleton loss keeps measuring against the real bones, not the perturbed ones
+    torch.testing.assert_close(bone_lengths(noisy.reference, dataset.skeleton),
+                               bone_lengths(clean.reference, dataset.skeleton), atol=1e-5, rtol=0)
+    moved = bone_lengths(noisy.seed, dataset.skeleton) - bone_lengths(clean.seed, dataset.skeleton)
+    assert moved.abs().max() > 1e-3                                           # the seed's bones did move
 
 
 def test_default_recipe_ships_lever_b_and_the_turn_prior_and_keeps_the_other_levers_off():

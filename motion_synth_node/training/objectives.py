@@ -85,13 +85,16 @@ class GeneratorObjective(nn.Module):
         self.critic_long = critic_long      # score the whole rollout (seed + k futures) in one go
 
     def forward(self, windows: torch.Tensor, control: torch.Tensor, weights: dict, num_windows: int,
-                detach: bool = False, swap_fraction: float = 0.0):
+                detach: bool = False, swap_fraction: float = 0.0, seed_noise_m: float = 0.0):
         """Return (loss, terms, rollout) for data windows (B, T_s + k T_f, J, 3) metres and control (B, L).
 
         ``swap_fraction`` of the rows (when the critic or classifier is in use) get another,
         random label: they have no ground truth (no reconstruction term) and learn the
         requested action from the critic and the classifier alone, so the label cannot be
-        ignored in favour of the seed.
+        ignored in favour of the seed. ``seed_noise_m`` > 0 moves every joint of each row's
+        first seed by a random offset (N(0, seed_noise_m^2) per axis, the same in every seed
+        frame; global torch RNG) while the targets stay real: the network learns to bring a
+        pose that is off back to real motion, as its own long rollouts need.
         """
         critic, classifier = self._others
         use_critic = critic is not None and weights.get('adversarial', 0) > 0
@@ -101,8 +104,12 @@ class GeneratorObjective(nn.Module):
             control, swapped = swap_labels(control, swap_fraction)
             target_weight = (~swapped).to(windows.dtype).repeat(num_windows)
         with frozen(critic, classifier):
+            offset = None
+            if seed_noise_m > 0:
+                offset = torch.randn(windows.shape[0], 1, *windows.shape[2:], device=windows.device,
+                                     dtype=windows.dtype) * seed_noise_m
             roll = rollout(self.network, windows, control, self.normalizer, self.skeleton, self.seed_frames,
-                           self.future_frames, num_windows, detach)
+                           self.future_frames, num_windows, detach, seed_offset=offset)
             seed_n = self.normalizer.normalize(roll.seed)
             future_n = self.normalizer.normalize(roll.future)
             if not use_critic:

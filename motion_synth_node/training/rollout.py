@@ -40,7 +40,8 @@ class Rollout:
 
 
 def rollout(network, windows: torch.Tensor, control: torch.Tensor, normalizer, skeleton, seed_frames: int,
-            future_frames: int, num_windows: int, detach: bool = False) -> Rollout:
+            future_frames: int, num_windows: int, detach: bool = False,
+            seed_offset: torch.Tensor | None = None) -> Rollout:
     """Generate ``num_windows`` futures autoregressively from the first seed of ``windows``.
 
     Args:
@@ -53,9 +54,12 @@ def rollout(network, windows: torch.Tensor, control: torch.Tensor, normalizer, s
         future_frames: T_f.
         num_windows: k.
         detach: stop gradients flowing from one window into the next.
+        seed_offset: (B, 1, J, 3) metres added to every frame of the first seed (a perturbed pose
+            the network has to bring back to the real future); targets, references and the real
+            windows stay the data's.
 
     """
-    history = windows[:, :seed_frames]
+    history = windows[:, :seed_frames] if seed_offset is None else windows[:, :seed_frames] + seed_offset
     parts = {name: [] for name in ('seed', 'future', 'target', 'reference', 'real')}
     for k in range(num_windows):
         start = seed_frames + k * future_frames

@@ -214,7 +214,8 @@ class Trainer:
             windows, control = self.sample_batch(transitions=True)
             loss, terms, _ = self.generator_objective(windows, control, weights, self.num_windows,
                                                       self.config['training']['detach_rollout'],
-                                                      self.config['training']['control_swap_fraction'])
+                                                      self.config['training']['control_swap_fraction'],
+                                                      self.config['training']['seed_noise_m'])
             self.optimizers['network'].zero_grad(set_to_none=True)
             loss.backward()
             self.optimizers['network'].step()
