@@ -99,6 +99,14 @@ def test_travel_blind_generator_sees_the_poses_not_the_travel():
         Generator(GeneratorConfig(4, 2, 10, 6, travel_input=False, prior='turn'))
 
 
+def test_the_training_config_knows_the_priors_the_networks_have():
+    """training/config.py keeps its own (torch-free) copy of the prior names: it must not drift."""
+    from motion_synth_node.models.priors import PRIORS
+    from motion_synth_node.training import config
+
+    assert config.PRIORS == PRIORS
+
+
 def test_generator_noise_is_reproducible_with_a_torch_generator():
     net = Generator(GeneratorConfig(4, 2, 8, 8, hidden=8, residual=False))
     seed, control = torch.randn(2, 8, 4, 3), torch.eye(2)
