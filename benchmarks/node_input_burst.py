@@ -11,13 +11,12 @@ going backwards) and record synthesized/pose_array meanwhile and for 1 s after.
 e.g. a ``git worktree`` of an older commit, for an A/B on the same machine.
 """
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
 
+import bench_io
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
@@ -105,17 +104,13 @@ def main():
             for index in range(args.runs)]
     fraction = [run['frames_during_burst'] / run['frames_expected'] for run in runs]
     results = {
-        'command': ' '.join(['.venv/bin/python', 'benchmarks/node_input_burst.py', *sys.argv[1:]]),
-        'machine': {'cpu_count': os.cpu_count(), 'platform': platform.platform(),
-                    'load_average': os.getloadavg()},
+        'command': bench_io.command('node_input_burst.py'),
+        'machine': bench_io.machine(),
         'runs': runs,
         'frames_during_burst_fraction': {'min': round(min(fraction), 3),
                                          'median': round(float(np.median(fraction)), 3)},
     }
-    text = json.dumps(results, indent=2) + '\n'
-    if args.out:
-        Path(args.out).write_text(text)
-    print(text)
+    bench_io.emit(results, args.out)
 
 
 if __name__ == '__main__':

@@ -26,13 +26,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
+import bench_io
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
@@ -272,16 +272,9 @@ def main():
     work.mkdir(parents=True, exist_ok=True)
     load = os.getloadavg()
     result = one_run(args, work)
-    summary = {'command': ' '.join(['.venv/bin/python', 'benchmarks/node_input_hostile.py', *sys.argv[1:]]),
-               'source': args.source or 'this checkout',
-               'machine': {'cpu_count': os.cpu_count(), 'platform': platform.platform(),
-                           'load_average_before': [round(x, 2) for x in load],
-                           'load_average_after': [round(x, 2) for x in os.getloadavg()]},
-               **result}
-    text = json.dumps(summary, indent=2) + '\n'
-    if args.out:
-        Path(args.out).write_text(text)
-    print(text)
+    summary = {'command': bench_io.command('node_input_hostile.py'), 'source': args.source or 'this checkout',
+               'machine': bench_io.machine(load), **result}
+    bench_io.emit(summary, args.out)
     return 0
 
 

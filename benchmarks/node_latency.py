@@ -8,15 +8,14 @@ installed motion_synth_node executable, feeds it the pybullet walk clip for
 half the time (then nothing), and records synthesized/pose_array as a client.
 """
 import argparse
-import json
 import os
-import platform
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import bench_io
 import numpy as np
 import torch
 
@@ -122,13 +121,11 @@ def main():
                    + (f' --checkpoint {args.checkpoint}' if args.checkpoint else ''),
         'model': {'name': predictor.name, 'kind': getattr(predictor, 'kind', None),
                   'checkpoint': args.checkpoint or 'shipped default'},
-        'machine': {'cpu_count': os.cpu_count(), 'platform': platform.platform(), 'torch_threads': 1,
-                    'load_average': os.getloadavg()},
+        'machine': bench_io.machine(torch_threads=1),
         'inference': [inference(predictor, streams) for streams in (1, 4, 16)],
         'stream': stream(args.checkpoint, args.seconds),
     }
-    Path(args.out).write_text(json.dumps(results, indent=2) + '\n')
-    print(json.dumps(results, indent=2))
+    bench_io.emit(results, args.out)
 
 
 if __name__ == '__main__':

@@ -15,15 +15,14 @@ interval over 2 frame periods.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import struct
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import bench_io
 import numpy as np
 
 FPS = 30.0
@@ -127,16 +126,10 @@ def main():
     load = os.getloadavg()
     runs = [one_count(int(count), args, work) for count in args.streams.split(',')]
     served = [run['streams'] for run in runs if run['every_frame_on_time']]
-    results = {'command': ' '.join(['.venv/bin/python', 'benchmarks/node_many_streams.py', *sys.argv[1:]]),
-               'machine': {'cpu_count': os.cpu_count(), 'platform': platform.platform(),
-                           'load_average_before': [round(x, 2) for x in load],
-                           'load_average_after': [round(x, 2) for x in os.getloadavg()]},
+    results = {'command': bench_io.command('node_many_streams.py'), 'machine': bench_io.machine(load),
                'largest_streams_every_frame_on_time': max(served) if served else 0,
                'runs': runs}
-    text = json.dumps(results, indent=2) + '\n'
-    if args.out:
-        Path(args.out).write_text(text)
-    print(text)
+    bench_io.emit(results, args.out)
     return 0
 
 

@@ -22,14 +22,12 @@ of the first moved seed:
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
-import sys
 import threading
 import time
 from pathlib import Path
 
+import bench_io
 import numpy as np
 
 FPS = 30.0
@@ -171,16 +169,9 @@ def main():
     Path(args.log_dir).mkdir(parents=True, exist_ok=True)
     load = os.getloadavg()
     modes = {mode: one_mode(mode, args, Path(args.log_dir) / f'{mode}.log') for mode in args.modes.split(',')}
-    results = {'command': ' '.join(['.venv/bin/python', 'benchmarks/node_receding.py', *sys.argv[1:]]),
-               'frame_period_ms': round(1e3 / FPS, 1),
-               'machine': {'cpu_count': os.cpu_count(), 'platform': platform.platform(),
-                           'load_average_before': [round(x, 2) for x in load],
-                           'load_average_after': [round(x, 2) for x in os.getloadavg()]},
-               'modes': modes}
-    text = json.dumps(results, indent=2) + '\n'
-    if args.out:
-        Path(args.out).write_text(text)
-    print(text)
+    results = {'command': bench_io.command('node_receding.py'), 'frame_period_ms': round(1e3 / FPS, 1),
+               'machine': bench_io.machine(load), 'modes': modes}
+    bench_io.emit(results, args.out)
 
 
 if __name__ == '__main__':

@@ -13,13 +13,10 @@ does that from a listener process). Run it on a ``git worktree`` of another
 revision with ``PYTHONPATH=WORKTREE`` (from outside the checkout) to compare.
 """
 import argparse
-import json
-import os
-import platform
-import sys
 import time
 from pathlib import Path
 
+import bench_io
 import numpy as np
 
 import motion_synth_node
@@ -59,18 +56,12 @@ def main():
         start = time.perf_counter()
         playback.next_frame()
         frame_s.append(time.perf_counter() - start)
-    command = ['.venv/bin/python', 'benchmarks/synthesizer_streams_timing.py', *sys.argv[1:]]
-    results = {'command': ' '.join(command),
+    results = {'command': bench_io.command('synthesizer_streams_timing.py'),
                'code': str(Path(motion_synth_node.__file__).parent),
-               'machine': {'cpu_count': os.cpu_count(), 'platform': platform.platform(),
-                           'load_average': [round(x, 2) for x in os.getloadavg()]},
-               'streams': args.streams,
+               'machine': bench_io.machine(), 'streams': args.streams,
                'next_horizon_ms': spread(horizon_s), 'of_which_inference_ms': spread(inference_s),
                'next_frame_ms': spread(frame_s)}
-    text = json.dumps(results, indent=2) + '\n'
-    if args.out:
-        Path(args.out).write_text(text)
-    print(text)
+    bench_io.emit(results, args.out)
 
 
 if __name__ == '__main__':
