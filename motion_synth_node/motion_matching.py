@@ -12,7 +12,8 @@ first, stop, end, cycle]``: a segment's frames are ``frames[start:end]``; the
 candidate frames ``first .. stop - 1`` each have a whole seed window before
 them and a whole horizon after them in the segment; ``cycle`` frames from
 ``first`` on are the real clip once (real playback wraps after them: a cyclic
-clip's next cycle, or a one-shot action looped). In a checkpoint they are the tensors
+clip's next cycle, or a one-shot action looped; a get-up is stored as the cycle
+of its poses forwards and back). In a checkpoint they are the tensors
 ``motion_db.frames`` / ``motion_db.segments``, with the label names and fps in
 the JSON metadata (``motion_db``).
 """
@@ -30,6 +31,9 @@ from motion_synth_node.skeleton import Skeleton
 TENSOR_PREFIX = 'motion_db.'
 #: weight of the velocity (m/s) against the pose (m) in the matching feature
 VELOCITY_WEIGHT_S = 0.1
+#: a one-shot clip whose last pose is this far (mean joint distance, m) from its first, such as a get-up
+#: (0.9 m; kick and punch: 0.15), loops back and forth instead of cross-fading into its start pose
+BACK_AND_FORTH_GAP_M = 0.4
 
 
 def _features(window: np.ndarray, skeleton: Skeleton, fps: float) -> np.ndarray:
@@ -49,6 +53,18 @@ def _features(window: np.ndarray, skeleton: Skeleton, fps: float) -> np.ndarray:
 def _loop_fade(clip_frames: int, future_frames: int) -> int:
     """Frames over which a one-shot clip's second performance is cross-faded in from its last pose."""
     return min(max(int(future_frames), 1), int(clip_frames) // 3)
+
+
+def _pose_gap(positions: np.ndarray, skeleton: Skeleton) -> float:
+    """Mean joint distance (m) between the first pose of positions (T, J, 3), placed on the last, and the last."""
+    positions = positions.astype(np.float64)
+    start = align_to(positions[:1], 0, positions[-1], skeleton)[0]
+    return float(np.linalg.norm(start - positions[-1], axis=-1).mean())
+
+
+def _back_and_forth(clip):
+    """Return a one-shot clip played forwards, then backwards to its first frame, as a cyclic clip."""
+    return clip.with_positions(np.concatenate([clip.positions, clip.positions[-2::-1]]), cyclic=True)
 
 
 def _looped(positions: np.ndarray, skeleton: Skeleton, fade: int) -> np.ndarray:
@@ -139,10 +155,14 @@ class MotionDatabase:
         A cyclic clip is continued cycle after cycle, so windows wrap and every
         phase of one cycle is a candidate. A non-cyclic one (a one-shot action)
         is first held at both ends to ``min_frames`` (as training windows pad
-        short clips, ``pad_short``), gets ``seed_frames - 1`` copies of its first
-        pose in front and is followed by itself again (placed on its last frame's
-        heading frame, its first third, at most a horizon, cross-faded from its
-        last pose), so an action asked for longer than it lasts starts over; its
+        short clips, ``pad_short``). If it ends far from its start pose
+        (:data:`BACK_AND_FORTH_GAP_M`; a get-up ends standing), it is played
+        forwards and then backwards, as a cycle: the way back to the floor is
+        its own poses in reverse, since the data holds no lie-down motion.
+        Otherwise it gets ``seed_frames - 1`` copies of its first pose in front
+        and is followed by itself again (placed on its last frame's heading
+        frame, its first third, at most a horizon, cross-faded from its last
+        pose), so an action asked for longer than it lasts starts over; its
         candidates stop half the clip (at most a horizon) before its end.
         """
         from motion_synth_node.data.timeline import pad_hold, repeat_cycles, resample
@@ -154,12 +174,16 @@ class MotionDatabase:
         parts, segments, total = [], [], 0
         for clip in clips:
             clip = resample(clip, fps)
+            if not clip.cyclic and clip.num_frames >= 2:
+                clip = pad_hold(clip, min_frames)
+                if _pose_gap(clip.positions, clip.skeleton) > BACK_AND_FORTH_GAP_M:
+                    clip = _back_and_forth(clip)
             if clip.cyclic and clip.num_frames >= 2:
                 frames = repeat_cycles(clip, clip.num_frames + lead + tail).positions
                 first, stop = lead, lead + clip.num_frames - 1      # one cycle of candidates
                 cycle = clip.num_frames - 1
             else:
-                clip = pad_hold(clip, min_frames)
+                clip = pad_hold(clip, min_frames)          # (a clip of one frame)
                 fade = _loop_fade(clip.num_frames, future_frames)
                 frames = np.concatenate([np.repeat(clip.positions[:1], lead, axis=0), clip.positions,
                                          _looped(clip.positions, clip.skeleton, fade),

@@ -82,8 +82,9 @@ def test_real_motion_through_the_synthesizer_meets_the_targets(setting, replay):
     assert len(own) == 17 and len(switched) == 16 and all(r['source'] == 'walk' for r in switched.values())
     one_shots = ('getup_facedown', 'getup_faceup', 'kick', 'punch')
     for row in [*own.values(), *switched.values()]:
-        # real frames of the asked label; a one-shot action loops through a cross-fade (blended poses)
-        assert row['pose_mm'] < (20.0 if row['label'] in one_shots else 1.0), row
+        # real frames of the asked label; kick and punch loop through a cross-fade (blended poses), the
+        # get-ups go back and forth on their own poses
+        assert row['pose_mm'] < (20.0 if row['label'] in ('kick', 'punch') else 1.0), row
         assert row['foot_depth_max_mm'] < 1.0
     for label in one_shots:                # played on past the clip's end (looped), not frozen on its end
         assert own[label]['speed_ratio'] > 0.5 and switched[label]['speed_ratio'] > 0.5, label

@@ -14,6 +14,7 @@ from motion_synth_node.models import (
     SelfAttention,
 )
 from motion_synth_node.models.bones import bone_lengths, reproject_bone_lengths
+from motion_synth_node.models.priors import turn_continuation
 from motion_synth_node.skeleton import Skeleton
 
 
@@ -95,8 +96,32 @@ def test_travel_blind_generator_sees_the_poses_not_the_travel():
     climbed = seed + torch.linspace(-1.0, 0.0, 10)[None, :, None, None] * torch.tensor([0.0, 0.0, 0.3])
     assert (future(climbed) - future(seed)).abs().max() > 1e-3       # heights are poses, not travel
     assert {'norm_mean', 'norm_std'} <= set(net.state_dict())
-    with pytest.raises(ValueError, match="travel_input false needs prior 'last'"):
-        Generator(GeneratorConfig(4, 2, 10, 6, travel_input=False, prior='turn'))
+    with pytest.raises(ValueError, match='travel_input false needs residual'):
+        Generator(GeneratorConfig(4, 2, 10, 6, travel_input=False, residual=False))
+
+
+def test_travel_blind_turn_prior_adds_the_same_change_to_the_carried_walk():
+    """travel_input=False, prior='turn': another travel moves only the prior; the network's change is the same."""
+    torch.manual_seed(0)
+    mean, std = torch.full((4, 3), 0.2), torch.full((4, 3), 0.5)
+    config = GeneratorConfig(4, 2, 10, 6, hidden=8, travel_input=False, prior='turn', noise_dim=0,
+                             heading_joints=(1, 2))
+    net = Generator(config)
+    net.set_normalizer(mean, std)
+    torch.nn.init.normal_(net.head.weight, std=0.1)
+    seed = torch.randn(2, 10, 4, 3) * 0.1
+    walked = seed + torch.linspace(-1.0, 0.0, 10)[None, :, None, None] * torch.tensor([0.7, -0.3, 0.0])
+    control = torch.eye(2)
+
+    def change(x):                                   # the future less the prior's carried walk, metres
+        future = net((x - mean) / std, control) * std + mean
+        return future - turn_continuation(x, 6, (1, 2))
+
+    torch.testing.assert_close(change(walked), change(seed), atol=1e-5, rtol=0)
+    assert change(seed).abs().max() > 1e-3                           # the network does add something
+    walked_future = net((walked - mean) / std, control) * std + mean
+    seed_future = net((seed - mean) / std, control) * std + mean
+    assert (walked_future - seed_future)[..., :2].abs().max() > 0.1  # the travel is carried on
 
 
 def test_the_training_config_knows_the_priors_the_networks_have():

@@ -68,7 +68,7 @@ def test_real_playback_wraps_inside_real_frames_without_a_jump(database):
         first, stop, cycle = int(row[2]), int(row[3]), int(row[5])
         one_shot = stop - first < cycle
         fade = min(30, cycle // 3) if one_shot else 0        # a one-shot's second copy fades in this long
-        assert one_shot == (label != 'walk')
+        assert one_shot == (label == 'kick')                 # a get-up is a back-and-forth cycle
         index = int(database._candidates[label][0])
         for _ in range(20):
             index = database.advance(index, 30)
@@ -87,6 +87,28 @@ def test_real_playback_wraps_inside_real_frames_without_a_jump(database):
                 assert np.linalg.norm(poses[later] - poses[index], axis=-1).max() <= real_step + 1e-4, label
             index = later
         assert wraps >= 2
+
+
+def test_a_get_up_loops_back_and_forth_on_its_own_poses_and_kick_starts_over(database):
+    for label in ('getup_faceup', 'getup_facedown'):
+        row = database.segments[database.segments[:, 0] == database.label_names.index(label)][0]
+        _, start, first, stop, _, cycle = (int(value) for value in row)
+        assert stop - first == cycle                          # every phase is a candidate: a cycle
+        clip = database.frames[start:start + cycle // 2 + 1]  # the clip forwards (held to 90 frames) ...
+        back = database.frames[start + cycle // 2:start + cycle + 1]
+        np.testing.assert_allclose(back, clip[::-1], atol=1e-5)           # ... and backwards, in place
+        assert clip[0, 0, 2] < 0.3 < 0.7 < clip[-1, 0, 2]                 # from the floor up, and down
+        index, heights = first, []
+        for _ in range(2 * cycle):                                        # playback stays on these poses
+            index = database.advance(index, 1)
+            assert first <= index < first + cycle
+            np.testing.assert_allclose(database.frames[index], database.frames[start + (index - start) % cycle],
+                                       atol=1e-5)                       # the next cycle is the same, in place
+            heights.append(database.frames[index, 0, 2])
+        assert np.median(heights) == pytest.approx(np.median(database.frames[database.real_frames(label), 0, 2]))
+        assert np.median(heights) == pytest.approx(np.median(clip[:, 0, 2]), abs=0.02)
+    kick = database.segments[database.segments[:, 0] == database.label_names.index('kick')][0]
+    assert kick[3] - kick[2] < kick[5]                        # kick ends near its start pose: starts over
 
 
 def test_the_database_travels_in_the_checkpoint_and_the_shipped_model_has_one(shipped, tmp_path):

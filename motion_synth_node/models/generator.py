@@ -50,8 +50,9 @@ class GeneratorConfig:
             frame is first moved on the ground so that its root stands where the last frame's root
             stands, so the network sees the poses and their turning but not how far the body went;
             the future's travel then comes from the poses alone and cannot feed on the travel of
-            earlier output in a long rollout (issue 9's root runaway). Needs ``prior='last'`` (the
-            'turn' prior carries the seed's travel on) and the normaliser, as 'turn' does.
+            earlier output in a long rollout (issue 9's root runaway). With ``prior='turn'`` the prior
+            still carries the seed's mean walk on (from the seed as given), at a gain of exactly 1, and
+            the network adds to it without seeing it. Needs ``residual`` and the normaliser.
 
     """
 
@@ -97,8 +98,8 @@ class Generator(PriorMixin, nn.Module):
         self._init_prior(c.prior, c.num_joints, 'generator', normalizer=not c.travel_input)
         if c.prior == 'turn' and (c.extrapolate or not c.residual):
             raise ValueError("generator prior 'turn' needs residual and excludes extrapolate")
-        if not c.travel_input and (c.prior != 'last' or not c.residual):
-            raise ValueError("generator travel_input false needs prior 'last' and residual")
+        if not c.travel_input and not c.residual:
+            raise ValueError('generator travel_input false needs residual')
         condition = c.num_labels + c.noise_dim
         encoder = []
         for i in range(c.layers):

@@ -166,9 +166,8 @@ def _check(config: dict, where: str) -> None:
     if model['generator']['prior'] == 'turn' and (model['generator']['extrapolate']
                                                   or not model['generator']['residual']):
         raise ConfigError(f"{where}: model.generator.prior 'turn' needs residual true, extrapolate false")
-    if not model['generator']['travel_input'] and (model['generator']['prior'] != 'last'
-                                                   or not model['generator']['residual']):
-        raise ConfigError(f"{where}: model.generator.travel_input false needs prior 'last' and residual true")
+    if not model['generator']['travel_input'] and not model['generator']['residual']:
+        raise ConfigError(f'{where}: model.generator.travel_input false needs residual true')
     if model['simlpe']['prior'] not in PRIORS:
         raise ConfigError(f'{where}: model.simlpe.prior must be one of {PRIORS}, '
                           f'got {model["simlpe"]["prior"]!r}')
