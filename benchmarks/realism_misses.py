@@ -53,7 +53,7 @@ def main():
         frames = np.concatenate([synthesizer.next_horizon(now=0.0).frames[0] for _ in range(10)])
         part = frames[5 * horizon:10 * horizon]
         predicted = recognizer.predict_sequence(part[None], 10)[0]
-        names = [recognizer.label_names[i] for i in predicted]
+        names = [[*recognizer.label_names, 'still'][i] for i in predicted]     # the last class: no action
         getups[label] = {'windows': names, 'right': int(sum(name == label for name in names)),
                          'read_as': {name: names.count(name) for name in sorted(set(names))}}
     results = {'command': bench_io.command('realism_misses.py'), 'machine': bench_io.machine(),
