@@ -56,7 +56,7 @@ def _loop_fade(clip_frames: int, future_frames: int) -> int:
 
 
 def _pose_gap(positions: np.ndarray, skeleton: Skeleton) -> float:
-    """Mean joint distance (m) between the first pose of positions (T, J, 3), placed on the last, and the last."""
+    """Mean joint distance (m) of the first pose of positions (T, J, 3), placed on the last, to the last."""
     positions = positions.astype(np.float64)
     start = align_to(positions[:1], 0, positions[-1], skeleton)[0]
     return float(np.linalg.norm(start - positions[-1], axis=-1).mean())

@@ -73,6 +73,15 @@ def test_turn_prior_generator_starts_as_the_turn_continuation():
     assert {'norm_mean', 'norm_std'} <= set(net.state_dict())
     with pytest.raises(ValueError, match="prior 'turn' needs residual"):
         Generator(GeneratorConfig(4, 2, 10, 6, prior='turn', extrapolate=True))
+    with pytest.raises(ValueError, match='travel_gain'):
+        Generator(GeneratorConfig(4, 2, 10, 6, prior='last', travel_gain=0.5))
+    with pytest.raises(ValueError, match='travel_gain'):
+        Generator(GeneratorConfig(4, 2, 10, 6, prior='turn', travel_gain=1.5, heading_joints=(1, 2)))
+    damped = Generator(GeneratorConfig(4, 2, 10, 6, hidden=8, prior='turn', heading_joints=(1, 2),
+                                       travel_gain=0.5))
+    damped.set_normalizer(mean, std)
+    torch.testing.assert_close(damped((seed - mean) / std, torch.eye(2)) * std + mean,
+                               turn_continuation(seed, 6, (1, 2), travel_gain=0.5), atol=1e-5, rtol=0)
     with pytest.raises(ValueError, match='prior must be one of'):
         Generator(GeneratorConfig(4, 2, 10, 6, prior='ctrv'))
 
@@ -101,7 +110,7 @@ def test_travel_blind_generator_sees_the_poses_not_the_travel():
 
 
 def test_travel_blind_turn_prior_adds_the_same_change_to_the_carried_walk():
-    """travel_input=False, prior='turn': another travel moves only the prior; the network's change is the same."""
+    """travel_input=False, prior='turn': another travel moves only the prior; the network adds the same."""
     torch.manual_seed(0)
     mean, std = torch.full((4, 3), 0.2), torch.full((4, 3), 0.5)
     config = GeneratorConfig(4, 2, 10, 6, hidden=8, travel_input=False, prior='turn', noise_dim=0,

@@ -102,10 +102,11 @@ def test_a_get_up_loops_back_and_forth_on_its_own_poses_and_kick_starts_over(dat
         for _ in range(2 * cycle):                                        # playback stays on these poses
             index = database.advance(index, 1)
             assert first <= index < first + cycle
-            np.testing.assert_allclose(database.frames[index], database.frames[start + (index - start) % cycle],
-                                       atol=1e-5)                       # the next cycle is the same, in place
+            same_phase = start + (index - start) % cycle                # the next cycle is the same, in place
+            np.testing.assert_allclose(database.frames[index], database.frames[same_phase], atol=1e-5)
             heights.append(database.frames[index, 0, 2])
-        assert np.median(heights) == pytest.approx(np.median(database.frames[database.real_frames(label), 0, 2]))
+        real = database.frames[database.real_frames(label)]
+        assert np.median(heights) == pytest.approx(np.median(real[:, 0, 2]))
         assert np.median(heights) == pytest.approx(np.median(clip[:, 0, 2]), abs=0.02)
     kick = database.segments[database.segments[:, 0] == database.label_names.index('kick')][0]
     assert kick[3] - kick[2] < kick[5]                        # kick ends near its start pose: starts over

@@ -122,6 +122,19 @@ def test_turn_continuation_carries_a_rigid_walk_and_turn_on_exactly(rate):
                                .expand(20, -1, -1))
 
 
+@pytest.mark.parametrize('rate', [0.0, 0.05])
+def test_turn_continuation_with_a_travel_gain_carries_that_share_of_the_walk(rate):
+    motion = _walker(50, 0.04, rate)
+    full = turn_continuation(motion[:, :30], 20, heading_joints=(1, 2))
+    half = turn_continuation(motion[:, :30], 20, heading_joints=(1, 2), travel_gain=0.5)
+    last = motion[:, 29, :1, :2]
+    torch.testing.assert_close(half[..., :1, :2] - last, 0.5 * (full[..., :1, :2] - last), atol=1e-9, rtol=0)
+    # the pose about the root still turns at the seed's rate; heights are kept
+    torch.testing.assert_close(half - half[..., :1, :], full - full[..., :1, :], atol=1e-9, rtol=0)
+    still = turn_continuation(motion[:, :30], 20, heading_joints=(1, 2), travel_gain=0.0)
+    torch.testing.assert_close(still[..., 0, :], motion[:, 29:30, 0, :].expand(-1, 20, -1), atol=1e-9, rtol=0)
+
+
 def test_turn_prior_starts_as_the_continuation_in_normalised_coordinates_and_trains(dataset, tmp_path):
     mean, std = torch.tensor([[0.1, -0.2, 0.9]]).repeat(3, 1), torch.tensor([[0.5, 0.4, 0.2]]).repeat(3, 1)
     net = SiMLPe(SiMLPeConfig(3, 2, 30, 20, hidden=16, layers=2, prior='turn', heading_joints=(1, 2)))

@@ -216,6 +216,11 @@ def test_bad_configs_are_refused_with_the_key_named(tmp_path, capsys):
         load_train_config(DEFAULT, ['training.steps=many'])
     with pytest.raises(ConfigError, match='KEY=VALUE'):
         load_train_config(DEFAULT, ['training.steps'])
+    with pytest.raises(ConfigError, match='model.generator.travel_gain'):
+        load_train_config(DEFAULT, ['model.generator.travel_gain=0.5', 'model.generator.prior=last'])
+    with pytest.raises(ConfigError, match='model.generator.travel_input false needs residual'):
+        load_train_config(DEFAULT, ['model.generator.travel_input=false', 'model.generator.residual=false',
+                                    'model.generator.prior=last'])
     bad = tmp_path / 'bad.yaml'
     bad.write_text('model: {kind: diffusion}\n')
     with pytest.raises(ConfigError, match='model.kind'):

@@ -53,6 +53,9 @@ class GeneratorConfig:
             earlier output in a long rollout (issue 9's root runaway). With ``prior='turn'`` the prior
             still carries the seed's mean walk on (from the seed as given), at a gain of exactly 1, and
             the network adds to it without seeing it. Needs ``residual`` and the normaliser.
+        travel_gain: with ``prior='turn'``, the share of the seed's mean walk the prior carries on (1:
+            all of it). Below 1 the network has to add the rest, so in a long rollout the carried
+            travel decays unless the network renews it (lever I against the runaway).
 
     """
 
@@ -73,6 +76,7 @@ class GeneratorConfig:
     prior: str = 'last'
     heading_joints: tuple | None = None
     travel_input: bool = True
+    travel_gain: float = 1.0
 
 
 class Generator(PriorMixin, nn.Module):
@@ -100,6 +104,9 @@ class Generator(PriorMixin, nn.Module):
             raise ValueError("generator prior 'turn' needs residual and excludes extrapolate")
         if not c.travel_input and not c.residual:
             raise ValueError('generator travel_input false needs residual')
+        if not 0.0 <= c.travel_gain <= 1.0 or (c.travel_gain != 1.0 and c.prior != 'turn'):
+            raise ValueError(f"generator travel_gain must be in [0, 1], and not 1 only with prior 'turn', "
+                             f'got {c.travel_gain} with {c.prior!r}')
         condition = c.num_labels + c.noise_dim
         encoder = []
         for i in range(c.layers):
@@ -148,4 +155,4 @@ class Generator(PriorMixin, nn.Module):
         if c.velocity and c.extrapolate:
             out = out + (seed[:, -1:] - seed[:, -2:-1])               # + the seed's last velocity
         change = out.cumsum(dim=1) if c.velocity else out
-        return self._prior_base(seed, c.future_frames, c.prior, c.heading_joints) + change
+        return self._prior_base(seed, c.future_frames, c.prior, c.heading_joints, c.travel_gain) + change

@@ -14,12 +14,14 @@ from torch import nn
 PRIORS = ('last', 'turn')
 
 
-def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None) -> torch.Tensor:
+def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None,
+                      travel_gain: float = 1.0) -> torch.Tensor:
     """Carry the last seed pose rigidly along the seed's mean walk: (B, T_s, J, 3) metres -> (B, F, J, 3).
 
-    The root moves on with its mean velocity over the seed expressed in the turning heading frame, and
-    the pose turns about the root at the seed's mean heading rate (z up); heights are kept. A straight
-    walk continues straight, a turn keeps turning. Without heading joints the rate is 0.
+    The root moves on with its mean velocity over the seed (times ``travel_gain``) expressed in the
+    turning heading frame, and the pose turns about the root at the seed's mean heading rate (z up);
+    heights are kept. A straight walk continues straight, a turn keeps turning. Without heading joints
+    the rate is 0.
     """
     span = seed.shape[1] - 1
     last = seed[:, -1]                                                                  # (B, J, 3)
@@ -41,7 +43,7 @@ def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None) -> t
         safe = torch.where(turning, half, torch.ones_like(half))           # no 0 / 0, not even unused
         arc = torch.where(turning, span * torch.sin(safe / span) / torch.sin(safe), torch.ones_like(half))
         cos, sin = torch.cos(half), torch.sin(half)
-        velocity = arc[:, None] * torch.stack([cos * moved[:, 0] - sin * moved[:, 1],
+        velocity = travel_gain * arc[:, None] * torch.stack([cos * moved[:, 0] - sin * moved[:, 1],
                                                sin * moved[:, 0] + cos * moved[:, 1]], -1)
     angle = rate[:, None] * (steps[None] - 0.5)                                         # (B, F)
     cos, sin = torch.cos(angle), torch.sin(angle)
@@ -87,9 +89,10 @@ class PriorMixin:
         metres = torch.cat([metres[..., :2] - travel, metres[..., 2:]], dim=-1)
         return (metres - self.norm_mean) / self.norm_std
 
-    def _prior_base(self, seed: torch.Tensor, frames: int, prior: str, heading_joints) -> torch.Tensor:
+    def _prior_base(self, seed: torch.Tensor, frames: int, prior: str, heading_joints,
+                    travel_gain: float = 1.0) -> torch.Tensor:
         """Return the base the output is added to: (B, 1, J, 3) for 'last', (B, F, J, 3) for 'turn'."""
         if prior == 'last':
             return seed[:, -1:]
-        base = turn_continuation(seed * self.norm_std + self.norm_mean, frames, heading_joints)
+        base = turn_continuation(seed * self.norm_std + self.norm_mean, frames, heading_joints, travel_gain)
         return (base - self.norm_mean) / self.norm_std

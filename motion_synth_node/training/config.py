@@ -16,7 +16,8 @@ DEFAULTS = {
                       'residual': True, 'velocity': True, 'extrapolate': False,
                       'backbone': 'conv',    # conv (the paper's) | simlpe (model.simlpe's network + noise)
                       'prior': 'turn',       # turn (the seed's walk and turn carried on) | last (the paper's)
-                      'travel_input': True},  # false: the network sees the seed's poses, not its travel
+                      'travel_input': True,   # false: the network sees the seed's poses, not its travel
+                      'travel_gain': 1.0},    # prior turn: share of the seed's mean walk carried on
         'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
@@ -168,6 +169,10 @@ def _check(config: dict, where: str) -> None:
         raise ConfigError(f"{where}: model.generator.prior 'turn' needs residual true, extrapolate false")
     if not model['generator']['travel_input'] and not model['generator']['residual']:
         raise ConfigError(f'{where}: model.generator.travel_input false needs residual true')
+    gain = model['generator']['travel_gain']
+    if not 0.0 <= gain <= 1.0 or (gain != 1.0 and model['generator']['prior'] != 'turn'):
+        raise ConfigError(f"{where}: model.generator.travel_gain must be in [0, 1] (other than 1 only with "
+                          f"prior 'turn'), got {gain}")
     if model['simlpe']['prior'] not in PRIORS:
         raise ConfigError(f'{where}: model.simlpe.prior must be one of {PRIORS}, '
                           f'got {model["simlpe"]["prior"]!r}')
