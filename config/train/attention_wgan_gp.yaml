@@ -5,13 +5,17 @@
 # departures from the paper's form (config/train/attention_wgan_gp_paper.yaml keeps it): the generator's
 # output is added to the seed's walk and turn carried on (prior: turn, docs/training.md), and the blend
 # term pulls the first frame onto the constant-velocity continuation instead of onto the last seed frame
-# (blend_form: velocity). Held-out MPJPE 80 ms / 1 s: 35.5 / 197 mm -> 16.9 / 62.3 mm (MODEL_CARD.md).
+# (blend_form: velocity). Since 2026-12-22 (issue 9, lever I) the network does not see the seed's travel
+# (travel_input: false) and the prior carries half of the seed's mean walk on (travel_gain: 0.5); the
+# network renews the rest from the poses, so a long rollout's travel cannot build up. Held-out MPJPE
+# 80 ms / 1 s: paper form 35.5 / 197 mm, turn prior 16.9 / 62.3 mm (attention_wgan_gp_turn.yaml), this
+# 17.7 / 114 mm; bare 30 s energy ratio 0.79 / 2.99 / 1.09 (MODEL_CARD.md).
 # motion-synth train config/train/attention_wgan_gp.yaml
 data: ../data/pybullet.yaml
 model:
   kind: gan
   generator: {hidden: 128, layers: 2, kernel_size: 5, attention: true, noise_dim: 8, residual: true,
-              prior: turn}
+              prior: turn, travel_input: false, travel_gain: 0.5}
   critic: {hidden: 64, layers: 2, kernel_size: 5, attention: true, label_projection: true}
   classifier: {hidden: 64, layers: 2, kernel_size: 5}
 loss:
