@@ -92,7 +92,8 @@ def test_short_real_training_lowers_blend_and_skeleton_losses(tmp_path):
     out = tmp_path / 'run'
     code = main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
                  *_sets('training.steps=60', 'training.warmup_steps=20', 'model.generator.residual=false',
-                        'model.generator.prior=last',
+                        'model.generator.prior=last', 'model.generator.travel_input=true',
+                        'model.generator.travel_gain=1.0',
                         'loss.skeleton=1000.0', 'loss.blend=100.0', 'loss.reconstruction=0.0',
                         'loss.reconstruction_final=0.0', 'training.lr_generator=2.0e-3',
                         *[item for item in TINY if 'sample_every' not in item], 'training.sample_every=30')])
