@@ -183,7 +183,7 @@ class MotionDatabase:
                 first, stop = lead, lead + clip.num_frames - 1      # one cycle of candidates
                 cycle = clip.num_frames - 1
             else:
-                clip = pad_hold(clip, min_frames)          # (a clip of one frame)
+                clip = pad_hold(clip, min_frames)          # held above already, unless of one frame
                 fade = _loop_fade(clip.num_frames, future_frames)
                 frames = np.concatenate([np.repeat(clip.positions[:1], lead, axis=0), clip.positions,
                                          _looped(clip.positions, clip.skeleton, fade),

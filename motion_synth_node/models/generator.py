@@ -51,7 +51,7 @@ class GeneratorConfig:
             stands, so the network sees the poses and their turning but not how far the body went;
             the future's travel then comes from the poses alone and cannot feed on the travel of
             earlier output in a long rollout (issue 9's root runaway). With ``prior='turn'`` the prior
-            still carries the seed's mean walk on (from the seed as given), at a gain of exactly 1, and
+            still carries the seed's mean walk on (from the seed as given, times ``travel_gain``), and
             the network adds to it without seeing it. Needs ``residual`` and the normaliser.
         travel_gain: with ``prior='turn'``, the share of the seed's mean walk the prior carries on (1:
             all of it). Below 1 the network has to add the rest, so in a long rollout the carried
@@ -105,7 +105,7 @@ class Generator(PriorMixin, nn.Module):
         if not c.travel_input and not c.residual:
             raise ValueError('generator travel_input false needs residual')
         if not 0.0 <= c.travel_gain <= 1.0 or (c.travel_gain != 1.0 and c.prior != 'turn'):
-            raise ValueError(f"generator travel_gain must be in [0, 1], and not 1 only with prior 'turn', "
+            raise ValueError(f"generator travel_gain must be in [0, 1], other than 1 only with prior 'turn'; "
                              f'got {c.travel_gain} with {c.prior!r}')
         condition = c.num_labels + c.noise_dim
         encoder = []
