@@ -4,7 +4,9 @@
         [--gap-ms 0] [--out FILE.json]
 
 CHECKPOINT "default" is the shipped model; ``:traced`` runs it through
-``NetworkPredictor.trace()`` (the node's ``traced_inference``). ``--gap-ms``
+``NetworkPredictor.trace()`` (the node's ``traced_inference``); ``:forward`` runs a
+generator through its training ``forward`` (PyTorch's convolutions) instead of
+the predictor's ``Generator.infer`` (time-major matrix products, the same numbers). ``--gap-ms``
 sleeps that long before each call, as the node's generation thread idles between
 seeds (33 ms at 30 Hz): a call after an idle gap finds the CPU cold. Each round
 calls every predictor once (``predict`` on a real stored seed window, with the
@@ -43,6 +45,11 @@ def main():
         predictors[name] = load_predictor(None if path == 'default' else path, num_threads=1)
         if mode == 'traced':
             predictors[name].trace()
+        elif mode == 'forward':
+            network = predictors[name].network
+            network.infer = network.forward          # this instance only: the path before Generator.infer
+        elif mode:
+            raise SystemExit(f'unknown mode {mode!r} (traced, forward)')
     inputs = {}
     for name, predictor in predictors.items():
         label = 'walk' if 'walk' in predictor.seed_windows else next(iter(predictor.seed_windows))

@@ -7,7 +7,7 @@
     checkpoint: ''              # '' = the shipped default model; a .safetensors path; 'zero_velocity' baseline
     device: cpu                 # cpu, cuda, cuda:N or mps (no GPU: falls back to cpu with a warning)
     num_threads: 1              # torch CPU threads (0 = torch default)
-    traced_inference: true      # the network as a frozen TorchScript trace (same numbers, ~half the CPU)
+    traced_inference: true      # the network as a frozen TorchScript trace (same numbers, ~0.6 of the CPU)
     random_seed: -1             # seed of the model's noise for reproducible output (-1 = random)
     # timing (read on configure)
     fps: 30.0                   # output frame rate, Hz (interpolated if it differs from the model's)

@@ -125,8 +125,9 @@ class NetworkPredictor(MotionPredictor):
         from motion_synth_node.models.bones import bone_lengths, reproject_bone_lengths
 
         local, origin, yaw = canonicalize(seed, self.seed_frames - 1, self.skeleton)
+        network = getattr(self.network, 'infer', self.network)       # the generator's inference path
         future = self.normalizer.denormalize(
-            self.network(self.normalizer.normalize(local), control, noise=noise, generator=generator))
+            network(self.normalizer.normalize(local), control, noise=noise, generator=generator))
         if self.reproject_bones:
             lengths = bone_lengths(local, self.skeleton).mean(dim=1, keepdim=True)       # (B, 1, S)
             future = reproject_bone_lengths(future, lengths, self.skeleton)
@@ -136,7 +137,7 @@ class NetworkPredictor(MotionPredictor):
         """Run :meth:`predict` through a frozen TorchScript trace of :meth:`predict_tensor` from now on.
 
         The same numbers for every batch size (the noise is drawn outside the
-        graph, from the same generator), in about half the CPU time of batch 1
+        graph, from the same generator), in about 0.6 of the CPU time of batch 1
         (docs/node.md, Measured). The network's weights stop requiring
         gradients: a traced predictor is for inference only. torch.jit is
         deprecated upstream for torch.compile, which needs a C++ compiler on

@@ -150,6 +150,35 @@ def test_generator_noise_is_reproducible_with_a_torch_generator():
     assert torch.equal(a, b) and not torch.equal(a, c)
 
 
+@pytest.mark.parametrize('options', [
+    {},
+    {'attention': False, 'kernel_size': 3, 'layers': 1, 'noise_dim': 0},
+    {'residual': False},
+    {'velocity': False},
+    {'extrapolate': True},
+    {'prior': 'turn', 'heading_joints': (1, 2), 'travel_input': False, 'travel_gain': 0.5},
+    {'backbone': 'simlpe'},
+])
+@pytest.mark.parametrize('batch', [1, 3])
+def test_generator_inference_path_gives_the_forward_future(options, batch):
+    torch.manual_seed(5)
+    net = Generator(GeneratorConfig(5, 3, 10, 7, hidden=16, **options))
+    net.set_normalizer(torch.full((5, 3), 0.1), torch.full((5, 3), 0.6))
+    with torch.no_grad():                      # every weight off its start (zero head, gamma 0)
+        for parameter in net.parameters():
+            parameter.add_(0.3 * torch.randn_like(parameter))
+    net.double()                               # the same maths to double rounding, not float32's
+    seed, control = torch.randn(batch, 10, 5, 3).double(), torch.eye(3)[[0, 2, 1][:batch]].double()
+    noise = net.sample_noise(batch, 'cpu', torch.Generator().manual_seed(1)).double()
+    with torch.inference_mode():
+        expected = net(seed, control, noise=noise)
+        fast = net.infer(seed, control, noise=noise)
+        drawn = net.infer(seed, control, generator=torch.Generator().manual_seed(1))
+    assert expected.abs().max() > 0.5                          # the network's output is not trivial
+    torch.testing.assert_close(fast, expected, atol=1e-9, rtol=1e-9)
+    torch.testing.assert_close(drawn.double(), expected, atol=1e-5, rtol=1e-5)   # noise drawn in float32
+
+
 def test_self_attention_matches_equations_1_to_3():
     torch.manual_seed(1)
     layer = SelfAttention(16)

@@ -1,6 +1,8 @@
 """Bone geometry on torch tensors: bone vectors, lengths and re-projection onto reference lengths."""
 from __future__ import annotations
 
+from functools import lru_cache
+
 import torch
 
 from motion_synth_node.skeleton import Skeleton
@@ -9,6 +11,24 @@ from motion_synth_node.skeleton import Skeleton
 def _bone_index(skeleton: Skeleton, device) -> tuple[torch.Tensor, torch.Tensor]:
     bones = torch.tensor(skeleton.bones, dtype=torch.long, device=device).reshape(-1, 2)
     return bones[:, 0], bones[:, 1]
+
+
+@lru_cache(maxsize=32)
+def _chains(skeleton: Skeleton) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Return (parents (S,), children (S,), chains (J, S)) of a skeleton whose children come in joint order.
+
+    ``chains[j, s]`` is 1 where bone s lies on the path from the root to joint j, else 0.
+    """
+    bones = skeleton.bones
+    with torch.inference_mode(False):             # cached: must stay usable where gradients are taken
+        chains = torch.zeros(skeleton.num_joints, len(bones))
+        for bone, (parent, child) in enumerate(bones):
+            if child != bone + 1:
+                raise ValueError('skeleton bones must list children in joint order')
+            chains[child] = chains[parent]
+            chains[child, bone] = 1.0
+        parents, children = _bone_index(skeleton, 'cpu')
+    return parents, children, chains
 
 
 def bone_vectors(positions: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
@@ -26,6 +46,9 @@ def reproject_bone_lengths(positions: torch.Tensor, lengths: torch.Tensor, skele
                            eps: float = 1e-8) -> torch.Tensor:
     """Rescale every bone, root outwards, to ``lengths`` keeping its direction.
 
+    Each joint is the root plus the rescaled bones of its chain (one matrix product, not a loop over
+    the bones: the predictor runs this every horizon).
+
     Args:
         positions: (..., J, 3) poses; the root stays where it is.
         lengths: (..., S) or (S,) target bone lengths in ``skeleton.bones`` order
@@ -37,13 +60,8 @@ def reproject_bone_lengths(positions: torch.Tensor, lengths: torch.Tensor, skele
         (..., J, 3) poses whose bone lengths equal ``lengths``.
 
     """
+    parents, children, chains = (t.to(positions.device) for t in _chains(skeleton))
     lengths = torch.as_tensor(lengths, dtype=positions.dtype, device=positions.device)
-    lengths = lengths.expand(*positions.shape[:-2], lengths.shape[-1])
-    joints = [positions[..., 0, :]]
-    for bone, (parent, child) in enumerate(skeleton.bones):
-        if child != len(joints):
-            raise ValueError('skeleton bones must list children in joint order')
-        offset = positions[..., child, :] - positions[..., parent, :]
-        direction = offset / offset.norm(dim=-1, keepdim=True).clamp_min(eps)
-        joints.append(joints[parent] + direction * lengths[..., bone, None])
-    return torch.stack(joints, dim=-2)
+    offsets = positions[..., children, :] - positions[..., parents, :]                 # (..., S, 3)
+    bones = offsets / offsets.norm(dim=-1, keepdim=True).clamp_min(eps) * lengths[..., None]
+    return positions[..., :1, :] + torch.matmul(chains.to(positions.dtype), bones)      # root + its chain

@@ -10,6 +10,7 @@ from motion_synth_node.models.layers import (
     ConvBlock,
     broadcast_condition,
     channels_to_motion,
+    conv1d_time_major,
     motion_to_channels,
 )
 from motion_synth_node.models.priors import PriorMixin
@@ -149,7 +150,37 @@ class Generator(PriorMixin, nn.Module):
         x = self.encoder(x)                                                          # (B, H, T_s)
         x = self.time_map(x)                                                         # (B, H, T_f)
         x = self.decoder(torch.cat([x, broadcast_condition(condition, c.future_frames)], 1))
-        out = channels_to_motion(self.head(x), c.num_joints)                         # (B, T_f, J, 3)
+        return self._add_base(seed, channels_to_motion(self.head(x), c.num_joints))
+
+    def infer(self, seed: torch.Tensor, control: torch.Tensor, noise: torch.Tensor | None = None,
+              generator: torch.Generator | None = None) -> torch.Tensor:
+        """:meth:`forward` for inference: the same future (B, T_f, J, 3), to float rounding, sooner.
+
+        The features stay time-major (B, T, C) and every convolution is one matrix product
+        (:func:`~motion_synth_node.models.layers.conv1d_time_major`), which skips PyTorch's slow
+        per-sample convolution path at batch 1 (the shipped generator: 1.47 against 1.82 ms on one CPU
+        thread; benchmarks/predictor_timing_fast_path.json for the whole predict). For the predictor;
+        training keeps ``forward``.
+        """
+        c = self.config
+        if c.backbone == 'simlpe':
+            return self.core(seed, control, noise, generator)
+        if noise is None:
+            noise = self.sample_noise(seed.shape[0], seed.device, generator)
+        condition = torch.cat([control, noise], dim=1)[:, None]                      # (B, 1, L + Z)
+        seen = seed if c.travel_input else self._without_travel(seed)
+        x = torch.cat([seen.flatten(2), condition.expand(-1, c.seed_frames, -1)], 2)  # (B, T_s, 3J + L + Z)
+        for block in self.encoder:
+            x = block.forward_time_major(x)                                          # (B, T_s, H)
+        x = torch.matmul(self.time_map.weight, x) + self.time_map.bias[:, None]     # (B, T_f, H)
+        x = torch.cat([x, condition.expand(-1, c.future_frames, -1)], 2)
+        for block in self.decoder:
+            x = block.forward_time_major(x)
+        return self._add_base(seed, conv1d_time_major(x, self.head).unflatten(2, (c.num_joints, 3)))
+
+    def _add_base(self, seed: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+        """Turn the head's output (B, T_f, J, 3) into the future: poses, or changes added to the prior."""
+        c = self.config
         if not c.residual:
             return out
         if c.velocity and c.extrapolate:

@@ -22,6 +22,20 @@ def broadcast_condition(condition: torch.Tensor, length: int) -> torch.Tensor:
     return condition[:, :, None].expand(-1, -1, length)
 
 
+def conv1d_time_major(x: torch.Tensor, conv: nn.Conv1d) -> torch.Tensor:
+    """Apply a stride-1, same-padding ``conv`` to time-major features: (B, T, C_in) -> (B, T, C_out).
+
+    The same numbers as ``conv`` on (B, C_in, T), as one matrix product over all frames (im2col): at
+    batch 1 PyTorch takes its slow per-sample convolution path, which this skips.
+    """
+    kernel, = conv.kernel_size
+    if kernel > 1:
+        x = nn.functional.pad(x, (0, 0, conv.padding[0], conv.padding[0]))              # (B, T + K - 1, C)
+        x = x.unfold(1, kernel, 1).flatten(2)                  # (B, T, C * K), ordered as the weight's (C, K)
+    out = torch.matmul(x, conv.weight.flatten(1).t())                                  # (B, T, C_out)
+    return out if conv.bias is None else out + conv.bias
+
+
 class ConvBlock(nn.Sequential):
     """Conv1d (same padding, optional stride) + LeakyReLU(0.2), optionally followed by SelfAttention."""
 
@@ -32,3 +46,10 @@ class ConvBlock(nn.Sequential):
         if attention:
             layers.append(SelfAttention(out_channels))
         super().__init__(*layers)
+
+    def forward_time_major(self, x: torch.Tensor) -> torch.Tensor:
+        """Apply the block to time-major features (B, T, C_in) -> (B, T, C_out), for inference (stride 1)."""
+        if self[0].stride[0] != 1:
+            raise ValueError('forward_time_major needs stride 1')
+        x = nn.functional.leaky_relu(conv1d_time_major(x, self[0]), self[1].negative_slope)
+        return self[2].forward_time_major(x) if len(self) > 2 else x
