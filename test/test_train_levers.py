@@ -14,7 +14,12 @@ from motion_synth_node.errors import ConfigError
 from motion_synth_node.losses import blend_loss
 from motion_synth_node.models.bones import bone_lengths
 from motion_synth_node.training.config import load_train_config
-from motion_synth_node.training.levers import TRANSITION_BLEND_FRAMES, scale_bodies, transition_windows
+from motion_synth_node.training.levers import (
+    TRANSITION_BLEND_FRAMES,
+    recovery_windows,
+    scale_bodies,
+    transition_windows,
+)
 from motion_synth_node.training.trainer import load_dataset
 
 REPO = Path(__file__).resolve().parents[1]
@@ -73,6 +78,35 @@ def test_body_scaling_scales_every_bone_within_the_range(dataset):
     assert scale_bodies(windows, 0.0) is windows
 
 
+def test_recovery_seeds_tilt_rigidly_about_the_root_and_their_future_straightens_up(dataset):
+    windows = torch.from_numpy(dataset.split('train').windows[:64]).float()      # (B, 30 + 2 x 30, J, 3)
+    tilted = recovery_windows(windows, 20.0, 0.0, 0.5, 30, 30, torch.Generator().manual_seed(2))
+    moved = (tilted - windows).norm(dim=-1).amax(dim=(1, 2)) > 1e-4
+    assert 16 < moved.sum() < 48                                                   # about half the rows
+    torch.testing.assert_close(tilted[~moved], windows[~moved])
+    torch.testing.assert_close(tilted[:, 29, 0], windows[:, 29, 0])               # the pivot: last seed root
+    torch.testing.assert_close(tilted[:, 59:], windows[:, 59:], atol=1e-5, rtol=0)  # upright again after T_f
+    lengths = bone_lengths(windows, dataset.skeleton)
+    torch.testing.assert_close(bone_lengths(tilted, dataset.skeleton), lengths, atol=1e-5, rtol=0)  # rigid
+
+    def up_angle(w):                               # degrees between the last seed frame's root->neck and z
+        spine = w[:, 29, 1:].mean(1) - w[:, 29, 0]
+        return torch.rad2deg(torch.acos(spine[:, 2] / spine.norm(dim=-1)))
+
+    change = (up_angle(tilted) - up_angle(windows))[moved].abs()
+    assert change.max() <= 20.0 + 1e-3 and change.max() > 5.0
+    halfway = (tilted[:, 44] - windows[:, 44]).norm(dim=-1).mean()                # eased: half the tilt
+    assert 0 < halfway < (tilted[:, 29] - windows[:, 29]).norm(dim=-1).mean()
+    assert recovery_windows(windows, 20.0, 0.3, 0.0, 30, 30) is windows
+    lifted = recovery_windows(windows, 0.0, 0.3, 1.0, 30, 30, torch.Generator().manual_seed(3))
+    rise = (lifted - windows)[..., 2]                                             # (B, T, J): z only
+    assert (lifted - windows)[..., :2].abs().max() < 1e-6
+    assert rise[:, :30].std(dim=(1, 2)).max() < 1e-5                              # one lift per seed
+    assert rise[:, 29, 0].abs().max() <= 0.3 + 1e-6 and rise[:, 29, 0].abs().max() > 0.1
+    torch.testing.assert_close(rise[:, 44], rise[:, 29] / 2, atol=1e-5, rtol=0)   # eased out linearly
+    torch.testing.assert_close(rise[:, 59:], torch.zeros_like(rise[:, 59:]))
+
+
 def test_time_warp_adds_faster_and_slower_train_windows(dataset):
     warped = prepare_dataset(DATA / 'pybullet_augment.yaml', progress=False)
     assert len(warped.split('train')) > 2.5 * len(dataset.split('train'))
@@ -95,7 +129,8 @@ def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database
     sets = [*TINY, 'training.steps=3', 'training.warmup_steps=1', f'data={DATA / "pybullet_long.yaml"}',
             'training.rollout_windows=4', 'training.critic_long=true', 'training.transition_fraction=0.5',
             'training.body_scale=0.15', 'loss.blend_form=velocity', 'training.control_swap_fraction=0.25',
-            'training.seed_noise_m=0.02']
+            'training.seed_noise_m=0.02', 'training.recovery_fraction=0.5',
+            'training.recovery_lift_m=0.2']
     assert main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
                  *[part for item in sets for part in ('--set', item)]]) == 0
     predictor = load_predictor(out / 'model.safetensors')
@@ -108,6 +143,8 @@ def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database
         load_train_config(DEFAULT, ['training.transition_fraction=2'])
     with pytest.raises(ConfigError, match='seed_noise_m'):
         load_train_config(DEFAULT, ['training.seed_noise_m=-0.1'])
+    with pytest.raises(ConfigError, match='recovery_tilt_degrees'):
+        load_train_config(DEFAULT, ['training.recovery_tilt_degrees=120'])
 
 
 def test_seed_noise_moves_the_seed_and_leaves_the_real_windows(dataset):
@@ -145,4 +182,5 @@ def test_default_recipe_ships_lever_b_and_the_turn_prior_and_keeps_the_other_lev
         {k: v for k, v in config['loss'].items() if k != 'blend_form'}
     assert config['training']['transition_fraction'] == 0 and config['training']['body_scale'] == 0
     assert config['training']['critic_long'] is False and config['training']['rollout_windows'] == 2
+    assert config['training']['recovery_fraction'] == 0
     assert load_data_config(DATA / 'pybullet.yaml')['time_warp'] == []

@@ -59,6 +59,9 @@ DEFAULTS = {
         'critic_long': False,            # the critic scores the whole rollout (seed + k futures) at once
         'body_scale': 0.0,               # each window scaled by a random factor in 1 +- this (bone lengths)
         'seed_noise_m': 0.0,             # generator seeds: each joint moved by N(0, this^2) per axis (m)
+        'recovery_fraction': 0.0,        # generator rows whose seed is tilted / lifted; the future recovers
+        'recovery_tilt_degrees': 45.0,   # ... largest tilt about a horizontal axis through the root
+        'recovery_lift_m': 0.0,          # ... largest lift or drop (m)
         'seed': 0,
         'num_threads': 1,                # torch threads per process
         'log_every': 10,                 # steps between CSV / event-log rows
@@ -180,6 +183,10 @@ def _check(config: dict, where: str) -> None:
         raise ConfigError(f'{where}: loss.blend_form must be pose or velocity')
     if not 0 <= training['transition_fraction'] <= 1 or not 0 <= training['body_scale'] < 1:
         raise ConfigError(f'{where}: training.transition_fraction must be in [0, 1] and body_scale in [0, 1)')
+    if not (0 <= training['recovery_fraction'] <= 1 and 0 <= training['recovery_tilt_degrees'] <= 90
+            and training['recovery_lift_m'] >= 0):
+        raise ConfigError(f'{where}: training.recovery_fraction must be in [0, 1], recovery_tilt_degrees in '
+                          f'[0, 90] and recovery_lift_m >= 0')
     if training['seed_noise_m'] < 0:
         raise ConfigError(f'{where}: training.seed_noise_m must be >= 0, got {training["seed_noise_m"]}')
     for key in ('steps', 'batch_size', 'n_critic', 'n_generator', 'rollout_windows', 'log_every',

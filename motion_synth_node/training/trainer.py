@@ -27,7 +27,7 @@ from motion_synth_node.models import (
     SiMLPeConfig,
 )
 from motion_synth_node.training.distributed import DistributedContext, replicas_identical, wrap
-from motion_synth_node.training.levers import scale_bodies, transition_windows
+from motion_synth_node.training.levers import recovery_windows, scale_bodies, transition_windows
 from motion_synth_node.training.objectives import (
     ClassifierObjective,
     CriticObjective,
@@ -140,8 +140,9 @@ class Trainer:
     def sample_batch(self, transitions: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Return windows (B, T_s + k T_f, J, 3) metres and one-hot control (B, L), drawn with replacement.
 
-        Bodies are scaled by ``training.body_scale``; with ``transitions``, a
-        ``training.transition_fraction`` of the rows become label-switch windows.
+        Bodies are scaled by ``training.body_scale``; with ``transitions`` (the generator's batches), a
+        ``training.transition_fraction`` of the rows become label-switch windows and a
+        ``training.recovery_fraction`` get a tilted, lifted seed whose future recovers (recovery data).
         """
         train = self.config['training']
         index = torch.randint(len(self.windows), (train['batch_size'],), generator=self.data_rng)
@@ -150,6 +151,10 @@ class Trainer:
         if transitions and train['transition_fraction'] > 0:
             windows, labels = transition_windows(windows, labels, train['transition_fraction'],
                                                  self.seed_frames, self.data_rng)
+        if transitions and train['recovery_fraction'] > 0:
+            windows = recovery_windows(windows, train['recovery_tilt_degrees'], train['recovery_lift_m'],
+                                       train['recovery_fraction'], self.seed_frames, self.future_frames,
+                                       self.data_rng)
         return windows.to(self.device), self.eye[labels].to(self.device)
 
     def loss_weights(self, step: int) -> dict:
