@@ -1,6 +1,6 @@
-"""Batch-level training levers (issue 9): transition windows from pairs of real clips, body scaling, recovery.
+"""Batch-level training levers (issue 9): transition windows, body scaling, recovery windows.
 
-Both act on data windows (B, T_s + k T_f, J, 3) metres, canonical on frame
+All act on data windows (B, T_s + k T_f, J, 3) metres, canonical on frame
 T_s - 1 (every window's last seed frame sits at the origin facing +x, so the
 seed of one window and the future of another are already root- and
 heading-aligned).
