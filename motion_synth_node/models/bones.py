@@ -8,32 +8,33 @@ import torch
 from motion_synth_node.skeleton import Skeleton
 
 
-def _bone_index(skeleton: Skeleton, device) -> tuple[torch.Tensor, torch.Tensor]:
-    bones = torch.tensor(skeleton.bones, dtype=torch.long, device=device).reshape(-1, 2)
+@lru_cache(maxsize=32)
+def _bone_index(skeleton: Skeleton) -> tuple[torch.Tensor, torch.Tensor]:
+    """Return the (S,) parent and child joint indices of ``skeleton.bones`` (CPU, cached)."""
+    with torch.inference_mode(False):             # cached: must stay usable where gradients are taken
+        bones = torch.tensor(skeleton.bones, dtype=torch.long).reshape(-1, 2)
     return bones[:, 0], bones[:, 1]
 
 
 @lru_cache(maxsize=32)
-def _chains(skeleton: Skeleton) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Return (parents (S,), children (S,), chains (J, S)) of a skeleton whose children come in joint order.
+def _chains(skeleton: Skeleton) -> torch.Tensor:
+    """Return (J, S): 1 where bone s lies on the path from the root to joint j, else 0 (CPU, cached).
 
-    ``chains[j, s]`` is 1 where bone s lies on the path from the root to joint j, else 0.
+    Needs a skeleton whose bones list their children in joint order.
     """
-    bones = skeleton.bones
-    with torch.inference_mode(False):             # cached: must stay usable where gradients are taken
-        chains = torch.zeros(skeleton.num_joints, len(bones))
-        for bone, (parent, child) in enumerate(bones):
+    with torch.inference_mode(False):
+        chains = torch.zeros(skeleton.num_joints, len(skeleton.bones))
+        for bone, (parent, child) in enumerate(skeleton.bones):
             if child != bone + 1:
                 raise ValueError('skeleton bones must list children in joint order')
             chains[child] = chains[parent]
             chains[child, bone] = 1.0
-        parents, children = _bone_index(skeleton, 'cpu')
-    return parents, children, chains
+    return chains
 
 
 def bone_vectors(positions: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
     """Return child - parent vectors (..., S, 3) of positions (..., J, 3), in ``skeleton.bones`` order."""
-    parents, children = _bone_index(skeleton, positions.device)
+    parents, children = (index.to(positions.device) for index in _bone_index(skeleton))
     return positions[..., children, :] - positions[..., parents, :]
 
 
@@ -60,8 +61,8 @@ def reproject_bone_lengths(positions: torch.Tensor, lengths: torch.Tensor, skele
         (..., J, 3) poses whose bone lengths equal ``lengths``.
 
     """
-    parents, children, chains = (t.to(positions.device) for t in _chains(skeleton))
+    chains = _chains(skeleton).to(positions.device, positions.dtype)
     lengths = torch.as_tensor(lengths, dtype=positions.dtype, device=positions.device)
-    offsets = positions[..., children, :] - positions[..., parents, :]                 # (..., S, 3)
+    offsets = bone_vectors(positions, skeleton)                                         # (..., S, 3)
     bones = offsets / offsets.norm(dim=-1, keepdim=True).clamp_min(eps) * lengths[..., None]
-    return positions[..., :1, :] + torch.matmul(chains.to(positions.dtype), bones)      # root + its chain
+    return positions[..., :1, :] + torch.matmul(chains, bones)                          # root + its chain

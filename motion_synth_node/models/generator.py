@@ -158,9 +158,9 @@ class Generator(PriorMixin, nn.Module):
 
         The features stay time-major (B, T, C) and every convolution is one matrix product
         (:func:`~motion_synth_node.models.layers.conv1d_time_major`), which skips PyTorch's slow
-        per-sample convolution path at batch 1 (the shipped generator: 1.47 against 1.82 ms on one CPU
-        thread; benchmarks/predictor_timing_fast_path.json for the whole predict). For the predictor;
-        training keeps ``forward``.
+        per-sample convolution path at batch 1 (the shipped model's whole predict: 2.38 against 2.77 ms
+        through ``forward`` on one CPU thread, benchmarks/predictor_timing_fast_path.json). For the
+        predictor; training keeps ``forward``.
         """
         c = self.config
         if c.backbone == 'simlpe':

@@ -109,7 +109,6 @@ def recovery_windows(windows: torch.Tensor, tilt_degrees: float, lift_m: float, 
     arm = windows - pivot
     cos, sin = torch.cos(theta)[..., None, None], torch.sin(theta)[..., None, None]    # (B, T, 1, 1)
     along = (arm * axis).sum(-1, keepdim=True)
-    turned = arm * cos + torch.cross(axis.expand_as(arm), arm, dim=-1) * sin + axis * along * (1 - cos)
-    up = torch.zeros_like(windows[:1, :1, :1])
-    up[..., 2] = 1.0
-    return pivot + turned + (lift.to(windows.dtype)[:, None] * ease[None])[..., None, None] * up
+    moved = pivot + arm * cos + torch.cross(axis.expand_as(arm), arm, dim=-1) * sin + axis * along * (1 - cos)
+    moved[..., 2] += (lift.to(windows.dtype)[:, None] * ease[None])[..., None]         # Rodrigues, then lift
+    return moved
