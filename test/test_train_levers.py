@@ -1,5 +1,5 @@
 """Issue 9 training levers on the real pybullet data: seam term forms, transition windows, body scaling,
-time warping, long rollouts with a long-window critic."""
+time warping, long rollouts with a long-window critic, recovery windows, drift seeds."""
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +16,8 @@ from motion_synth_node.models.bones import bone_lengths
 from motion_synth_node.training.config import load_train_config
 from motion_synth_node.training.levers import (
     TRANSITION_BLEND_FRAMES,
+    DriftSeeds,
+    matching_features,
     recovery_windows,
     scale_bodies,
     transition_windows,
@@ -130,7 +132,7 @@ def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database
             'training.rollout_windows=4', 'training.critic_long=true', 'training.transition_fraction=0.5',
             'training.body_scale=0.15', 'loss.blend_form=velocity', 'training.control_swap_fraction=0.25',
             'training.seed_noise_m=0.02', 'training.recovery_fraction=0.5',
-            'training.recovery_lift_m=0.2']
+            'training.recovery_lift_m=0.2', 'training.drift_fraction=0.5', 'training.drift_horizons=2']
     assert main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
                  *[part for item in sets for part in ('--set', item)]]) == 0
     predictor = load_predictor(out / 'model.safetensors')
@@ -145,6 +147,8 @@ def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database
         load_train_config(DEFAULT, ['training.seed_noise_m=-0.1'])
     with pytest.raises(ConfigError, match='recovery_tilt_degrees'):
         load_train_config(DEFAULT, ['training.recovery_tilt_degrees=120'])
+    with pytest.raises(ConfigError, match='drift_horizons'):
+        load_train_config(DEFAULT, ['training.drift_horizons=0.5'])
 
 
 def test_seed_noise_moves_the_seed_and_leaves_the_real_windows(dataset):
@@ -182,5 +186,108 @@ def test_default_recipe_ships_lever_b_and_the_turn_prior_and_keeps_the_other_lev
         {k: v for k, v in config['loss'].items() if k != 'blend_form'}
     assert config['training']['transition_fraction'] == 0 and config['training']['body_scale'] == 0
     assert config['training']['critic_long'] is False and config['training']['rollout_windows'] == 2
-    assert config['training']['recovery_fraction'] == 0
+    assert config['training']['recovery_fraction'] == 0 and config['training']['drift_fraction'] == 0
     assert load_data_config(DATA / 'pybullet.yaml')['time_warp'] == []
+
+
+def _still_generator(dataset):
+    """A real (untrained) Attention WGAN-GP generator with the paper's prior: it holds the last seed pose."""
+    from motion_synth_node.models import Generator, GeneratorConfig
+
+    network = Generator(GeneratorConfig(dataset.skeleton.num_joints, len(dataset.label_names), 30, 30,
+                                        hidden=16, prior='last'))
+    network.set_normalizer(dataset.normalizer.mean, dataset.normalizer.std)
+    return network
+
+
+def test_drift_seeds_roll_the_forecaster_on_and_start_over_when_lost(dataset):
+    split = dataset.split('train')
+    windows = torch.from_numpy(split.windows[:, :90]).float()
+    labels = torch.from_numpy(split.labels).long()
+    pool = DriftSeeds(windows, labels, 30, 30, dataset.skeleton, dataset.fps, 16, 1e9,
+                      torch.Generator().manual_seed(0))
+    start_labels = pool.seed_labels.clone()
+    last = pool.seeds[:, -1].clone()
+    pool.seeds[3] = float('nan')                                           # a rollout that blew up
+    pool.advance(_still_generator(dataset), dataset.normalizer, len(dataset.label_names))
+    kept = torch.arange(16) != 3
+    assert torch.equal(pool.horizons, kept.long())                          # row 3 started over
+    assert torch.isfinite(pool.seeds).all() and torch.equal(pool.seed_labels[kept], start_labels[kept])
+    # one horizon of the still network: the whole seed is the last pose, canonical on itself
+    still = pool.seeds[kept]
+    torch.testing.assert_close(still, still[:, -1:].expand_as(still), atol=1e-5, rtol=0)
+    assert still[:, -1, 0, :2].abs().max() < 1e-5
+    heights = last[kept][..., 2]
+    torch.testing.assert_close(still[:, -1, :, 2], heights, atol=1e-5, rtol=0)   # the pose itself, moved
+    state = pool.state()
+    again = DriftSeeds(windows, labels, 30, 30, dataset.skeleton, dataset.fps, 16, 1e9,
+                       torch.Generator().manual_seed(5))
+    again.load_state(state)
+    assert torch.equal(again.seeds, pool.seeds) and torch.equal(again.horizons, pool.horizons)
+
+
+def test_drift_seeds_take_the_nearest_real_future_of_their_label_eased_in_over_a_horizon(dataset):
+    split = dataset.split('train')
+    windows = torch.from_numpy(split.windows[:, :90]).float()
+    labels = torch.from_numpy(split.labels).long()
+    pool = DriftSeeds(windows, labels, 30, 30, dataset.skeleton, dataset.fps, 8, 8.0,
+                      torch.Generator().manual_seed(1))
+    walk, run = dataset.label_names.index('walk'), dataset.label_names.index('run')
+    real = int(torch.nonzero(labels == walk)[5])
+    pool.seeds[0], pool.seed_labels[0] = windows[real, :30], walk           # a seed that is real
+    pool.seeds[1] = windows[real, :30] + torch.tensor([0.0, 0.0, 0.4])      # the same, floating 0.4 m
+    pool.seed_labels[1] = walk
+    pool.seeds[2], pool.seed_labels[2] = windows[real, :30], run            # a walk seed asked to run
+    matched = pool.matched(torch.arange(3))
+    assert torch.equal(matched[:, :30], pool.seeds[:3])
+    torch.testing.assert_close(matched[0, 30:], windows[real, 30:] + (1 - torch.arange(60) / 30).clamp_min(0)
+                               [:, None, None] * (2 * windows[real, 29] - windows[real, 28] - windows[real, 30]),
+                               atol=1e-5, rtol=0)                          # its own future, eased in
+    for row in range(3):
+        torch.testing.assert_close(matched[row, 30], 2 * pool.seeds[row, -1] - pool.seeds[row, -2],
+                                   atol=1e-5, rtol=0)                      # starts at constant velocity
+        tail = matched[row, 60:]                                           # after the ease: real frames
+        same = (windows[:, 60:] - tail).flatten(1).abs().amax(1) < 1e-6
+        assert labels[same].tolist() and set(labels[same].tolist()) == {pool.seed_labels[row].item()}
+    # the floating seed's target comes down to the floor within the horizon
+    assert matched[1, 59, 0, 2] < matched[1, 30, 0, 2] - 0.35
+    features = matching_features(windows[:2], 30, dataset.fps)
+    assert features.shape == (2, 2 * dataset.skeleton.num_joints * 3)
+    batch, batch_labels = windows[:64], labels[:64]
+    mixed, mixed_labels = pool.replace(batch, batch_labels, 0.5)
+    changed = torch.nonzero((mixed != batch).flatten(1).any(1)).flatten()
+    assert 1 <= len(changed) <= 8
+    untouched = torch.ones(64, dtype=torch.bool)
+    untouched[changed] = False
+    assert torch.equal(mixed[untouched], batch[untouched])
+    assert pool.replace(batch, batch_labels, 0.0)[0] is batch
+
+
+def test_drift_seeds_resume_exactly(tmp_path, monkeypatch):
+    from safetensors.torch import load_file
+
+    from motion_synth_node.training.trainer import Trainer
+
+    def train(out, *extra):
+        sets = [*TINY, 'training.steps=4', 'training.warmup_steps=1', 'training.checkpoint_every=2',
+                'training.drift_fraction=0.5', 'training.drift_horizons=2']
+        return main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
+                     *[part for item in sets for part in ('--set', item)], *extra])
+
+    assert train(tmp_path / 'straight') == 0
+    original = Trainer.train_step
+
+    def dying(self):                                   # killed during step 4 (checkpoint at step 2)
+        if self.step == 3:
+            raise KeyboardInterrupt
+        return original(self)
+
+    monkeypatch.setattr(Trainer, 'train_step', dying)
+    assert train(tmp_path / 'killed') == 130
+    monkeypatch.setattr(Trainer, 'train_step', original)
+    assert train(tmp_path / 'killed', '--resume') == 0
+    a = load_file(str(tmp_path / 'straight' / 'train_state.safetensors'))
+    b = load_file(str(tmp_path / 'killed' / 'train_state.safetensors'))
+    assert a.keys() == b.keys() and 'drift.seeds' in a
+    for key in a:
+        assert torch.equal(a[key], b[key]), f'{key} differs after resume'

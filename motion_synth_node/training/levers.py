@@ -1,4 +1,4 @@
-"""Batch-level training levers (issue 9): transition windows, body scaling, recovery windows.
+"""Batch-level training levers (issue 9): transition windows, body scaling, recovery windows, drift seeds.
 
 All act on data windows (B, T_s + k T_f, J, 3) metres, canonical on frame
 T_s - 1 (every window's last seed frame sits at the origin facing +x, so the
@@ -112,3 +112,130 @@ def recovery_windows(windows: torch.Tensor, tilt_degrees: float, lift_m: float, 
     moved = pivot + arm * cos + torch.cross(axis.expand_as(arm), arm, dim=-1) * sin + axis * along * (1 - cos)
     moved[..., 2] += (lift.to(windows.dtype)[:, None] * ease[None])[..., None]         # Rodrigues, then lift
     return moved
+
+
+def matching_features(windows: torch.Tensor, seed_frames: int, fps: float) -> torch.Tensor:
+    """Return (B, 2 J 3) pose and velocity of the last seed frame of canonical windows (B, T, J, 3).
+
+    The features of motion matching (:mod:`motion_synth_node.motion_matching`: the pose, and its
+    velocity in m/s weighted by VELOCITY_WEIGHT_S), read straight off windows that are canonical on
+    frame T_s - 1.
+    """
+    from motion_synth_node.motion_matching import VELOCITY_WEIGHT_S
+
+    pose = windows[:, seed_frames - 1]
+    velocity = (pose - windows[:, seed_frames - 2]) * (fps * VELOCITY_WEIGHT_S)
+    return torch.cat([pose.flatten(1), velocity.flatten(1)], 1)
+
+
+class DriftSeeds:
+    """Seeds from the forecaster's own rollouts, each given the real future nearest to it (lever K).
+
+    A pool of rows rolls the forecaster on, one horizon per generator step, from real training seeds
+    of their label (no gradients; bones re-projected as the predictor does). Each step a row starts
+    over from a fresh real seed with probability 1 / ``mean_horizons`` (or at once when its pose has
+    left the data: not finite, or a joint 5 m from the root), so the seeds cover rollouts of a few
+    to tens of seconds. :meth:`replace` puts pool seeds into a share of a generator batch; their
+    future is the real future of the training window of the same label whose last seed frame (pose
+    and velocity, as motion matching) is nearest, eased in over one horizon from the seed's
+    constant-velocity continuation. The forecaster so sees the drifted poses its long rollouts reach
+    and learns the way back to real motion: the run-time guard of the synthesizer, as training data
+    (DAgger-style, with motion matching as the expert).
+
+    Args:
+        windows: (N, T_s + k T_f, J, 3) the training windows, metres, canonical on frame T_s - 1.
+        labels: (N,) int64 label indices.
+        seed_frames: T_s.
+        future_frames: T_f.
+        skeleton: the joint topology (heading joints, bones).
+        fps: frame rate (velocity features).
+        size: rows in the pool.
+        mean_horizons: mean rollout length (horizons) before a row starts over.
+        generator: RNG for the pool's starts, its restarts, the rows replaced and the forecaster's noise.
+
+    """
+
+    #: a pool row whose joints stray this far (m) from its root starts over
+    LOST_M = 5.0
+
+    def __init__(self, windows: torch.Tensor, labels: torch.Tensor, seed_frames: int, future_frames: int,
+                 skeleton, fps: float, size: int, mean_horizons: float,
+                 generator: torch.Generator | None = None):
+        self.windows, self.labels = windows, labels
+        self.seed_frames, self.future_frames = seed_frames, future_frames
+        self.skeleton, self.fps = skeleton, fps
+        self.restart_probability = 1.0 / max(1.0, mean_horizons)
+        self.generator = generator
+        self.features = matching_features(windows, seed_frames, fps)                     # (N, D)
+        index = torch.randint(len(windows), (size,), generator=generator)
+        self.seeds = windows[index, :seed_frames].clone()                                # (P, T_s, J, 3)
+        self.seed_labels = labels[index].clone()
+        self.horizons = torch.zeros(size, dtype=torch.long)        # horizons rolled since the last start
+
+    def state(self) -> dict:
+        """Return the pool as tensors (for the resume state): seeds, labels, horizons, RNG."""
+        state = {'seeds': self.seeds, 'labels': self.seed_labels, 'horizons': self.horizons}
+        if self.generator is not None:
+            state['rng'] = self.generator.get_state()
+        return state
+
+    def load_state(self, state: dict) -> None:
+        """Restore :meth:`state` output."""
+        self.seeds, self.seed_labels = state['seeds'].clone(), state['labels'].clone()
+        self.horizons = state['horizons'].clone()
+        if self.generator is not None and 'rng' in state:
+            self.generator.set_state(state['rng'])
+
+    @torch.no_grad()
+    def advance(self, network, normalizer, num_labels: int) -> None:
+        """Roll every pool row one horizon on with ``network``; restart some from real seeds."""
+        from motion_synth_node.data.canonical import canonicalize
+        from motion_synth_node.models.bones import bone_lengths, reproject_bone_lengths
+
+        device = next(network.parameters()).device
+        control = torch.nn.functional.one_hot(self.seed_labels, num_labels).to(device, self.seeds.dtype)
+        noise = None            # drawn on the CPU from the pool's RNG, whatever the network's device
+        if getattr(network.config, 'noise_dim', 0):
+            noise = network.sample_noise(len(self.seeds), 'cpu', self.generator).to(device)
+        future = normalizer.denormalize(network(normalizer.normalize(self.seeds.to(device)), control,
+                                                noise=noise)).cpu()
+        lengths = bone_lengths(self.seeds, self.skeleton).mean(dim=1, keepdim=True)       # (P, 1, S)
+        future = reproject_bone_lengths(future, lengths, self.skeleton)
+        recent = torch.cat([self.seeds, future], 1)[:, -self.seed_frames:]
+        self.seeds, _, _ = canonicalize(recent, self.seed_frames - 1, self.skeleton)
+        self.horizons += 1
+        reach = (self.seeds - self.seeds[:, :, :1]).norm(dim=-1).amax(dim=(1, 2))        # (P,)
+        lost = ~torch.isfinite(reach) | (reach > self.LOST_M)
+        restart = lost | (torch.rand(len(self.seeds), generator=self.generator) < self.restart_probability)
+        rows = torch.nonzero(restart).flatten()
+        if len(rows):
+            index = torch.randint(len(self.windows), (len(rows),), generator=self.generator)
+            self.seeds[rows] = self.windows[index, :self.seed_frames]
+            self.seed_labels[rows] = self.labels[index]
+            self.horizons[rows] = 0
+
+    def matched(self, rows: torch.Tensor) -> torch.Tensor:
+        """Return (R, T_s + k T_f, J, 3): pool seeds ``rows`` (R,) followed by their matched real futures."""
+        seeds, labels = self.seeds[rows], self.seed_labels[rows]
+        cost = torch.cdist(matching_features(seeds, self.seed_frames, self.fps), self.features)   # (R, N)
+        cost = cost.masked_fill(labels[:, None] != self.labels[None], float('inf'))
+        future = self.windows[cost.argmin(dim=1), self.seed_frames:].clone()               # (R, k T_f, J, 3)
+        offset = constant_velocity_next(seeds) - future[:, 0]
+        ease = (1.0 - torch.arange(future.shape[1], dtype=future.dtype) / self.future_frames).clamp_min(0)
+        return torch.cat([seeds, future + ease[None, :, None, None] * offset[:, None]], 1)
+
+    def replace(self, windows: torch.Tensor, labels: torch.Tensor,
+                fraction: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """Give a random ``fraction`` of batch rows (B, T, J, 3) / (B,) pool seeds and matched futures.
+
+        Returns (windows, labels), new tensors (the inputs themselves when no row is chosen).
+        """
+        chosen = torch.nonzero(torch.rand(len(windows), generator=self.generator) < fraction).flatten()
+        if not len(chosen):
+            return windows, labels
+        pool = torch.randperm(len(self.seeds), generator=self.generator)[:len(chosen)]
+        chosen = chosen[:len(pool)]
+        windows, labels = windows.clone(), labels.clone()
+        windows[chosen] = self.matched(pool)
+        labels[chosen] = self.seed_labels[pool]
+        return windows, labels

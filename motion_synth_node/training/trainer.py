@@ -27,7 +27,7 @@ from motion_synth_node.models import (
     SiMLPeConfig,
 )
 from motion_synth_node.training.distributed import DistributedContext, replicas_identical, wrap
-from motion_synth_node.training.levers import recovery_windows, scale_bodies, transition_windows
+from motion_synth_node.training.levers import DriftSeeds, recovery_windows, scale_bodies, transition_windows
 from motion_synth_node.training.objectives import (
     ClassifierObjective,
     CriticObjective,
@@ -131,6 +131,11 @@ class Trainer:
                                                          betas=betas)
             self.optimizers['classifier'] = torch.optim.Adam(self.classifier.parameters(),
                                                              train['lr_classifier'], betas=betas)
+        self.drift = None                  # lever K: the pool of the forecaster's own rollouts
+        if train['drift_fraction'] > 0:
+            self.drift = DriftSeeds(self.windows, self.labels, self.seed_frames, self.future_frames,
+                                    self.skeleton, ds.fps, train['batch_size'], train['drift_horizons'],
+                                    torch.Generator().manual_seed(seed + 17))
         self.step = 0
         self.elapsed = 0.0
         self.last_row = {}
@@ -142,7 +147,9 @@ class Trainer:
 
         Bodies are scaled by ``training.body_scale``; with ``transitions`` (the generator's batches), a
         ``training.transition_fraction`` of the rows become label-switch windows and a
-        ``training.recovery_fraction`` get a tilted, lifted seed whose future recovers (recovery data).
+        ``training.recovery_fraction`` get a tilted, lifted seed whose future recovers (recovery data),
+        and a ``training.drift_fraction`` a seed from the forecaster's own rollouts with the nearest real
+        future (the pool advances one horizon per such batch).
         """
         train = self.config['training']
         index = torch.randint(len(self.windows), (train['batch_size'],), generator=self.data_rng)
@@ -151,6 +158,9 @@ class Trainer:
         if transitions and train['transition_fraction'] > 0:
             windows, labels = transition_windows(windows, labels, train['transition_fraction'],
                                                  self.seed_frames, self.data_rng)
+        if transitions and self.drift is not None:
+            self.drift.advance(self.network, self.normalizer, len(self.label_names))
+            windows, labels = self.drift.replace(windows, labels, train['drift_fraction'])
         if transitions and train['recovery_fraction'] > 0:
             windows = recovery_windows(windows, train['recovery_tilt_degrees'], train['recovery_lift_m'],
                                        train['recovery_fraction'], self.seed_frames, self.future_frames,
@@ -293,6 +303,8 @@ class Trainer:
         rng_tensors, rng_meta = ckpt.rng_state()
         tensors.update(rng_tensors)
         tensors['rng.data'] = self.data_rng.get_state()
+        if self.drift is not None:
+            tensors.update({f'drift.{name}': value for name, value in self.drift.state().items()})
         meta = {'kind': 'train_state', 'step': self.step, 'elapsed': self.elapsed, 'config': self.config,
                 'optimizers': optimizers, 'rng': rng_meta}
         return ckpt.write_container(path, tensors, meta)
@@ -323,6 +335,9 @@ class Trainer:
         if self.context.rank == 0:
             ckpt.set_rng_state(tensors, meta['rng'])
             self.data_rng.set_state(tensors['rng.data'])
+            if self.drift is not None:
+                self.drift.load_state({key[len('drift.'):]: value for key, value in tensors.items()
+                                       if key.startswith('drift.')})
         else:  # other ranks: fresh, rank- and step-specific streams (statistically, not bitwise, the same)
             seed = self.config['training']['seed'] + 1000 * self.context.rank + 7919 * self.step
             random.seed(seed)
