@@ -240,8 +240,9 @@ def test_drift_seeds_take_the_nearest_real_future_of_their_label_eased_in_over_a
     pool.seeds[2], pool.seed_labels[2] = windows[real, :30], run            # a walk seed asked to run
     matched = pool.matched(torch.arange(3))
     assert torch.equal(matched[:, :30], pool.seeds[:3])
-    torch.testing.assert_close(matched[0, 30:], windows[real, 30:] + (1 - torch.arange(60) / 30).clamp_min(0)
-                               [:, None, None] * (2 * windows[real, 29] - windows[real, 28] - windows[real, 30]),
+    ease = (1 - torch.arange(60) / 30).clamp_min(0)[:, None, None]
+    offset = 2 * windows[real, 29] - windows[real, 28] - windows[real, 30]
+    torch.testing.assert_close(matched[0, 30:], windows[real, 30:] + ease * offset,
                                atol=1e-5, rtol=0)                          # its own future, eased in
     for row in range(3):
         torch.testing.assert_close(matched[row, 30], 2 * pool.seeds[row, -1] - pool.seeds[row, -2],
