@@ -264,6 +264,31 @@ def test_drift_seeds_take_the_nearest_real_future_of_their_label_eased_in_over_a
     assert pool.replace(batch, batch_labels, 0.0)[0] is batch
 
 
+def test_drift_seeds_matched_on_the_pose_alone_give_a_slowed_pose_the_real_speed(dataset):
+    """training.drift_velocity_weight=0: a seed frozen in a real pose gets that window's real future."""
+    split = dataset.split('train')
+    windows = torch.from_numpy(split.windows[:, :90]).float()
+    labels = torch.from_numpy(split.labels).long()
+    walk = dataset.label_names.index('walk')
+    real = int(torch.nonzero(labels == walk)[5])
+    frozen = windows[real, 29].expand(30, -1, -1).clone()                  # a real pose, speed lost
+    features = matching_features(frozen[None].expand(2, -1, -1, -1), 30, dataset.fps, 0.0)
+    assert torch.count_nonzero(features[:, features.shape[1] // 2:]) == 0
+    tails = {}
+    for weight in (0.0, 1.0):
+        pool = DriftSeeds(windows, labels, 30, 30, dataset.skeleton, dataset.fps, 4, 8.0,
+                          torch.Generator().manual_seed(1), velocity_weight=weight)
+        pool.seeds[0], pool.seed_labels[0] = frozen, walk
+        tails[weight] = pool.matched(torch.arange(1))[0, 60:]               # after the ease: real frames
+    torch.testing.assert_close(tails[0.0], windows[real, 60:], atol=1e-6, rtol=0)
+    # with the velocity in the match the frozen pose is given another, slower window
+    other = int(torch.nonzero((windows[:, 60:] - tails[1.0]).flatten(1).abs().amax(1) < 1e-6)[0])
+    step = (windows[:, 29] - windows[:, 28]).norm(dim=-1).mean(dim=-1)         # (N,) last seed step
+    assert other != real and step[other] < step[real]
+    with pytest.raises(ConfigError, match='drift_velocity_weight'):
+        load_train_config(DEFAULT, ['training.drift_velocity_weight=-1'])
+
+
 def test_drift_seeds_resume_exactly(tmp_path, monkeypatch):
     from safetensors.torch import load_file
 

@@ -65,6 +65,7 @@ DEFAULTS = {
         'drift_fraction': 0.0,           # generator rows seeded from the forecaster's own rollouts, their
                                          # future the nearest real window's (lever K; training/levers.py)
         'drift_horizons': 8.0,           # ... mean rollout length (horizons) before a pool row starts over
+        'drift_velocity_weight': 1.0,    # ... velocity's weight in the match (0: the pose alone)
         'seed': 0,
         'num_threads': 1,                # torch threads per process
         'log_every': 10,                 # steps between CSV / event-log rows
@@ -190,9 +191,11 @@ def _check(config: dict, where: str) -> None:
             and training['recovery_lift_m'] >= 0):
         raise ConfigError(f'{where}: training.recovery_fraction must be in [0, 1], recovery_tilt_degrees in '
                           f'[0, 90] and recovery_lift_m >= 0')
-    if not (0 <= training['drift_fraction'] <= 1 and training['drift_horizons'] >= 1):
-        raise ConfigError(f"{where}: training.drift_fraction must be in [0, 1] and drift_horizons >= 1, got "
-                          f"{training['drift_fraction']} and {training['drift_horizons']}")
+    if not (0 <= training['drift_fraction'] <= 1 and training['drift_horizons'] >= 1
+            and training['drift_velocity_weight'] >= 0):
+        raise ConfigError(f"{where}: training.drift_fraction must be in [0, 1], drift_horizons >= 1 and "
+                          f"drift_velocity_weight >= 0, got {training['drift_fraction']}, "
+                          f"{training['drift_horizons']} and {training['drift_velocity_weight']}")
     if training['seed_noise_m'] < 0:
         raise ConfigError(f'{where}: training.seed_noise_m must be >= 0, got {training["seed_noise_m"]}')
     for key in ('steps', 'batch_size', 'n_critic', 'n_generator', 'rollout_windows', 'log_every',

@@ -114,17 +114,18 @@ def recovery_windows(windows: torch.Tensor, tilt_degrees: float, lift_m: float, 
     return moved
 
 
-def matching_features(windows: torch.Tensor, seed_frames: int, fps: float) -> torch.Tensor:
+def matching_features(windows: torch.Tensor, seed_frames: int, fps: float,
+                      velocity_weight: float = 1.0) -> torch.Tensor:
     """Return (B, 2 J 3) pose and velocity of the last seed frame of canonical windows (B, T, J, 3).
 
     The features of motion matching (:mod:`motion_synth_node.motion_matching`: the pose, and its
-    velocity in m/s weighted by VELOCITY_WEIGHT_S), read straight off windows that are canonical on
-    frame T_s - 1.
+    velocity in m/s weighted by VELOCITY_WEIGHT_S times ``velocity_weight``; 0 matches on the pose
+    alone), read straight off windows that are canonical on frame T_s - 1.
     """
     from motion_synth_node.motion_matching import VELOCITY_WEIGHT_S
 
     pose = windows[:, seed_frames - 1]
-    velocity = (pose - windows[:, seed_frames - 2]) * (fps * VELOCITY_WEIGHT_S)
+    velocity = (pose - windows[:, seed_frames - 2]) * (fps * VELOCITY_WEIGHT_S * velocity_weight)
     return torch.cat([pose.flatten(1), velocity.flatten(1)], 1)
 
 
@@ -137,7 +138,7 @@ class DriftSeeds:
     left the data: not finite, or a joint 5 m from the root), so the seeds cover rollouts of a few
     to tens of seconds. :meth:`replace` puts pool seeds into a share of a generator batch; their
     future is the real future of the training window of the same label whose last seed frame (pose
-    and velocity, as motion matching) is nearest, eased in over one horizon from the seed's
+    and velocity, as motion matching; or the pose alone) is nearest, eased in over one horizon from the seed's
     constant-velocity continuation. The forecaster so sees the drifted poses its long rollouts reach
     and learns the way back to real motion: the run-time guard of the synthesizer, as training data
     (DAgger-style, with motion matching as the expert).
@@ -152,6 +153,8 @@ class DriftSeeds:
         size: rows in the pool.
         mean_horizons: mean rollout length (horizons) before a row starts over.
         generator: RNG for the pool's starts, its restarts, the rows replaced and the forecaster's noise.
+        velocity_weight: scale of the velocity features in the match (1: motion matching's; 0: the
+            pose alone, so a drifted slow pose is still given a future at the real speed).
 
     """
 
@@ -160,13 +163,14 @@ class DriftSeeds:
 
     def __init__(self, windows: torch.Tensor, labels: torch.Tensor, seed_frames: int, future_frames: int,
                  skeleton, fps: float, size: int, mean_horizons: float,
-                 generator: torch.Generator | None = None):
+                 generator: torch.Generator | None = None, velocity_weight: float = 1.0):
         self.windows, self.labels = windows, labels
         self.seed_frames, self.future_frames = seed_frames, future_frames
         self.skeleton, self.fps = skeleton, fps
         self.restart_probability = 1.0 / max(1.0, mean_horizons)
         self.generator = generator
-        self.features = matching_features(windows, seed_frames, fps)                     # (N, D)
+        self.velocity_weight = velocity_weight
+        self.features = matching_features(windows, seed_frames, fps, velocity_weight)    # (N, D)
         index = torch.randint(len(windows), (size,), generator=generator)
         self.seeds = windows[index, :seed_frames].clone()                                # (P, T_s, J, 3)
         self.seed_labels = labels[index].clone()
@@ -217,7 +221,8 @@ class DriftSeeds:
     def matched(self, rows: torch.Tensor) -> torch.Tensor:
         """Return (R, T_s + k T_f, J, 3): pool seeds ``rows`` (R,) followed by their matched real futures."""
         seeds, labels = self.seeds[rows], self.seed_labels[rows]
-        cost = torch.cdist(matching_features(seeds, self.seed_frames, self.fps), self.features)   # (R, N)
+        features = matching_features(seeds, self.seed_frames, self.fps, self.velocity_weight)     # (R, D)
+        cost = torch.cdist(features, self.features)                                        # (R, N)
         cost = cost.masked_fill(labels[:, None] != self.labels[None], float('inf'))
         future = self.windows[cost.argmin(dim=1), self.seed_frames:].clone()               # (R, k T_f, J, 3)
         offset = constant_velocity_next(seeds) - future[:, 0]

@@ -135,7 +135,8 @@ class Trainer:
         if train['drift_fraction'] > 0:
             self.drift = DriftSeeds(self.windows, self.labels, self.seed_frames, self.future_frames,
                                     self.skeleton, ds.fps, train['batch_size'], train['drift_horizons'],
-                                    torch.Generator().manual_seed(seed + 17))
+                                    torch.Generator().manual_seed(seed + 17),
+                                    velocity_weight=train['drift_velocity_weight'])
         self.step = 0
         self.elapsed = 0.0
         self.last_row = {}
