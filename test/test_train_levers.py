@@ -200,10 +200,14 @@ def _still_generator(dataset):
     return network
 
 
-def test_drift_seeds_roll_the_forecaster_on_and_start_over_when_lost(dataset):
+def _train_windows(dataset) -> tuple[torch.Tensor, torch.Tensor]:
+    """(N, 90, J, 3) training windows (seed and two futures) and their (N,) labels."""
     split = dataset.split('train')
-    windows = torch.from_numpy(split.windows[:, :90]).float()
-    labels = torch.from_numpy(split.labels).long()
+    return torch.from_numpy(split.windows[:, :90]).float(), torch.from_numpy(split.labels).long()
+
+
+def test_drift_seeds_roll_the_forecaster_on_and_start_over_when_lost(dataset):
+    windows, labels = _train_windows(dataset)
     pool = DriftSeeds(windows, labels, 30, 30, dataset.skeleton, dataset.fps, 16, 1e9,
                       torch.Generator().manual_seed(0))
     start_labels = pool.seed_labels.clone()
@@ -227,9 +231,7 @@ def test_drift_seeds_roll_the_forecaster_on_and_start_over_when_lost(dataset):
 
 
 def test_drift_seeds_take_the_nearest_real_future_of_their_label_eased_in_over_a_horizon(dataset):
-    split = dataset.split('train')
-    windows = torch.from_numpy(split.windows[:, :90]).float()
-    labels = torch.from_numpy(split.labels).long()
+    windows, labels = _train_windows(dataset)
     pool = DriftSeeds(windows, labels, 30, 30, dataset.skeleton, dataset.fps, 8, 8.0,
                       torch.Generator().manual_seed(1))
     walk, run = dataset.label_names.index('walk'), dataset.label_names.index('run')
@@ -266,9 +268,7 @@ def test_drift_seeds_take_the_nearest_real_future_of_their_label_eased_in_over_a
 
 def test_drift_seeds_matched_on_the_pose_alone_give_a_slowed_pose_the_real_speed(dataset):
     """training.drift_velocity_weight=0: a seed frozen in a real pose gets that window's real future."""
-    split = dataset.split('train')
-    windows = torch.from_numpy(split.windows[:, :90]).float()
-    labels = torch.from_numpy(split.labels).long()
+    windows, labels = _train_windows(dataset)
     walk = dataset.label_names.index('walk')
     real = int(torch.nonzero(labels == walk)[5])
     frozen = windows[real, 29].expand(30, -1, -1).clone()                  # a real pose, speed lost
