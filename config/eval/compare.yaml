@@ -4,9 +4,9 @@
 # then all checkpoints and the baselines are evaluated together and reported (mean ± std over seeds).
 # 6 kinds x 3 seeds: the GANs with the default model's schedule at half length (2250 steps: 1500 warm-up
 # steps, then adversarial), the LSTM 2250 steps, siMLPe 3000 steps; 2 trainings at once. Measured here
-# (results/compare, 2026-12-15/16; the first 10 min beside a test run on the same 2 cores): siMLPe
-# 159-176 s, GANs 540-930 s, LSTM 1050-1144 s per training, 108 min of wall time for the 18; evaluation
-# of the 20 runs (realism included) 11 min. `evaluation.set` can trim the realism evaluation
+# (results/compare, 2026-12-22; a few minutes beside other trainings on the same 2 cores): siMLPe
+# 145-156 s, GANs 578-885 s, LSTM 1168-1217 s per training, 109 min of wall time for the 18; evaluation
+# of the 20 runs (realism included) 12 min. `evaluation.set` can trim the realism evaluation
 # (realism.seconds=[10]: ~5 s per run; realism.matrix_seconds=[]; realism.enabled=false).
 out: results/compare
 data: config/data/pybullet.yaml
