@@ -12,6 +12,32 @@ import numpy as np
 from motion_synth_node.skeleton import Skeleton
 
 
+def predict_canonical(network, normalizer, skeleton: Skeleton, local, control, noise=None, generator=None,
+                      reproject_bones: bool = True):
+    """One horizon of a network from seeds canonical on their last frame, in that frame.
+
+    Args:
+        network: a model network (a generator's ``infer`` path is used where it has one).
+        normalizer: the dataset Normalizer.
+        skeleton: the joint topology (bones).
+        local: (B, T_s, J, 3) seeds, metres, canonical on frame T_s - 1.
+        control: (B, L) label weights.
+        noise, generator: the network's noise, or the RNG it draws it from.
+        reproject_bones: put every bone of the future onto the seed's mean bone lengths.
+
+    Returns (B, T_f, J, 3) metres, the frame of ``local``.
+    """
+    from motion_synth_node.models.bones import bone_lengths, reproject_bone_lengths
+
+    forward = getattr(network, 'infer', network)                  # the generator's inference path
+    future = normalizer.denormalize(forward(normalizer.normalize(local), control, noise=noise,
+                                            generator=generator))
+    if reproject_bones:
+        lengths = bone_lengths(local, skeleton).mean(dim=1, keepdim=True)                  # (B, 1, S)
+        future = reproject_bone_lengths(future, lengths, skeleton)
+    return future
+
+
 class MotionPredictor:
     """Base class: seed (B, T_s, J, 3) + control (B, L) -> future (B, T_f, J, 3), metres.
 
@@ -122,15 +148,10 @@ class NetworkPredictor(MotionPredictor):
     def predict_tensor(self, seed, control, generator=None, noise=None):
         """Torch path of :meth:`predict`: seed (B, T_s, J, 3), control (B, L) tensors -> (B, T_f, J, 3)."""
         from motion_synth_node.data.canonical import canonicalize, to_world
-        from motion_synth_node.models.bones import bone_lengths, reproject_bone_lengths
 
         local, origin, yaw = canonicalize(seed, self.seed_frames - 1, self.skeleton)
-        network = getattr(self.network, 'infer', self.network)       # the generator's inference path
-        future = self.normalizer.denormalize(
-            network(self.normalizer.normalize(local), control, noise=noise, generator=generator))
-        if self.reproject_bones:
-            lengths = bone_lengths(local, self.skeleton).mean(dim=1, keepdim=True)       # (B, 1, S)
-            future = reproject_bone_lengths(future, lengths, self.skeleton)
+        future = predict_canonical(self.network, self.normalizer, self.skeleton, local, control, noise,
+                                   generator, self.reproject_bones)
         return to_world(future, origin, yaw)
 
     def trace(self):

@@ -194,17 +194,15 @@ class DriftSeeds:
     def advance(self, network, normalizer, num_labels: int) -> None:
         """Roll every pool row one horizon on with ``network``; restart some from real seeds."""
         from motion_synth_node.data.canonical import canonicalize
-        from motion_synth_node.models.bones import bone_lengths, reproject_bone_lengths
+        from motion_synth_node.predictor import predict_canonical
 
         device = next(network.parameters()).device
         control = torch.nn.functional.one_hot(self.seed_labels, num_labels).to(device, self.seeds.dtype)
         noise = None            # drawn on the CPU from the pool's RNG, whatever the network's device
         if getattr(network.config, 'noise_dim', 0):
             noise = network.sample_noise(len(self.seeds), 'cpu', self.generator).to(device)
-        future = normalizer.denormalize(network(normalizer.normalize(self.seeds.to(device)), control,
-                                                noise=noise)).cpu()
-        lengths = bone_lengths(self.seeds, self.skeleton).mean(dim=1, keepdim=True)       # (P, 1, S)
-        future = reproject_bone_lengths(future, lengths, self.skeleton)
+        future = predict_canonical(network, normalizer, self.skeleton, self.seeds.to(device), control,
+                                   noise).cpu()                              # as the predictor does
         recent = torch.cat([self.seeds, future], 1)[:, -self.seed_frames:]
         self.seeds, _, _ = canonicalize(recent, self.seed_frames - 1, self.skeleton)
         self.horizons += 1
