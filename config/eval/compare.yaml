@@ -4,7 +4,7 @@
 # then all checkpoints and the baselines are evaluated together and reported (mean ± std over seeds).
 # 6 kinds x 3 seeds: the GANs with the default model's schedule at half length (2250 steps: 1500 warm-up
 # steps, then adversarial), the LSTM 2250 steps, siMLPe 3000 steps; 2 trainings at once. Measured here
-# (results/compare, 2026-12-22; the last 28 min beside another training on the same 2 cores): siMLPe
+# (results/compare, 2026-12-22; its last 22 min beside another training on the same 2 cores): siMLPe
 # 145-156 s, GANs 578-885 s, LSTM 1168-1217 s per training, 109 min of wall time for the 18; evaluation
 # of the 20 runs (realism included) 12 min. `evaluation.set` can trim the realism evaluation
 # (realism.seconds=[10]: ~5 s per run; realism.matrix_seconds=[]; realism.enabled=false).
