@@ -10,6 +10,7 @@ import pytest
 from motion_synth_node.cli import main
 from motion_synth_node.evaluation import evaluate as ev
 from motion_synth_node.evaluation.cli import kind_of, load_eval_config, obtain_recognizer
+from motion_synth_node.evaluation.recognizer import ActionRecognizer
 from motion_synth_node.evaluation.rollout import rollout
 from motion_synth_node.predictor import MotionPredictor, ZeroVelocityPredictor
 
@@ -184,6 +185,14 @@ def test_evaluate_command_writes_results_and_reuses_the_recognizer(tmp_path, tra
     assert main(['evaluate', '--baseline', 'zero_velocity', '--data', DATA, '--config', QUICK,
                  '--out', str(out), '--no-progress']) == 0
     assert recognizer.stat().st_mtime_ns == stamp  # loaded, not retrained
+    capsys.readouterr()
+    # asked for other recogniser settings, the stored file is stale: trained again, and said so
+    assert main(['evaluate', '--baseline', 'zero_velocity', '--data', DATA, '--config', QUICK,
+                 '--set', 'recognizer={steps: 20, ensemble: 1, seed: 3}', '--out', str(out),
+                 '--no-progress']) == 0
+    assert 'trained with another recognizer config; training it again' in capsys.readouterr().err
+    assert recognizer.stat().st_mtime_ns != stamp
+    assert ActionRecognizer.load(recognizer).config.seed == 3
 
 
 def test_evaluate_command_refuses_bad_input_clearly(tmp_path, capsys):

@@ -26,14 +26,14 @@ recognizer:                      # action recogniser trained on real training wi
   window_frames: 30
   channels: 64
   dropout: 0.2
-  steps: 600
+  steps: 1500                    # per network; 600 x 3 reached 0.74-0.78 on the held-out takes, this 0.95-1.0
   batch_size: 64
   learning_rate: 0.002
   weight_decay: 0.0001
   seed: 0
   still_fraction: 0.15
   noise_m: 0.01
-  ensemble: 3
+  ensemble: 5
 realism:                         # the served path (Synthesizer.next_horizon) against real frames (docs/evaluation.md)
   enabled: true
   seconds: [10, 60]              # rollout lengths; each is measured on its last half (shorter = prefix of longest)

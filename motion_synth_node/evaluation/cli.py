@@ -236,19 +236,29 @@ def _load_checkpoint(source: str):
 
 
 def obtain_recognizer(path: Path, data, config, progress: bool = True):
-    """Load the recogniser at ``path`` if it fits the data, else train it on real train windows; save it."""
+    """Load the recogniser at ``path`` if it was trained as ``config`` asks on these training windows,
+    else train it on the real training windows and save it there (a stale file is replaced, with a note)."""
+    from dataclasses import asdict
+
     from motion_synth_node.evaluation.recognizer import ActionRecognizer, RecognizerConfig, train_recognizer
+    try:
+        recognizer_config = RecognizerConfig.from_dict(config.recognizer)
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f'evaluation config recognizer: {error}') from None
     if path.is_file():
         recognizer = ActionRecognizer.load(path)
         if recognizer.label_names != data.label_names or \
                 recognizer.skeleton.joint_names != data.skeleton.joint_names:
             raise ConfigError(f'{path}: the recogniser was trained on other labels or joints; delete it '
                               'or pass another --recognizer path')
-        return recognizer
-    try:
-        recognizer_config = RecognizerConfig.from_dict(config.recognizer)
-    except (TypeError, ValueError) as error:
-        raise ConfigError(f'evaluation config recognizer: {error}') from None
+        stale = []
+        if asdict(recognizer.config) != asdict(recognizer_config):
+            stale.append('another recognizer config')
+        if recognizer.info.get('train_windows', len(data.train_windows)) != len(data.train_windows):
+            stale.append(f'{recognizer.info["train_windows"]} training windows, not {len(data.train_windows)}')
+        if not stale:
+            return recognizer
+        print(f'{path}: trained with {" and ".join(stale)}; training it again', file=sys.stderr)
     recognizer = train_recognizer(data.train_windows, data.train_labels, data.skeleton, data.label_names,
                                   recognizer_config, progress=progress)
     recognizer.save(path)

@@ -35,7 +35,7 @@ class RecognizerConfig:
         window_frames: W, frames per classified window (1 s at 30 fps).
         channels: width of the conv layers.
         dropout: dropout before the output layer.
-        steps: optimiser steps.
+        steps: optimiser steps of each network.
         batch_size: windows per step.
         learning_rate: Adam learning rate.
         weight_decay: Adam weight decay.
@@ -52,14 +52,14 @@ class RecognizerConfig:
     window_frames: int = 30
     channels: int = 64
     dropout: float = 0.2
-    steps: int = 600
+    steps: int = 1500
     batch_size: int = 64
     learning_rate: float = 2e-3
     weight_decay: float = 1e-4
     seed: int = 0
     still_fraction: float = 0.15
     noise_m: float = 0.01
-    ensemble: int = 3
+    ensemble: int = 5
 
     @classmethod
     def from_dict(cls, data: dict | None) -> RecognizerConfig:
