@@ -170,6 +170,25 @@ def velocity_loss(prediction: torch.Tensor, target: torch.Tensor,
     return reconstruction_loss(prediction.diff(dim=1), target.diff(dim=1), sample_weight, distance)
 
 
+def speed_loss(prediction: torch.Tensor, target: torch.Tensor,
+                sample_weight: torch.Tensor | None = None, eps: float = 1e-8) -> torch.Tensor:
+    """Return the squared error of each joint's mean speed over the window, prediction vs target.
+
+    Speeds are frame-to-frame step lengths (metres per frame) of (B, T, J, 3) motion averaged over
+    the window, (B, J); the error is their squared difference (metres^2 per frame^2) averaged over
+    the joints. Blind to the phase of the motion, so it does not reward the slow average that the
+    position and velocity errors settle on when the next second is ambiguous. ``sample_weight`` (B,)
+    as in reconstruction_loss.
+    """
+    def mean_speed(motion):
+        return ((motion.diff(dim=1) ** 2).sum(-1) + eps).sqrt().mean(dim=1)         # (B, J)
+
+    error = (mean_speed(prediction) - mean_speed(target)) ** 2
+    if sample_weight is None:
+        return error.mean()
+    return (error.mean(dim=1) * sample_weight).sum() / sample_weight.sum().clamp_min(1e-12)
+
+
 def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future: torch.Tensor,
                    skeleton: Skeleton, weights: dict, logits: torch.Tensor | None = None,
                    control: torch.Tensor | None = None, target: torch.Tensor | None = None,
@@ -178,7 +197,8 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
                    distance: str = 'squared', blend_form: str = 'pose') -> tuple[torch.Tensor, dict]:
     """Return L_gen = -w_adv E[D(f)] + w_skel L_skel + w_blend L_blend + w_class L_class + w_mse MSE (eq. 8).
 
-    Plus w_vel times the velocity MSE when ``weights['velocity']`` is set.
+    Plus w_vel times the velocity MSE when ``weights['velocity']`` is set, and w_speed times the
+    per-joint mean-speed error (speed_loss) when ``weights['speed']`` is.
 
     Terms whose weight is 0 (or whose input is None) are skipped.
 
@@ -187,7 +207,8 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         seed: (B, T_s, J, 3) metres, the seed each future continues.
         future: (B, T_f, J, 3) metres, generated.
         skeleton: bone set of L_skel.
-        weights: {'adversarial', 'skeleton', 'blend', 'class', 'reconstruction', 'velocity'} -> float.
+        weights: {'adversarial', 'skeleton', 'blend', 'class', 'reconstruction', 'velocity',
+            'speed'} -> float.
         logits: (B, L) frozen classifier logits of the generated motion, or None.
         control: (B, L) the requested labels.
         target: (B, T_f, J, 3) metres, the real future (for the reconstruction term), or None.
@@ -215,5 +236,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         terms['reconstruction'] = reconstruction_loss(future, target, target_weight, distance)
     if target is not None and weights.get('velocity', 0):
         terms['velocity'] = velocity_loss(future, target, target_weight, distance)
+    if target is not None and weights.get('speed', 0):
+        terms['speed'] = speed_loss(future, target, target_weight)
     loss = sum((weights[name] * value for name, value in terms.items()), future.new_zeros(()))
     return loss, {name: value.item() for name, value in terms.items()}

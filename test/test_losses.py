@@ -164,3 +164,28 @@ def test_velocity_loss_by_hand():
     # velocities (1.5, 0.5) vs (1, 1) on one of 6 coordinates per frame: (0.25 + 0.25) / (2 * 6)
     assert velocity_loss(jitter, target).item() == pytest.approx(0.5 / 12)
     assert velocity_loss(jitter + 3.0, target).item() == pytest.approx(0.5 / 12)   # offsets do not count
+
+
+def test_speed_loss_is_blind_to_the_phase_and_sees_a_slow_down():
+    from motion_synth_node.losses import speed_loss, velocity_loss
+
+    frames = torch.arange(31, dtype=torch.float64) / 30
+    def swing(phase, amplitude=1.0):             # (1, 31, 2, 3): the tip circles once a second
+        angle = 2 * math.pi * frames + phase
+        return two_joint_motion(torch.stack([amplitude * torch.cos(angle), amplitude * torch.sin(angle),
+                                             torch.zeros_like(angle)], -1).tolist())
+    real = swing(0.0)
+    shifted, slow = swing(1.0), swing(0.0, amplitude=0.5)
+    assert speed_loss(real, real).item() == pytest.approx(0.0, abs=1e-12)
+    assert speed_loss(shifted, real).item() == pytest.approx(0.0, abs=1e-12)   # another phase, same speed
+    assert velocity_loss(shifted, real).item() > 1e-3                           # the velocity MSE punishes it
+    # the tip's step 2 sin(pi / 30) against half of it, on one of the two joints (the root stands)
+    step = 2 * math.sin(math.pi / 30)
+    assert speed_loss(slow, real).item() == pytest.approx((step / 2) ** 2 / 2, rel=1e-6)
+    weight = torch.tensor([0.0, 1.0], dtype=torch.float64)                       # rows without ground truth
+    both = speed_loss(torch.cat([slow, real]), torch.cat([real, real]), weight)
+    assert both.item() == pytest.approx(0.0, abs=1e-12)
+    prediction = slow.clone().requires_grad_(True)
+    speed_loss(prediction, real).backward()                       # the gradient pushes the slow tip outwards
+    radial = (prediction.grad[0, :, 1, :2] * slow[0, :, 1, :2]).sum(-1)
+    assert (radial < 0).all()

@@ -236,8 +236,11 @@ def _load_checkpoint(source: str):
 
 
 def obtain_recognizer(path: Path, data, config, progress: bool = True):
-    """Load the recogniser at ``path`` if it was trained as ``config`` asks on these training windows,
-    else train it on the real training windows and save it there (a stale file is replaced, with a note)."""
+    """Load the recogniser at ``path``, or train it on the real training windows and save it there.
+
+    The file is reused only if it was trained with ``config.recognizer``'s settings on as many training
+    windows; a stale file is trained again and replaced, with a note on stderr.
+    """
     from dataclasses import asdict
 
     from motion_synth_node.evaluation.recognizer import ActionRecognizer, RecognizerConfig, train_recognizer
@@ -255,7 +258,8 @@ def obtain_recognizer(path: Path, data, config, progress: bool = True):
         if asdict(recognizer.config) != asdict(recognizer_config):
             stale.append('another recognizer config')
         if recognizer.info.get('train_windows', len(data.train_windows)) != len(data.train_windows):
-            stale.append(f'{recognizer.info["train_windows"]} training windows, not {len(data.train_windows)}')
+            stale.append(f'{recognizer.info["train_windows"]} training windows, '
+                         f'not {len(data.train_windows)}')
         if not stale:
             return recognizer
         print(f'{path}: trained with {" and ".join(stale)}; training it again', file=sys.stderr)

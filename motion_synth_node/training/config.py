@@ -38,6 +38,8 @@ DEFAULTS = {
         'reconstruction_final': 10.0,    # ... decayed linearly to this after warm-up
         'reconstruction_decay_steps': 1000,
         'velocity': 1000.0,              # MSE of frame-to-frame velocities (metres^2), against jitter
+        'speed': 0.0,                    # error of each joint's mean speed over the window (metres^2
+                                         # per frame^2; phase-free: against the slow average, lever L)
         'distance': 'squared',           # reconstruction/velocity terms: squared (MSE) | euclidean (metres,
                                          # mean per-joint distance: siMLPe's L2)
     },
@@ -211,6 +213,6 @@ def _check(config: dict, where: str) -> None:
     if training['device'] not in ('auto', 'cpu', 'cuda'):
         raise ConfigError(f'{where}: training.device must be auto, cpu or cuda')
     for key in ('gp_weight', 'adversarial', 'skeleton', 'blend', 'class', 'reconstruction',
-                'reconstruction_final', 'velocity'):
+                'reconstruction_final', 'velocity', 'speed'):
         if loss[key] < 0:
             raise ConfigError(f'{where}: loss.{key} must be >= 0, got {loss[key]}')

@@ -37,8 +37,9 @@ from motion_synth_node.training.objectives import (
 from motion_synth_node.training.rollout import rollout
 
 CSV_COLUMNS = ('step', 'wall_s', 'stage', 'generator_total', 'adversarial', 'skeleton', 'blend', 'class',
-               'reconstruction', 'velocity', 'critic_total', 'critic_real', 'critic_fake', 'wasserstein',
-               'gradient_penalty', 'classifier', 'classifier_accuracy', 'w_reconstruction', 'lr_generator')
+               'reconstruction', 'velocity', 'speed', 'critic_total', 'critic_real', 'critic_fake',
+               'wasserstein', 'gradient_penalty', 'classifier', 'classifier_accuracy', 'w_reconstruction',
+               'lr_generator')
 #: config keys that may differ when resuming (everything else must match the interrupted run)
 RESUMABLE_CHANGES = ('training.steps', 'training.checkpoint_every', 'training.sample_every',
                      'training.log_every', 'training.num_threads', 'training.device')
@@ -178,7 +179,7 @@ class Trainer:
             reconstruction += (loss['reconstruction_final'] - loss['reconstruction']) * decay
         return {'adversarial': 0.0 if warm else loss['adversarial'], 'skeleton': loss['skeleton'],
                 'blend': loss['blend'], 'class': 0.0 if warm else loss['class'],
-                'reconstruction': reconstruction, 'velocity': loss['velocity']}
+                'reconstruction': reconstruction, 'velocity': loss['velocity'], 'speed': loss['speed']}
 
     # ---- stages ---------------------------------------------------------------------------------------
 
