@@ -119,6 +119,18 @@ def test_traced_predictor_gives_the_eager_numbers_for_every_batch_size(tmp_path,
         assert not np.allclose(a, b)
 
 
+def test_traced_graph_holds_no_skeleton_setup(skeleton):
+    """The bone-chain matrix is a constant of the graph, not rebuilt on every call (a first call of the
+    cached helper inside the trace used to record its 14-bone construction loop)."""
+    from motion_synth_node.models import bones
+
+    bones._chains.cache_clear()
+    predictor = load_predictor(None, num_threads=1).trace()
+    kinds = [node.kind() for node in predictor.traced.graph.nodes()]
+    assert 'aten::matmul' in kinds
+    assert 'aten::copy_' not in kinds and 'aten::zeros' not in kinds
+
+
 def test_predictor_works_in_the_seed_frame_and_keeps_bone_lengths(tmp_path, skeleton):
     path = tmp_path / 'model.safetensors'
     _save(path, skeleton, reproject_bones=True)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import numpy as np
 import torch
 
 from motion_synth_node.skeleton import Skeleton
@@ -22,14 +23,14 @@ def _chains(skeleton: Skeleton) -> torch.Tensor:
 
     Needs a skeleton whose bones list their children in joint order.
     """
-    with torch.inference_mode(False):
-        chains = torch.zeros(skeleton.num_joints, len(skeleton.bones))
-        for bone, (parent, child) in enumerate(skeleton.bones):
-            if child != bone + 1:
-                raise ValueError('skeleton bones must list children in joint order')
-            chains[child] = chains[parent]
-            chains[child, bone] = 1.0
-    return chains
+    chains = np.zeros((skeleton.num_joints, len(skeleton.bones)), np.float32)
+    for bone, (parent, child) in enumerate(skeleton.bones):
+        if child != bone + 1:
+            raise ValueError('skeleton bones must list children in joint order')
+        chains[child] = chains[parent]
+        chains[child, bone] = 1.0
+    with torch.inference_mode(False):             # built in numpy: a first call inside a trace is a constant
+        return torch.from_numpy(chains)
 
 
 def bone_vectors(positions: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
