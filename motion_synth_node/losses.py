@@ -189,16 +189,33 @@ def speed_loss(prediction: torch.Tensor, target: torch.Tensor,
     return (error.mean(dim=1) * sample_weight).sum() / sample_weight.sum().clamp_min(1e-12)
 
 
+def floor_loss(prediction: torch.Tensor, target: torch.Tensor,
+               sample_weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Return the squared error of each frame's lowest joint height, prediction vs target (metres^2).
+
+    (B, T, J, 3) motions, z up; per frame the minimum over the joints of z (the foot on the floor
+    while walking), compared frame by frame and averaged over the frames. The position error lets an
+    ambiguous future settle on the average of its feet, which floats above the floor; this term does
+    not (lever M). ``sample_weight`` (B,) as in reconstruction_loss.
+    """
+    error = (prediction[..., 2].amin(dim=-1) - target[..., 2].amin(dim=-1)) ** 2                # (B, T)
+    if sample_weight is None:
+        return error.mean()
+    return (error.mean(dim=1) * sample_weight).sum() / sample_weight.sum().clamp_min(1e-12)
+
+
 def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future: torch.Tensor,
                    skeleton: Skeleton, weights: dict, logits: torch.Tensor | None = None,
                    control: torch.Tensor | None = None, target: torch.Tensor | None = None,
                    skeleton_form: str = 'length', reference: torch.Tensor | None = None,
                    target_weight: torch.Tensor | None = None,
-                   distance: str = 'squared', blend_form: str = 'pose') -> tuple[torch.Tensor, dict]:
+                   distance: str = 'squared', blend_form: str = 'pose',
+                   adversarial_weight: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
     """Return L_gen = -w_adv E[D(f)] + w_skel L_skel + w_blend L_blend + w_class L_class + w_mse MSE (eq. 8).
 
-    Plus w_vel times the velocity MSE when ``weights['velocity']`` is set, and w_speed times the
-    per-joint mean-speed error (speed_loss) when ``weights['speed']`` is.
+    Plus w_vel times the velocity MSE when ``weights['velocity']`` is set, w_speed times the
+    per-joint mean-speed error (speed_loss) when ``weights['speed']`` is, and w_floor times the
+    lowest-joint height error (floor_loss) when ``weights['floor']`` is.
 
     Terms whose weight is 0 (or whose input is None) are skipped.
 
@@ -208,7 +225,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         future: (B, T_f, J, 3) metres, generated.
         skeleton: bone set of L_skel.
         weights: {'adversarial', 'skeleton', 'blend', 'class', 'reconstruction', 'velocity',
-            'speed'} -> float.
+            'speed', 'floor'} -> float.
         logits: (B, L) frozen classifier logits of the generated motion, or None.
         control: (B, L) the requested labels.
         target: (B, T_f, J, 3) metres, the real future (for the reconstruction term), or None.
@@ -217,6 +234,8 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         target_weight: (B,) per-sample weights of the reconstruction term (default all 1).
         distance: 'squared' or 'euclidean' error of the reconstruction and velocity terms.
         blend_form: 'pose' (eq. 10) or 'velocity' (constant-velocity continuation), see blend_loss.
+        adversarial_weight: (B,) per-sample weights of the adversarial term (default all 1; rows of
+            weight 0 are left out of it).
 
     Returns:
         (loss, {term name: float}).
@@ -224,7 +243,11 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
     """
     terms = {}
     if fake_scores is not None and weights.get('adversarial', 0):
-        terms['adversarial'] = -fake_scores.mean()
+        if adversarial_weight is None:
+            terms['adversarial'] = -fake_scores.mean()
+        else:
+            kept = adversarial_weight.sum().clamp_min(1)
+            terms['adversarial'] = -(fake_scores * adversarial_weight).sum() / kept
     if weights.get('skeleton', 0):
         terms['skeleton'] = skeleton_loss(seed if reference is None else reference, future, skeleton,
                                           skeleton_form)
@@ -238,5 +261,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
         terms['velocity'] = velocity_loss(future, target, target_weight, distance)
     if target is not None and weights.get('speed', 0):
         terms['speed'] = speed_loss(future, target, target_weight)
+    if target is not None and weights.get('floor', 0):
+        terms['floor'] = floor_loss(future, target, target_weight)
     loss = sum((weights[name] * value for name, value in terms.items()), future.new_zeros(()))
     return loss, {name: value.item() for name, value in terms.items()}

@@ -76,6 +76,10 @@ def test_reconstruction_and_generator_loss_by_hand():
     # a zero weight drops the term
     _, terms = generator_loss(scores, seed, future, TWO_JOINTS, {**weights, 'skeleton': 0, 'blend': 0})
     assert 'skeleton' not in terms and 'blend' not in terms
+    # rows of adversarial weight 0 are left out of the adversarial term (their score does not count)
+    _, terms = generator_loss(scores, seed, future, TWO_JOINTS, weights,
+                              adversarial_weight=torch.tensor([0.0, 1.0], dtype=torch.float64))
+    assert terms['adversarial'] == pytest.approx(-1.5)
 
 
 def test_critic_loss_uses_the_standard_sign_convention():
@@ -164,6 +168,29 @@ def test_velocity_loss_by_hand():
     # velocities (1.5, 0.5) vs (1, 1) on one of 6 coordinates per frame: (0.25 + 0.25) / (2 * 6)
     assert velocity_loss(jitter, target).item() == pytest.approx(0.5 / 12)
     assert velocity_loss(jitter + 3.0, target).item() == pytest.approx(0.5 / 12)   # offsets do not count
+
+
+def test_floor_loss_sees_feet_that_float():
+    from motion_synth_node.losses import floor_loss
+
+    frames = torch.arange(30, dtype=torch.float64) / 30
+    lift = torch.sin(2 * math.pi * frames)                  # the tip (the foot) rises and falls once
+    real = two_joint_motion(torch.stack([torch.zeros_like(lift), torch.zeros_like(lift),
+                                         lift - 1.0], -1).tolist())     # root at 0, tip below it
+    assert floor_loss(real, real).item() == pytest.approx(0.0, abs=1e-12)
+    assert floor_loss(real + torch.tensor([0.5, -2.0, 0.0], dtype=torch.float64), real).item() == \
+        pytest.approx(0.0, abs=1e-12)                                   # ground travel does not count
+    floating = real + torch.tensor([0.0, 0.0, 0.1], dtype=torch.float64)
+    assert floor_loss(floating, real).item() == pytest.approx(0.01, rel=1e-9)
+    averaged = real.clone()
+    averaged[..., 1, 2] = -1.0                    # the tip held at its mean height: (lift)^2 per frame
+    assert floor_loss(averaged, real).item() == pytest.approx(0.5, rel=1e-9)
+    weight = torch.tensor([0.0, 1.0], dtype=torch.float64)                       # rows without ground truth
+    assert floor_loss(torch.cat([floating, real]), torch.cat([real, real]), weight).item() == \
+        pytest.approx(0.0, abs=1e-12)
+    prediction = floating.clone().requires_grad_(True)
+    floor_loss(prediction, real).backward()                            # the gradient lowers the lowest joint
+    assert (prediction.grad[..., 2].sum(-1) > 0).all()
 
 
 def test_speed_loss_is_blind_to_the_phase_and_sees_a_slow_down():

@@ -245,24 +245,26 @@ def test_label_swapping_changes_labels_and_drops_their_reconstruction():
     assert torch.equal(swapped_control.sum(1), torch.ones(400))
 
 
-def test_speed_term_is_trained_and_logged(dataset, tmp_path):
-    """loss.speed (lever L) joins the generator loss at its weight and has its own losses.csv column."""
-    config = load_train_config(DEFAULT, [*TINY, 'training.warmup_steps=5', 'loss.speed=1000'])
+@pytest.mark.parametrize('term', ['speed', 'floor'])
+def test_extra_term_is_trained_and_logged(dataset, tmp_path, term):
+    """loss.speed (lever L) and loss.floor (lever M) join the generator loss at their weight, each with
+    its own losses.csv column."""
+    config = load_train_config(DEFAULT, [*TINY, 'training.warmup_steps=5', f'loss.{term}=1000'])
     trainer = Trainer(config, dataset, tmp_path, progress=False)
-    assert trainer.loss_weights(0)['speed'] == 1000 and trainer.loss_weights(10)['speed'] == 1000
+    assert trainer.loss_weights(0)[term] == 1000 and trainer.loss_weights(10)[term] == 1000
     torch.manual_seed(0)
     terms = trainer.generator_stage(0)
-    assert terms['speed'] > 0
+    assert terms[term] > 0
     weights = trainer.loss_weights(0)
     total = sum(weights[name] * terms[name] for name in ('skeleton', 'blend', 'reconstruction', 'velocity',
-                                                          'speed'))
+                                                          term))
     assert terms['generator_total'] == pytest.approx(total, rel=1e-5)
     off = Trainer(load_train_config(DEFAULT, TINY), dataset, tmp_path / 'off', progress=False)
-    assert 'speed' not in off.generator_stage(0)                      # weight 0: not computed
+    assert term not in off.generator_stage(0)                         # weight 0: not computed
     assert main(['train', str(DEFAULT), '--out', str(tmp_path / 'run'), '--no-progress',
-                 *_sets('training.steps=2', 'training.warmup_steps=1', 'loss.speed=1000', *TINY)]) == 0
+                 *_sets('training.steps=2', 'training.warmup_steps=1', f'loss.{term}=1000', *TINY)]) == 0
     rows = _rows(tmp_path / 'run' / 'losses.csv')
-    assert all(float(row['speed']) > 0 for row in rows if row['stage'] != 'critic')
+    assert all(float(row[term]) > 0 for row in rows if row['stage'] != 'critic')
 
 
 @pytest.mark.slow

@@ -151,6 +151,31 @@ def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database
         load_train_config(DEFAULT, ['training.drift_horizons=0.5'])
 
 
+def test_adversarial_term_can_skip_the_rows_whose_seed_the_trainer_made(dataset, tmp_path):
+    """training.adversarial_real_seeds_only (lever N): drift and recovery rows are marked and left out of
+    the adversarial term; a transition row keeps its real seed and stays in."""
+    from motion_synth_node.training.trainer import Trainer
+
+    def trainer(*sets):
+        config = load_train_config(DEFAULT, [*TINY, 'training.warmup_steps=0', 'training.batch_size=32', *sets])
+        return Trainer(config, dataset, tmp_path / str(len(sets)), progress=False)
+
+    plain = trainer('training.transition_fraction=1')
+    _, _, made_seed = plain.sample_generator_batch(transitions=True)
+    assert not made_seed.any()                                     # real seeds (transitions keep theirs)
+    mixed = trainer('training.recovery_fraction=0.5', 'training.recovery_lift_m=0.2',
+                    'training.drift_fraction=0.25')
+    windows, _, made_seed = mixed.sample_generator_batch(transitions=True)
+    assert 0 < made_seed.sum() < len(made_seed) == len(windows)
+    only_made = trainer('training.recovery_fraction=1', 'training.recovery_lift_m=0.2',
+                        'training.adversarial_real_seeds_only=true')
+    torch.manual_seed(0)
+    assert only_made.generator_stage(0)['adversarial'] == 0.0       # every row made: nothing left to score
+    kept = trainer('training.recovery_fraction=1', 'training.recovery_lift_m=0.2')
+    torch.manual_seed(0)
+    assert kept.generator_stage(0)['adversarial'] != 0.0
+
+
 def test_seed_noise_moves_the_seed_and_leaves_the_real_windows(dataset):
     """training.seed_noise_m: the rollout starts from the perturbed pose; the real windows stay real."""
     from motion_synth_node.training.rollout import rollout

@@ -40,6 +40,8 @@ DEFAULTS = {
         'velocity': 1000.0,              # MSE of frame-to-frame velocities (metres^2), against jitter
         'speed': 0.0,                    # error of each joint's mean speed over the window (metres^2
                                          # per frame^2; phase-free: against the slow average, lever L)
+        'floor': 0.0,                    # error of each frame's lowest joint height (metres^2; against
+                                         # the average future floating off the floor, lever M)
         'distance': 'squared',           # reconstruction/velocity terms: squared (MSE) | euclidean (metres,
                                          # mean per-joint distance: siMLPe's L2)
     },
@@ -68,6 +70,8 @@ DEFAULTS = {
                                          # future the nearest real window's (lever K; training/levers.py)
         'drift_horizons': 8.0,           # ... mean rollout length (horizons) before a pool row starts over
         'drift_velocity_weight': 1.0,    # ... velocity's weight in the match (0: the pose alone)
+        'adversarial_real_seeds_only': False,   # the adversarial term skips the rows given drift or
+                                         # recovery seeds (the critic never sees such seeds; lever N)
         'seed': 0,
         'num_threads': 1,                # torch threads per process
         'log_every': 10,                 # steps between CSV / event-log rows
@@ -213,6 +217,6 @@ def _check(config: dict, where: str) -> None:
     if training['device'] not in ('auto', 'cpu', 'cuda'):
         raise ConfigError(f'{where}: training.device must be auto, cpu or cuda')
     for key in ('gp_weight', 'adversarial', 'skeleton', 'blend', 'class', 'reconstruction',
-                'reconstruction_final', 'velocity', 'speed'):
+                'reconstruction_final', 'velocity', 'speed', 'floor'):
         if loss[key] < 0:
             raise ConfigError(f'{where}: loss.{key} must be >= 0, got {loss[key]}')

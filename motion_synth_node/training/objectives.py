@@ -85,7 +85,8 @@ class GeneratorObjective(nn.Module):
         self.critic_long = critic_long      # score the whole rollout (seed + k futures) in one go
 
     def forward(self, windows: torch.Tensor, control: torch.Tensor, weights: dict, num_windows: int,
-                detach: bool = False, swap_fraction: float = 0.0, seed_noise_m: float = 0.0):
+                detach: bool = False, swap_fraction: float = 0.0, seed_noise_m: float = 0.0,
+                skip_adversarial: torch.Tensor | None = None):
         """Return (loss, terms, rollout) for data windows (B, T_s + k T_f, J, 3) metres and control (B, L).
 
         ``swap_fraction`` of the rows (when the critic or classifier is in use) get another,
@@ -94,7 +95,9 @@ class GeneratorObjective(nn.Module):
         ignored in favour of the seed. ``seed_noise_m`` > 0 moves every joint of each row's
         first seed by a random offset (N(0, seed_noise_m^2) per axis, the same in every seed
         frame; global torch RNG) while the targets stay real: the network learns to bring a
-        pose that is off back to real motion, as its own long rollouts need.
+        pose that is off back to real motion, as its own long rollouts need. ``skip_adversarial`` (B,)
+        bool: rows left out of the adversarial term (every window of the row), e.g. those whose seed
+        the trainer made (drift, recovery), which the critic never sees among its real motions.
         """
         critic, classifier = self._others
         use_critic = critic is not None and weights.get('adversarial', 0) > 0
@@ -120,12 +123,15 @@ class GeneratorObjective(nn.Module):
             else:
                 scores = critic(torch.cat([seed_n, future_n], 1), roll.control)
             logits = classifier(future_n) if use_classifier else None
+            adversarial_weight = None
+            if skip_adversarial is not None:
+                adversarial_weight = (~skip_adversarial).to(windows.dtype).repeat(num_windows)
             # the skeleton loss compares every window with the real first seed frame of the data window
             loss, terms = generator_loss(scores, roll.seed, roll.future, self.skeleton, weights,
                                          logits=logits, control=roll.control, target=roll.target,
                                          skeleton_form=self.skeleton_form, reference=roll.reference,
                                          target_weight=target_weight, distance=self.distance,
-                                         blend_form=self.blend_form)
+                                         blend_form=self.blend_form, adversarial_weight=adversarial_weight)
         return loss, terms, roll
 
 

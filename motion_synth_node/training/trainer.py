@@ -37,7 +37,7 @@ from motion_synth_node.training.objectives import (
 from motion_synth_node.training.rollout import rollout
 
 CSV_COLUMNS = ('step', 'wall_s', 'stage', 'generator_total', 'adversarial', 'skeleton', 'blend', 'class',
-               'reconstruction', 'velocity', 'speed', 'critic_total', 'critic_real', 'critic_fake',
+               'reconstruction', 'velocity', 'speed', 'floor', 'critic_total', 'critic_real', 'critic_fake',
                'wasserstein', 'gradient_penalty', 'classifier', 'classifier_accuracy', 'w_reconstruction',
                'lr_generator')
 #: config keys that may differ when resuming (everything else must match the interrupted run)
@@ -147,11 +147,20 @@ class Trainer:
     def sample_batch(self, transitions: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Return windows (B, T_s + k T_f, J, 3) metres and one-hot control (B, L), drawn with replacement.
 
+        See :meth:`sample_generator_batch`; this is its (windows, control) without the row mask.
+        """
+        windows, control, _ = self.sample_generator_batch(transitions)
+        return windows, control
+
+    def sample_generator_batch(self, transitions: bool = False):
+        """Return windows (B, T_s + k T_f, J, 3) metres, one-hot control (B, L) and ``made_seed`` (B,) bool.
+
         Bodies are scaled by ``training.body_scale``; with ``transitions`` (the generator's batches), a
         ``training.transition_fraction`` of the rows become label-switch windows and a
         ``training.recovery_fraction`` get a tilted, lifted seed whose future recovers (recovery data),
         and a ``training.drift_fraction`` a seed from the forecaster's own rollouts with the nearest real
-        future (the pool advances one horizon per such batch).
+        future (the pool advances one horizon per such batch). ``made_seed`` marks the rows whose seed
+        is no longer a real one (drift and recovery rows; a transition row keeps its real seed).
         """
         train = self.config['training']
         index = torch.randint(len(self.windows), (train['batch_size'],), generator=self.data_rng)
@@ -160,6 +169,7 @@ class Trainer:
         if transitions and train['transition_fraction'] > 0:
             windows, labels = transition_windows(windows, labels, train['transition_fraction'],
                                                  self.seed_frames, self.data_rng)
+        real_seeds = windows[:, :self.seed_frames]
         if transitions and self.drift is not None:
             self.drift.advance(self.network, self.normalizer, len(self.label_names))
             windows, labels = self.drift.replace(windows, labels, train['drift_fraction'])
@@ -167,7 +177,9 @@ class Trainer:
             windows = recovery_windows(windows, train['recovery_tilt_degrees'], train['recovery_lift_m'],
                                        train['recovery_fraction'], self.seed_frames, self.future_frames,
                                        self.data_rng)
-        return windows.to(self.device), self.eye[labels].to(self.device)
+        moved = (windows[:, :self.seed_frames] - real_seeds).abs().flatten(1).amax(1)     # (B,) metres
+        made_seed = moved > 1e-5                       # the rotation of an unchosen row rounds, no more
+        return windows.to(self.device), self.eye[labels].to(self.device), made_seed.to(self.device)
 
     def loss_weights(self, step: int) -> dict:
         """Return the generator loss weights at ``step`` (warm-up, then decaying reconstruction)."""
@@ -179,7 +191,8 @@ class Trainer:
             reconstruction += (loss['reconstruction_final'] - loss['reconstruction']) * decay
         return {'adversarial': 0.0 if warm else loss['adversarial'], 'skeleton': loss['skeleton'],
                 'blend': loss['blend'], 'class': 0.0 if warm else loss['class'],
-                'reconstruction': reconstruction, 'velocity': loss['velocity'], 'speed': loss['speed']}
+                'reconstruction': reconstruction, 'velocity': loss['velocity'], 'speed': loss['speed'],
+                'floor': loss['floor']}
 
     # ---- stages ---------------------------------------------------------------------------------------
 
@@ -228,11 +241,12 @@ class Trainer:
         for group in self.optimizers['network'].param_groups:
             group['lr'] = self.generator_lr(step)
         for _ in range(self.config['training']['n_generator']):
-            windows, control = self.sample_batch(transitions=True)
+            train = self.config['training']
+            windows, control, made_seed = self.sample_generator_batch(transitions=True)
+            skip = made_seed if train['adversarial_real_seeds_only'] else None
             loss, terms, _ = self.generator_objective(windows, control, weights, self.num_windows,
-                                                      self.config['training']['detach_rollout'],
-                                                      self.config['training']['control_swap_fraction'],
-                                                      self.config['training']['seed_noise_m'])
+                                                      train['detach_rollout'], train['control_swap_fraction'],
+                                                      train['seed_noise_m'], skip)
             self.optimizers['network'].zero_grad(set_to_none=True)
             loss.backward()
             self.optimizers['network'].step()
