@@ -157,9 +157,9 @@ def test_adversarial_term_can_skip_the_rows_whose_seed_the_trainer_made(dataset,
     from motion_synth_node.training.trainer import Trainer
 
     def trainer(*sets):
-        sets = [*TINY, 'training.warmup_steps=0', 'training.batch_size=32', *sets]
-        config = load_train_config(DEFAULT, sets)
-        return Trainer(config, dataset, tmp_path / str(len(sets)), progress=False)   # own dir per trainer
+        config = load_train_config(DEFAULT, [*TINY, 'training.warmup_steps=0', 'training.batch_size=32',
+                                             *sets])
+        return Trainer(config, dataset, tmp_path / '_'.join(sets), progress=False)
 
     plain = trainer('training.transition_fraction=1')
     _, _, made_seed = plain.sample_generator_batch(transitions=True)
