@@ -140,6 +140,18 @@ def classification_loss(logits: torch.Tensor, control: torch.Tensor) -> torch.Te
 DISTANCES = ('squared', 'euclidean')
 
 
+def weighted_mean(error: torch.Tensor, sample_weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Return the mean of a per-sample error (B, ...) over everything, or weighted per sample.
+
+    With ``sample_weight`` (B,): the per-sample means weighted by it (rows of weight 0 left out; all
+    weights 0 give 0).
+    """
+    if sample_weight is None:
+        return error.mean()
+    per_sample = error.flatten(1).mean(dim=1) if error.dim() > 1 else error
+    return (per_sample * sample_weight).sum() / sample_weight.sum().clamp_min(1e-12)
+
+
 def reconstruction_loss(prediction: torch.Tensor, target: torch.Tensor,
                         sample_weight: torch.Tensor | None = None, distance: str = 'squared') -> torch.Tensor:
     """Return the error of (B, T, J, 3) ``prediction`` against ``target``, averaged over everything.
@@ -154,10 +166,7 @@ def reconstruction_loss(prediction: torch.Tensor, target: torch.Tensor,
         error = torch.linalg.vector_norm(prediction - target, dim=-1)
     else:
         raise ValueError(f'distance must be one of {DISTANCES}, got {distance!r}')
-    if sample_weight is None:
-        return error.mean()
-    per_sample = error.flatten(1).mean(dim=1)
-    return (per_sample * sample_weight).sum() / sample_weight.sum().clamp_min(1e-12)
+    return weighted_mean(error, sample_weight)
 
 
 def velocity_loss(prediction: torch.Tensor, target: torch.Tensor,
@@ -183,10 +192,7 @@ def speed_loss(prediction: torch.Tensor, target: torch.Tensor,
     def mean_speed(motion):
         return ((motion.diff(dim=1) ** 2).sum(-1) + eps).sqrt().mean(dim=1)         # (B, J)
 
-    error = (mean_speed(prediction) - mean_speed(target)) ** 2
-    if sample_weight is None:
-        return error.mean()
-    return (error.mean(dim=1) * sample_weight).sum() / sample_weight.sum().clamp_min(1e-12)
+    return weighted_mean((mean_speed(prediction) - mean_speed(target)) ** 2, sample_weight)
 
 
 def floor_loss(prediction: torch.Tensor, target: torch.Tensor,
@@ -198,10 +204,8 @@ def floor_loss(prediction: torch.Tensor, target: torch.Tensor,
     ambiguous future settle on the average of its feet, which floats above the floor; this term does
     not (lever M). ``sample_weight`` (B,) as in reconstruction_loss.
     """
-    error = (prediction[..., 2].amin(dim=-1) - target[..., 2].amin(dim=-1)) ** 2                # (B, T)
-    if sample_weight is None:
-        return error.mean()
-    return (error.mean(dim=1) * sample_weight).sum() / sample_weight.sum().clamp_min(1e-12)
+    lowest = prediction[..., 2].amin(dim=-1), target[..., 2].amin(dim=-1)                      # (B, T)
+    return weighted_mean((lowest[0] - lowest[1]) ** 2, sample_weight)
 
 
 def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future: torch.Tensor,
@@ -243,11 +247,7 @@ def generator_loss(fake_scores: torch.Tensor | None, seed: torch.Tensor, future:
     """
     terms = {}
     if fake_scores is not None and weights.get('adversarial', 0):
-        if adversarial_weight is None:
-            terms['adversarial'] = -fake_scores.mean()
-        else:
-            kept = adversarial_weight.sum().clamp_min(1)
-            terms['adversarial'] = -(fake_scores * adversarial_weight).sum() / kept
+        terms['adversarial'] = -weighted_mean(fake_scores, adversarial_weight)
     if weights.get('skeleton', 0):
         terms['skeleton'] = skeleton_loss(seed if reference is None else reference, future, skeleton,
                                           skeleton_form)

@@ -240,8 +240,8 @@ class Trainer:
         terms = {}
         for group in self.optimizers['network'].param_groups:
             group['lr'] = self.generator_lr(step)
-        for _ in range(self.config['training']['n_generator']):
-            train = self.config['training']
+        train = self.config['training']
+        for _ in range(train['n_generator']):
             windows, control, made_seed = self.sample_generator_batch(transitions=True)
             skip = made_seed if train['adversarial_real_seeds_only'] else None
             loss, terms, _ = self.generator_objective(windows, control, weights, self.num_windows,
