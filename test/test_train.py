@@ -204,6 +204,8 @@ def test_ablation_and_lstm_configs_train_with_the_same_command(tmp_path, name):
         assert predictor.kind == 'gan'
         has_attention = any(isinstance(m, SelfAttention) for m in predictor.network.modules())
         assert has_attention == resolved['model']['generator']['attention']
+    if name != 'lstm':                  # an ablation is the default recipe less one part: same schedule
+        assert resolved['training'] == load_train_config(DEFAULT)['training']
     if name == 'attention_wgan_gp_no_skel_blend':
         assert resolved['loss']['skeleton'] == 0 and resolved['loss']['blend'] == 0
         last = _rows(out / 'losses.csv')[-1]

@@ -132,7 +132,8 @@ def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database
             'training.rollout_windows=4', 'training.critic_long=true', 'training.transition_fraction=0.5',
             'training.body_scale=0.15', 'loss.blend_form=velocity', 'training.control_swap_fraction=0.25',
             'training.seed_noise_m=0.02', 'training.recovery_fraction=0.5',
-            'training.recovery_lift_m=0.2', 'training.drift_fraction=0.5', 'training.drift_horizons=2']
+            'training.recovery_lift_m=0.2', 'training.drift_fraction=0.5', 'training.drift_horizons=2',
+            'training.adversarial_real_seeds_only=true']            # with the long critic: one score per row
     assert main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
                  *[part for item in sets for part in ('--set', item)]]) == 0
     predictor = load_predictor(out / 'model.safetensors')
@@ -161,7 +162,7 @@ def test_adversarial_term_can_skip_the_rows_whose_seed_the_trainer_made(dataset,
                                              *sets])
         return Trainer(config, dataset, tmp_path / '_'.join(sets), progress=False)
 
-    plain = trainer('training.transition_fraction=1')
+    plain = trainer('training.transition_fraction=1', 'training.recovery_fraction=0')   # the default has J
     _, _, made_seed = plain.sample_generator_batch(transitions=True)
     assert not made_seed.any()                                     # real seeds (transitions keep theirs)
     mixed = trainer('training.recovery_fraction=0.5', 'training.recovery_lift_m=0.2',
@@ -172,7 +173,8 @@ def test_adversarial_term_can_skip_the_rows_whose_seed_the_trainer_made(dataset,
                         'training.adversarial_real_seeds_only=true')
     torch.manual_seed(0)
     assert only_made.generator_stage(0)['adversarial'] == 0.0       # every row made: nothing left to score
-    kept = trainer('training.recovery_fraction=1', 'training.recovery_lift_m=0.2')
+    kept = trainer('training.recovery_fraction=1', 'training.recovery_lift_m=0.2',
+                   'training.adversarial_real_seeds_only=false')
     torch.manual_seed(0)
     assert kept.generator_stage(0)['adversarial'] != 0.0
 
@@ -202,17 +204,23 @@ def test_seed_noise_moves_the_seed_and_leaves_the_real_windows(dataset):
     assert moved.abs().max() > 1e-3                                           # the seed's bones did move
 
 
-def test_default_recipe_ships_lever_b_and_the_turn_prior_and_keeps_the_other_levers_off():
+def test_default_recipe_ships_levers_b_i_j_n_and_the_turn_prior_and_keeps_the_other_levers_off():
     config = load_train_config(DEFAULT)
     assert config['loss']['blend_form'] == 'velocity' and config['model']['generator']['prior'] == 'turn'
+    lever_jn = {'recovery_fraction': 0.5, 'recovery_lift_m': 0.2, 'adversarial_real_seeds_only': True}
+    assert {key: config['training'][key] for key in lever_jn} == lever_jn
+    assert config['training']['recovery_tilt_degrees'] == 45
     paper = load_train_config(DEFAULT.with_name('attention_wgan_gp_paper.yaml'))
     assert paper['loss']['blend_form'] == 'pose' and paper['model']['generator']['prior'] == 'last'
-    assert {**paper, 'loss': config['loss'], 'model': config['model']} == config   # nothing else differs
+    assert paper['training']['recovery_fraction'] == 0
+    assert not paper['training']['adversarial_real_seeds_only']
+    paper_with_jn = {**paper, 'training': {**paper['training'], **lever_jn}}
+    assert {**paper_with_jn, 'loss': config['loss'], 'model': config['model']} == config   # nothing else
     assert {k: v for k, v in paper['loss'].items() if k != 'blend_form'} == \
         {k: v for k, v in config['loss'].items() if k != 'blend_form'}
     assert config['training']['transition_fraction'] == 0 and config['training']['body_scale'] == 0
     assert config['training']['critic_long'] is False and config['training']['rollout_windows'] == 2
-    assert config['training']['recovery_fraction'] == 0 and config['training']['drift_fraction'] == 0
+    assert config['training']['drift_fraction'] == 0
     assert load_data_config(DATA / 'pybullet.yaml')['time_warp'] == []
 
 

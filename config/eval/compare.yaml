@@ -8,6 +8,9 @@
 # 145-156 s, GANs 578-885 s, LSTM 1168-1217 s per training, 109 min of wall time for the 18; evaluation
 # of the 20 runs (realism included) 12 min. `evaluation.set` can trim the realism evaluation
 # (realism.seconds=[10]: ~5 s per run; realism.matrix_seconds=[]; realism.enabled=false).
+# The committed results/compare is of the recipe before 2026-12-23 (lever I; the GAN configs had no
+# recovery windows, levers J + N) and its `default` group is the lever-I file
+# (git show 146b962:motion_synth_node/pretrained/default.safetensors); a run now trains the current recipe.
 out: results/compare
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]

@@ -9,7 +9,9 @@
 # (travel_input: false) and the prior carries half of the seed's mean walk on (travel_gain: 0.5); the
 # network renews the rest from the poses, so a long rollout's travel cannot build up. Held-out MPJPE
 # 80 ms / 1 s: paper form 35.5 / 197 mm, turn prior 16.9 / 62.3 mm (attention_wgan_gp_turn.yaml), this
-# 17.7 / 114 mm; bare 30 s energy ratio 0.79 / 2.99 / 1.09 (MODEL_CARD.md).
+# 17.7 / 114 mm; bare 30 s energy ratio 0.79 / 2.99 / 1.09 (MODEL_CARD.md). Since 2026-12-23 (levers J + N)
+# half the generator's rows learn to recover from a tipped or lifted seed, outside the critic's view: the
+# bare rollouts stay in the energy band on a user's own capture too (benchmarks/issue9_adversarial.md).
 # motion-synth train config/train/attention_wgan_gp.yaml
 data: ../data/pybullet.yaml
 model:
@@ -42,6 +44,9 @@ training:
   lr_classifier: 1.0e-3
   betas: [0.0, 0.9]
   rollout_windows: 2
+  recovery_fraction: 0.5      # lever J: half the generator rows start tipped (<= 45 deg) / lifted (<= 0.2 m)
+  recovery_lift_m: 0.2        # ... and their future recovers onto the real motion
+  adversarial_real_seeds_only: true   # lever N: those rows keep the supervised terms, not the critic's
   seed: 0
   num_threads: 1              # 2 threads thrash when the 2 cores are shared (measured 15x slower)
   checkpoint_every: 250

@@ -124,8 +124,10 @@ class GeneratorObjective(nn.Module):
                 scores = critic(torch.cat([seed_n, future_n], 1), roll.control)
             logits = classifier(future_n) if use_classifier else None
             adversarial_weight = None
-            if skip_adversarial is not None:
-                adversarial_weight = (~skip_adversarial).to(windows.dtype).repeat(num_windows)
+            if skip_adversarial is not None:       # one score per row (long critic) or per row and window
+                adversarial_weight = (~skip_adversarial).to(windows.dtype)
+                if not self.critic_long:
+                    adversarial_weight = adversarial_weight.repeat(num_windows)
             # the skeleton loss compares every window with the real first seed frame of the data window
             loss, terms = generator_loss(scores, roll.seed, roll.future, self.skeleton, weights,
                                          logits=logits, control=roll.control, target=roll.target,
