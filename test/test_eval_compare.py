@@ -27,6 +27,9 @@ def test_shipped_comparison_configs_train_every_kind_of_the_paper(tmp_path):
     assert command[2:5] == ['motion_synth_node.cli', 'train', 'config/train/attention_wgan_gp.yaml']
     assert 'training.seed=1' in command and 'training.steps=2250' in command
     assert load_compare_config('config/eval/compare_reduced.yaml')['out'] == 'results/reduced'
+    attention = load_compare_config('config/eval/compare_attention.yaml')
+    assert list(attention['models']) == ['attention_wgan_gp']
+    assert attention['models']['attention_wgan_gp'] == config['models']['attention_wgan_gp']
 
 
 def test_bad_comparison_configs_are_named(tmp_path):
