@@ -4,13 +4,12 @@
 # then all checkpoints and the baselines are evaluated together and reported (mean ± std over seeds).
 # 6 kinds x 3 seeds: the GANs with the default model's schedule at half length (2250 steps: 1500 warm-up
 # steps, then adversarial), the LSTM 2250 steps, siMLPe 3000 steps; 2 trainings at once. Measured here
-# (results/compare, 2026-12-22; its last 22 min beside another training on the same 2 cores): siMLPe
-# 145-156 s, GANs 578-885 s, LSTM 1168-1217 s per training, 109 min of wall time for the 18; evaluation
-# of the 20 runs (realism included) 12 min. `evaluation.set` can trim the realism evaluation
+# (results/compare, 2026-12-23, the shipped recipe with levers J + N): siMLPe 146-150 s, GANs 611-820 s,
+# LSTM 1127-1218 s per training, about 112 min of wall time for the 18 (the Attention WGAN-GP group's
+# three came from config/eval/compare_attention.yaml earlier that day, the same config, and were reused
+# with --skip-existing); evaluation of the 20 runs (realism included) 15 min.
+# `evaluation.set` can trim the realism evaluation
 # (realism.seconds=[10]: ~5 s per run; realism.matrix_seconds=[]; realism.enabled=false).
-# The committed results/compare is of the recipe before 2026-12-23 (lever I; the GAN configs had no
-# recovery windows, levers J + N) and its `default` group is the lever-I file
-# (git show 146b962:motion_synth_node/pretrained/default.safetensors); a run now trains the current recipe.
 out: results/compare
 data: config/data/pybullet.yaml
 seeds: [0, 1, 2]
