@@ -304,8 +304,14 @@ def test_hostile_input_never_starves_the_frame_stream(tmp_path):
         return json.loads(out.read_text())
     result = flood()
     on_time = result['frames_skipped_by_node'] == 0 and result['receive_interval_ms']['max'] <= 2e3 / 30
-    if not on_time and result['machine_stall_ms_max'] > 2e3 / 30:
-        result = flood()             # the whole machine paused (the probe's sleeps stalled too): once more
+    # once more if the whole machine paused (the probe's sleeps stalled too), or if the node kept every frame
+    # on its stamp (its frame thread never ran max_frame_lag_s late) and the listener got one run of frames
+    # late at once: ~320 ms, then 9-10 frames within 3 ms, in some runs only (3 of 10 in one series, 0 of
+    # 38 in others, 2026-12-23); a starved node fails both runs
+    held_downstream = (result['frames_skipped_by_node'] == 0
+                       and result['receive_interval_ms']['over_2_periods'] == 1)
+    if not on_time and (result['machine_stall_ms_max'] > 2e3 / 30 or held_downstream):
+        result = flood()
     log = (tmp_path / 'node.log').read_text()
     assert result['node_alive_after'] and result['node_tracebacks'] == 0, log
     assert result['messages_over_1MB'] > 0 and result['messages_per_s'] >= 200
