@@ -1,6 +1,7 @@
 # The Attention WGAN-GP group of config/eval/compare.yaml alone (3 seeds, the default's schedule at half
 # length), with the shipped default evaluated beside it: what benchmarks/issue9_compare_jn.md measured
-# for the recipe of 2026-12-23 (levers J + N) before the whole comparison is rerun (~30 min on 2 cores).
+# for the recipe of 2026-12-23 (levers J + N) (~30 min on 2 cores); its three runs were then reused in
+# results/compare (the same config).
 #   motion-synth compare config/eval/compare_attention.yaml
 out: results/compare_attention
 data: config/data/pybullet.yaml
