@@ -17,7 +17,13 @@ frames received during the flood / expected, the largest receive interval, the
 node's own skipped frames (stamp jumps), RSS growth, whether the node lived,
 and the machine's own stalls: the longest oversleep of a 5 ms sleep loop in
 this process during the flood. A pause that stalls that loop too (a shared CI
-host, a suspended VM) is the machine's, not the input's doing.
+host, a suspended VM) is the machine's, not the input's doing. The listener runs
+the same probe: its longest stall, and its longest one inside the longest receive
+gap (a gap the listener slept through is on its side, not the node's); and that
+gap as DDS saw it (rclpy MessageInfo): the interval of the node's write times
+(source timestamps) across it, the write-to-receive latency and the
+receive-to-callback delay of the frame that ended it, its sequence step, and the
+write-to-receive latency of the 12 frames from it on.
 
 The test suite runs a short version (test_node_faults.py).
 """
@@ -153,12 +159,19 @@ def run_listener(args) -> int:
     client = BackgroundNode('hostile_listener')
     client.node.create_subscription(
         PoseArray, 'synthesized/pose_array',
-        lambda m: received.append((time.monotonic(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)),
+        lambda m, info: received.append((time.monotonic(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                                         time.time(), info['source_timestamp'] * 1e-9,
+                                         info['received_timestamp'] * 1e-9,
+                                         info['publication_sequence_number'])),
         QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    probe = StallProbe()                      # the listener's own stalls (a hold-up on its side)
     while not Path(args.stop).exists():
         time.sleep(0.05)
     client.close()
-    np.save(args.report, np.array(received, dtype=np.float64).reshape(-1, 2))
+    np.save(args.report, np.array(received, dtype=np.float64).reshape(-1, 6))
+    probe.stop()
+    stalls = np.array(probe.samples, np.float64).reshape(-1, 2)
+    np.save(Path(args.report).with_name('listener_stalls.npy'), stalls)
     return 0
 
 
@@ -185,9 +198,12 @@ class StallProbe:
             after = time.monotonic()
             self.samples.append((after, after - before - 0.005))
 
-    def longest_ms(self, start: float, end: float) -> float:
+    def stop(self):
         self._stop.set()
         self._thread.join(1.0)
+
+    def longest_ms(self, start: float, end: float) -> float:
+        self.stop()
         gaps = [gap for at, gap in self.samples if start <= at <= end]
         return round(max(gaps, default=0.0) * 1e3, 1)
 
@@ -231,6 +247,23 @@ def one_run(args, work: Path) -> dict:
     intervals = np.diff(during[:, 0]) if len(during) > 1 else np.array([np.inf])
     steps = np.round(np.diff(during[:, 1]) * FPS) if len(during) > 1 else np.array([0.0])
     expected = (sent['end'] - sent['start']) * FPS
+    stalls = np.load(files['listener.npy'].with_name('listener_stalls.npy'))
+    stalls = stalls[(stalls[:, 0] >= sent['start']) & (stalls[:, 0] <= sent['end'])]
+    if len(during) > 1:                       # the listener's own stall inside the longest receive gap
+        gap_end = during[int(np.argmax(intervals)) + 1, 0]
+        inside = stalls[(stalls[:, 0] > gap_end - intervals.max()) & (stalls[:, 0] <= gap_end + 0.01), 1]
+    else:
+        inside = np.zeros(0)
+    gap = {}
+    if len(during) > 1:                       # the longest gap as DDS saw it (MessageInfo, system clock)
+        after = int(np.argmax(intervals)) + 1
+        gap = {'written_interval_ms': round(float(during[after, 3] - during[after - 1, 3]) * 1e3, 1),
+               'dds_latency_ms_after': round(float(during[after, 4] - during[after, 3]) * 1e3, 1),
+               'callback_delay_ms_after': round(float(during[after, 2] - during[after, 4]) * 1e3, 1),
+               'sequence_step': int(during[after, 5] - during[after - 1, 5]),
+               'dds_latency_ms_next_frames': [round(float(x) * 1e3, 1) for x in
+                                              during[after:after + 12, 4] - during[after:after + 12, 3]],
+               'dds_latency_ms_median': round(float(np.median(during[:, 4] - during[:, 3])) * 1e3, 2)}
     log = (work / 'node.log').read_text(errors='replace')
     return {**{k: v for k, v in sent.items() if k not in ('start', 'end')},
             'frames_received': int(len(during)), 'frames_expected': int(round(expected)),
@@ -243,6 +276,9 @@ def one_run(args, work: Path) -> dict:
             'rss_mb': {'before': round(rss_before, 1), 'max': round(float(np.nanmax(rss)), 1),
                        'after': round(rss_after, 1), 'growth': round(rss_after - rss_before, 1)},
             'machine_stall_ms_max': probe.longest_ms(sent['start'], sent['end']),
+            'listener_stall_ms_max': round(float(stalls[:, 1].max(initial=0.0)) * 1e3, 1),
+            'listener_stall_ms_in_longest_gap': round(float(inside.max(initial=0.0)) * 1e3, 1),
+            'longest_gap_in_dds': gap,
             'node_alive_after': alive, 'node_exit_code': code,
             'node_tracebacks': log.count('Traceback')}
 
