@@ -70,8 +70,12 @@ def ranged(name: str, function):
     return wrapper
 
 
-def wrap_stages(predictor) -> list[str]:
-    """Wrap the predict path's stages in profiler ranges (before tracing); return the range names."""
+def wrap_stages(predictor) -> tuple[list[str], list[tuple]]:
+    """Wrap the predict path's stages in profiler ranges (before tracing).
+
+    Returns the range names and what :func:`unwrap` puts back once the graph is traced, so that the
+    next model's stages are wrapped once, not twice.
+    """
     from motion_synth_node.data import canonical
     from motion_synth_node.models import bones
 
@@ -86,9 +90,21 @@ def wrap_stages(predictor) -> list[str]:
     for inner, method in inner_stages:
         if hasattr(network, method):
             stages[inner] = (network, method)
+    originals = []
     for name, (owner, attribute) in stages.items():
-        setattr(owner, attribute, ranged(name, getattr(owner, attribute)))
-    return list(stages)
+        original = getattr(owner, attribute)
+        originals.append((owner, attribute, original, attribute in vars(owner)))
+        setattr(owner, attribute, ranged(name, original))
+    return list(stages), originals
+
+
+def unwrap(originals: list[tuple]) -> None:
+    """Put back what :func:`wrap_stages` replaced (a wrapper over a class's method is deleted again)."""
+    for owner, attribute, original, own in reversed(originals):
+        if own:
+            setattr(owner, attribute, original)
+        else:
+            delattr(owner, attribute)
 
 
 def profile(predictor, seed, control, calls: int, stages: list[str]) -> dict:
@@ -157,8 +173,9 @@ def main():
     for item in args.models:
         name, _, path = item.partition('=')
         predictor = load_predictor(None if path == 'default' else path, num_threads=1)
-        stages = wrap_stages(predictor)
+        stages, originals = wrap_stages(predictor)
         predictor.trace()
+        unwrap(originals)
         label = 'walk' if 'walk' in predictor.seed_windows else next(iter(predictor.seed_windows))
         seed, control = predictor.seed_windows[label][None], predictor.label_vector(label)[None]
         results[name] = {'checkpoint': path, **profile(predictor, seed, control, args.calls, stages)}
