@@ -249,14 +249,11 @@ def one_run(args, work: Path) -> dict:
     expected = (sent['end'] - sent['start']) * FPS
     stalls = np.load(files['listener.npy'].with_name('listener_stalls.npy'))
     stalls = stalls[(stalls[:, 0] >= sent['start']) & (stalls[:, 0] <= sent['end'])]
-    if len(during) > 1:                       # the listener's own stall inside the longest receive gap
-        gap_end = during[int(np.argmax(intervals)) + 1, 0]
+    inside, gap = np.zeros(0), {}
+    if len(during) > 1:                       # the longest receive gap: the listener's own stall inside it,
+        after = int(np.argmax(intervals)) + 1  # and the gap as DDS saw it (MessageInfo, system clock)
+        gap_end = during[after, 0]
         inside = stalls[(stalls[:, 0] > gap_end - intervals.max()) & (stalls[:, 0] <= gap_end + 0.01), 1]
-    else:
-        inside = np.zeros(0)
-    gap = {}
-    if len(during) > 1:                       # the longest gap as DDS saw it (MessageInfo, system clock)
-        after = int(np.argmax(intervals)) + 1
         gap = {'written_interval_ms': round(float(during[after, 3] - during[after - 1, 3]) * 1e3, 1),
                'dds_latency_ms_after': round(float(during[after, 4] - during[after, 3]) * 1e3, 1),
                'callback_delay_ms_after': round(float(during[after, 2] - during[after, 4]) * 1e3, 1),
