@@ -124,11 +124,34 @@ def test_traced_graph_holds_no_skeleton_setup(skeleton):
     cached helper inside the trace used to record its 14-bone construction loop)."""
     from motion_synth_node.models import bones
 
-    bones._chains.cache_clear()
+    for cached in (bones._chains, bones._to_bones, bones._to_joints):
+        cached.cache_clear()
     predictor = load_predictor(None, num_threads=1).trace()
     kinds = [node.kind() for node in predictor.traced.graph.nodes()]
     assert 'aten::matmul' in kinds
     assert 'aten::copy_' not in kinds and 'aten::zeros' not in kinds
+
+
+def test_traced_graph_has_no_scalar_arithmetic():
+    """No operation of the shipped traced graph takes a 0-dim tensor or a traced size as an operand.
+
+    Each such operand costs a scalar conversion per call (several microseconds each in the batch-1
+    graph, where the whole predict path is ~1 ms): the prior, the attention's gamma and the
+    canonicalisation keep their constants at least 1-D or folded into weights.
+    """
+    predictor = load_predictor(None, num_threads=1).trace()
+    graph = predictor.traced.graph
+    assert not list(graph.findAllNodes('prim::NumToTensor'))
+    arithmetic = {'aten::mul', 'aten::div', 'aten::add', 'aten::sub'}
+    scalars = []
+    for node in graph.nodes():
+        if node.kind() not in arithmetic:
+            continue
+        for value in list(node.inputs())[:2]:
+            if value.node().kind() == 'prim::Constant' and value.type().kind() == 'TensorType':
+                if value.toIValue().dim() == 0:
+                    scalars.append(str(node).strip())
+    assert not scalars, scalars
 
 
 def test_predictor_works_in_the_seed_frame_and_keeps_bone_lengths(tmp_path, skeleton):

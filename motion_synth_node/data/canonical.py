@@ -32,10 +32,9 @@ def heading_frame(pose, skeleton: Skeleton):
     """
     lib = _lib(pose)
     root = pose[..., 0, :]
-    zero = root[..., 2] * 0
-    origin = lib.stack([root[..., 0], root[..., 1], zero], -1)
+    origin = root * constant_like(root, [1.0, 1.0, 0.0])                         # one product, not a stack
     if skeleton.heading_joints is None:
-        return origin, zero
+        return origin, lib.zeros_like(origin[..., 2])
     left, right = skeleton.heading_joints
     across = pose[..., left, :] - pose[..., right, :]
     # forward = across x (0, 0, 1) = (across_y, -across_x, 0)
@@ -44,22 +43,52 @@ def heading_frame(pose, skeleton: Skeleton):
     return origin, yaw
 
 
+def constant_like(like, values):
+    """Return ``values`` as an array or tensor of ``like``'s dtype (and device), at least 1-D.
+
+    In a traced graph it is a constant; 0-dim tensor constants would cost a scalar conversion at
+    every operation that uses them.
+    """
+    if _is_torch(like):
+        import torch
+        constant = torch.tensor(values, dtype=like.dtype, device=like.device)
+        return constant.reshape(1) if constant.ndim == 0 else constant
+    return np.atleast_1d(np.asarray(values, dtype=like.dtype))
+
+
+def cos_sin(angle):
+    """Return (..., 2): cos and sin of ``angle`` (...) torch tensor, in one cosine (sin a = cos(a - pi/2))."""
+    import torch
+    return torch.cos(angle[..., None] - constant_like(angle, [0.0, np.pi / 2]))
+
+
 def _rotate_z(points, yaw):
-    """Rotate points (..., 3) about z by yaw (broadcast to points[..., 0])."""
-    lib = _lib(points)
-    cos, sin = lib.cos(yaw), lib.sin(yaw)
-    x, y = points[..., 0], points[..., 1]
-    return lib.stack([cos * x - sin * y, sin * x + cos * y, points[..., 2]], -1)
+    """Rotate points (..., T, J, 3) about z by yaw (...).
+
+    Torch: one matrix product with the (..., 3, 3) rotation built from one cosine, since the
+    predictor's traced graph runs this twice per horizon and pays per operation.
+    """
+    if not _is_torch(points):
+        cos, sin = np.cos(yaw)[..., None, None], np.sin(yaw)[..., None, None]
+        x, y = points[..., 0], points[..., 1]
+        return np.stack([cos * x - sin * y, sin * x + cos * y, points[..., 2]], -1)
+    import torch
+    cs = cos_sin(yaw)                                                                   # (..., 2)
+    # row vectors: p @ [[c, s, 0], [-s, c, 0], [0, 0, 1]] = (c x - s y, s x + c y, z)
+    basis = constant_like(yaw, [[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+                            [0.0, 1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
+    rotation = (torch.matmul(cs, basis) + constant_like(yaw, [0.0] * 8 + [1.0])).unflatten(-1, (3, 3))
+    return torch.matmul(points.flatten(-3, -2), rotation).view_as(points)
 
 
 def to_local(positions, origin, yaw):
     """World (..., T, J, 3) -> heading frame given origin (..., 3) and yaw (...)."""
-    return _rotate_z(positions - origin[..., None, None, :], -yaw[..., None, None])
+    return _rotate_z(positions - origin[..., None, None, :], -yaw)
 
 
 def to_world(local, origin, yaw):
     """Heading frame (..., T, J, 3) -> world; the exact inverse of :func:`to_local`."""
-    return _rotate_z(local, yaw[..., None, None]) + origin[..., None, None, :]
+    return _rotate_z(local, yaw) + origin[..., None, None, :]
 
 
 def canonicalize(positions, ref_index: int, skeleton: Skeleton):

@@ -37,10 +37,10 @@ class SelfAttention(nn.Module):
     def forward_time_major(self, x: torch.Tensor) -> torch.Tensor:
         """Apply the layer to time-major features (B, N, C) -> (B, N, C), for inference.
 
-        Matrix products instead of 1x1 convolutions; the attention map is not kept.
+        Matrix products instead of 1x1 convolutions, gamma folded into v; the attention map is not kept.
         """
         inner = self.f.out_channels
         fgh = torch.matmul(x, torch.cat([self.f.weight, self.g.weight, self.h.weight]).flatten(1).t())
         f, g, h = fgh.split(inner, dim=-1)                                  # (B, N, C/8) each
         beta = torch.softmax(torch.matmul(g, f.transpose(1, 2)), dim=-1)   # beta[b, j, i]
-        return self.gamma * torch.matmul(torch.matmul(beta, h), self.v.weight.flatten(1).t()) + x
+        return torch.matmul(torch.matmul(beta, h), (self.gamma * self.v.weight.flatten(1)).t()) + x

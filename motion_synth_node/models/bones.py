@@ -9,17 +9,18 @@ import torch
 from motion_synth_node.skeleton import Skeleton
 
 
-@lru_cache(maxsize=32)
-def _bone_index(skeleton: Skeleton) -> tuple[torch.Tensor, torch.Tensor]:
-    """Return the (S,) parent and child joint indices of ``skeleton.bones`` (CPU, cached)."""
-    with torch.inference_mode(False):             # cached: must stay usable where gradients are taken
-        bones = torch.tensor(skeleton.bones, dtype=torch.long).reshape(-1, 2)
-    return bones[:, 0], bones[:, 1]
+def _cpu_tensor(array: np.ndarray) -> torch.Tensor:
+    """Return a CPU float32 tensor of ``array``, usable inside and outside inference mode.
+
+    Built in numpy, so a first call inside a trace records a constant, not its construction.
+    """
+    with torch.inference_mode(False):
+        return torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32))
 
 
 @lru_cache(maxsize=32)
-def _chains(skeleton: Skeleton) -> torch.Tensor:
-    """Return (J, S): 1 where bone s lies on the path from the root to joint j, else 0 (CPU, cached).
+def _chains(skeleton: Skeleton) -> np.ndarray:
+    """Return (J, S): 1 where bone s lies on the path from the root to joint j, else 0 (cached).
 
     Needs a skeleton whose bones list their children in joint order.
     """
@@ -29,14 +30,32 @@ def _chains(skeleton: Skeleton) -> torch.Tensor:
             raise ValueError('skeleton bones must list children in joint order')
         chains[child] = chains[parent]
         chains[child, bone] = 1.0
-    with torch.inference_mode(False):             # built in numpy: a first call inside a trace is a constant
-        return torch.from_numpy(chains)
+    return chains
+
+
+@lru_cache(maxsize=32)
+def _to_bones(skeleton: Skeleton) -> torch.Tensor:
+    """Return (3J, 3S): positions (..., 3J) @ it = the child - parent vectors (..., 3S) (CPU, cached).
+
+    One plain matrix product: the predictor runs it every horizon, where two index gathers cost more.
+    """
+    incidence = np.zeros((skeleton.num_joints, len(skeleton.bones)), np.float32)       # (J, S)
+    for bone, (parent, child) in enumerate(skeleton.bones):
+        incidence[child, bone] += 1.0
+        incidence[parent, bone] -= 1.0
+    return _cpu_tensor(np.kron(incidence, np.eye(3)))
+
+
+@lru_cache(maxsize=32)
+def _to_joints(skeleton: Skeleton) -> torch.Tensor:
+    """Return (3S, 3J): bones (..., 3S) @ it = every joint's chain of bones summed (..., 3J) (CPU, cached)."""
+    return _cpu_tensor(np.kron(_chains(skeleton).T, np.eye(3)))
 
 
 def bone_vectors(positions: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
     """Return child - parent vectors (..., S, 3) of positions (..., J, 3), in ``skeleton.bones`` order."""
-    parents, children = (index.to(positions.device) for index in _bone_index(skeleton))
-    return positions[..., children, :] - positions[..., parents, :]
+    to_bones = _to_bones(skeleton).to(positions.device, positions.dtype)
+    return torch.matmul(positions.flatten(-2), to_bones).unflatten(-1, (-1, 3))
 
 
 def bone_lengths(positions: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
@@ -62,8 +81,10 @@ def reproject_bone_lengths(positions: torch.Tensor, lengths: torch.Tensor, skele
         (..., J, 3) poses whose bone lengths equal ``lengths``.
 
     """
-    chains = _chains(skeleton).to(positions.device, positions.dtype)
-    lengths = torch.as_tensor(lengths, dtype=positions.dtype, device=positions.device)
+    to_joints = _to_joints(skeleton).to(positions.device, positions.dtype)
+    if not isinstance(lengths, torch.Tensor):
+        lengths = torch.as_tensor(lengths, dtype=positions.dtype, device=positions.device)
     offsets = bone_vectors(positions, skeleton)                                         # (..., S, 3)
     bones = offsets / offsets.norm(dim=-1, keepdim=True).clamp_min(eps) * lengths[..., None]
-    return positions[..., :1, :] + torch.matmul(chains, bones)                          # root + its chain
+    chained = torch.matmul(bones.flatten(-2), to_joints).unflatten(-1, (-1, 3))        # (..., J, 3)
+    return positions[..., :1, :] + chained                                              # root + its chain

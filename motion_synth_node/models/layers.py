@@ -26,14 +26,23 @@ def conv1d_time_major(x: torch.Tensor, conv: nn.Conv1d) -> torch.Tensor:
     """Apply a stride-1, same-padding ``conv`` to time-major features: (B, T, C_in) -> (B, T, C_out).
 
     The same numbers as ``conv`` on (B, C_in, T), as one matrix product over all frames (im2col): at
-    batch 1 PyTorch takes its slow per-sample convolution path, which this skips.
+    batch 1 PyTorch takes its slow per-sample convolution path, which this skips. Inside a trace the
+    frames are laid side by side (k-major rows, copied in whole frames) against the weight reordered
+    once, as a constant of the frozen graph; run eagerly, reordering the weight on every call would
+    cost more than the strided copy of the (C, K)-ordered rows it saves.
     """
     kernel, = conv.kernel_size
+    weight = conv.weight.flatten(1)                                                     # (C_out, C * K)
     if kernel > 1:
+        frames = x.shape[1]
         x = nn.functional.pad(x, (0, 0, conv.padding[0], conv.padding[0]))              # (B, T + K - 1, C)
-        x = x.unfold(1, kernel, 1).flatten(2)                  # (B, T, C * K), ordered as the weight's (C, K)
-    out = torch.matmul(x, conv.weight.flatten(1).t())                                  # (B, T, C_out)
-    return out if conv.bias is None else out + conv.bias
+        if torch.jit.is_tracing():
+            x = torch.cat([x.narrow(1, k, frames) for k in range(kernel)], 2)      # (B, T, K * C)
+            weight = conv.weight.transpose(1, 2).flatten(1)                             # (C_out, K * C)
+        else:
+            x = x.unfold(1, kernel, 1).flatten(2)                                       # (B, T, C * K)
+    out = torch.matmul(x, weight.t())                                                   # (B, T, C_out)
+    return out if conv.bias is None else out.add_(conv.bias)
 
 
 class ConvBlock(nn.Sequential):
@@ -51,5 +60,5 @@ class ConvBlock(nn.Sequential):
         """Apply the block to time-major features (B, T, C_in) -> (B, T, C_out), for inference (stride 1)."""
         if self[0].stride[0] != 1:
             raise ValueError('forward_time_major needs stride 1')
-        x = nn.functional.leaky_relu(conv1d_time_major(x, self[0]), self[1].negative_slope)
+        x = nn.functional.leaky_relu(conv1d_time_major(x, self[0]), self[1].negative_slope, inplace=True)
         return self[2].forward_time_major(x) if len(self) > 2 else x

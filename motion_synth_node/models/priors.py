@@ -8,10 +8,20 @@ prior keeps the data normaliser as buffers (``norm_mean``, ``norm_std``, saved w
 """
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
+from motion_synth_node.data.canonical import constant_like, cos_sin
+
 PRIORS = ('last', 'turn')
+
+
+def rotate_xy(vectors: torch.Tensor, cs: torch.Tensor) -> torch.Tensor:
+    """Rotate 2-D ``vectors`` (..., 2) by the angles whose cos and sin are ``cs`` (..., 2), broadcast."""
+    perpendicular = vectors.flip(-1) * constant_like(vectors, [-1.0, 1.0])              # (-y, x)
+    return cs[..., :1] * vectors + cs[..., 1:] * perpendicular
 
 
 def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None,
@@ -22,40 +32,40 @@ def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None,
     turning heading frame, and the pose turns about the root at the seed's mean heading rate (z up);
     heights are kept. A straight walk continues straight, a turn keeps turning. Without heading joints
     the rate is 0.
+
+    With the seed turning by ``turned`` over its span of T_s - 1 frames (rate = turned / span per
+    frame), its mean chord (moved / span) points along the mid-seed heading and a frame's chord is
+    span sin(rate / 2) / sin(turned / 2) times as long; future frame f steps along the heading at
+    rate (f - 1/2) and the pose turns by rate f. Written with few tensor operations: the predictor
+    runs this every horizon, and in its traced graph each operation's overhead costs more than its
+    arithmetic.
     """
-    span = seed.shape[1] - 1
+    span = int(seed.shape[1]) - 1                                      # a constant, also in a trace
     last = seed[:, -1]                                                                  # (B, J, 3)
-    steps = torch.arange(1, frames + 1, dtype=seed.dtype, device=seed.device)         # (F,)
     if heading_joints is None or span < 1:
-        rate = seed.new_zeros(seed.shape[0])
+        turned = seed.new_zeros(seed.shape[0], 1)
     else:
         left, right = heading_joints
-        across = seed[:, :, left] - seed[:, :, right]                                   # (B, T_s, 3)
-        yaw = torch.atan2(-across[..., 0], across[..., 1])                             # (B, T_s)
-        turned = yaw[:, -1] - yaw[:, 0]
-        rate = torch.atan2(torch.sin(turned), torch.cos(turned)) / span               # (B,) rad/frame
-    if span < 1:
-        velocity = seed.new_zeros(seed.shape[0], 2)
-    else:
-        moved = (seed[:, -1, 0, :2] - seed[:, 0, 0, :2]) / span                       # (B, 2) per frame
-        half = rate * span / 2             # the chord points along the mid-seed heading: turn it to the last
-        turning = half.abs() > 1e-6    # a frame's chord / the mean chord = span sin(rate/2) / sin(half)
-        safe = torch.where(turning, half, torch.ones_like(half))           # no 0 / 0, not even unused
-        arc = torch.where(turning, span * torch.sin(safe / span) / torch.sin(safe), torch.ones_like(half))
-        cos, sin = torch.cos(half), torch.sin(half)
-        velocity = travel_gain * arc[:, None] * torch.stack([cos * moved[:, 0] - sin * moved[:, 1],
-                                               sin * moved[:, 0] + cos * moved[:, 1]], -1)
-    angle = rate[:, None] * (steps[None] - 0.5)                                         # (B, F)
-    cos, sin = torch.cos(angle), torch.sin(angle)
-    travel = torch.cumsum(torch.stack([cos * velocity[:, None, 0] - sin * velocity[:, None, 1],
-                                       sin * velocity[:, None, 0] + cos * velocity[:, None, 1]], -1), 1)
-    turn = rate[:, None] * steps[None]                                                   # (B, F)
-    cos, sin = torch.cos(turn)[..., None], torch.sin(turn)[..., None]                  # (B, F, 1)
-    relative = (last - last[:, :1])[:, None]                                            # (B, 1, J, 3)
-    x, y = relative[..., 0], relative[..., 1]
-    root = last[:, None, 0, :2] + travel                                                 # (B, F, 2)
-    return torch.stack([root[..., None, 0] + cos * x - sin * y, root[..., None, 1] + sin * x + cos * y,
-                        last[:, None, :, 2].expand(-1, frames, -1)], -1)
+        ends = seed[:, ::span, :, :2]                                     # frames 0 and span, (B, 2, J, 2)
+        across = ends[:, :, left] - ends[:, :, right]                                   # (B, 2, 2)
+        products = (across[:, 0, :, None] * across[:, 1, None, :]).flatten(1)     # (B, 4): first_i final_j
+        to_dot_cross = constant_like(seed, [[1.0, 0.0], [0.0, 1.0], [0.0, -1.0], [1.0, 0.0]])
+        dot_cross = torch.matmul(products, to_dot_cross)                                # (B, 2)
+        turned = torch.atan2(dot_cross[:, 1:], dot_cross[:, :1])  # the signed turn of the heading, (-pi, pi]
+    steps = torch.arange(1, frames + 1, dtype=seed.dtype, device=seed.device)         # (F,)
+    relative = last[..., :2] - last[:, :1, :2]                                          # (B, J, 2)
+    turn = cos_sin(turned * (steps / max(span, 1)))                                     # (B, F, 2)
+    posed = rotate_xy(relative[:, None], turn[:, :, None])                              # (B, F, J, 2)
+    if span >= 1:
+        moved = seed[:, -1, 0, :2] - seed[:, 0, 0, :2]                                   # (B, 2)
+        sincs = torch.sinc(turned * constant_like(seed, [0.5 / (math.pi * span), 0.5 / math.pi]))
+        arc = sincs[:, :1] / sincs[:, 1:]                    # span sin(turned / 2 span) / sin(turned / 2)
+        heading = cos_sin(turned * ((steps - 0.5) / span + 0.5))                        # (B, F, 2)
+        velocity = moved[:, None] * (arc[:, None] * constant_like(seed, travel_gain / span))  # (B, 1, 2)
+        step = rotate_xy(velocity, heading)                                              # (B, F, 2)
+        posed = posed + torch.cumsum(step, 1)[:, :, None]
+    xy = posed + last[:, None, :1, :2]
+    return torch.cat([xy, last[:, None, :, 2:].expand(-1, frames, -1, -1)], -1)
 
 
 class PriorMixin:
@@ -82,12 +92,11 @@ class PriorMixin:
         """Return the poses of seed (B, T, J, 3), normalised, without its travel.
 
         Every frame is moved on the ground (x, y) so that its root (joint 0) stands where the last
-        frame's root stands.
+        frame's root stands. In normalised coordinates that is joint j's x, y less the root's travel
+        times std_root / std_j (the means cancel).
         """
-        metres = seed * self.norm_std + self.norm_mean
-        travel = metres[:, :, :1, :2] - metres[:, -1:, :1, :2]                          # (B, T, 1, 2)
-        metres = torch.cat([metres[..., :2] - travel, metres[..., 2:]], dim=-1)
-        return (metres - self.norm_mean) / self.norm_std
+        ratio = self.norm_std[:1] / self.norm_std * constant_like(seed, [1.0, 1.0, 0.0])      # (J, 3)
+        return seed - (seed[:, :, :1] - seed[:, -1:, :1]) * ratio
 
     def _prior_base(self, seed: torch.Tensor, frames: int, prior: str, heading_joints,
                     travel_gain: float = 1.0) -> torch.Tensor:
