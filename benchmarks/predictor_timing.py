@@ -1,7 +1,7 @@
 """Milliseconds per 1 s horizon of trained predictors: batch 1, one torch thread, interleaved in one process.
 
     .venv/bin/python benchmarks/predictor_timing.py NAME=CHECKPOINT[:traced] ... [--rounds 300]
-        [--gap-ms 0] [--out FILE.json]
+        [--gap-ms 0] [--repeat 1] [--out FILE.json]
 
 CHECKPOINT "default" is the shipped model; ``:traced`` runs it through
 ``NetworkPredictor.trace()`` (the node's ``traced_inference``); ``:forward`` runs a
@@ -13,7 +13,11 @@ calls every predictor once (``predict`` on a real stored seed window, with the
 label's one-hot control, as the synthesizer does) in a shuffled
 order, so a load spike on the shared machine hits all of them alike; reported are the median and
 the 10th / 90th percentiles over the rounds, the ratio of medians to the first model, and the load
-average before and after.
+average before and after. ``--repeat R`` calls each predictor R times in a row within a round: the
+first call of each run of calls is the one reported as before (it follows another model's call, or
+the idle gap, so it finds the caches holding the other model's weights and the CPU's predictors
+trained on other code), and calls 2..R are reported apart as ``back_to_back`` (the same call again
+at once: warm). A 1 ms model loses more to a cold start than a 12 ms one, so the two ratios differ.
 """
 import argparse
 import json
@@ -35,6 +39,8 @@ def main():
     parser.add_argument('models', nargs='+', metavar='NAME=CHECKPOINT')
     parser.add_argument('--rounds', type=int, default=300)
     parser.add_argument('--gap-ms', type=float, default=0.0, help='idle time before each call')
+    parser.add_argument('--repeat', type=int, default=1,
+                        help='calls of each predictor in a row per round (2..R reported as back_to_back)')
     parser.add_argument('--out', default=str(REPO / 'benchmarks' / 'predictor_timing.json'))
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -57,18 +63,20 @@ def main():
         for _ in range(5):                                                   # warm-up
             predictor.predict(*inputs[name], generator=torch.Generator().manual_seed(0))
     times = {name: [] for name in predictors}
+    warm_times = {name: [] for name in predictors}
     order = list(predictors)
     rng = random.Random(0)
     load_before = os.getloadavg()
     for _ in range(args.rounds):
         rng.shuffle(order)
         for name in order:
-            generator = torch.Generator().manual_seed(0)
-            if args.gap_ms:
-                time.sleep(args.gap_ms / 1000)
-            start = time.perf_counter()
-            predictors[name].predict(*inputs[name], generator=generator)
-            times[name].append(1000 * (time.perf_counter() - start))
+            for call in range(max(1, args.repeat)):
+                generator = torch.Generator().manual_seed(0)
+                if args.gap_ms and call == 0:
+                    time.sleep(args.gap_ms / 1000)
+                start = time.perf_counter()
+                predictors[name].predict(*inputs[name], generator=generator)
+                (warm_times if call else times)[name].append(1000 * (time.perf_counter() - start))
     load_after = os.getloadavg()
     first = next(iter(predictors))
     rows = {}
@@ -79,11 +87,19 @@ def main():
                       'ms_median': round(float(median), 3), 'ms_p10': round(float(p10), 3),
                       'ms_p90': round(float(p90), 3),
                       'parameters': sum(p.numel() for p in predictors[name].network.parameters())}
+        if warm_times[name]:
+            p10, median, p90 = np.percentile(warm_times[name], [10, 50, 90])
+            rows[name]['back_to_back'] = {'ms_median': round(float(median), 3),
+                                          'ms_p10': round(float(p10), 3), 'ms_p90': round(float(p90), 3)}
     for row in rows.values():
         row[f'median_ratio_to_{first}'] = round(row['ms_median'] / rows[first]['ms_median'], 2)
+        if 'back_to_back' in row:
+            row['back_to_back'][f'median_ratio_to_{first}'] = round(
+                row['back_to_back']['ms_median'] / rows[first]['back_to_back']['ms_median'], 2)
     result = {'command': 'python benchmarks/predictor_timing.py ' + ' '.join(args.models)
-              + f' --rounds {args.rounds} --gap-ms {args.gap_ms:g}',
+              + f' --rounds {args.rounds} --gap-ms {args.gap_ms:g} --repeat {args.repeat}',
               'batch': 1, 'torch_threads': 1, 'rounds': args.rounds, 'gap_ms': args.gap_ms,
+              'repeat': args.repeat,
               'load_average_1_5_15_before': [round(v, 2) for v in load_before],
               'load_average_1_5_15_after': [round(v, 2) for v in load_after],
               'models': rows}
