@@ -121,7 +121,7 @@ PARAMETERS = {
     'num_threads': (1, _descriptor('torch CPU threads for inference (0 = torch default)', low=0, high=256,
                                    constraints='read on configure')),
     'traced_inference': (True, _descriptor(
-        'run the network as a frozen TorchScript trace: the same numbers in about 0.6 of the CPU time per '
+        'run the network as a frozen TorchScript trace: the same numbers in about half the CPU time per '
         'horizon; false = eager PyTorch', constraints='read on configure')),
     'random_seed': (-1, _descriptor("seed of the model's noise (GAN), for reproducible output; -1 = random",
                                     low=-1, high=2**31 - 1, constraints='read on configure')),

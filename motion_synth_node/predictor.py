@@ -158,8 +158,8 @@ class NetworkPredictor(MotionPredictor):
         """Run :meth:`predict` through a frozen TorchScript trace of :meth:`predict_tensor` from now on.
 
         The same numbers for every batch size (the noise is drawn outside the
-        graph, from the same generator), in about 0.6 of the CPU time of batch 1
-        (docs/node.md, Measured). The network's weights stop requiring
+        graph, from the same generator), in about half the CPU time of batch 1
+        (the model card's Speed). The network's weights stop requiring
         gradients: a traced predictor is for inference only. torch.jit is
         deprecated upstream for torch.compile, which needs a C++ compiler on
         the robot; the pinned torch still has it, and a failure here is the

@@ -63,7 +63,7 @@ def cos_sin(angle):
 
 
 def _rotate_z(points, yaw):
-    """Rotate points (..., T, J, 3) about z by yaw (...).
+    """Rotate points (..., T, J, 3) about z by yaw (...), whose dimensions are points' leading ones.
 
     Torch: one matrix product with the (..., 3, 3) rotation built from one cosine, since the
     predictor's traced graph runs this twice per horizon and pays per operation.
