@@ -23,7 +23,10 @@ gap (a gap the listener slept through is on its side, not the node's); and that
 gap as DDS saw it (rclpy MessageInfo): the interval of the node's write times
 (source timestamps) across it, the write-to-receive latency and the
 receive-to-callback delay of the frame that ended it, its sequence step, and the
-write-to-receive latency of the 12 frames from it on.
+write-to-receive latency of the 12 frames from it on; and the frames lost on the
+way (publication sequence gaps: none for the default reliable listener, which
+holds later frames back until a lost one is repaired; ``--listener-reliability
+best_effort`` shows a loss as a gap instead).
 
 The test suite runs a short version (test_node_faults.py).
 """
@@ -163,7 +166,7 @@ def run_listener(args) -> int:
                                          time.time(), info['source_timestamp'] * 1e-9,
                                          info['received_timestamp'] * 1e-9,
                                          info['publication_sequence_number'])),
-        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        QoSProfile(depth=100, reliability=getattr(ReliabilityPolicy, args.listener_reliability.upper())))
     probe = StallProbe()                      # the listener's own stalls (a hold-up on its side)
     while not Path(args.stop).exists():
         time.sleep(0.05)
@@ -220,7 +223,8 @@ def one_run(args, work: Path) -> dict:
     node = start_process_group([sys.executable, '-m', 'motion_synth_node.node', *node_args],
                                work / 'node.log', cwd=args.source or None)
     listener = subprocess.Popen([*me, '--role', 'listener', '--stop', str(files['stop']),
-                                 '--report', str(files['listener.npy'])])
+                                 '--report', str(files['listener.npy']),
+                                 '--listener-reliability', args.listener_reliability])
     deadline = time.monotonic() + 120
     while 'active: streaming' not in (work / 'node.log').read_text() and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -270,6 +274,7 @@ def one_run(args, work: Path) -> dict:
                                     'median': round(float(np.median(intervals) * 1e3), 1),
                                     'over_2_periods': int((intervals > 2 / FPS).sum())},
             'frames_skipped_by_node': int(np.maximum(steps - 1, 0).sum()),
+            'frames_lost_in_dds': int(np.maximum(np.diff(during[:, 5]) - 1, 0).sum()),   # sequence gaps
             'rss_mb': {'before': round(rss_before, 1), 'max': round(float(np.nanmax(rss)), 1),
                        'after': round(rss_after, 1), 'growth': round(rss_after - rss_before, 1)},
             'machine_stall_ms_max': probe.longest_ms(sent['start'], sent['end']),
@@ -294,6 +299,9 @@ def main():
     parser.add_argument('--ready', default='')
     parser.add_argument('--stop', default='')
     parser.add_argument('--report', default='')
+    parser.add_argument('--listener-reliability', choices=['reliable', 'best_effort'], default='reliable',
+                        help="the listener's subscription (best_effort: a sample lost on the way shows as a "
+                             'sequence gap, frames_lost_in_dds, instead of holding the later ones back)')
     args = parser.parse_args()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
