@@ -26,7 +26,9 @@ receive-to-callback delay of the frame that ended it, its sequence step, and the
 write-to-receive latency of the 12 frames from it on; and the frames lost on the
 way (publication sequence gaps: none for the default reliable listener, which
 holds later frames back until a lost one is repaired; ``--listener-reliability
-best_effort`` shows a loss as a gap instead).
+best_effort`` shows a loss as a gap instead). With ``--listeners 2`` or more,
+the others' longest interval overlapping the first one's longest gap says whether
+a hold-up came from the node's side (all held) or from one consumer's (one held).
 
 The test suite runs a short version (test_node_faults.py).
 """
@@ -174,7 +176,7 @@ def run_listener(args) -> int:
     np.save(args.report, np.array(received, dtype=np.float64).reshape(-1, 6))
     probe.stop()
     stalls = np.array(probe.samples, np.float64).reshape(-1, 2)
-    np.save(Path(args.report).with_name('listener_stalls.npy'), stalls)
+    np.save(Path(args.report).with_name(Path(args.report).stem + '_stalls.npy'), stalls)
     return 0
 
 
@@ -222,9 +224,12 @@ def one_run(args, work: Path) -> dict:
         if args.node_param else []
     node = start_process_group([sys.executable, '-m', 'motion_synth_node.node', *node_args],
                                work / 'node.log', cwd=args.source or None)
-    listener = subprocess.Popen([*me, '--role', 'listener', '--stop', str(files['stop']),
-                                 '--report', str(files['listener.npy']),
-                                 '--listener-reliability', args.listener_reliability])
+    extra = [work / f'listener_{i}.npy' for i in range(1, max(args.listeners, 1))]
+    for path in extra:
+        path.unlink(missing_ok=True)
+    listeners = [subprocess.Popen([*me, '--role', 'listener', '--stop', str(files['stop']), '--report',
+                                   str(path), '--listener-reliability', args.listener_reliability])
+                 for path in [files['listener.npy'], *extra]]
     deadline = time.monotonic() + 120
     while 'active: streaming' not in (work / 'node.log').read_text() and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -243,7 +248,8 @@ def one_run(args, work: Path) -> dict:
     alive = node.poll() is None
     rss_after = rss_mb(node.pid) if alive else float('nan')
     files['stop'].write_text('stop')
-    listener.wait(30)
+    for listener in listeners:
+        listener.wait(30)
     code = stop_process_group(node)
     sent = json.loads(files['sender.json'].read_text())
     received = np.load(files['listener.npy'])
@@ -265,6 +271,19 @@ def one_run(args, work: Path) -> dict:
                'dds_latency_ms_next_frames': [round(float(x) * 1e3, 1) for x in
                                               during[after:after + 12, 4] - during[after:after + 12, 3]],
                'dds_latency_ms_median': round(float(np.median(during[:, 4] - during[:, 3])) * 1e3, 2)}
+    others = []                               # more listeners: was the same gap theirs too (writer side)?
+    for path in extra:
+        theirs = np.load(path)
+        theirs = theirs[(theirs[:, 0] >= sent['start']) & (theirs[:, 0] <= sent['end'])]
+        gaps = np.diff(theirs[:, 0]) if len(theirs) > 1 else np.array([np.inf])
+        row = {'receive_interval_ms_max': round(float(gaps.max() * 1e3), 1),
+               'over_2_periods': int((gaps > 2 / FPS).sum())}
+        if len(during) > 1 and len(theirs) > 1:   # their longest interval overlapping the first one's longest
+            start, end = during[after - 1, 0], during[after, 0]
+            overlap = (theirs[1:, 0] > start) & (theirs[:-1, 0] < end)
+            row['longest_interval_ms_overlapping_the_first_listeners_longest_gap'] = \
+                round(float(gaps[overlap].max(initial=0.0)) * 1e3, 1)
+        others.append(row)
     log = (work / 'node.log').read_text(errors='replace')
     return {**{k: v for k, v in sent.items() if k not in ('start', 'end')},
             'frames_received': int(len(during)), 'frames_expected': int(round(expected)),
@@ -280,7 +299,7 @@ def one_run(args, work: Path) -> dict:
             'machine_stall_ms_max': probe.longest_ms(sent['start'], sent['end']),
             'listener_stall_ms_max': round(float(stalls[:, 1].max(initial=0.0)) * 1e3, 1),
             'listener_stall_ms_in_longest_gap': round(float(inside.max(initial=0.0)) * 1e3, 1),
-            'longest_gap_in_dds': gap,
+            'longest_gap_in_dds': gap, **({'other_listeners': others} if others else {}),
             'node_alive_after': alive, 'node_exit_code': code,
             'node_tracebacks': log.count('Traceback')}
 
@@ -299,6 +318,9 @@ def main():
     parser.add_argument('--ready', default='')
     parser.add_argument('--stop', default='')
     parser.add_argument('--report', default='')
+    parser.add_argument('--listeners', type=int, default=1,
+                        help='listener processes (the first one is reported in full; of the others, their '
+                             "longest interval and the one overlapping the first listener's longest gap)")
     parser.add_argument('--listener-reliability', choices=['reliable', 'best_effort'], default='reliable',
                         help="the listener's subscription (best_effort: a sample lost on the way shows as a "
                              'sequence gap, frames_lost_in_dds, instead of holding the later ones back)')
