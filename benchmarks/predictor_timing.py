@@ -14,10 +14,9 @@ label's one-hot control, as the synthesizer does) in a shuffled
 order, so a load spike on the shared machine hits all of them alike; reported are the median and
 the 10th / 90th percentiles over the rounds, the ratio of medians to the first model, and the load
 average before and after. ``--repeat R`` calls each predictor R times in a row within a round: the
-first call of each run of calls is the one reported as before (it follows another model's call, or
-the idle gap, so it finds the caches holding the other model's weights and the CPU's predictors
-trained on other code), and calls 2..R are reported apart as ``back_to_back`` (the same call again
-at once: warm). A 1 ms model loses more to a cold start than a 12 ms one, so the two ratios differ.
+first call of each run of calls is the one reported as before (it follows another model's calls, or
+the idle gap: other work), and calls 2..R are reported apart as ``back_to_back`` (the same call
+again at once: warm). A 1 ms model loses more to a cold start than a 12 ms one, so the ratios differ.
 """
 import argparse
 import json
