@@ -16,7 +16,7 @@ the 10th / 90th percentiles over the rounds, the ratio of medians to the first m
 average before and after. ``--repeat R`` calls each predictor R times in a row within a round: the
 first call of each run of calls is the one reported as before (it follows another model's calls, or
 the idle gap: other work), and calls 2..R are reported apart as ``back_to_back`` (the same call
-again at once: warm). A 1 ms model loses more to a cold start than a 12 ms one, so the ratios differ.
+again at once: warm). A cold start costs a 1 ms model a larger share than a 12 ms one: the ratios differ.
 """
 import argparse
 import json
