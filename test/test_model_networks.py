@@ -179,6 +179,23 @@ def test_generator_inference_path_gives_the_forward_future(options, batch):
     torch.testing.assert_close(drawn.double(), expected, atol=1e-5, rtol=1e-5)   # noise drawn in float32
 
 
+@pytest.mark.parametrize('residual', [True, False])
+@pytest.mark.parametrize('batch', [1, 3])
+def test_lstm_inference_path_gives_the_forward_future(residual, batch):
+    torch.manual_seed(6)
+    net = LSTMForecaster(LSTMConfig(5, 3, 10, 7, hidden=16, residual=residual))
+    with torch.no_grad():                      # every weight off its start (the zero decoder)
+        for parameter in net.parameters():
+            parameter.add_(0.3 * torch.randn_like(parameter))
+    net.double()
+    seed, control = torch.randn(batch, 10, 5, 3).double(), torch.eye(3)[[0, 2, 1][:batch]].double()
+    with torch.inference_mode():
+        expected = net(seed, control)
+        fast = net.infer(seed, control)
+    assert (expected[:, -1] - expected[:, 0]).abs().max() > 0.1     # the rollout moves
+    torch.testing.assert_close(fast, expected, atol=1e-9, rtol=1e-9)
+
+
 def test_self_attention_matches_equations_1_to_3():
     torch.manual_seed(1)
     layer = SelfAttention(16)

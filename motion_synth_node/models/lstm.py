@@ -64,3 +64,37 @@ class LSTMForecaster(nn.Module):
             frame, state = self._step(frame[:, None], control, state)
             frames.append(frame)
         return torch.stack(frames, dim=1).reshape(batch, self.config.future_frames, joints, 3)
+
+    def infer(self, seed: torch.Tensor, control: torch.Tensor, noise=None,
+              generator: torch.Generator | None = None) -> torch.Tensor:
+        """:meth:`forward` for inference: the same future (B, T_f, J, 3), to float rounding, sooner.
+
+        The seed runs through ``nn.LSTM`` as one sequence; each fed-back frame then takes one LSTM
+        cell step written out (two matrix products and the gates), with the control's share of the
+        encoder computed once. ``nn.LSTM`` called on one frame at a time costs about three times
+        that cell step on one CPU thread at batch 1 (its oneDNN call per step), so this is the
+        baseline at its best speed, the one the predictor and the speed comparisons run.
+        """
+        c = self.config
+        batch, frames, joints, _ = seed.shape
+        flat = seed.flatten(2)                                                       # (B, T_s, 3J)
+        encoded = self.encoder(torch.cat([flat, control[:, None].expand(-1, frames, -1)], dim=2))
+        out, (hidden, cell) = self.lstm(encoded)
+        hidden, cell = hidden[0], cell[0]                                            # (B, H) each
+        encoder = self.encoder[0]
+        from_frame = encoder.weight[:, :3 * joints].t()                              # (3J, H)
+        from_control = torch.addmm(encoder.bias, control, encoder.weight[:, 3 * joints:].t())  # (B, H)
+        lstm = self.lstm
+        gate_bias = lstm.bias_ih_l0 + lstm.bias_hh_l0                                # (4H,)
+        from_input, from_hidden = lstm.weight_ih_l0.t(), lstm.weight_hh_l0.t()      # (H, 4H) each
+        frame = self.decoder(out[:, -1]) + (flat[:, -1] if c.residual else 0)
+        future = [frame]
+        for _ in range(c.future_frames - 1):
+            x = torch.relu(torch.addmm(from_control, frame, from_frame))
+            gates = torch.addmm(torch.addmm(gate_bias, x, from_input), hidden, from_hidden)
+            i, f, g, o = gates.chunk(4, dim=1)                                       # PyTorch's gate order
+            cell = torch.sigmoid(f) * cell + torch.sigmoid(i) * torch.tanh(g)
+            hidden = torch.sigmoid(o) * torch.tanh(cell)
+            frame = self.decoder(hidden) + (frame if c.residual else 0)
+            future.append(frame)
+        return torch.stack(future, dim=1).unflatten(2, (joints, 3))
