@@ -264,7 +264,8 @@ def one_run(args, work: Path) -> dict:
         after = int(np.argmax(intervals)) + 1  # and the gap as DDS saw it (MessageInfo, system clock)
         gap_end = during[after, 0]
         inside = stalls[(stalls[:, 0] > gap_end - intervals.max()) & (stalls[:, 0] <= gap_end + 0.01), 1]
-        gap = {'written_interval_ms': round(float(during[after, 3] - during[after - 1, 3]) * 1e3, 1),
+        gap = {'first_frame_after_written_at_s': round(float(during[after, 3]), 4),    # system clock, epoch
+               'written_interval_ms': round(float(during[after, 3] - during[after - 1, 3]) * 1e3, 1),
                'dds_latency_ms_after': round(float(during[after, 4] - during[after, 3]) * 1e3, 1),
                'callback_delay_ms_after': round(float(during[after, 2] - during[after, 4]) * 1e3, 1),
                'sequence_step': int(during[after, 5] - during[after - 1, 5]),
