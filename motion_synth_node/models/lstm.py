@@ -71,7 +71,7 @@ class LSTMForecaster(nn.Module):
 
         The seed runs through ``nn.LSTM`` as one sequence; each fed-back frame then takes one LSTM
         cell step written out (two matrix products and the gates), with the control's share of the
-        encoder computed once. ``nn.LSTM`` called on one frame at a time costs about three times
+        encoder computed once. ``nn.LSTM`` called on one frame at a time costs more than three times
         that cell step on one CPU thread at batch 1 (its oneDNN call per step), so this is the
         baseline at its best speed, the one the predictor and the speed comparisons run.
         """
@@ -87,7 +87,9 @@ class LSTMForecaster(nn.Module):
         lstm = self.lstm
         gate_bias = lstm.bias_ih_l0 + lstm.bias_hh_l0                                # (4H,)
         from_input, from_hidden = lstm.weight_ih_l0.t(), lstm.weight_hh_l0.t()      # (H, 4H) each
-        frame = self.decoder(out[:, -1]) + (flat[:, -1] if c.residual else 0)
+        frame = self.decoder(out[:, -1])
+        if c.residual:
+            frame = frame + flat[:, -1]
         future = [frame]
         for _ in range(c.future_frames - 1):
             x = torch.relu(torch.addmm(from_control, frame, from_frame))
@@ -95,6 +97,6 @@ class LSTMForecaster(nn.Module):
             i, f, g, o = gates.chunk(4, dim=1)                                       # PyTorch's gate order
             cell = torch.sigmoid(f) * cell + torch.sigmoid(i) * torch.tanh(g)
             hidden = torch.sigmoid(o) * torch.tanh(cell)
-            frame = self.decoder(hidden) + (frame if c.residual else 0)
+            frame = self.decoder(hidden) + frame if c.residual else self.decoder(hidden)
             future.append(frame)
         return torch.stack(future, dim=1).unflatten(2, (joints, 3))
