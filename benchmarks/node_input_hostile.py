@@ -172,11 +172,11 @@ def run_listener(args) -> int:
     probe = StallProbe()                      # the listener's own stalls (a hold-up on its side)
     while not Path(args.stop).exists():
         time.sleep(0.05)
-    client.close()
-    np.save(args.report, np.array(received, dtype=np.float64).reshape(-1, 6))
     probe.stop()
+    np.save(args.report, np.array(list(received), dtype=np.float64).reshape(-1, 6))   # before close
     stalls = np.array(probe.samples, np.float64).reshape(-1, 2)
     np.save(Path(args.report).with_name(Path(args.report).stem + '_stalls.npy'), stalls)
+    client.close()
     return 0
 
 
@@ -222,7 +222,8 @@ def one_run(args, work: Path) -> dict:
         path.unlink(missing_ok=True)
     node_args = ['--ros-args', *[item for value in args.node_param for item in ('-p', value)]] \
         if args.node_param else []
-    node = start_process_group([sys.executable, '-m', 'motion_synth_node.node', *node_args],
+    node_env = ['env', *args.node_env] if args.node_env else []          # environment of the node alone
+    node = start_process_group([*node_env, sys.executable, '-m', 'motion_synth_node.node', *node_args],
                                work / 'node.log', cwd=args.source or None)
     extra = [work / f'listener_{i}.npy' for i in range(1, max(args.listeners, 1))]
     for path in extra:
@@ -230,79 +231,91 @@ def one_run(args, work: Path) -> dict:
     listeners = [subprocess.Popen([*me, '--role', 'listener', '--stop', str(files['stop']), '--report',
                                    str(path), '--listener-reliability', args.listener_reliability])
                  for path in [files['listener.npy'], *extra]]
-    deadline = time.monotonic() + 120
-    while 'active: streaming' not in (work / 'node.log').read_text() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(max(args.settle_s, 0.0))         # discovery, the first horizons
-    rss_before = rss_mb(node.pid)
-    sender = subprocess.Popen([*me, '--role', 'sender', '--messages', str(args.messages), '--rate',
-                               str(args.rate), '--burst', str(args.burst), '--ready', str(files['ready']),
-                               '--report', str(files['sender.json'])])
-    rss = [rss_before]
-    probe = StallProbe()
-    while sender.poll() is None:
+    try:
+        deadline = time.monotonic() + 120
+        while 'active: streaming' not in (work / 'node.log').read_text() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(max(args.settle_s, 0.0))         # discovery, the first horizons
+        rss_before = rss_mb(node.pid)
+        sender = subprocess.Popen([*me, '--role', 'sender', '--messages', str(args.messages), '--rate',
+                                   str(args.rate), '--burst', str(args.burst), '--ready', str(files['ready']),
+                                   '--report', str(files['sender.json'])])
+        rss = [rss_before]
+        probe = StallProbe()
+        while sender.poll() is None:
+            if node.poll() is None:
+                rss.append(rss_mb(node.pid))
+            time.sleep(0.5)
+        time.sleep(1.0)
+        alive = node.poll() is None
+        rss_after = rss_mb(node.pid) if alive else float('nan')
+        files['stop'].write_text('stop')
+        listeners_hung = 0
+        for listener in listeners:                # its report is saved before it closes its node
+            try:
+                listener.wait(30)
+            except subprocess.TimeoutExpired:
+                listener.kill()
+                listeners_hung += 1
+        code = stop_process_group(node)
+        sent = json.loads(files['sender.json'].read_text())
+        received = np.load(files['listener.npy'])
+        during = received[(received[:, 0] >= sent['start']) & (received[:, 0] <= sent['end'])]
+        intervals = np.diff(during[:, 0]) if len(during) > 1 else np.array([np.inf])
+        steps = np.round(np.diff(during[:, 1]) * FPS) if len(during) > 1 else np.array([0.0])
+        expected = (sent['end'] - sent['start']) * FPS
+        stalls = np.load(files['listener.npy'].with_name('listener_stalls.npy'))
+        stalls = stalls[(stalls[:, 0] >= sent['start']) & (stalls[:, 0] <= sent['end'])]
+        inside, gap = np.zeros(0), {}
+        if len(during) > 1:                   # the longest receive gap: the listener's own stall inside it,
+            after = int(np.argmax(intervals)) + 1  # and the gap as DDS saw it (MessageInfo, system clock)
+            gap_end = during[after, 0]
+            inside = stalls[(stalls[:, 0] > gap_end - intervals.max()) & (stalls[:, 0] <= gap_end + 0.01), 1]
+            gap = {'first_frame_after_written_at_s': round(float(during[after, 3]), 4),   # system clock
+                   'written_interval_ms': round(float(during[after, 3] - during[after - 1, 3]) * 1e3, 1),
+                   'dds_latency_ms_after': round(float(during[after, 4] - during[after, 3]) * 1e3, 1),
+                   'callback_delay_ms_after': round(float(during[after, 2] - during[after, 4]) * 1e3, 1),
+                   'sequence_step': int(during[after, 5] - during[after - 1, 5]),
+                   'dds_latency_ms_next_frames': [round(float(x) * 1e3, 1) for x in
+                                                  during[after:after + 12, 4] - during[after:after + 12, 3]],
+                   'dds_latency_ms_median': round(float(np.median(during[:, 4] - during[:, 3])) * 1e3, 2)}
+        others = []                               # more listeners: was the same gap theirs too (writer side)?
+        for path in extra:
+            theirs = np.load(path)
+            theirs = theirs[(theirs[:, 0] >= sent['start']) & (theirs[:, 0] <= sent['end'])]
+            gaps = np.diff(theirs[:, 0]) if len(theirs) > 1 else np.array([np.inf])
+            row = {'receive_interval_ms_max': round(float(gaps.max() * 1e3), 1),
+                   'over_2_periods': int((gaps > 2 / FPS).sum())}
+            if len(during) > 1 and len(theirs) > 1:   # their longest interval overlapping the first's longest
+                start, end = during[after - 1, 0], during[after, 0]
+                overlap = (theirs[1:, 0] > start) & (theirs[:-1, 0] < end)
+                row['longest_interval_ms_overlapping_the_first_listeners_longest_gap'] = \
+                    round(float(gaps[overlap].max(initial=0.0)) * 1e3, 1)
+            others.append(row)
+        log = (work / 'node.log').read_text(errors='replace')
+        return {**{k: v for k, v in sent.items() if k not in ('start', 'end')},
+                'frames_received': int(len(during)), 'frames_expected': int(round(expected)),
+                'frames_fraction': round(len(during) / expected, 4),
+                'receive_interval_ms': {'max': round(float(intervals.max() * 1e3), 1),
+                                        'p99': round(float(np.percentile(intervals, 99) * 1e3), 1),
+                                        'median': round(float(np.median(intervals) * 1e3), 1),
+                                        'over_2_periods': int((intervals > 2 / FPS).sum())},
+                'frames_skipped_by_node': int(np.maximum(steps - 1, 0).sum()),
+                'frames_lost_in_dds': int(np.maximum(np.diff(during[:, 5]) - 1, 0).sum()),   # sequence gaps
+                'rss_mb': {'before': round(rss_before, 1), 'max': round(float(np.nanmax(rss)), 1),
+                           'after': round(rss_after, 1), 'growth': round(rss_after - rss_before, 1)},
+                'machine_stall_ms_max': probe.longest_ms(sent['start'], sent['end']),
+                'listener_stall_ms_max': round(float(stalls[:, 1].max(initial=0.0)) * 1e3, 1),
+                'listener_stall_ms_in_longest_gap': round(float(inside.max(initial=0.0)) * 1e3, 1),
+                'longest_gap_in_dds': gap, **({'other_listeners': others} if others else {}),
+                'node_alive_after': alive, 'node_exit_code': code, 'listeners_hung_on_close': listeners_hung,
+                'node_tracebacks': log.count('Traceback')}
+    finally:                                  # nothing left running, whatever failed above
+        for listener in listeners:
+            if listener.poll() is None:
+                listener.kill()
         if node.poll() is None:
-            rss.append(rss_mb(node.pid))
-        time.sleep(0.5)
-    time.sleep(1.0)
-    alive = node.poll() is None
-    rss_after = rss_mb(node.pid) if alive else float('nan')
-    files['stop'].write_text('stop')
-    for listener in listeners:
-        listener.wait(30)
-    code = stop_process_group(node)
-    sent = json.loads(files['sender.json'].read_text())
-    received = np.load(files['listener.npy'])
-    during = received[(received[:, 0] >= sent['start']) & (received[:, 0] <= sent['end'])]
-    intervals = np.diff(during[:, 0]) if len(during) > 1 else np.array([np.inf])
-    steps = np.round(np.diff(during[:, 1]) * FPS) if len(during) > 1 else np.array([0.0])
-    expected = (sent['end'] - sent['start']) * FPS
-    stalls = np.load(files['listener.npy'].with_name('listener_stalls.npy'))
-    stalls = stalls[(stalls[:, 0] >= sent['start']) & (stalls[:, 0] <= sent['end'])]
-    inside, gap = np.zeros(0), {}
-    if len(during) > 1:                       # the longest receive gap: the listener's own stall inside it,
-        after = int(np.argmax(intervals)) + 1  # and the gap as DDS saw it (MessageInfo, system clock)
-        gap_end = during[after, 0]
-        inside = stalls[(stalls[:, 0] > gap_end - intervals.max()) & (stalls[:, 0] <= gap_end + 0.01), 1]
-        gap = {'first_frame_after_written_at_s': round(float(during[after, 3]), 4),    # system clock, epoch
-               'written_interval_ms': round(float(during[after, 3] - during[after - 1, 3]) * 1e3, 1),
-               'dds_latency_ms_after': round(float(during[after, 4] - during[after, 3]) * 1e3, 1),
-               'callback_delay_ms_after': round(float(during[after, 2] - during[after, 4]) * 1e3, 1),
-               'sequence_step': int(during[after, 5] - during[after - 1, 5]),
-               'dds_latency_ms_next_frames': [round(float(x) * 1e3, 1) for x in
-                                              during[after:after + 12, 4] - during[after:after + 12, 3]],
-               'dds_latency_ms_median': round(float(np.median(during[:, 4] - during[:, 3])) * 1e3, 2)}
-    others = []                               # more listeners: was the same gap theirs too (writer side)?
-    for path in extra:
-        theirs = np.load(path)
-        theirs = theirs[(theirs[:, 0] >= sent['start']) & (theirs[:, 0] <= sent['end'])]
-        gaps = np.diff(theirs[:, 0]) if len(theirs) > 1 else np.array([np.inf])
-        row = {'receive_interval_ms_max': round(float(gaps.max() * 1e3), 1),
-               'over_2_periods': int((gaps > 2 / FPS).sum())}
-        if len(during) > 1 and len(theirs) > 1:   # their longest interval overlapping the first one's longest
-            start, end = during[after - 1, 0], during[after, 0]
-            overlap = (theirs[1:, 0] > start) & (theirs[:-1, 0] < end)
-            row['longest_interval_ms_overlapping_the_first_listeners_longest_gap'] = \
-                round(float(gaps[overlap].max(initial=0.0)) * 1e3, 1)
-        others.append(row)
-    log = (work / 'node.log').read_text(errors='replace')
-    return {**{k: v for k, v in sent.items() if k not in ('start', 'end')},
-            'frames_received': int(len(during)), 'frames_expected': int(round(expected)),
-            'frames_fraction': round(len(during) / expected, 4),
-            'receive_interval_ms': {'max': round(float(intervals.max() * 1e3), 1),
-                                    'p99': round(float(np.percentile(intervals, 99) * 1e3), 1),
-                                    'median': round(float(np.median(intervals) * 1e3), 1),
-                                    'over_2_periods': int((intervals > 2 / FPS).sum())},
-            'frames_skipped_by_node': int(np.maximum(steps - 1, 0).sum()),
-            'frames_lost_in_dds': int(np.maximum(np.diff(during[:, 5]) - 1, 0).sum()),   # sequence gaps
-            'rss_mb': {'before': round(rss_before, 1), 'max': round(float(np.nanmax(rss)), 1),
-                       'after': round(rss_after, 1), 'growth': round(rss_after - rss_before, 1)},
-            'machine_stall_ms_max': probe.longest_ms(sent['start'], sent['end']),
-            'listener_stall_ms_max': round(float(stalls[:, 1].max(initial=0.0)) * 1e3, 1),
-            'listener_stall_ms_in_longest_gap': round(float(inside.max(initial=0.0)) * 1e3, 1),
-            'longest_gap_in_dds': gap, **({'other_listeners': others} if others else {}),
-            'node_alive_after': alive, 'node_exit_code': code,
-            'node_tracebacks': log.count('Traceback')}
+            stop_process_group(node)
 
 
 def main():
@@ -313,6 +326,8 @@ def main():
     parser.add_argument('--burst', type=int, default=100, help='messages per burst (sent at 1 kHz)')
     parser.add_argument('--source', default='', help='run the node module from this checkout')
     parser.add_argument('--node-param', action='append', default=[], help='NAME:=VALUE for the node')
+    parser.add_argument('--node-env', action='append', default=[],
+                        help='KEY=VALUE in the environment of the node alone (e.g. its DDS transports)')
     parser.add_argument('--settle-s', type=float, default=4.0)
     parser.add_argument('--work', default='/tmp/node_input_hostile')
     parser.add_argument('--out', default='')

@@ -32,22 +32,29 @@ class BackgroundNode:
         self.node = (make_node or (lambda context: rclpy.create_node(name, context=context)))(self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._closing = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self):
-        while self.context.ok():
+        while self.context.ok() and not self._closing.is_set():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - the context was shut down under us
+            except Exception:  # noqa: BLE001 - the executor or the context was shut down under us
                 return
 
     def close(self):
-        """Stop spinning and shut the node and its context down."""
-        self.executor.shutdown()
+        """Stop spinning, then shut the node and its context down.
+
+        The spin thread is joined before the node is destroyed: destroying its handles while the
+        thread is inside the executor's wait once left that thread looping at full CPU for good
+        (CPython's ExitStack walking a cyclic exception context) and the process never exited.
+        """
+        self._closing.set()
+        self.executor.shutdown()                  # wakes the wait; spin_once returns or raises
+        self._thread.join(timeout=2.0)
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
 
 
 def executable(name: str) -> list[str]:
