@@ -29,6 +29,9 @@ holds later frames back until a lost one is repaired; ``--listener-reliability
 best_effort`` shows a loss as a gap instead). With ``--listeners 2`` or more,
 the others' longest interval overlapping the first one's longest gap says whether
 a hold-up came from the node's side (all held) or from one consumer's (one held).
+``--node-env KEY=VALUE`` sets the node's environment alone (e.g. its DDS transports). A listener
+that does not exit within 30 s of the stop is killed and counted (``listeners_hung_on_close``), and
+whatever fails, nothing this run started is left running.
 
 The test suite runs a short version (test_node_faults.py).
 """
@@ -231,6 +234,7 @@ def one_run(args, work: Path) -> dict:
     listeners = [subprocess.Popen([*me, '--role', 'listener', '--stop', str(files['stop']), '--report',
                                    str(path), '--listener-reliability', args.listener_reliability])
                  for path in [files['listener.npy'], *extra]]
+    sender = None
     try:
         deadline = time.monotonic() + 120
         while 'active: streaming' not in (work / 'node.log').read_text() and time.monotonic() < deadline:
@@ -311,9 +315,9 @@ def one_run(args, work: Path) -> dict:
                 'node_alive_after': alive, 'node_exit_code': code, 'listeners_hung_on_close': listeners_hung,
                 'node_tracebacks': log.count('Traceback')}
     finally:                                  # nothing left running, whatever failed above
-        for listener in listeners:
-            if listener.poll() is None:
-                listener.kill()
+        for process in [*listeners, *([sender] if sender else [])]:
+            if process.poll() is None:
+                process.kill()
         if node.poll() is None:
             stop_process_group(node)
 
