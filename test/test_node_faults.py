@@ -309,8 +309,8 @@ def test_hostile_input_never_starves_the_frame_stream(tmp_path):
     # late at once: ~310 ms, then 9-10 frames within 3 ms, in about 1 run of 40; the node wrote them on time
     # and the listener's DDS reader took them in all at one instant while its own threads ran on (also with
     # the node publishing asynchronously, and with a best-effort listener, which lost no frame in 100 runs; a
-    # second listener was held at the same time; none in 199 runs with every process on UDP only, so most
-    # likely Fast DDS's shared-memory transport: benchmarks/node_input_hostile_short_series.json,
+    # second listener was held at the same time; none in 199 runs with every process on UDP only, and with the
+    # node alone on UDP in one consumer only: benchmarks/node_input_hostile_short_series.json,
     # docs/node.md); a starved node fails both runs
     held_downstream = (result['frames_skipped_by_node'] == 0
                        and result['receive_interval_ms']['over_2_periods'] == 1)
