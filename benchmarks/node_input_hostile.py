@@ -262,64 +262,73 @@ def one_run(args, work: Path) -> dict:
                 listener.kill()
                 listeners_hung += 1
         code = stop_process_group(node)
-        sent = json.loads(files['sender.json'].read_text())
-        received = np.load(files['listener.npy'])
-        during = received[(received[:, 0] >= sent['start']) & (received[:, 0] <= sent['end'])]
-        intervals = np.diff(during[:, 0]) if len(during) > 1 else np.array([np.inf])
-        steps = np.round(np.diff(during[:, 1]) * FPS) if len(during) > 1 else np.array([0.0])
-        expected = (sent['end'] - sent['start']) * FPS
-        stalls = np.load(files['listener.npy'].with_name('listener_stalls.npy'))
-        stalls = stalls[(stalls[:, 0] >= sent['start']) & (stalls[:, 0] <= sent['end'])]
-        inside, gap = np.zeros(0), {}
-        if len(during) > 1:                   # the longest receive gap: the listener's own stall inside it,
-            after = int(np.argmax(intervals)) + 1  # and the gap as DDS saw it (MessageInfo, system clock)
-            gap_end = during[after, 0]
-            inside = stalls[(stalls[:, 0] > gap_end - intervals.max()) & (stalls[:, 0] <= gap_end + 0.01), 1]
-            gap = {'first_frame_after_written_at_s': round(float(during[after, 3]), 4),   # system clock
-                   'written_interval_ms': round(float(during[after, 3] - during[after - 1, 3]) * 1e3, 1),
-                   'dds_latency_ms_after': round(float(during[after, 4] - during[after, 3]) * 1e3, 1),
-                   'callback_delay_ms_after': round(float(during[after, 2] - during[after, 4]) * 1e3, 1),
-                   'sequence_step': int(during[after, 5] - during[after - 1, 5]),
-                   'dds_latency_ms_next_frames': [round(float(x) * 1e3, 1) for x in
-                                                  during[after:after + 12, 4] - during[after:after + 12, 3]],
-                   'dds_latency_ms_median': round(float(np.median(during[:, 4] - during[:, 3])) * 1e3, 2)}
-        others = []                               # more listeners: was the same gap theirs too (writer side)?
-        for path in extra:
-            theirs = np.load(path)
-            theirs = theirs[(theirs[:, 0] >= sent['start']) & (theirs[:, 0] <= sent['end'])]
-            gaps = np.diff(theirs[:, 0]) if len(theirs) > 1 else np.array([np.inf])
-            row = {'receive_interval_ms_max': round(float(gaps.max() * 1e3), 1),
-                   'over_2_periods': int((gaps > 2 / FPS).sum())}
-            if len(during) > 1 and len(theirs) > 1:   # their longest interval overlapping the first's longest
-                start, end = during[after - 1, 0], during[after, 0]
-                overlap = (theirs[1:, 0] > start) & (theirs[:-1, 0] < end)
-                row['longest_interval_ms_overlapping_the_first_listeners_longest_gap'] = \
-                    round(float(gaps[overlap].max(initial=0.0)) * 1e3, 1)
-            others.append(row)
-        log = (work / 'node.log').read_text(errors='replace')
-        return {**{k: v for k, v in sent.items() if k not in ('start', 'end')},
-                'frames_received': int(len(during)), 'frames_expected': int(round(expected)),
-                'frames_fraction': round(len(during) / expected, 4),
-                'receive_interval_ms': {'max': round(float(intervals.max() * 1e3), 1),
-                                        'p99': round(float(np.percentile(intervals, 99) * 1e3), 1),
-                                        'median': round(float(np.median(intervals) * 1e3), 1),
-                                        'over_2_periods': int((intervals > 2 / FPS).sum())},
-                'frames_skipped_by_node': int(np.maximum(steps - 1, 0).sum()),
-                'frames_lost_in_dds': int(np.maximum(np.diff(during[:, 5]) - 1, 0).sum()),   # sequence gaps
-                'rss_mb': {'before': round(rss_before, 1), 'max': round(float(np.nanmax(rss)), 1),
-                           'after': round(rss_after, 1), 'growth': round(rss_after - rss_before, 1)},
-                'machine_stall_ms_max': probe.longest_ms(sent['start'], sent['end']),
-                'listener_stall_ms_max': round(float(stalls[:, 1].max(initial=0.0)) * 1e3, 1),
-                'listener_stall_ms_in_longest_gap': round(float(inside.max(initial=0.0)) * 1e3, 1),
-                'longest_gap_in_dds': gap, **({'other_listeners': others} if others else {}),
-                'node_alive_after': alive, 'node_exit_code': code, 'listeners_hung_on_close': listeners_hung,
-                'node_tracebacks': log.count('Traceback')}
+        run = {'rss_before': rss_before, 'rss': rss, 'rss_after': rss_after, 'alive': alive, 'code': code,
+               'listeners_hung': listeners_hung, 'probe': probe}
     finally:                                  # nothing left running, whatever failed above
         for process in [*listeners, *([sender] if sender else [])]:
             if process.poll() is None:
                 process.kill()
         if node.poll() is None:
             stop_process_group(node)
+    return summarize(work, files, extra, run)
+
+
+def summarize(work: Path, files: dict, extra: list, run: dict) -> dict:
+    """Return one run's summary from the reports its processes wrote and what ``one_run`` watched."""
+    rss_before, rss, rss_after, alive = run['rss_before'], run['rss'], run['rss_after'], run['alive']
+    code, listeners_hung, probe = run['code'], run['listeners_hung'], run['probe']
+    sent = json.loads(files['sender.json'].read_text())
+    received = np.load(files['listener.npy'])
+    during = received[(received[:, 0] >= sent['start']) & (received[:, 0] <= sent['end'])]
+    intervals = np.diff(during[:, 0]) if len(during) > 1 else np.array([np.inf])
+    steps = np.round(np.diff(during[:, 1]) * FPS) if len(during) > 1 else np.array([0.0])
+    expected = (sent['end'] - sent['start']) * FPS
+    stalls = np.load(files['listener.npy'].with_name('listener_stalls.npy'))
+    stalls = stalls[(stalls[:, 0] >= sent['start']) & (stalls[:, 0] <= sent['end'])]
+    inside, gap = np.zeros(0), {}
+    if len(during) > 1:                   # the longest receive gap: the listener's own stall inside it,
+        after = int(np.argmax(intervals)) + 1  # and the gap as DDS saw it (MessageInfo, system clock)
+        gap_end = during[after, 0]
+        inside = stalls[(stalls[:, 0] > gap_end - intervals.max()) & (stalls[:, 0] <= gap_end + 0.01), 1]
+        gap = {'first_frame_after_written_at_s': round(float(during[after, 3]), 4),   # system clock
+               'written_interval_ms': round(float(during[after, 3] - during[after - 1, 3]) * 1e3, 1),
+               'dds_latency_ms_after': round(float(during[after, 4] - during[after, 3]) * 1e3, 1),
+               'callback_delay_ms_after': round(float(during[after, 2] - during[after, 4]) * 1e3, 1),
+               'sequence_step': int(during[after, 5] - during[after - 1, 5]),
+               'dds_latency_ms_next_frames': [round(float(x) * 1e3, 1) for x in
+                                              during[after:after + 12, 4] - during[after:after + 12, 3]],
+               'dds_latency_ms_median': round(float(np.median(during[:, 4] - during[:, 3])) * 1e3, 2)}
+    others = []                               # more listeners: was the same gap theirs too (writer side)?
+    for path in extra:
+        theirs = np.load(path)
+        theirs = theirs[(theirs[:, 0] >= sent['start']) & (theirs[:, 0] <= sent['end'])]
+        gaps = np.diff(theirs[:, 0]) if len(theirs) > 1 else np.array([np.inf])
+        row = {'receive_interval_ms_max': round(float(gaps.max() * 1e3), 1),
+               'over_2_periods': int((gaps > 2 / FPS).sum())}
+        if len(during) > 1 and len(theirs) > 1:   # their longest interval overlapping the first's longest
+            start, end = during[after - 1, 0], during[after, 0]
+            overlap = (theirs[1:, 0] > start) & (theirs[:-1, 0] < end)
+            row['longest_interval_ms_overlapping_the_first_listeners_longest_gap'] = \
+                round(float(gaps[overlap].max(initial=0.0)) * 1e3, 1)
+        others.append(row)
+    log = (work / 'node.log').read_text(errors='replace')
+    return {**{k: v for k, v in sent.items() if k not in ('start', 'end')},
+            'frames_received': int(len(during)), 'frames_expected': int(round(expected)),
+            'frames_fraction': round(len(during) / expected, 4),
+            'receive_interval_ms': {'max': round(float(intervals.max() * 1e3), 1),
+                                    'p99': round(float(np.percentile(intervals, 99) * 1e3), 1),
+                                    'median': round(float(np.median(intervals) * 1e3), 1),
+                                    'over_2_periods': int((intervals > 2 / FPS).sum())},
+            'frames_skipped_by_node': int(np.maximum(steps - 1, 0).sum()),
+            'frames_lost_in_dds': int(np.maximum(np.diff(during[:, 5]) - 1, 0).sum()),   # sequence gaps
+            'rss_mb': {'before': round(rss_before, 1), 'max': round(float(np.nanmax(rss)), 1),
+                       'after': round(rss_after, 1), 'growth': round(rss_after - rss_before, 1)},
+            'machine_stall_ms_max': probe.longest_ms(sent['start'], sent['end']),
+            'listener_stall_ms_max': round(float(stalls[:, 1].max(initial=0.0)) * 1e3, 1),
+            'listener_stall_ms_in_longest_gap': round(float(inside.max(initial=0.0)) * 1e3, 1),
+            'longest_gap_in_dds': gap, **({'other_listeners': others} if others else {}),
+            'node_alive_after': alive, 'node_exit_code': code, 'listeners_hung_on_close': listeners_hung,
+            'node_tracebacks': log.count('Traceback')}
 
 
 def main():

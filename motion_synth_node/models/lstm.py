@@ -76,10 +76,8 @@ class LSTMForecaster(nn.Module):
         baseline at its best speed, the one the predictor and the speed comparisons run.
         """
         c = self.config
-        batch, frames, joints, _ = seed.shape
-        flat = seed.flatten(2)                                                       # (B, T_s, 3J)
-        encoded = self.encoder(torch.cat([flat, control[:, None].expand(-1, frames, -1)], dim=2))
-        out, (hidden, cell) = self.lstm(encoded)
+        joints = seed.shape[2]
+        frame, (hidden, cell) = self._step(seed.flatten(2), control, None)           # the seed at once
         hidden, cell = hidden[0], cell[0]                                            # (B, H) each
         encoder = self.encoder[0]
         from_frame = encoder.weight[:, :3 * joints].t()                              # (3J, H)
@@ -87,9 +85,6 @@ class LSTMForecaster(nn.Module):
         lstm = self.lstm
         gate_bias = lstm.bias_ih_l0 + lstm.bias_hh_l0                                # (4H,)
         from_input, from_hidden = lstm.weight_ih_l0.t(), lstm.weight_hh_l0.t()      # (H, 4H) each
-        frame = self.decoder(out[:, -1])
-        if c.residual:
-            frame = frame + flat[:, -1]
         future = [frame]
         for _ in range(c.future_frames - 1):
             x = torch.relu(torch.addmm(from_control, frame, from_frame))
