@@ -47,12 +47,12 @@ def height_range(poses: np.ndarray) -> tuple[float, float]:
     return low, high
 
 
-def _legend(figure):
-    """Name the bone colours in the figure's upper left corner (plain text: cheap to redraw)."""
+def _legend(figure, top: bool = True):
+    """Name the bone colours in the figure's upper (or lower) left corner (plain text: cheap to redraw)."""
     inch = 1.0 / figure.get_figwidth()
     for offset, (name, colour) in enumerate((('left', LEFT_COLOUR), ('right', RIGHT_COLOUR))):
-        figure.text((0.08 + 0.4 * offset) * inch, 0.99, name, color=colour, fontsize=8, fontweight='bold',
-                    ha='left', va='top')
+        figure.text((0.08 + 0.4 * offset) * inch, 0.99 if top else 0.01, name, color=colour, fontsize=8,
+                    fontweight='bold', ha='left', va='top' if top else 'bottom')
 
 
 def draw_side_view(axis, pose: np.ndarray, skeleton, offset: float = 0.0, linewidth: float = 1.5,
@@ -157,7 +157,7 @@ def animate(path, motion: np.ndarray, skeleton, titles, every: int = 1, gif_fps:
     bones = axes.add_collection3d(Line3DCollection([], colors=bone_colours(skeleton), linewidths=2.5),
                                 autolim=False)
     title = axes.set_title('', fontsize=10)
-    _legend(figure)
+    _legend(figure, top=False)                        # a long frame title spans the top
     pairs = np.array(skeleton.bones, dtype=int).reshape(-1, 2)
     roots = motion[frames, 0]
     history = int(round(3.0 * gif_fps))
