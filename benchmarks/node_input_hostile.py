@@ -173,14 +173,79 @@ def run_listener(args) -> int:
                                          info['publication_sequence_number'])),
         QoSProfile(depth=100, reliability=getattr(ReliabilityPolicy, args.listener_reliability.upper())))
     probe = StallProbe()                      # the listener's own stalls (a hold-up on its side)
+    report = Path(args.report)
+    gaps = GapProbe(received, args.gap_probe_ms, report.with_name(report.stem + '_gdb.txt')) \
+        if args.gap_probe_ms > 0 else None
     while not Path(args.stop).exists():
         time.sleep(0.05)
     probe.stop()
-    np.save(args.report, np.array(list(received), dtype=np.float64).reshape(-1, 6))   # before close
+    np.save(report, np.array(list(received), dtype=np.float64).reshape(-1, 6))   # before close
     stalls = np.array(probe.samples, np.float64).reshape(-1, 2)
-    np.save(Path(args.report).with_name(Path(args.report).stem + '_stalls.npy'), stalls)
+    np.save(report.with_name(report.stem + '_stalls.npy'), stalls)
+    if gaps is not None:
+        gaps.stop()
+        report.with_name(report.stem + '_gaps.json').write_text(json.dumps(gaps.snapshots))
     client.close()
     return 0
+
+
+class GapProbe:
+    """While no frame has come for ``threshold_ms``: what every thread of this process is doing.
+
+    Every 20 ms of such a gap, each thread's name, scheduler state, current system call (number)
+    and kernel wait channel from /proc/self/task (instant, no tracing): a DDS receive thread
+    (dds.udp.PORT, dds.shm.PORT) in recvfrom or its shared-memory wait has nothing to read, one in
+    a futex waits for a lock, one running is busy. In the first gap of a run that lasts three
+    snapshots, gdb also writes every thread's native stack (it stops the process for about 1.5 s,
+    so later gaps of that run are its own doing and are not probed). A diagnostic of the hold-up
+    in docs/node.md; needs /proc (Linux) and, for the stacks, gdb.
+    """
+
+    def __init__(self, received: list, threshold_ms: float, gdb_path: Path):
+        self.received, self.threshold = received, threshold_ms / 1e3
+        self.gdb_path, self.gdb = gdb_path, None
+        self.snapshots: list[dict] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def threads() -> list[list]:
+        """Return [name, state, 'syscall-number first-argument', wait channel] of every thread."""
+        rows = []
+        for tid in sorted(os.listdir('/proc/self/task'), key=int):
+            base = f'/proc/self/task/{tid}/'
+            try:
+                comm = Path(base + 'comm').read_text().strip()
+                state = Path(base + 'stat').read_text().rsplit(')', 1)[1].split()[0]
+                call = ' '.join(Path(base + 'syscall').read_text().split()[:2])     # number, first arg
+                wchan = Path(base + 'wchan').read_text().strip()
+            except OSError:                   # the thread ended meanwhile
+                continue
+            rows.append([comm, state, call, wchan])
+        return rows
+
+    def _run(self):
+        in_gap = 0
+        while not self._stop.wait(0.02):
+            if not self.received or self.gdb is not None and self.gdb.poll() is None:
+                continue
+            gap = time.monotonic() - self.received[-1][0]
+            if gap < self.threshold:
+                in_gap = 0
+                continue
+            in_gap += 1
+            self.snapshots.append({'at': time.monotonic(), 'gap_ms': round(gap * 1e3, 1),
+                                   'threads': self.threads()})
+            if in_gap == 3 and self.gdb is None and not self.gdb_path.exists():
+                with open(self.gdb_path, 'w') as out:
+                    self.gdb = subprocess.Popen(['gdb', '-p', str(os.getpid()), '-batch', '-ex',
+                                                 'thread apply all bt 16'], stdout=out, stderr=out)
+                self.snapshots[-1]['gdb_started'] = True
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(1.0)
 
 
 def rss_mb(pid: int) -> float:
@@ -231,8 +296,12 @@ def one_run(args, work: Path) -> dict:
     extra = [work / f'listener_{i}.npy' for i in range(1, max(args.listeners, 1))]
     for path in extra:
         path.unlink(missing_ok=True)
+    for path in [files['listener.npy'], *extra]:
+        for suffix in ('_gaps.json', '_gdb.txt'):
+            path.with_name(path.stem + suffix).unlink(missing_ok=True)
     listeners = [subprocess.Popen([*me, '--role', 'listener', '--stop', str(files['stop']), '--report',
-                                   str(path), '--listener-reliability', args.listener_reliability])
+                                   str(path), '--listener-reliability', args.listener_reliability,
+                                   '--gap-probe-ms', str(args.gap_probe_ms)])
                  for path in [files['listener.npy'], *extra]]
     sender = None
     try:
@@ -312,6 +381,8 @@ def summarize(work: Path, files: dict, extra: list, run: dict) -> dict:
                 round(float(gaps[overlap].max(initial=0.0)) * 1e3, 1)
         others.append(row)
     log = (work / 'node.log').read_text(errors='replace')
+    probed = [path.with_name(path.stem + '_gaps.json') for path in [files['listener.npy'], *extra]]
+    gap_snapshots = [len(json.loads(path.read_text())) for path in probed if path.exists()]
     return {**{k: v for k, v in sent.items() if k not in ('start', 'end')},
             'frames_received': int(len(during)), 'frames_expected': int(round(expected)),
             'frames_fraction': round(len(during) / expected, 4),
@@ -328,7 +399,8 @@ def summarize(work: Path, files: dict, extra: list, run: dict) -> dict:
             'listener_stall_ms_in_longest_gap': round(float(inside.max(initial=0.0)) * 1e3, 1),
             'longest_gap_in_dds': gap, **({'other_listeners': others} if others else {}),
             'node_alive_after': alive, 'node_exit_code': code, 'listeners_hung_on_close': listeners_hung,
-            'node_tracebacks': log.count('Traceback')}
+            'node_tracebacks': log.count('Traceback'),
+            **({'gap_probe_snapshots_per_listener': gap_snapshots} if gap_snapshots else {})}
 
 
 def main():
@@ -353,6 +425,10 @@ def main():
     parser.add_argument('--listener-reliability', choices=['reliable', 'best_effort'], default='reliable',
                         help="the listener's subscription (best_effort: a sample lost on the way shows as a "
                              'sequence gap, frames_lost_in_dds, instead of holding the later ones back)')
+    parser.add_argument('--gap-probe-ms', type=float, default=0.0,
+                        help='a diagnostic: while a listener has had no frame for this long, record what '
+                             'each of its threads is doing (/proc), and once per run its native stacks '
+                             '(gdb); files listener*_gaps.json, listener*_gdb.txt in --work (0: off)')
     args = parser.parse_args()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))

@@ -199,7 +199,7 @@ class _Stream:
         self.history = history        # (T_s, J, 3) latest output (or the stored seed window)
         self.started = False          # has any horizon been generated yet
         self.planned_input = None     # receive time of the newest seed a re-plan has used
-        self.generated_label = label  # label of the latest horizon (a change is a switch)
+        self.generated_label = label  # guarded label of the latest horizon (a change is a switch)
         self.anchors = {ANCHOR_SWITCH: 0, ANCHOR_DRIFT: 0, SOURCE_REAL: 0}   # re-anchorings, by reason
         self.match_index = -1         # database frame of the latest matched window (or real playback)
         self.source = SOURCE_STORED   # where the latest horizon came from
@@ -345,7 +345,11 @@ class Synthesizer:
                 state.control, state.label = control.copy(), label
 
     def set_control(self, weights, stream: int | None = None):
-        """Blend labels with (L,) non-negative weights (normalised to sum 1) from the next horizon on."""
+        """Blend labels with (L,) non-negative weights (normalised to sum 1) from the next horizon on.
+
+        The network gets the blend; the guards keep the motion near real motion of its heaviest label
+        (the first of equal ones): a blend it was not trained on would otherwise drift unguarded.
+        """
         try:
             vector = np.asarray(weights, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
@@ -451,12 +455,14 @@ class Synthesizer:
             seed = np.stack(seeds).astype(np.float32)                   # (N, T_s, J, 3)
             controls = np.stack([state.control for state in self._streams])   # (N, L)
             labels = tuple(state.label for state in self._streams)
+            guarded = tuple(self._guard_label(state) for state in self._streams)
         start = time.perf_counter()
         future = self._predict(seed, controls)
         inference_s = time.perf_counter() - start
         frames = np.stack([future[index, skip:skip + self.horizon_frames]
                            for index, skip in enumerate(skips)])                 # (N, H, J, 3)
-        elapsed, playing_on = self._reanchor_drifted(seed, controls, future, frames, sources, anchors, labels)
+        elapsed, playing_on = self._reanchor_drifted(seed, controls, future, frames, sources, anchors,
+                                                     guarded)
         inference_s += elapsed
         for index, source in enumerate(sources):
             if self._streams[index].started and index not in playing_on:   # real playback needs no easing
@@ -466,7 +472,7 @@ class Synthesizer:
                 timeline = np.concatenate([seed[index], future[index, :skips[index]], frames[index]], axis=0)
                 state.history = timeline[-predictor.seed_frames:].copy()
                 state.started = True
-                state.generated_label = labels[index]
+                state.generated_label = guarded[index]
                 state.source = sources[index]
                 if anchors[index] is not None:
                     state.anchors[anchors[index]] += 1
@@ -485,26 +491,32 @@ class Synthesizer:
             raise RuntimeError(f'predictor {predictor.name!r} returned {future.shape}, expected {expected}')
         return future
 
+    def _guard_label(self, state: _Stream) -> str:
+        """Return the label the guards keep ``state`` near: its label, or its blend's heaviest one."""
+        return state.label if state.label is not None else self.label_names[int(np.argmax(state.control))]
+
     def _guarded(self, state: _Stream) -> bool:
-        """Whether the guards may re-anchor ``state``: on, a started roll-out of one known label."""
-        return self.motion_db is not None and state.started and self.motion_db.has_label(state.label)
+        """Whether the guards may re-anchor ``state``: on, a started roll-out of a label they know."""
+        return (self.motion_db is not None and state.started
+                and self.motion_db.has_label(self._guard_label(state)))
 
     def _switch_anchors(self, sources: list[str]) -> list[str | None]:
         """Per stream: ANCHOR_SWITCH where its own roll-out continues under a new label, else None."""
         return [ANCHOR_SWITCH if (self.match_on_switch and source == SOURCE_FEEDBACK and self._guarded(state)
-                                  and state.label != state.generated_label) else None
+                                  and self._guard_label(state) != state.generated_label) else None
                 for state, source in zip(self._streams, sources, strict=True)]
 
     def _matched_seeds(self, states: list[_Stream]) -> np.ndarray:
-        """Return the nearest real window (n, T_s, J, 3) of each stream's label to its output's end.
+        """Return the nearest real window (n, T_s, J, 3) of each stream's guarded label to its output's end.
 
         Each window is placed on the stream's last output pose; batched per label;
         each stream's match is recorded in ``match_index``.
         """
         seeds = np.empty((len(states), self.predictor.seed_frames, self.predictor.skeleton.num_joints, 3),
                          dtype=np.float32)
-        for label in dict.fromkeys(state.label for state in states):
-            rows = [row for row, state in enumerate(states) if state.label == label]
+        guarded = [self._guard_label(state) for state in states]
+        for label in dict.fromkeys(guarded):
+            rows = [row for row, name in enumerate(guarded) if name == label]
             recent = np.stack([states[row].history[-2:] for row in rows])                 # (n, 2, J, 3)
             indices = self.motion_db.nearest_indices(label, recent)
             seeds[rows] = self.motion_db.windows(indices, recent[:, -1])
@@ -536,15 +548,17 @@ class Synthesizer:
         """Re-anchor drifted horizons of own-output streams on real motion, in place.
 
         A drifted horizon is predicted again (one batched call) from the nearest
-        real window of its label. Where that drifts too, or the horizon was already
-        seeded so after a switch, the window's real continuation is played
-        (``real_fallback``). Returns the wall time of the predict call and the
-        streams whose real playback plays on from the previous horizon's last
-        frame (their seam is a real frame step, so no easing).
+        real window of its label (``labels``: each stream's guarded label when the
+        horizon began; a stream whose label has changed since is left). Where that
+        drifts too, or the horizon was already seeded so after a switch, the
+        window's real continuation is played (``real_fallback``). Returns the wall
+        time of the predict call and the streams whose real playback plays on from
+        the previous horizon's last frame (their seam is a real frame step, so no
+        easing).
         """
         checked = [index for index, (state, source) in enumerate(zip(self._streams, sources, strict=True))
                    if source in (SOURCE_FEEDBACK, SOURCE_MATCHED) and self._guarded(state)
-                   and state.label == labels[index]]
+                   and self._guard_label(state) == labels[index]]
         if not checked:
             return 0.0, set()
         away = self._drifted([labels[index] for index in checked], frames[checked])
@@ -643,6 +657,7 @@ class Synthesizer:
             seed = np.stack(seeds).astype(np.float32)                                   # (n, T_s, J, 3)
             controls = np.stack([self._streams[index].control for index in targets])   # (n, L)
             labels = tuple(self._streams[index].label for index in targets)
+            guarded = tuple(self._guard_label(self._streams[index]) for index in targets)
         start = time.perf_counter()
         future = self._predict(seed, controls)
         inference_s = time.perf_counter() - start
@@ -654,7 +669,7 @@ class Synthesizer:
                 timeline = np.concatenate([seed[row], future[row, :skips[row] + length]], axis=0)
                 state.history = timeline[-seed_frames:].copy()
                 state.started = True
-                state.generated_label = labels[row]     # a switch during live input is no switch later
+                state.generated_label = guarded[row]    # a switch during live input is no switch later
                 state.source = SOURCE_INPUT
         return Horizon(frames=frames, sources=(SOURCE_INPUT,) * len(targets), controls=controls,
                        labels=labels, seeds=seed, inference_s=inference_s, skipped=tuple(skips),

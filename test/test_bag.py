@@ -319,7 +319,7 @@ def test_read_recording_picks_the_seed_by_namespace(tmp_path, walk, zero_velocit
         read_recording(bag, zero_velocity.skeleton, seed_topic='/carol/seed/pose_array')
 
 
-def test_replay_launch_file_compiles_and_plays_and_records_the_node_topics():
+def test_replay_launch_file_compiles_and_names_the_play_record_and_node_topics():
     """launch_testing is not installable here (test_launch_replay.py skips): at least the file is sound."""
     source = (Path(__file__).resolve().parents[1] / 'launch' / 'replay.launch.py').read_text()
     compile(source, 'replay.launch.py', 'exec')

@@ -31,4 +31,6 @@ def test_executables_are_in_lib_package(executable):
 def test_cli_help_lists_subcommands():
     result = subprocess.run([sys.executable, '-m', 'motion_synth_node.cli', '--help'],
                             capture_output=True, text=True, check=True)
-    assert 'motion-synth' in result.stdout
+    listed = {line.split()[0] for line in result.stdout.splitlines()
+              if line.startswith('    ') and line.strip()}
+    assert listed >= {'data', 'train', 'evaluate', 'report', 'compare', 'demo', 'bag'}, result.stdout

@@ -182,6 +182,30 @@ def test_guards_keep_run_on_real_poses_where_the_bare_network_drifts(shipped):
     assert synth.anchor_counts()[ANCHOR_DRIFT] >= 1
 
 
+def test_a_blend_is_guarded_as_its_heaviest_label(shipped):
+    # the network was trained on one-hot labels: a blend of 0.75 run + 0.25 walk, unguarded, drifts away
+    # from real motion of both; guarded, the switch and the drift checks aim at real run motion
+    db = shipped.motion_db
+    weights = np.zeros(shipped.num_labels, np.float32)
+    weights[shipped.label_names.index('run')], weights[shipped.label_names.index('walk')] = 0.75, 0.25
+    rolls = {}
+    for guards in (False, True):
+        synth = Synthesizer(shipped, default_label='walk', random_seed=0, clock=lambda: 0.0,
+                            motion_matching=guards)
+        synth.next_horizon(now=0.0)
+        synth.set_control(weights)
+        assert synth.label() is None                                     # reported as a blend
+        rolls[guards] = [synth.next_horizon(now=0.0) for _ in range(8)], synth
+    (bare, _), (guarded, synth) = rolls[False], rolls[True]
+    assert guarded[0].anchors[0] == ANCHOR_SWITCH and guarded[0].labels[0] is None
+    np.testing.assert_allclose(guarded[0].controls[0], weights)          # the network gets the blend
+    late = np.concatenate([horizon.frames[0] for horizon in guarded[4:]])
+    bare_late = np.concatenate([horizon.frames[0] for horizon in bare[4:]])
+    assert np.median(db.pose_distance('run', late)) < 0.06
+    assert np.median(db.pose_distance('run', bare_late)) > 0.1
+    assert synth.anchor_counts()[ANCHOR_SWITCH] == 1
+
+
 def test_bare_path_is_the_network_alone(shipped):
     horizons, synth = _roll(shipped, 'walk', 'walk', 3, motion_matching=False)
     assert not synth.guards_active
@@ -229,6 +253,8 @@ def test_real_playback_plays_on_across_seams_frame_for_frame(shipped):
 def test_guard_options_are_checked(shipped):
     with pytest.raises(ValueError, match='max_pose_distance_m'):
         Synthesizer(shipped, max_pose_distance_m=-1)
+    with pytest.raises(ValueError, match='speed_tolerance'):
+        Synthesizer(shipped, speed_tolerance=-1)
 
 
 def test_batched_queries_give_the_numbers_of_one_at_a_time(database):

@@ -326,14 +326,20 @@ def test_label_change_changes_the_motion_within_one_horizon(node, client, walk):
 def test_a_control_vector_blends_labels_from_the_next_horizon(node, client):
     from motion_synth_node.synthesizer import load_synthesis_predictor
 
-    labels = load_synthesis_predictor(CHECKPOINT).label_names
+    predictor = load_synthesis_predictor(CHECKPOINT)
+    labels = predictor.label_names
     weights = [0.0] * len(labels)
     weights[labels.index('walk')], weights[labels.index('run')] = 1.0, 3.0
     sent = time.monotonic()
     client.vector.publish(Float32MultiArray(data=weights))
-    trajectory_time = client.wait_for('synthesized/trajectory', since=sent, timeout=3.0)[0][0]
+    trajectory_time, trajectory = client.wait_for('synthesized/trajectory', since=sent, timeout=3.0)[0]
     markers = client.wait_for('synthesized/markers', since=trajectory_time + 0.5)[-1][1].markers
     assert markers[2].text == 'run 0.75 + walk 0.25'
+    # the motion follows the heavier label: the settled half of that horizon is nearer real run than walk
+    settled = ros_convert.trajectory_to_frames(trajectory, predictor.skeleton)[predictor.future_frames // 2:]
+    to_run = float(np.median(predictor.motion_db.pose_distance('run', settled)))
+    to_walk = float(np.median(predictor.motion_db.pose_distance('walk', settled)))
+    assert to_run < to_walk, (to_run, to_walk)
     client.label.publish(String(data='walk'))
     client.wait_for('synthesized/trajectory', since=time.monotonic(), timeout=3.0)
 

@@ -1,5 +1,9 @@
 """Real ROS 2 inside pytest: two rclpy nodes exchange a sensor_msgs/JointState over DDS."""
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -36,6 +40,17 @@ def test_two_nodes_exchange_joint_state():
 
 
 def test_runs_are_isolated():
-    import os
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    assert 1 <= int(os.environ['ROS_DOMAIN_ID']) <= 101
+    # another run on this machine (a process importing conftest): localhost discovery, another domain,
+    # and the lock of this run's domain is held, so no later run can take it
+    other_run = ('import fcntl, os, sys; sys.path.insert(0, sys.argv[1]); import conftest; '
+                 "lock = open(os.path.join(os.environ.get('TMPDIR', '/tmp'), "
+                 "f'motion_synth_ros_domain_{sys.argv[2]}.lock'), 'a')\n"
+                 'try:\n    fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB); held = 0\n'
+                 'except OSError:\n    held = 1\n'
+                 "print(os.environ['ROS_DOMAIN_ID'], os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], held)")
+    mine = os.environ['ROS_DOMAIN_ID']
+    result = subprocess.run([sys.executable, '-c', other_run, str(Path(__file__).parent), mine],
+                            capture_output=True, text=True, check=True, timeout=60)
+    domain, discovery, held = result.stdout.split()
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and discovery == 'LOCALHOST'
+    assert domain != mine and 1 <= int(domain) <= 101 and held == '1', result.stdout
