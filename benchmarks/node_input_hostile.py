@@ -174,7 +174,7 @@ def run_listener(args) -> int:
         QoSProfile(depth=100, reliability=getattr(ReliabilityPolicy, args.listener_reliability.upper())))
     probe = StallProbe()                      # the listener's own stalls (a hold-up on its side)
     report = Path(args.report)
-    gaps = GapProbe(received, args.gap_probe_ms, report.with_name(report.stem + '_gdb.txt')) \
+    gaps = GapProbe(received, args.gap_probe_ms, report.with_name(report.stem + '_stacks.txt')) \
         if args.gap_probe_ms > 0 else None
     while not Path(args.stop).exists():
         time.sleep(0.05)
@@ -192,18 +192,19 @@ def run_listener(args) -> int:
 class GapProbe:
     """While no frame has come for ``threshold_ms``: what every thread of this process is doing.
 
-    Every 20 ms of such a gap, each thread's name, scheduler state, current system call (number)
-    and kernel wait channel from /proc/self/task (instant, no tracing): a DDS receive thread
-    (dds.udp.PORT, dds.shm.PORT) in recvfrom or its shared-memory wait has nothing to read, one in
-    a futex waits for a lock, one running is busy. In the first gap of a run that lasts three
-    snapshots, gdb also writes every thread's native stack (it stops the process for about 1.5 s,
-    so later gaps of that run are its own doing and are not probed). A diagnostic of the hold-up
-    in docs/node.md; needs /proc (Linux) and, for the stacks, gdb.
+    Every 20 ms of such a gap, each thread's id, name, scheduler state, current system call
+    (number and first argument) and kernel wait channel from /proc/self/task (instant, no
+    tracing): a DDS receive thread (dds.udp.PORT, dds.shm.PORT) in recvfrom or its shared-memory
+    semaphore has nothing to read, one in a futex on a process-local address waits for a lock, one
+    running is busy. At the second snapshot of the first such gap of a run, every thread's native
+    stack too (eu-stack, about 0.1 s, else gdb, about 1.5 s; either stops the process meanwhile, so
+    the later gaps of that run are not probed). A diagnostic of the hold-up in docs/node.md; needs
+    /proc (Linux) and, for the stacks, elfutils' eu-stack or gdb.
     """
 
-    def __init__(self, received: list, threshold_ms: float, gdb_path: Path):
+    def __init__(self, received: list, threshold_ms: float, stacks_path: Path):
         self.received, self.threshold = received, threshold_ms / 1e3
-        self.gdb_path, self.gdb = gdb_path, None
+        self.stacks_path, self.stacks = stacks_path, None
         self.snapshots: list[dict] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -211,7 +212,7 @@ class GapProbe:
 
     @staticmethod
     def threads() -> list[list]:
-        """Return [name, state, 'syscall-number first-argument', wait channel] of every thread."""
+        """Return [tid, name, state, 'syscall-number first-argument', wait channel] of every thread."""
         rows = []
         for tid in sorted(os.listdir('/proc/self/task'), key=int):
             base = f'/proc/self/task/{tid}/'
@@ -222,13 +223,19 @@ class GapProbe:
                 wchan = Path(base + 'wchan').read_text().strip()
             except OSError:                   # the thread ended meanwhile
                 continue
-            rows.append([comm, state, call, wchan])
+            rows.append([int(tid), comm, state, call, wchan])
         return rows
+
+    def _stack_command(self) -> list[str]:
+        import shutil
+        if shutil.which('eu-stack'):
+            return ['eu-stack', '-p', str(os.getpid())]
+        return ['gdb', '-p', str(os.getpid()), '-batch', '-ex', 'thread apply all bt 16']
 
     def _run(self):
         in_gap = 0
         while not self._stop.wait(0.02):
-            if not self.received or self.gdb is not None and self.gdb.poll() is None:
+            if not self.received or self.stacks is not None:
                 continue
             gap = time.monotonic() - self.received[-1][0]
             if gap < self.threshold:
@@ -237,15 +244,16 @@ class GapProbe:
             in_gap += 1
             self.snapshots.append({'at': time.monotonic(), 'gap_ms': round(gap * 1e3, 1),
                                    'threads': self.threads()})
-            if in_gap == 3 and self.gdb is None and not self.gdb_path.exists():
-                with open(self.gdb_path, 'w') as out:
-                    self.gdb = subprocess.Popen(['gdb', '-p', str(os.getpid()), '-batch', '-ex',
-                                                 'thread apply all bt 16'], stdout=out, stderr=out)
-                self.snapshots[-1]['gdb_started'] = True
+            if in_gap == 2:
+                with open(self.stacks_path, 'w') as out:
+                    self.stacks = subprocess.Popen(self._stack_command(), stdout=out, stderr=out)
+                self.snapshots[-1]['stacks_started'] = True
 
     def stop(self):
         self._stop.set()
         self._thread.join(1.0)
+        if self.stacks is not None:
+            self.stacks.wait(30)
 
 
 def rss_mb(pid: int) -> float:
@@ -297,7 +305,7 @@ def one_run(args, work: Path) -> dict:
     for path in extra:
         path.unlink(missing_ok=True)
     for path in [files['listener.npy'], *extra]:
-        for suffix in ('_gaps.json', '_gdb.txt'):
+        for suffix in ('_gaps.json', '_stacks.txt'):
             path.with_name(path.stem + suffix).unlink(missing_ok=True)
     listeners = [subprocess.Popen([*me, '--role', 'listener', '--stop', str(files['stop']), '--report',
                                    str(path), '--listener-reliability', args.listener_reliability,
@@ -428,7 +436,8 @@ def main():
     parser.add_argument('--gap-probe-ms', type=float, default=0.0,
                         help='a diagnostic: while a listener has had no frame for this long, record what '
                              'each of its threads is doing (/proc), and once per run its native stacks '
-                             '(gdb); files listener*_gaps.json, listener*_gdb.txt in --work (0: off)')
+                             '(eu-stack or gdb); files listener*_gaps.json, listener*_stacks.txt in --work '
+                             '(0: off)')
     args = parser.parse_args()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))

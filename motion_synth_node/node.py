@@ -47,6 +47,7 @@ from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import ClockType
 from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
@@ -1046,7 +1047,12 @@ def main(argv=None) -> int:
     node = None
     code = 0
     try:
-        node = MotionSynthNode()
+        try:
+            node = MotionSynthNode()
+        except ParameterException as error:   # a start-up value rclpy refuses when declared (range, type)
+            rclpy.logging.get_logger(NODE_NAME).error(
+                f'invalid parameter: {error} (ranges and types: docs/node.md, Parameters)')
+            return 1
         if node.autostart_failed:
             code = 1
         else:

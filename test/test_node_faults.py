@@ -281,6 +281,17 @@ def test_with_use_sim_time_frames_follow_the_clock_topic(nodes, client):
     assert 10 <= count / (time.monotonic() - start) <= 20, count
 
 
+@pytest.mark.parametrize('override, reason', [('fps:=1000.0', 'fps out of range'),
+                                              ('fps:=fast', "expecting type 'DOUBLE'")])
+def test_a_start_up_value_rclpy_refuses_ends_the_executable_with_the_reason(override, reason):
+    # out of range or of the wrong type, refused where rclpy declares it: a clear error and exit 1
+    result = subprocess.run([sys.executable, '-m', 'motion_synth_node.node', '--ros-args', '-p', override],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1, result.stderr
+    assert 'invalid parameter:' in result.stderr and reason in result.stderr, result.stderr
+    assert 'Traceback' not in result.stderr, result.stderr
+
+
 def test_dds_memory_profile_is_set_for_the_executable_only_when_none_is_given(monkeypatch):
     for name in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE',
                  'RMW_FASTRTPS_USE_QOS_FROM_XML'):

@@ -11,4 +11,6 @@ diversity_samples: 2
 diversity_windows: 4
 timing_calls: 2
 recognizer: {steps: 60, ensemble: 1}
-realism: {seconds: [4], switch_from: [walk], matrix_seconds: [], switch_lead_s: 1.0, recognizer_stride: 15}
+# served rows only (variants: {} drops the default bare rows, for speed)
+realism: {seconds: [4], switch_from: [walk], matrix_seconds: [], switch_lead_s: 1.0, recognizer_stride: 15,
+          variants: {}}

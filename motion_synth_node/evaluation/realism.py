@@ -74,7 +74,7 @@ class RealismConfig:
     switch_seconds: list | None = None
     matrix_seconds: list = field(default_factory=lambda: [10])
     synthesizer_options: dict = field(default_factory=dict)
-    variants: dict = field(default_factory=dict)
+    variants: dict = field(default_factory=lambda: {'bare': {'motion_matching': False}})   # paper-comparable
     recognizer_stride: int = 10
     targets: dict = field(default_factory=lambda: {k: list(v) for k, v in DEFAULT_TARGETS.items()})
 
