@@ -48,7 +48,7 @@ def test_demo_streams_switches_labels_and_writes_a_gif_and_summary(tmp_path):
     for phase in realism.values():
         # served with the guards: near real poses of the label (issue 9's target; real playback is 0)
         assert phase['frames_measured'] >= 20 and 0.0 <= phase['pose_mm'] <= 60.0, shown
-        assert 0.0 <= phase['speed_ratio'] < 5.0 and 0.1 < phase['pelvis_ratio'] < 3.0, shown
+        assert 0.6 < phase['speed_ratio'] < 1.6 and 0.85 < phase['pelvis_ratio'] < 1.15, shown   # not frozen
     gif = Image.open(out / 'motion.gif')
     assert gif.n_frames >= summary['frames'] // 3 - 1
     assert 'label -> run' in result.stdout and '"rate_hz_received"' in result.stdout

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+import torch
 from geometry_msgs.msg import PoseArray
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
@@ -306,7 +307,7 @@ def test_label_change_changes_the_motion_within_one_horizon(node, client, walk):
     def predicted(label):
         seeds = np.repeat(seed[None], samples, axis=0)
         controls = np.repeat(predictor.label_vector(label)[None], samples, axis=0)
-        return predictor.predict(seeds, controls).mean(axis=0)
+        return predictor.predict(seeds, controls, generator=torch.Generator().manual_seed(0)).mean(axis=0)
 
     as_switched, as_before = predicted(switch_label), predicted('walk')
     assert np.abs(as_switched - as_before).mean() > 0.005, 'the model ignores the label'

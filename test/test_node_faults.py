@@ -247,6 +247,31 @@ def test_diagnostics_report_frames_drops_inference_and_mode(nodes, client):
     np.testing.assert_allclose(np.diff(stamps), 1.0, atol=0.4)     # 1 Hz, not 2 or 0.5; loose under load
 
 
+def test_input_over_the_rate_limit_is_dropped_and_input_within_it_still_acts(nodes, client, capfd):
+    from std_msgs.msg import String
+
+    node = nodes(checkpoint=BASELINE, max_input_rate_hz=20.0)
+    label = client.node.create_publisher(String, 'control_label', QoSProfile(depth=1000))
+    deadline = time.monotonic() + 10.0
+    while label.get_subscription_count() < 1 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    for _ in range(300):                      # as fast as a loop publishes: far over 20 messages/s (what
+        label.publish(String(data='walk'))    # reaches the callback is what the reader's depth of 10 kept)
+    deadline = time.monotonic() + 10.0
+    while node.node.dropped.get('rate_limit', 0) < 5 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert node.node.dropped.get('rate_limit', 0) >= 5, node.node.dropped
+    warned = capfd.readouterr().err
+    assert 'dropped bad message (rate_limit): control_label: more than 20 messages/s' in warned, warned
+    time.sleep(0.5)                           # the bucket refills: the next label passes
+    label.publish(String(data='run'))
+    deadline = time.monotonic() + 5.0
+    while node.node.synthesizer.label() != 'run' and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert node.node.synthesizer.label() == 'run'
+    assert set(node.node.dropped) == {'rate_limit'}
+
+
 def test_with_use_sim_time_frames_follow_the_clock_topic(nodes, client):
     clock = client.node.create_publisher(Clock, '/clock', 10)
     received = []

@@ -66,7 +66,8 @@ def test_publishes_the_clip_at_its_rate_and_labels_on_schedule(walk):
         listener.create_subscription(PoseArray, 'seed/pose_array',
                                      lambda m: poses.append((time.monotonic(), m)), qos)
         listener.create_subscription(JointState, 'seed/joint_states', joints.append, qos)
-        listener.create_subscription(String, 'control_label', lambda m: labels.append(m.data), 10)
+        listener.create_subscription(String, 'control_label',
+                                     lambda m: labels.append((time.monotonic(), m.data)), 10)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(publisher)
         executor.add_node(listener)
@@ -84,7 +85,9 @@ def test_publishes_the_clip_at_its_rate_and_labels_on_schedule(walk):
         stamps = [ros_convert.time_to_seconds(m.header.stamp) for _, m in poses]
         assert np.all(np.diff(stamps) > 0)
         assert list(joints[0].name) == ros_convert.joint_state_names(walk.skeleton)
-        assert labels[:3] == ['run', 'jump', 'run']
+        assert [label for _, label in labels[:3]] == ['run', 'jump', 'run']
+        periods = np.diff([at for at, _ in labels[:3]])                   # control_period_s apart
+        assert np.all(np.abs(periods - 0.5) < 0.15), periods
         executor.shutdown()
         publisher.destroy_node()
         listener.destroy_node()
