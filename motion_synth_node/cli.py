@@ -5,6 +5,8 @@ Each subcommand lives in its own module, which provides
 taking the parsed arguments and returning an exit code). Heavy imports
 (torch, rclpy) belong inside those functions so ``--help`` stays fast.
 """
+from __future__ import annotations
+
 import argparse
 import importlib
 import sys
@@ -19,6 +21,38 @@ SUBCOMMAND_MODULES = (
     'motion_synth_node.demo',
     'motion_synth_node.bag.cli',
 )
+
+
+def output_folder(text: str) -> str:
+    """Check a ``--out DIR`` for argparse: refused at once when a file (not a folder) is in the way."""
+    from pathlib import Path
+
+    if Path(text).exists() and not Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f'{text} is a file, not a folder')
+    return text
+
+
+def number(kind=float, above: float | None = None, at_least: float | None = None):
+    """Return an argparse type: ``kind`` (float or int), finite, ``> above`` and ``>= at_least``."""
+    import math
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f'{text!r} is not a {"number" if kind is float else "whole number"}') from None
+        if not math.isfinite(value) or (above is not None and value <= above) or \
+                (at_least is not None and value < at_least):
+            bound = f'> {above:g}' if above is not None else f'>= {at_least:g}'
+            raise argparse.ArgumentTypeError(f'{text} must be a finite number {bound}')
+        return value
+    return parse
+
+
+POSITIVE = number(float, above=0.0)
+NON_NEGATIVE = number(float, at_least=0.0)
+AT_LEAST_ONE = number(int, at_least=1)
 
 
 def build_parser():

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from motion_synth_node import skeleton_messages
+from motion_synth_node.cli import POSITIVE, output_folder
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.ros_client import BackgroundNode, executable, start_process_group, stop_process_group
 from motion_synth_node.shutdown_signal import ShutdownSignal
@@ -39,17 +40,17 @@ def register(subparsers):
         'demo', help='run the node with a seed publisher, switch labels, write a GIF and a summary',
         description='Run motion_synth_node (default model) and seed_publisher, listen to '
                     'synthesized/pose_array, switch labels, and write DIR/motion.gif and DIR/summary.json.')
-    parser.add_argument('--out', default='out/demo', metavar='DIR',
+    parser.add_argument('--out', default='out/demo', metavar='DIR', type=output_folder,
                         help='output directory (default: out/demo)')
     parser.add_argument('--checkpoint', default='', help="model checkpoint ('' = the shipped default)")
     parser.add_argument('--labels', default=DEFAULT_LABELS,
                         help='labels to switch through after the seed, comma-separated '
                              f'(default: {DEFAULT_LABELS})')
-    parser.add_argument('--seed-seconds', type=float, default=4.0,
+    parser.add_argument('--seed-seconds', type=POSITIVE, default=4.0,
                         help='seconds of real seed input (the walk clip) before the labels (default: 4)')
-    parser.add_argument('--label-seconds', type=float, default=6.0, help='seconds per label (default: 6)')
-    parser.add_argument('--gif-fps', type=float, default=10.0, help='GIF frame rate (default: 10)')
-    parser.add_argument('--startup-timeout', type=float, default=60.0,
+    parser.add_argument('--label-seconds', type=POSITIVE, default=6.0, help='seconds per label (default: 6)')
+    parser.add_argument('--gif-fps', type=POSITIVE, default=10.0, help='GIF frame rate (default: 10)')
+    parser.add_argument('--startup-timeout', type=POSITIVE, default=60.0,
                         help='seconds to wait for the first frame (default: 60)')
     parser.set_defaults(func=run_demo)
 

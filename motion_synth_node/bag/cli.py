@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from motion_synth_node.cli import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, output_folder
 from motion_synth_node.errors import MotionSynthError
 
 
@@ -28,10 +29,11 @@ def register(subparsers):
     export.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap', help='default: mcap')
     export.add_argument('--label', action='append', default=[], metavar='LABEL',
                         help='only clips with this label (repeatable)')
-    export.add_argument('--min-seconds', type=float, default=6.0,
+    export.add_argument('--min-seconds', type=NON_NEGATIVE, default=6.0,
                         help='cyclic clips are continued (travel carried on) to at least this long '
                              '(default 6)')
-    export.add_argument('--gap', type=float, default=2.0, help='seconds of silence between clips (default 2)')
+    export.add_argument('--gap', type=NON_NEGATIVE, default=2.0,
+                        help='seconds of silence between clips (default 2)')
     export.add_argument('--start-time', type=float, help='stamp of the first frame, s since the epoch '
                                                         '(default: now)')
     export.add_argument('--namespace', default='', help='topic namespace (default: none)')
@@ -50,16 +52,18 @@ def register(subparsers):
     evaluate.add_argument('bag', metavar='BAG')
     evaluate.add_argument('--checkpoint', default='',
                           help="model ('' = the shipped default, 'zero_velocity' = the baseline)")
-    evaluate.add_argument('--out', metavar='DIR', help='output directory (default: out/bag_eval/<bag name>)')
+    evaluate.add_argument('--out', metavar='DIR', type=output_folder,
+                          help='output directory (default: out/bag_eval/<bag name>)')
     evaluate.add_argument('--seed-topic', help='the seed topic (default: */seed/pose_array, else '
                                                '*/seed/joint_states, else the only skeleton topic)')
-    evaluate.add_argument('--stride', type=float, help="seconds of bag time between horizons (default: the "
-                                                       "model's horizon, as the node)")
+    evaluate.add_argument('--stride', type=POSITIVE,
+                          help="seconds of bag time between horizons "
+                               "(default: the model's horizon, as the node)")
     evaluate.add_argument('--random-seed', type=int, default=0, help="seed of the model's noise (default 0)")
-    evaluate.add_argument('--blend-s', type=float, default=0.3,
+    evaluate.add_argument('--blend-s', type=NON_NEGATIVE, default=0.3,
                           help="as the node's blend_s (default 0.3): input-seeded horizons ease in from the "
                                "previous output; 0 scores the model's raw predictions")
-    evaluate.add_argument('--threads', type=int, default=1, help='torch threads (default 1)')
+    evaluate.add_argument('--threads', type=AT_LEAST_ONE, default=1, help='torch threads (default 1)')
     evaluate.set_defaults(func=run_eval)
 
     play = commands.add_parser(
@@ -69,13 +73,14 @@ def register(subparsers):
     play.add_argument('bag', metavar='BAG')
     play.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1)')
     play.add_argument('--loop', action='store_true', help='start again at the end')
-    play.add_argument('--start-offset', type=float, default=0.0, help='skip this many seconds of the bag')
+    play.add_argument('--start-offset', type=NON_NEGATIVE, default=0.0,
+                      help='skip this many seconds of the bag')
     play.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics (default: all)')
-    play.add_argument('--clock', nargs='?', type=float, const=100.0, default=None, metavar='HZ',
+    play.add_argument('--clock', nargs='?', type=POSITIVE, const=100.0, default=None, metavar='HZ',
                       help='publish /clock (rosgraph_msgs/Clock) at HZ (default 100) for use_sim_time nodes')
-    play.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
+    play.add_argument('--wait-for-subscribers', type=NON_NEGATIVE, default=0.0, metavar='SECONDS',
                       help='wait up to SECONDS for every topic to have --min-subscribers before starting')
-    play.add_argument('--min-subscribers', type=int, default=1, metavar='N',
+    play.add_argument('--min-subscribers', type=AT_LEAST_ONE, default=1, metavar='N',
                       help='subscribers per topic to wait for (default 1)')
     play.set_defaults(func=run_play)
 
@@ -87,8 +92,8 @@ def register(subparsers):
     record.add_argument('--topics', nargs='+', required=True, metavar='TOPIC[:TYPE]',
                         help='topics to record; TYPE (pkg/msg/Name) skips waiting for a publisher')
     record.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
-    record.add_argument('--duration', type=float, help='stop after this many seconds')
-    record.add_argument('--discovery-timeout', type=float, default=10.0,
+    record.add_argument('--duration', type=POSITIVE, help='stop after this many seconds')
+    record.add_argument('--discovery-timeout', type=POSITIVE, default=10.0,
                         help='seconds to wait for the topics to appear (default 10)')
     record.add_argument('--use-sim-time', action='store_true', help='log times from /clock')
     record.add_argument('--overwrite', action='store_true')

@@ -6,6 +6,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from motion_synth_node.cli import AT_LEAST_ONE, output_folder
 from motion_synth_node.config_file import parse_override, read_yaml_mapping
 from motion_synth_node.errors import CheckpointError, ConfigError
 
@@ -36,8 +37,8 @@ def register(subparsers):
     evaluate.add_argument('--recognizer', metavar='PATH',
                           help='action recogniser to use; trained on the real training split and saved '
                                'there if the file does not exist (default: OUT/recognizer.safetensors)')
-    evaluate.add_argument('--out', required=True, metavar='DIR', help='results directory')
-    evaluate.add_argument('--threads', type=int, default=1, help='torch threads (default 1)')
+    evaluate.add_argument('--out', required=True, metavar='DIR', type=output_folder, help='results directory')
+    evaluate.add_argument('--threads', type=AT_LEAST_ONE, default=1, help='torch threads (default 1)')
     evaluate.add_argument('--no-progress', action='store_true', help='no progress bars')
     evaluate.add_argument('--command-line', help=argparse.SUPPRESS)  # what regenerates the results
     evaluate.set_defaults(func=run_evaluate)
@@ -47,7 +48,7 @@ def register(subparsers):
         description='Write report.md, PNG plots (mean-angle curves, pose strips, motion energy) and one '
                     'animated GIF per model from a `motion-synth evaluate` results directory.')
     report.add_argument('results', metavar='RESULTS_DIR')
-    report.add_argument('--out', required=True, metavar='DIR')
+    report.add_argument('--out', required=True, metavar='DIR', type=output_folder)
     report.add_argument('--title', default='Motion synthesis evaluation')
     report.add_argument('--note', action='append', default=[],
                         help='a line to put at the top of the report (repeatable)')
@@ -59,10 +60,11 @@ def register(subparsers):
                     'model kind for each seed with `motion-synth train`, evaluate all checkpoints and '
                     'the baselines on the same data, and write the report.')
     compare.add_argument('config', metavar='CONFIG')
-    compare.add_argument('--out', metavar='DIR', help="output directory (default: the config's out)")
+    compare.add_argument('--out', metavar='DIR', type=output_folder,
+                         help="output directory (default: the config's out)")
     compare.add_argument('--skip-existing', action='store_true',
                          help='reuse a finished run trained with the same config (others are retrained)')
-    compare.add_argument('--jobs', type=int, metavar='N',
+    compare.add_argument('--jobs', type=AT_LEAST_ONE, metavar='N',
                          help="trainings to run at once (default: the config's jobs, else 1)")
     compare.add_argument('--dry-run', action='store_true', help='print the commands only')
     compare.set_defaults(func=run_compare)

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from motion_synth_node.cli import output_folder
+
 
 def register(subparsers) -> None:
     """Add the ``train`` subcommand."""
@@ -15,7 +17,8 @@ def register(subparsers) -> None:
     parser.add_argument('config', metavar='CONFIG.yaml', help='training config')
     parser.add_argument('--set', dest='overrides', action='append', default=[], metavar='KEY=VALUE',
                         help='override a config value (YAML syntax), e.g. training.steps=100; repeatable')
-    parser.add_argument('--out', metavar='DIR', help='output directory (default: runs/<config name>)')
+    parser.add_argument('--out', metavar='DIR', type=output_folder,
+                        help='output directory (default: runs/<config name>)')
     parser.add_argument('--resume', action='store_true',
                         help='continue from DIR/train_state.safetensors (same step, optimiser and RNG state)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
