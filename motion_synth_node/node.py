@@ -54,7 +54,6 @@ from rclpy.lifecycle import State, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, String
@@ -63,6 +62,7 @@ from visualization_msgs.msg import MarkerArray
 
 from motion_synth_node import cdr, ros_convert
 from motion_synth_node.errors import MotionSynthError
+from motion_synth_node.ros_startup import init_ros, warn_unknown_parameters
 from motion_synth_node.shutdown_signal import ShutdownSignal
 from motion_synth_node.synthesizer import (
     SOURCE_FEEDBACK,
@@ -1042,8 +1042,8 @@ def main(argv=None) -> int:
     """Run the node until SIGINT/SIGTERM or the shutdown transition; return 1 if autostart failed."""
     use_dynamic_dds_memory()
     stop = ShutdownSignal()    # Ctrl-C under ros2 launch arrives twice: one clean shutdown
-    rclpy.init(args=argv if argv is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
+    if not init_ros(list(argv if argv is not None else sys.argv), NODE_NAME):
+        return 1
     node = None
     code = 0
     try:
@@ -1053,6 +1053,7 @@ def main(argv=None) -> int:
             rclpy.logging.get_logger(NODE_NAME).error(
                 f'invalid parameter: {error} (ranges and types: docs/node.md, Parameters)')
             return 1
+        warn_unknown_parameters(node, 'docs/node.md, config/motion_synth.yaml')
         if node.autostart_failed:
             code = 1
         else:

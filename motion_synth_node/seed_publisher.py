@@ -17,16 +17,17 @@ import sys
 import rclpy
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from motion_synth_node import ros_convert
 from motion_synth_node.data.timeline import ClipLoop  # noqa: F401 - used here and by callers of this module
 from motion_synth_node.errors import MotionSynthError
+from motion_synth_node.ros_startup import init_ros, warn_unknown_parameters
 from motion_synth_node.shutdown_signal import ShutdownSignal
 
 DEFAULT_LABEL = 'walk'
@@ -160,11 +161,17 @@ class SeedPublisher(Node):
 def main(argv=None) -> int:
     """Run the seed publisher until SIGINT/SIGTERM."""
     stop = ShutdownSignal()    # Ctrl-C under ros2 launch arrives twice: one clean shutdown
-    rclpy.init(args=argv if argv is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    if not init_ros(list(argv if argv is not None else sys.argv), 'seed_publisher'):
+        return 1
     node = None
     code = 0
     try:
-        node = SeedPublisher()
+        try:
+            node = SeedPublisher()
+        except ParameterException as error:   # a start-up value rclpy refuses when declared (range, type)
+            print(f'seed_publisher: error: invalid parameter: {error}', file=sys.stderr)
+            return 1
+        warn_unknown_parameters(node, 'docs/node.md, The seed publisher')
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop.requested:

@@ -317,6 +317,28 @@ def test_a_start_up_value_rclpy_refuses_ends_the_executable_with_the_reason(over
     assert 'Traceback' not in result.stderr, result.stderr
 
 
+def test_a_params_file_that_cannot_be_read_ends_the_executable_with_the_reason(tmp_path):
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text('motion_synth:\n  ros__parameters:\n    fps: [30\n')
+    for path, reason in ((broken, 'Error parsing'), (tmp_path / 'missing.yaml', 'Error opening YAML file')):
+        command = [sys.executable, '-m', 'motion_synth_node.node', '--ros-args', '--params-file', str(path)]
+        result = subprocess.run(command, capture_output=True, text=True, timeout=60)
+        assert result.returncode == 1, result.stderr
+        assert 'motion_synth: error: cannot read the ROS arguments' in result.stderr, result.stderr
+        assert reason in result.stderr and 'Traceback' not in result.stderr, result.stderr
+
+
+def test_unknown_parameters_and_arguments_outside_ros_args_are_named(nodes, capfd):
+    from motion_synth_node.ros_startup import init_ros, unknown_parameters
+
+    node = nodes(checkpoint=BASELINE, fsp=60.0, horizon_s=0.5)        # fsp: a typo of fps
+    assert unknown_parameters(node.node) == ['fsp']
+    assert init_ros(['motion_synth_node', '--fps', '10', '--ros-args', '-p', 'fps:=30.0'], 'motion_synth')
+    rclpy.shutdown()
+    assert 'motion_synth: warning: ignored arguments --fps 10 (parameters go after --ros-args' \
+        in capfd.readouterr().err
+
+
 def test_dds_memory_profile_is_set_for_the_executable_only_when_none_is_given(monkeypatch):
     for name in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE',
                  'RMW_FASTRTPS_USE_QOS_FROM_XML'):
