@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from motion_synth_node.checkpoint import default_checkpoint_path
 from motion_synth_node.cli import main
 from motion_synth_node.evaluation import evaluate as ev
 from motion_synth_node.evaluation.cli import kind_of, load_eval_config, obtain_recognizer
@@ -199,6 +200,12 @@ def test_evaluate_command_refuses_bad_input_clearly(tmp_path, capsys):
     assert main(['evaluate', '--checkpoint', str(tmp_path / 'missing.safetensors'), '--data', DATA,
                  '--config', QUICK, '--out', str(tmp_path / 'r'), '--no-progress']) == 1
     assert 'missing.safetensors: no such checkpoint' in capsys.readouterr().err
+    truncated = tmp_path / 'truncated.safetensors'
+    truncated.write_bytes(default_checkpoint_path().read_bytes()[:100])
+    assert main(['evaluate', '--baseline', 'zero_velocity', '--checkpoint', str(truncated), '--data', DATA,
+                 '--config', QUICK, '--out', str(tmp_path / 'r'), '--no-progress']) == 1
+    assert 'truncated.safetensors: not a readable safetensors file' in capsys.readouterr().err
+    assert not (tmp_path / 'r').exists()          # refused before the data and the recogniser were made
     assert main(['evaluate', '--data', DATA, '--out', str(tmp_path / 'r')]) == 1
     assert 'nothing to evaluate' in capsys.readouterr().err
     bad = tmp_path / 'bad.yaml'

@@ -45,6 +45,25 @@ def test_bad_comparison_configs_are_named(tmp_path):
         load_compare_config(path)
 
 
+@pytest.mark.parametrize('change, message', [
+    ({'models': {'lstm': {'config': 'config/train/lstm.yaml', 'set': {'training.stpes': 2}}}},
+     "model 'lstm' (seed 0): --set training.stpes=2: unknown key 'stpes'"),
+    ({'evaluation': {'config': 'config/eval/quick.yaml', 'set': {'max_windws': 3}}},
+     "unknown key(s) ['max_windws']"),
+    ({'checkpoints': ['old=missing.safetensors']}, 'missing.safetensors: no such checkpoint'),
+])
+def test_what_would_fail_after_the_trainings_fails_first_also_in_a_dry_run(change, message, tmp_path, capsys):
+    config = {'out': str(tmp_path / 'cmp'), 'baselines': ['zero_velocity'],
+              'models': {'lstm': {'config': 'config/train/lstm.yaml', 'set': {'training.steps': 2}}},
+              'evaluation': {'config': 'config/eval/quick.yaml'}, **change}
+    path = tmp_path / 'compare.yaml'
+    path.write_text(yaml.safe_dump(config))
+    for dry_run in (['--dry-run'], []):
+        assert main(['compare', str(path), *dry_run]) == 1
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / 'cmp').exists()                 # nothing trained, nothing written
+
+
 def test_one_command_trains_evaluates_and_reports(tmp_path, capsys):
     out = tmp_path / 'cmp'
     config = {

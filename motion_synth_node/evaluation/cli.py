@@ -150,8 +150,11 @@ def run_evaluate(args) -> int:
     data_config = args.data
     if data_config is None and args.dataset is None:
         raise ConfigError('give the data: --data config/data/pybullet.yaml or --dataset DIR')
+    for spec in args.checkpoint:              # every checkpoint readable before the data and recogniser work
+        _check_checkpoint(parse_checkpoint_spec(spec)[1])
     out = Path(args.out)
-    data = load_eval_data(config, data_config=data_config, dataset_dir=args.dataset)
+    data = load_eval_data(config, data_config=data_config, dataset_dir=args.dataset,
+                          progress=not args.no_progress)
     recognizer_path = Path(args.recognizer) if args.recognizer else out / 'recognizer.safetensors'
     recognizer = obtain_recognizer(recognizer_path, data, config, progress=not args.no_progress)
     references = build_references(data, recognizer, config)
@@ -229,12 +232,19 @@ def _first_reference(data) -> dict:
     return {int(k): int(np.flatnonzero(labels == k)[0]) for k in np.unique(labels)}
 
 
+def _check_checkpoint(source: str):
+    """Raise CheckpointError unless ``source`` is 'default' or a readable, intact checkpoint file."""
+    from motion_synth_node.checkpoint import read_container
+    if source != 'default':
+        if not Path(source).is_file():
+            raise CheckpointError(f'{source}: no such checkpoint')
+        read_container(source)
+
+
 def _load_checkpoint(source: str):
     from motion_synth_node.checkpoint import load_predictor
-    path = None if source == 'default' else source
-    if path is not None and not Path(path).is_file():
-        raise CheckpointError(f'{path}: no such checkpoint')
-    return load_predictor(path)
+    _check_checkpoint(source)
+    return load_predictor(None if source == 'default' else source)
 
 
 def obtain_recognizer(path: Path, data, config, progress: bool = True):

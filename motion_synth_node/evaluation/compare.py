@@ -181,6 +181,7 @@ def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: 
     began = time.perf_counter()
     log = {'config': str(config_path), 'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
            'jobs': jobs, 'steps': []}
+    check_before_work(config, train_commands(config, out))
     previous_log = _read_log(out)
     previous = list(previous_log.get('steps') or [])
     checkpoints = list(config.get('checkpoints') or [])  # already trained: evaluated as they are
@@ -241,6 +242,29 @@ def run_comparison(config_path, out=None, skip_existing: bool = False, dry_run: 
         log['wall_seconds'] = time.perf_counter() - began                               # of this call
         _write_log(out, log)
     return 0
+
+
+def check_before_work(config: dict, runs: list[TrainRun]):
+    """Raise ConfigError / CheckpointError / MotionDataError now for what would fail hours later.
+
+    Every training run's config with its overrides, the data config, the evaluation config with its
+    overrides and every checkpoint evaluated as it is (``checkpoints``) are read as the steps would
+    read them (also for ``--dry-run``).
+    """
+    from motion_synth_node.data.config import load_data_config
+    from motion_synth_node.evaluation.cli import _check_checkpoint, load_eval_config, parse_checkpoint_spec
+    from motion_synth_node.training.config import load_train_config
+
+    for run in runs:
+        try:
+            load_train_config(run.config, run.overrides)
+        except ConfigError as error:
+            raise ConfigError(f'model {run.name!r} (seed {run.seed}): {error}') from None
+    load_data_config(config['data'])
+    evaluation = config.get('evaluation') or {}
+    load_eval_config(evaluation.get('config'), dict(evaluation.get('set') or {}))
+    for spec in config.get('checkpoints') or []:
+        _check_checkpoint(parse_checkpoint_spec(spec)[1])
 
 
 def _reused_step(previous: list, what: str, command: list, checkpoint: Path) -> dict:

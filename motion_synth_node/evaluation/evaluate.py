@@ -138,7 +138,7 @@ class EvalData:
         return np.flatnonzero(self.reference_labels == label)
 
 
-def load_eval_data(config: EvalConfig, data_config=None, dataset_dir=None) -> EvalData:
+def load_eval_data(config: EvalConfig, data_config=None, dataset_dir=None, progress: bool = True) -> EvalData:
     """Prepare (or load) the dataset and pick the held-out windows.
 
     Args:
@@ -147,6 +147,7 @@ def load_eval_data(config: EvalConfig, data_config=None, dataset_dir=None) -> Ev
         data_config: data config path or dict, prepared with ``rollout_windows``
             set to ``config.rollout_windows`` so the ground truth is long enough.
         dataset_dir: a saved PreparedDataset instead (its own K is used).
+        progress: show the data preparation's progress bar.
 
     """
     from motion_synth_node.data.prepared import PreparedDataset, prepare_dataset
@@ -154,7 +155,8 @@ def load_eval_data(config: EvalConfig, data_config=None, dataset_dir=None) -> Ev
         dataset = PreparedDataset.load(dataset_dir)
         source = str(dataset_dir)
     elif data_config is not None:
-        dataset = prepare_dataset(_with_rollout_windows(data_config, config.rollout_windows))
+        dataset = prepare_dataset(_with_rollout_windows(data_config, config.rollout_windows),
+                                  progress=progress)
         source = str(data_config) if not isinstance(data_config, dict) else 'data config (dict)'
     else:
         raise ConfigError('evaluation needs a data config (--data) or a prepared dataset (--dataset)')
@@ -163,7 +165,7 @@ def load_eval_data(config: EvalConfig, data_config=None, dataset_dir=None) -> Ev
         from motion_synth_node.data.config import load_data_config
         own = load_data_config(data_config)
         if int(own['rollout_windows']) != int(config.rollout_windows):
-            train = prepare_dataset(own).split('train')
+            train = prepare_dataset(own, progress=progress).split('train')
             data.as_trained = (np.asarray(train.windows, dtype=np.float32),
                                np.asarray(train.labels, dtype=np.int64),
                                np.asarray(train.mirrored, dtype=bool))
