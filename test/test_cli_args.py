@@ -6,6 +6,7 @@ from motion_synth_node.cli import main
 
 @pytest.mark.parametrize('argv, message', [
     (['demo', '--gif-fps', '0'], 'argument --gif-fps: 0 must be a finite number > 0'),
+    (['data', 'inspect', 'pybullet', '--bvh-scale', '-1'], 'argument --bvh-scale: -1 must be a finite'),
     (['demo', '--label-seconds', 'abc'], "argument --label-seconds: 'abc' is not a number"),
     (['bag', 'eval', 'some.bag', '--stride', '-1'], 'argument --stride: -1 must be a finite number > 0'),
     (['bag', 'eval', 'some.bag', '--blend-s', 'nan'], 'argument --blend-s: nan must be a finite number >= 0'),
@@ -20,7 +21,8 @@ def test_bad_numbers_are_refused_before_any_work(argv, message, capsys):
     assert message in capsys.readouterr().err
 
 
-@pytest.mark.parametrize('command', [['demo'], ['train', 'config/train/lstm.yaml'], ['report', 'results'],
+@pytest.mark.parametrize('command', [['demo'], ['data', 'prepare', 'config/data/pybullet.yaml'],
+                                     ['train', 'config/train/lstm.yaml'], ['report', 'results'],
                                      ['evaluate', '--baseline', 'zero_velocity'], ['bag', 'eval', 'some.bag'],
                                      ['compare', 'config/eval/compare.yaml']])
 def test_an_output_folder_that_is_a_file_is_refused_at_once(command, tmp_path, capsys):

@@ -4,6 +4,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from motion_synth_node.cli import POSITIVE, output_folder
+
 DEFAULT_OUT = Path('data') / 'prepared'
 
 
@@ -18,7 +20,7 @@ def register(subparsers) -> None:
                     '(DeepMimic .txt, .bvh, .csv/.npz + skeleton JSON). A folder expands to the motion '
                     'files in it; the word "pybullet" to every humanoid clip shipped with pybullet.')
     inspect.add_argument('paths', nargs='+', metavar='PATH', help='file, folder, glob, or pybullet')
-    inspect.add_argument('--bvh-scale', type=float, default=None, metavar='M',
+    inspect.add_argument('--bvh-scale', type=POSITIVE, default=None, metavar='M',
                          help='metres per BVH unit (default: guessed from the skeleton size)')
     inspect.add_argument('--topic', default=None, help='skeleton topic of rosbag2 recordings')
     inspect.add_argument('--joints', action='store_true', help='list every joint with its parent')
@@ -29,7 +31,7 @@ def register(subparsers) -> None:
         description='Load, resample, split, window, canonicalise and mirror the clips of a data config '
                     '(config/data/*.yaml); write DIR/dataset.safetensors + DIR/dataset.json.')
     prepare.add_argument('config', metavar='CONFIG', help='data config YAML, e.g. config/data/pybullet.yaml')
-    prepare.add_argument('--out', metavar='DIR', default=None,
+    prepare.add_argument('--out', metavar='DIR', default=None, type=output_folder,
                          help=f'output directory (default: {DEFAULT_OUT}/<config name>)')
     prepare.add_argument('--set', dest='overrides', action='append', default=[], metavar='KEY=VALUE',
                          help='override a config value (YAML), e.g. stride=2 or split.seed=1; repeatable')
@@ -83,6 +85,12 @@ def run_inspect(args) -> int:
         except MotionDataError as error:
             entries.append({'path': str(path), 'error': str(error)})
             print(f'{path}\n  error: {error}', file=sys.stderr)
+            failures += 1
+            continue
+        except Exception as error:  # noqa: BLE001 - a loader bug on one file must not hide the others
+            message = f'{path}: unexpected {type(error).__name__}: {error} (please report this file)'
+            entries.append({'path': str(path), 'error': message})
+            print(f'{path}\n  error: {message}', file=sys.stderr)
             failures += 1
             continue
         clips.append(clip)

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import copy
+import math
+import os
 from pathlib import Path
 
 from motion_synth_node.config_file import parse_override, read_yaml_mapping
@@ -32,13 +34,22 @@ DEFAULTS = {
 }
 
 
-def _merge(defaults: dict, given: dict, where: str) -> dict:
+#: sections whose keys are fixed (merged key by key with the defaults); ``labels`` is a free mapping
+_SECTIONS = ('split', 'split.held_out_takes')
+
+
+def _merge(defaults: dict, given: dict, where: str, prefix: str = '') -> dict:
     merged = copy.deepcopy(defaults)
     for key, value in given.items():
         if key not in defaults:
             raise ConfigError(f'{where}: unknown key {key!r}; known keys: {", ".join(defaults)}')
-        if isinstance(defaults[key], dict) and defaults[key] and isinstance(value, dict):
-            merged[key] = _merge(defaults[key], value, f'{where}.{key}')
+        name = f'{prefix}{key}'
+        if name in _SECTIONS:
+            if value is None:   # an empty section (only comments in YAML): the defaults
+                value = {}
+            if not isinstance(value, dict):
+                raise ConfigError(f'{where}: {name}: expected a mapping, got {value!r}')
+            merged[key] = _merge(defaults[key], value, where, f'{name}.')
         else:
             merged[key] = value
     return merged
@@ -77,43 +88,78 @@ def _relative_to(folder: Path, sources):
     return resolved
 
 
+def _is_integer(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _names(value, where: str, key: str) -> list[str]:
+    """Return a list of names (a single name is a list of one); ConfigError for anything else."""
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(item, str) for item in value):
+        raise ConfigError(f'{where}: {key}: expected a list of names, got {value!r}')
+    return value
+
+
 def _check(config: dict, where: str):
-    for key in ('fps',):
-        if not isinstance(config[key], int | float) or config[key] <= 0:
-            raise ConfigError(f'{where}: {key} must be a positive number, got {config[key]!r}')
+    if not _is_number(config['fps']) or config['fps'] <= 0:
+        raise ConfigError(f'{where}: fps must be a positive number, got {config["fps"]!r}')
     for key in ('seed_frames', 'future_frames', 'rollout_windows', 'stride'):
-        if not isinstance(config[key], int) or config[key] < 1:
+        if not _is_integer(config[key]) or config[key] < 1:
             raise ConfigError(f'{where}: {key} must be a positive integer, got {config[key]!r}')
-    if isinstance(config['sources'], str):
+    for key in ('wrap_cyclic', 'pad_short'):
+        if not isinstance(config[key], bool):
+            raise ConfigError(f'{where}: {key}: expected true or false, got {config[key]!r}')
+    if isinstance(config['sources'], str | os.PathLike):
         config['sources'] = [config['sources']]
+    if not isinstance(config['sources'], list) or not all(
+            isinstance(source, str | os.PathLike) for source in config['sources']):
+        raise ConfigError(f'{where}: sources: expected a list of files, folders, globs or pybullet, '
+                          f'got {config["sources"]!r}')
     if not config['sources']:
         raise ConfigError(f'{where}: sources is empty')
+    labels = config['labels'] if config['labels'] is not None else {}
+    if not isinstance(labels, dict):
+        raise ConfigError(f'{where}: labels: expected a mapping of take ids to labels, got {labels!r}')
+    for take, label in labels.items():
+        if not isinstance(take, str) or not isinstance(label, str) or not label.strip():
+            raise ConfigError(f'{where}: labels: expected take id: label (strings), got {take!r}: {label!r}')
+    config['labels'] = labels
+    if config['rosbag_topic'] is not None and not isinstance(config['rosbag_topic'], str):
+        raise ConfigError(f'{where}: rosbag_topic: expected a topic name or null, '
+                          f'got {config["rosbag_topic"]!r}')
     if not isinstance(config['time_warp'], list) or any(
-            isinstance(factor, bool) or not isinstance(factor, (int, float)) or factor <= 0
-            for factor in config['time_warp']):
+            not _is_number(factor) or factor <= 0 for factor in config['time_warp']):
         raise ConfigError(f'{where}: time_warp must be a list of positive speed factors, '
                           f'got {config["time_warp"]!r}')
+    config['mirror_splits'] = _names(config['mirror_splits'], where, 'mirror_splits')
     unknown = set(config['mirror_splits']) - {'train', 'val', 'test'}
     if unknown:
         raise ConfigError(f'{where}: mirror_splits names unknown splits {sorted(unknown)}')
     split = config['split']
+    if not _is_integer(split['seed']) or split['seed'] < 0:
+        raise ConfigError(f'{where}: split.seed: expected an integer >= 0, got {split["seed"]!r}')
     for key in ('val_fraction', 'test_fraction'):
-        if not 0 <= split[key] < 1:
+        if not _is_number(split[key]) or not 0 <= split[key] < 1:
             raise ConfigError(f'{where}: split.{key} must be in [0, 1), got {split[key]!r}')
     if split['val_fraction'] + split['test_fraction'] >= 1:
         raise ConfigError(f'{where}: split.val_fraction + split.test_fraction must be < 1')
-    if not isinstance(split['gap_frames'], int) or split['gap_frames'] < 0:
-        raise ConfigError(f'{where}: split.gap_frames must be a non-negative integer')
-    held = split['held_out_takes'] or {}
-    if set(held) - {'val', 'test'}:
-        raise ConfigError(f'{where}: split.held_out_takes keys must be val and test, got {sorted(held)}')
-    split['held_out_takes'] = {'val': list(held.get('val') or []), 'test': list(held.get('test') or [])}
+    if not _is_integer(split['gap_frames']) or split['gap_frames'] < 0:
+        raise ConfigError(f'{where}: split.gap_frames must be a non-negative integer, '
+                          f'got {split["gap_frames"]!r}')
+    held = split['held_out_takes']
+    split['held_out_takes'] = {name: _names(held[name] if held[name] is not None else [], where,
+                                            f'split.held_out_takes.{name}') for name in ('val', 'test')}
     both = set(split['held_out_takes']['val']) & set(split['held_out_takes']['test'])
     if both:
         raise ConfigError(f'{where}: takes held out for both val and test: {sorted(both)}')
-    if config['bvh_scale'] is not None and not (isinstance(config['bvh_scale'], int | float)
-                                                 and config['bvh_scale'] > 0):
-        raise ConfigError(f'{where}: bvh_scale must be a positive number or null')
+    if config['bvh_scale'] is not None and not (_is_number(config['bvh_scale']) and config['bvh_scale'] > 0):
+        raise ConfigError(f'{where}: bvh_scale must be a positive number or null, '
+                          f'got {config["bvh_scale"]!r}')
 
 
 def apply_overrides(config: dict, overrides: list[str]) -> dict:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.rosbag import bag_folder
-from motion_synth_node.errors import MotionDataError
+from motion_synth_node.errors import ConfigError, MotionDataError
 
 #: file suffixes :func:`load_clips` reads (and rosbag2 folders)
 MOTION_SUFFIXES = ('.txt', '.json', '.bvh', '.csv', '.npz')
@@ -101,7 +101,8 @@ def load_clips(paths: Iterable[str | Path], labels: dict[str, str] | None = None
         rosbag_topic: skeleton topic of rosbag2 recordings (None: their only one).
 
     Take ids are file stems; where two files share a stem, their parent folder
-    names are prefixed (``walk/01`` and ``run/01``).
+    names are prefixed (``walk/01`` and ``run/01``). A ``labels`` key is a file
+    stem or a take id; ConfigError for keys that name neither.
 
     """
     labels = labels or {}
@@ -112,4 +113,11 @@ def load_clips(paths: Iterable[str | Path], labels: dict[str, str] | None = None
     for clip, path in zip(clips, files, strict=True):
         if stems.count(clip.take) > 1:
             clip.take = f'{path.parent.name}/{clip.take}'
+        if clip.take in labels:  # a take id (folder-prefixed, or a skeleton JSON's "take")
+            clip.label = labels[clip.take]
+    known = {path.stem for path in files} | {clip.take for clip in clips}
+    unknown = sorted(set(labels) - known)
+    if unknown:
+        raise ConfigError(f'labels names takes that are not in the data: {unknown}; '
+                          f'takes: {", ".join(sorted({clip.take for clip in clips}))}')
     return clips

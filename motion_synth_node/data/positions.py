@@ -23,12 +23,13 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from motion_synth_node.data.bvh import axes_rotation
+from motion_synth_node.data.bvh import _AXES, axes_rotation
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.labels import label_from_path, take_from_path
 from motion_synth_node.data.timeline import interpolate, nominal_fps
@@ -52,16 +53,67 @@ def skeleton_json_path(path: str | Path) -> Path:
 
 
 def _indices(value, names, where, what):
-    """Joint names or indices -> indices; MotionDataError for unknown joints."""
+    """Joint names or indices -> indices; MotionDataError for unknown joints and non-joint entries."""
+    if not isinstance(value, list | tuple):
+        raise MotionDataError(f'{where}: {what} must be a list of joint names or indices, got {value!r}')
     result = []
     for item in value:
         if isinstance(item, str):
             if item not in names:
                 raise MotionDataError(f'{where}: {what} names unknown joint {item!r}')
             result.append(names.index(item))
+        elif isinstance(item, int) and not isinstance(item, bool):
+            if not 0 <= item < len(names):
+                raise MotionDataError(f'{where}: {what} joint index {item} is out of range for '
+                                      f'{len(names)} joints')
+            result.append(item)
         else:
-            result.append(int(item))
+            raise MotionDataError(f'{where}: {what} entries must be joint names or indices, got {item!r}')
     return result
+
+
+def _pair(value, names, where, what):
+    """Two joints (names or indices) -> a tuple of two indices; MotionDataError otherwise."""
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        must = 'pairs of two joints' if what == 'mirror_pairs' else 'two joints'
+        raise MotionDataError(f'{where}: {what} must be {must}, got {value!r}')
+    return tuple(_indices(value, names, where, what))
+
+
+def positive_number(value, where, what):
+    """Return ``value`` as a float if it is a finite number > 0 (not a bool); MotionDataError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) \
+            or value <= 0:
+        raise MotionDataError(f'{where}: {what} must be a positive number, got {value!r}')
+    return float(value)
+
+
+def _check_fields(path: Path, data: dict) -> dict:
+    """Return the checked fps, scale, up, forward, label, cyclic and take of a skeleton JSON."""
+    fields = {}
+    for key in ('fps', 'scale'):
+        if data.get(key) is not None:  # null: as if absent
+            fields[key] = positive_number(data[key], path, key)
+    for key in ('up', 'forward'):
+        if key in data:
+            value = data[key]
+            if not isinstance(value, str) or value.strip().lower().lstrip('+-') not in _AXES:
+                raise MotionDataError(f'{path}: {key} must be x, y or z with an optional sign, got {value!r}')
+            fields[key] = value
+    try:
+        axes_rotation(fields.get('up', 'z'), fields.get('forward', 'x'))
+    except MotionDataError as error:
+        raise MotionDataError(f'{path}: {error}') from None
+    for key in ('label', 'take'):
+        if data.get(key) is not None:
+            if not isinstance(data[key], str) or not data[key].strip():
+                raise MotionDataError(f'{path}: {key} must be a non-empty string, got {data[key]!r}')
+            fields[key] = data[key]
+    if 'cyclic' in data:
+        if not isinstance(data['cyclic'], bool):
+            raise MotionDataError(f'{path}: cyclic must be true or false, got {data["cyclic"]!r}')
+        fields['cyclic'] = data['cyclic']
+    return fields
 
 
 def read_skeleton_json(path: Path) -> tuple[Skeleton, dict]:
@@ -72,23 +124,33 @@ def read_skeleton_json(path: Path) -> tuple[Skeleton, dict]:
     unknown = set(data) - _SKELETON_KEYS
     if unknown:
         raise MotionDataError(f'{path}: unknown keys {sorted(unknown)}; known: {sorted(_SKELETON_KEYS)}')
-    names = [str(n) for n in data['joint_names']]
+    if not isinstance(data['joint_names'], list) or not data['joint_names'] \
+            or not all(isinstance(n, str) for n in data['joint_names']):
+        raise MotionDataError(f'{path}: joint_names must be a non-empty list of strings, '
+                              f'got {data["joint_names"]!r}')
+    names = list(data['joint_names'])
+    if not isinstance(data['parents'], list) or not all(
+            isinstance(p, int) and not isinstance(p, bool) for p in data['parents']):
+        raise MotionDataError(f'{path}: parents must be a list of joint indices (-1 for the root), '
+                              f'got {data["parents"]!r}')
+    fields = _check_fields(path, data)
     if 'mirror_pairs' in data:
-        pairs = [tuple(_indices(pair, names, path, 'mirror_pairs')) for pair in data['mirror_pairs']]
+        if not isinstance(data['mirror_pairs'], list):
+            raise MotionDataError(f'{path}: mirror_pairs must be a list of joint pairs, '
+                                  f'got {data["mirror_pairs"]!r}')
+        pairs = [_pair(pair, names, path, 'mirror_pairs') for pair in data['mirror_pairs']]
     else:
         pairs = mirror_pairs_from_names(names)
     guessed = 'heading_joints' not in data
     if guessed:
         heading = heading_joints_from_names(names, pairs)
     else:
-        heading = _indices(data['heading_joints'], names, path, 'heading_joints') \
+        heading = _pair(data['heading_joints'], names, path, 'heading_joints') \
             if data['heading_joints'] else None
     try:
         skeleton = Skeleton(names, data['parents'], mirror_pairs=pairs, heading_joints=heading)
     except (ValueError, TypeError) as error:
         raise MotionDataError(f'{path}: bad skeleton: {error}') from None
-    fields = {key: data[key] for key in ('fps', 'scale', 'up', 'forward', 'label', 'cyclic', 'take')
-              if key in data}
     if guessed:
         fields['heading'] = 'guessed'
     return skeleton, fields
@@ -168,8 +230,19 @@ def _read_npz(path: Path, skeleton: Skeleton):
                 missing = sorted(set(skeleton.joint_names) - set(names))
                 raise MotionDataError(f'{path}: no data for joints {missing}')
             positions = positions[:, [names.index(n) for n in skeleton.joint_names]]
-    times = arrays['times'].astype(np.float64) if 'times' in arrays else None
-    fps = float(arrays['fps']) if 'fps' in arrays else None
+    times = None
+    if 'times' in arrays:
+        times = arrays['times']
+        if not np.issubdtype(times.dtype, np.number) or times.ndim != 1:
+            raise MotionDataError(f'{path}: "times" must be numbers (T,), got {times.dtype} {times.shape}')
+        times = times.astype(np.float64)
+    fps = None
+    if 'fps' in arrays:
+        value = arrays['fps']
+        if not np.issubdtype(value.dtype, np.number) or np.issubdtype(value.dtype, np.bool_) \
+                or value.size != 1:
+            raise MotionDataError(f'{path}: "fps" must be one positive number, got {value!r}')
+        fps = positive_number(value.reshape(-1)[0].item(), path, '"fps"')
     return positions.astype(np.float64), times, fps
 
 
@@ -194,15 +267,15 @@ def load_positions(path: str | Path, label: str | None = None, take: str | None 
     if times is not None:
         positions, fps = _uniform(path, positions, times, skeleton)
     fps = fps or fields.get('fps')
-    if not fps or float(fps) <= 0:
+    if not fps:
         raise MotionDataError(f'{path}: no frame rate: give "fps" in the skeleton JSON, a time column '
                               'or an fps array')
     rotation = axes_rotation(fields.get('up', 'z'), fields.get('forward', 'x'))
-    positions = positions @ rotation.T * float(fields.get('scale', 1.0))
+    positions = positions @ rotation.T * fields.get('scale', 1.0)
     return Clip(positions=positions.astype(np.float32), fps=float(fps),
                 label=label or fields.get('label') or label_from_path(path), skeleton=skeleton,
                 source=str(path), take=take or fields.get('take') or take_from_path(path),
-                cyclic=bool(fields.get('cyclic', False)))
+                cyclic=fields.get('cyclic', False))
 
 
 def _uniform(path, positions, times, skeleton=None):
