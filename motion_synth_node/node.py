@@ -67,6 +67,8 @@ from motion_synth_node.shutdown_signal import ShutdownSignal
 from motion_synth_node.synthesizer import (
     SOURCE_FEEDBACK,
     SOURCE_INPUT,
+    SOURCE_MATCHED,
+    SOURCE_REAL,
     SOURCE_STORED,
     InputRejected,
     Playback,
@@ -91,6 +93,8 @@ SOURCE_MESSAGES = {
     SOURCE_INPUT: 'seeding from real input',
     SOURCE_FEEDBACK: 'no fresh second of input: continuing from own output',
     SOURCE_STORED: "starting from the model's stored seed window",
+    SOURCE_MATCHED: 'guard: predicting from the nearest real window of the label (after a switch or a drift)',
+    SOURCE_REAL: 'guard: playing real motion of the label (the prediction drifted from it)',
 }
 DEVICE_PATTERN = re.compile(r'^(cpu|cuda(:\d+)?|mps)$')
 THREAD_JOIN_TIMEOUT_S = 2.0
@@ -386,10 +390,10 @@ class MotionSynthNode(LifecycleNode):
     # -- lifecycle ------------------------------------------------------------------------------------
     def _autostart(self) -> bool:
         if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-            self.get_logger().error('autostart: configure failed; the node stays unconfigured')
+            self.get_logger().error('autostart: configure failed')
             return False
         if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
-            self.get_logger().error('autostart: activate failed; the node stays inactive')
+            self.get_logger().error('autostart: activate failed')
             return False
         return True
 
@@ -1055,6 +1059,8 @@ def main(argv=None) -> int:
             return 1
         warn_unknown_parameters(node, 'docs/node.md, config/motion_synth.yaml')
         if node.autostart_failed:
+            node.get_logger().error('exiting with code 1 (start with autostart:=false to keep the node up '
+                                    'for lifecycle transitions)')
             code = 1
         else:
             executor = SingleThreadedExecutor()
