@@ -157,7 +157,7 @@ def train(runs: Path, jobs: int, names):
         start = time.time()
         log = (runs / f'{name}.log').open('w')
         subprocess.run(['nice', '-n', '10', sys.executable, '-m', 'motion_synth_node.cli', 'train',
-                        str(DEFAULT_CONFIG), '--out', str(out), '--no-progress', *sets],
+                        str(DEFAULT_CONFIG), '--out', str(out), '--no-progress', '--overwrite', *sets],
                        check=True, stdout=log, stderr=subprocess.STDOUT)
         return name, 'trained', round(time.time() - start, 1)
 

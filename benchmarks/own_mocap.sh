@@ -20,7 +20,7 @@ bin=.venv/bin
 start=$(date +%s)
 "$bin/python" benchmarks/own_mocap_capture.py --out data/own_mocap
 "$bin/motion-synth" data prepare config/data/own_mocap_walk.yaml --out "$out/prepared" --no-progress
-nice -n 10 "$bin/motion-synth" train "$config" --out "$out/gan" --no-progress \
+nice -n 10 "$bin/motion-synth" train "$config" --out "$out/gan" --no-progress --overwrite \
     --set data="$(realpath "$out/prepared")" --set training.steps="$steps" --set training.warmup_steps="$warmup" \
     --set training.sample_every=0 "$@"
 nice -n 10 "$bin/motion-synth" evaluate --checkpoint "gan=$out/gan/model.safetensors" --baseline zero_velocity \

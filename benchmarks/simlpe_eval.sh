@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 bin=.venv/bin
 train() {  # train OUT CONFIG [--set ...]: once per output directory
   local out=$1; shift
-  [ -f "$out/summary.json" ] || nice -n 10 $bin/motion-synth train "$@" --out "$out" --no-progress
+  [ -f "$out/summary.json" ] || nice -n 10 $bin/motion-synth train "$@" --out "$out" --no-progress --overwrite
 }
 train runs/simlpe_seed0 config/train/simlpe.yaml
 train runs/simlpe_l24_h128_seed0 config/train/simlpe.yaml --set model.simlpe.layers=24 \

@@ -16,7 +16,7 @@ variant() {  # variant NAME [--set KEY=VALUE ...]
   local name=$1; shift
   local out=$runs/$name
   [ -f "$out/summary.json" ] || nice -n 5 .venv/bin/motion-synth train $config "$@" \
-    --set training.sample_every=0 --set training.checkpoint_every=100000 --out "$out" --no-progress \
+    --set training.sample_every=0 --set training.checkpoint_every=100000 --out "$out" --no-progress --overwrite \
     > "$out.log" 2>&1
   .venv/bin/motion-synth evaluate --no-progress --data config/data/pybullet.yaml --out "$out/eval" \
     --checkpoint "$name=$out/model.safetensors" --recognizer "$recognizer" --set realism.enabled=false \

@@ -78,7 +78,7 @@ class TrainRun:
         """The ``motion-synth train`` command line (this Python, as a module)."""
         return [sys.executable, '-m', 'motion_synth_node.cli', 'train', self.config,
                 *[arg for text in self.overrides for arg in ('--set', text)],
-                '--out', str(self.run_dir), '--no-progress']
+                '--out', str(self.run_dir), '--no-progress', '--overwrite']   # a stale run is replaced
 
     def stale_reason(self) -> str | None:
         """Why the run's existing result cannot be reused (None: it can).

@@ -19,8 +19,11 @@ def register(subparsers) -> None:
                         help='override a config value (YAML syntax), e.g. training.steps=100; repeatable')
     parser.add_argument('--out', metavar='DIR', type=output_folder,
                         help='output directory (default: runs/<config name>)')
-    parser.add_argument('--resume', action='store_true',
-                        help='continue from DIR/train_state.safetensors (same step, optimiser and RNG state)')
+    again = parser.add_mutually_exclusive_group()
+    again.add_argument('--resume', action='store_true',
+                       help='continue from DIR/train_state.safetensors (same step, optimiser and RNG state)')
+    again.add_argument('--overwrite', action='store_true',
+                       help='replace a run already in DIR (without it, or --resume, such a DIR is refused)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.set_defaults(func=run_train)
 
@@ -39,7 +42,7 @@ def run_train(args) -> int:
     try:
         dataset = load_dataset(config['data'], progress=context.is_main and not args.no_progress)
         trainer = Trainer(config, dataset, out, context, progress=not args.no_progress)
-        summary = trainer.run(resume=args.resume)
+        summary = trainer.run(resume=args.resume, overwrite=args.overwrite)
     except BaseException:
         teardown_distributed(synchronize=False)
         raise

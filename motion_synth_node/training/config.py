@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 
 from motion_synth_node.config_file import parse_override, read_yaml_mapping
@@ -89,19 +90,35 @@ MODEL_KINDS = ('gan', 'lstm', 'simlpe')
 GENERATOR_BACKBONES = ('conv', 'simlpe')
 PRIORS = ('last', 'turn')                        # model.generator/simlpe.prior; as models.priors.PRIORS
 DISTANCES = ('squared', 'euclidean')
+#: network sizes: (section, key, smallest value); checked when the config is loaded, before any data or
+#: model work (PyTorch's own errors come late and name no key)
+SIZES = (('generator', 'hidden', 1), ('generator', 'layers', 1), ('generator', 'noise_dim', 0),
+         ('critic', 'hidden', 1), ('critic', 'layers', 0), ('classifier', 'hidden', 1),
+         ('classifier', 'layers', 0), ('lstm', 'hidden', 1), ('simlpe', 'chunk_frames', 0))
+#: sections whose kernel_size must be odd (same-padding convolutions keep the frame count only then)
+KERNELS = ('generator', 'critic', 'classifier')
+LEARNING_RATES = ('lr_generator', 'lr_critic', 'lr_classifier')
+MAX_SEED = 2**31 - 1          # numpy takes seeds below 2**32; room for the per-rank and per-step offsets
 
 
-def _merge(defaults: dict, given: dict, where: str) -> dict:
+def _merge(defaults: dict, given: dict, where: str, section: str = '') -> dict:
+    """Return ``defaults`` updated with ``given``; ConfigError names the source and the key.
+
+    ``where`` is the source (a file, ``--set TEXT``), ``section`` the key path of ``defaults`` inside the
+    config ('' at the top): an error reads ``SOURCE: unknown key 'k' in SECTION (known: ...)``.
+    """
     merged = copy.deepcopy(defaults)
     for key, value in given.items():
+        name = f'{section}.{key}' if section else str(key)
         if key not in defaults:
-            raise ConfigError(f'{where}: unknown key {key!r}; known keys: {", ".join(defaults)}')
+            inside = f' in {section}' if section else ''
+            raise ConfigError(f'{where}: unknown key {key!r}{inside} (known: {", ".join(defaults)})')
         if isinstance(defaults[key], dict):
             if not isinstance(value, dict):
-                raise ConfigError(f'{where}.{key}: expected a mapping, got {value!r}')
-            merged[key] = _merge(defaults[key], value, f'{where}.{key}')
+                raise ConfigError(f'{where}: {name}: expected a mapping, got {value!r}')
+            merged[key] = _merge(defaults[key], value, where, name)
         else:
-            merged[key] = _check_type(defaults[key], value, f'{where}.{key}')
+            merged[key] = _check_type(defaults[key], value, f'{where}: {name}')
     return merged
 
 
@@ -163,6 +180,7 @@ def load_train_config(path: str | Path | None, overrides=()) -> dict:
 
 def _check(config: dict, where: str) -> None:
     model, loss, training = config['model'], config['loss'], config['training']
+    _check_ranges(config, where)
     if model['kind'] not in MODEL_KINDS:
         raise ConfigError(f'{where}: model.kind must be one of {MODEL_KINDS}, got {model["kind"]!r}')
     if loss['skeleton_form'] not in ('length', 'vector'):
@@ -220,3 +238,38 @@ def _check(config: dict, where: str) -> None:
                 'reconstruction_final', 'velocity', 'speed', 'floor'):
         if loss[key] < 0:
             raise ConfigError(f'{where}: loss.{key} must be >= 0, got {loss[key]}')
+
+
+def _check_ranges(config: dict, where: str) -> None:
+    """Refuse sizes, rates and numbers that PyTorch would reject (or turn into NaN) only later."""
+    model, training = config['model'], config['training']
+    for name, value in flatten_config(config).items():   # a NaN passes every comparison: refuse it here
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f'{where}: {name} must be a finite number, got {value}')
+    for section, key, least in SIZES:
+        if model[section][key] < least:
+            raise ConfigError(f'{where}: model.{section}.{key} must be >= {least}, got {model[section][key]}')
+    for section in KERNELS:
+        kernel = model[section]['kernel_size']
+        if kernel < 1 or kernel % 2 == 0:
+            raise ConfigError(f'{where}: model.{section}.kernel_size must be odd and >= 1, got {kernel}')
+    if model['simlpe']['init_gain'] < 0:
+        raise ConfigError(f'{where}: model.simlpe.init_gain must be >= 0, got {model["simlpe"]["init_gain"]}')
+    for key in LEARNING_RATES:
+        if not training[key] > 0:
+            raise ConfigError(f'{where}: training.{key} must be > 0, got {training[key]}')
+    if training['lr_generator_final'] < 0:
+        raise ConfigError(f'{where}: training.lr_generator_final must be >= 0, '
+                          f'got {training["lr_generator_final"]}')
+    betas = training['betas']
+    if len(betas) != 2 or not all(isinstance(b, (int, float)) and not isinstance(b, bool) and 0 <= b < 1
+                                  for b in betas):
+        raise ConfigError(f'{where}: training.betas must be two numbers in [0, 1), got {betas}')
+    training['betas'] = [float(b) for b in betas]       # Adam takes two floats, not an int and a float
+    if not 0 <= training['seed'] <= MAX_SEED:
+        raise ConfigError(f'{where}: training.seed must be in [0, {MAX_SEED}], got {training["seed"]}')
+    if training['sample_windows'] < 1:
+        raise ConfigError(f'{where}: training.sample_windows must be >= 1, got {training["sample_windows"]}')
+    if config['loss']['reconstruction_decay_steps'] < 0:
+        raise ConfigError(f'{where}: loss.reconstruction_decay_steps must be >= 0, '
+                          f'got {config["loss"]["reconstruction_decay_steps"]}')

@@ -8,6 +8,8 @@ from __future__ import annotations
 import csv
 import json
 import random
+import shutil
+import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -45,6 +47,38 @@ RESUMABLE_CHANGES = ('training.steps', 'training.checkpoint_every', 'training.sa
                      'training.log_every', 'training.num_threads', 'training.device')
 MODEL_FILE = 'model.safetensors'
 STATE_FILE = 'train_state.safetensors'
+#: what a run writes into its folder: a folder holding any of them holds a started or finished run
+RUN_FILES = (MODEL_FILE, STATE_FILE, 'summary.json', 'losses.csv', 'config.json', 'events', 'samples')
+
+
+def check_out_dir(out_dir, resume: bool = False, overwrite: bool = False) -> list[Path]:
+    """Refuse an output folder a run cannot write into; return the earlier run's files found there.
+
+    ConfigError when ``out_dir`` or a folder above it is a file, and when ``out_dir`` already holds a
+    started or finished run (any of :data:`RUN_FILES`) unless ``resume`` (continue it) or ``overwrite``
+    (replace it) is given. Other files (a log the caller put there) do not count. Writes nothing.
+    """
+    out_dir = Path(out_dir)
+    for path in (out_dir, *out_dir.parents):
+        if path.exists() and not path.is_dir():
+            raise ConfigError(f'--out {out_dir}: {path} is a file, not a folder')
+    if out_dir.is_dir() and not resume:
+        earlier = [out_dir / name for name in RUN_FILES if (out_dir / name).exists()]
+        if earlier and not overwrite:
+            raise ConfigError(f'--out {out_dir} already holds a training run '
+                              f'({", ".join(path.name for path in earlier)}): pass --resume to continue it, '
+                              '--overwrite to replace it, or another --out')
+        return earlier
+    return []
+
+
+def remove_run(earlier: list[Path]) -> None:
+    """Delete an earlier run's files and folders (:func:`check_out_dir`'s list), so one run remains."""
+    for path in earlier:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)
 
 
 def load_dataset(data: str, progress: bool = True):
@@ -421,12 +455,26 @@ class Trainer:
             self.save_model(self.out_dir / MODEL_FILE, extra={'losses': self.last_row})
             self.save_state(self.out_dir / STATE_FILE)
 
-    def run(self, resume: bool = False) -> dict:
-        """Train to ``training.steps``; return a summary (final losses, quick eval numbers, wall time)."""
+    def run(self, resume: bool = False, overwrite: bool = True) -> dict:
+        """Train to ``training.steps``; return a summary (final losses, quick eval numbers, wall time).
+
+        ``resume`` continues the run in ``out_dir``. Otherwise a run already there (:func:`check_out_dir`)
+        is refused with ConfigError when ``overwrite`` is false; when true it is removed first, with a
+        warning (model, resume state, logs, summary, ``events/`` and ``samples/``: TensorBoard then shows
+        one run, not this one on top of the earlier ones). ``motion-synth train`` passes its
+        ``--overwrite`` flag (off: such a folder is refused); ``compare`` retrains a stale run with it.
+        """
         from tqdm import tqdm
 
         train = self.config['training']
         state_path = self.out_dir / STATE_FILE
+        earlier = check_out_dir(self.out_dir, resume, overwrite)
+        if self.context.enabled:      # every process has looked before the main one changes anything
+            torch.distributed.barrier()
+        if earlier and self.context.is_main:
+            print(f'warning: --out {self.out_dir} held an earlier training run; replacing it (removed '
+                  f'{", ".join(path.name for path in earlier)})', file=sys.stderr)
+            remove_run(earlier)
         if resume:
             if not state_path.is_file():
                 raise CheckpointError(f'--resume: no {state_path} to resume from')
