@@ -206,6 +206,18 @@ def test_a_blend_is_guarded_as_its_heaviest_label(shipped):
     assert synth.anchor_counts()[ANCHOR_SWITCH] == 1
 
 
+def test_each_guard_can_be_switched_off_alone(shipped):
+    # match_on_switch off: a switch continues from the own output (the drift guard may still act)
+    (_, first_run, *_), synth = _roll(shipped, 'run', 'walk', 1, match_on_switch=False)
+    assert first_run.anchors[0] != ANCHOR_SWITCH and synth.anchor_counts()[ANCHOR_SWITCH] == 0
+    # real_fallback off: drifted horizons are predicted again from a real window, never real frames
+    horizons, synth = _roll(shipped, 'run', 'run', 8, real_fallback=False)
+    assert SOURCE_REAL not in {horizon.sources[0] for horizon in horizons}
+    assert synth.anchor_counts()[SOURCE_REAL] == 0 and synth.anchor_counts()[ANCHOR_DRIFT] >= 1
+    guarded, synth = _roll(shipped, 'run', 'run', 8)                     # with it, real playback happens
+    assert synth.anchor_counts()[SOURCE_REAL] >= 1
+
+
 def test_bare_path_is_the_network_alone(shipped):
     horizons, synth = _roll(shipped, 'walk', 'walk', 3, motion_matching=False)
     assert not synth.guards_active

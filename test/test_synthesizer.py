@@ -485,3 +485,38 @@ def test_playback_streams_have_their_own_timelines():
     assert playback.remaining_s == pytest.approx(4.0 / FPS)     # the stream with the least left
     starts = playback.append(np.stack([walk_window(30.0), walk_window(40.0)]))
     assert starts == [2 + 28, 2 + 4]
+
+
+def test_seeds_and_labels_from_another_thread_during_generation_keep_every_horizon_consistent():
+    # the node's subscriptions push seeds and switch labels on their thread while the generation thread
+    # runs next_horizon: each horizon uses one label (its speed exactly), no call fails or sees a torn state
+    import threading
+
+    synth, predictor, clock = make()
+    stop, errors = threading.Event(), []
+
+    def feed():
+        k = 0
+        try:
+            while not stop.is_set():
+                synth.set_label(LABELS[k % 2])
+                synth.push_seed(pose(x=0.01 * k), stamp=clock.now + k / FPS, received=clock.now)
+                k += 1
+        except Exception as error:  # noqa: BLE001 - reported below
+            errors.append(error)
+
+    thread = threading.Thread(target=feed)
+    thread.start()
+    try:
+        horizons = [synth.next_horizon() for _ in range(200)]
+    finally:
+        stop.set()
+        thread.join(5.0)
+    assert not errors, errors
+    for horizon in horizons:
+        label = horizon.labels[0]
+        assert label in LABELS and np.all(np.isfinite(horizon.frames))
+        np.testing.assert_allclose(horizon.controls[0], synth._label_control(label))
+        settled = horizon.frames[0, synth.blend_frames:]                   # after any easing-in
+        assert root_speed(settled) == pytest.approx(SPEED[label], rel=1e-3)      # one label's motion
+    assert {horizon.labels[0] for horizon in horizons} == set(LABELS)
