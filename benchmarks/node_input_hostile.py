@@ -126,6 +126,7 @@ def run_sender(args) -> int:
     deadline = time.monotonic() + 30
     while any(p.get_subscription_count() < 1 for p in publishers.values()) and time.monotonic() < deadline:
         time.sleep(0.02)
+    time.sleep(max(args.settle_after_match_s, 0.0))   # the others' discovery of this participant (see --help)
     order = np.random.default_rng(1).integers(0, len(pool), args.messages)
     sizes = np.array([len(pool[index][1]) for index in order])
     Path(args.ready).write_text('go')
@@ -320,7 +321,8 @@ def one_run(args, work: Path) -> dict:
         rss_before = rss_mb(node.pid)
         sender = subprocess.Popen([*me, '--role', 'sender', '--messages', str(args.messages), '--rate',
                                    str(args.rate), '--burst', str(args.burst), '--ready', str(files['ready']),
-                                   '--report', str(files['sender.json'])])
+                                   '--report', str(files['sender.json']),
+                                   '--settle-after-match-s', str(args.settle_after_match_s)])
         rss = [rss_before]
         probe = StallProbe()
         while sender.poll() is None:
@@ -422,6 +424,11 @@ def main():
     parser.add_argument('--node-env', action='append', default=[],
                         help='KEY=VALUE in the environment of the node alone (e.g. its DDS transports)')
     parser.add_argument('--settle-s', type=float, default=4.0)
+    parser.add_argument('--settle-after-match-s', type=float, default=3.0,
+                        help="the sender's wait between matching the node and its first message: the "
+                             "listeners' discovery of the sender's endpoints can hold their frames up to "
+                             '1/3 s (Fast DDS shared memory, benchmarks/dds_discovery_hold.py), which is not '
+                             "the flood's doing (0: flood at once, as before 2026-12-24)")
     parser.add_argument('--work', default='/tmp/node_input_hostile')
     parser.add_argument('--out', default='')
     parser.add_argument('--ready', default='')

@@ -364,12 +364,10 @@ def test_hostile_input_never_starves_the_frame_stream(tmp_path):
     on_time = result['frames_skipped_by_node'] == 0 and result['receive_interval_ms']['max'] <= 2e3 / 30
     # once more if the whole machine paused (the probe's sleeps stalled too), or if the node kept every frame
     # on its stamp (its frame thread never ran max_frame_lag_s late) and the listener got one run of frames
-    # late at once: ~310 ms, then 9-10 frames within 3 ms, in about 1 run of 40; the node wrote them on time
-    # and the listener's DDS reader took them in all at one instant while its own threads ran on (also with
-    # the node publishing asynchronously, and with a best-effort listener, which lost no frame in 100 runs; a
-    # second listener was held at the same time; none in 199 runs with every process on UDP only, and with the
-    # node alone on UDP in one consumer only: benchmarks/node_input_hostile_short_series.json,
-    # docs/node.md); a starved node fails both runs
+    # late at once (up to 1/3 s, then 9-10 frames within 3 ms): Fast DDS holding the listener's receive
+    # threads while it discovers the sender process over shared memory (a port health check that sleeps
+    # under the participant-discovery mutex; benchmarks/dds_discovery_hold.py, docs/node.md), not the
+    # node; the sender now lets discovery settle before its flood; a starved node fails both runs
     held_downstream = (result['frames_skipped_by_node'] == 0
                        and result['receive_interval_ms']['over_2_periods'] == 1)
     if not on_time and (result['machine_stall_ms_max'] > 2e3 / 30 or held_downstream):
