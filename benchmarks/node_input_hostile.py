@@ -28,10 +28,12 @@ way (publication sequence gaps: none for the default reliable listener, which
 holds later frames back until a lost one is repaired; ``--listener-reliability
 best_effort`` shows a loss as a gap instead). With ``--listeners 2`` or more,
 the others' longest interval overlapping the first one's longest gap says whether
-a hold-up came from the node's side (all held) or from one consumer's (one held).
+one consumer or all were held (all held can still be the consumers' doing: one discovery event
+holds them all, benchmarks/dds_discovery_hold.py).
 ``--node-env KEY=VALUE`` sets the node's environment alone (e.g. its DDS transports). A listener
-that does not exit within 30 s of the stop is killed and counted (``listeners_hung_on_close``), and
-whatever fails, nothing this run started is left running.
+that does not exit within 30 s of the stop is killed and counted (``listeners_hung_on_close``; its
+native stacks first, in ``listener_hung_N.txt``, where eu-stack is installed), and whatever fails,
+nothing this run started is left running.
 
 The test suite runs a short version (test_node_faults.py).
 """
@@ -40,6 +42,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import threading
@@ -228,7 +231,6 @@ class GapProbe:
         return rows
 
     def _stack_command(self) -> list[str]:
-        import shutil
         if shutil.which('eu-stack'):
             return ['eu-stack', '-p', str(os.getpid())]
         return ['gdb', '-p', str(os.getpid()), '-batch', '-ex', 'thread apply all bt 16']
@@ -334,10 +336,14 @@ def one_run(args, work: Path) -> dict:
         rss_after = rss_mb(node.pid) if alive else float('nan')
         files['stop'].write_text('stop')
         listeners_hung = 0
-        for listener in listeners:                # its report is saved before it closes its node
+        for number, listener in enumerate(listeners):   # its report is saved before it closes its node
             try:
                 listener.wait(30)
             except subprocess.TimeoutExpired:
+                if shutil.which('eu-stack'):      # where it hangs, for the record (work/listener_hung_N.txt)
+                    with open(work / f'listener_hung_{number}.txt', 'w') as out:
+                        subprocess.run(['eu-stack', '-p', str(listener.pid)], stdout=out, stderr=out,
+                                       timeout=30)
                 listener.kill()
                 listeners_hung += 1
         code = stop_process_group(node)
