@@ -209,3 +209,16 @@ def test_out_under_a_file_is_a_clear_error(tmp_path, capsys, monkeypatch):
     assert capsys.readouterr().err.strip() == ('motion-synth train: error: --out runs/lstm: runs/lstm is a '
                                                'file, not a folder')
     assert afile.read_text() == 'not a folder'
+
+
+def test_the_default_data_is_the_packages_and_a_given_path_is_the_files(tmp_path):
+    # a config outside the package that names no data trains on the pybullet clips (the default), not on
+    # a data/pybullet.yaml next to the user's file; a data path the file gives is relative to that file
+    empty = tmp_path / 'mine.yaml'
+    empty.write_text('')
+    assert Path(load_train_config(empty)['data']) == REPO / 'config' / 'data' / 'pybullet.yaml'
+    (tmp_path / 'prepared').mkdir()
+    given = tmp_path / 'given.yaml'
+    given.write_text('data: prepared\n')
+    assert Path(load_train_config(given)['data']) == tmp_path / 'prepared'
+    assert Path(load_train_config(empty, ['data=prepared'])['data']) == tmp_path / 'prepared'

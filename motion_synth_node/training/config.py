@@ -160,18 +160,23 @@ def _nest(keys: list[str], value) -> dict:
 def load_train_config(path: str | Path | None, overrides=()) -> dict:
     """Return the full config from a YAML file (None = defaults) plus ``key=value`` overrides.
 
-    The ``data`` path is resolved relative to the config file. ConfigError
-    names the file or override and the problem.
+    The ``data`` path is resolved relative to the config file; the default one (a file without
+    ``data``) relative to the package's own ``config/train``, where it names the pybullet clips.
+    ConfigError names the file or override and the problem.
     """
     given, where, base = {}, 'train config', Path(__file__).resolve().parents[2] / 'config' / 'train'
     if path is not None:
         path = Path(path)
-        where, base = str(path), path.resolve().parent
+        where = str(path)
         given = read_yaml_mapping(path, 'training options')
+        if 'data' in given:
+            base = path.resolve().parent
     config = _merge(DEFAULTS, given, where)
     for text in overrides:
         keys, value = parse_override(text)
         config = _merge(config, _nest(keys, value), f'--set {text}')
+        if keys == ['data'] and path is not None:     # a given data path: relative to the config file
+            base = path.resolve().parent
     data = Path(config['data']).expanduser()
     config['data'] = str(data if data.is_absolute() else (base / data).resolve())
     _check(config, where)
