@@ -222,3 +222,12 @@ def test_the_default_data_is_the_packages_and_a_given_path_is_the_files(tmp_path
     given.write_text('data: prepared\n')
     assert Path(load_train_config(given)['data']) == tmp_path / 'prepared'
     assert Path(load_train_config(empty, ['data=prepared'])['data']) == tmp_path / 'prepared'
+
+
+def test_a_network_option_the_data_cannot_hold_is_a_config_error(tmp_path, capsys):
+    # siMLPe's chunk is known to fit only once the data's future frames are: still one line, no traceback
+    assert main(['train', str(TRAIN / 'simlpe.yaml'), '--out', str(tmp_path / 'run'), '--no-progress',
+                 '--set', 'model.simlpe.chunk_frames=45', '--set', 'training.steps=1',
+                 '--set', 'training.sample_every=0']) == 1
+    assert ('model.simlpe: siMLPe chunk_frames must be in [0, future_frames], got 45 (this data: 30 seed '
+            'frames, 30 future frames)') in capsys.readouterr().err

@@ -140,7 +140,11 @@ class Trainer:
                 options['simlpe'] = simlpe
         self.network_config = asdict(config_class(joints, labels, self.seed_frames, self.future_frames,
                                                   **options))
-        self.network = ckpt.build_network(self.kind, self.network_config)
+        try:          # the networks check their options against the data's shapes (seed, future frames)
+            self.network = ckpt.build_network(self.kind, self.network_config)
+        except ValueError as error:
+            raise ConfigError(f'model.{section}: {error} (this data: {self.seed_frames} seed frames, '
+                              f'{self.future_frames} future frames)') from None
         if hasattr(self.network, 'set_normalizer'):            # the 'turn' prior works in metres
             self.network.set_normalizer(self.normalizer.mean, self.normalizer.std)
         if self.kind == 'gan':
