@@ -12,8 +12,11 @@ STARVED = 'frames to stay on time'          # the node's warning when its frame 
 
 
 def run_demo(out):
+    # 4 s per label: a switch acts from the next horizon (up to 1 s later) and that horizon eases from the
+    # old motion into the new, so the measured last half (2 s) starts after both (with 2 s phases it could
+    # take in half of the transition horizon: pose 85 mm once in a fresh clone's run)
     command = [sys.executable, '-m', 'motion_synth_node.cli', 'demo', '--out', str(out),
-               '--seed-seconds', '2', '--label-seconds', '2', '--labels', 'walk,run']
+               '--seed-seconds', '2', '--label-seconds', '4', '--labels', 'walk,run']
     if CHECKPOINT:
         command += ['--checkpoint', CHECKPOINT]
     result = subprocess.run(command, capture_output=True, text=True, timeout=180)
