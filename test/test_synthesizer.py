@@ -491,24 +491,30 @@ def test_seeds_and_labels_from_another_thread_during_generation_keep_every_horiz
     # the node's subscriptions push seeds and switch labels on their thread while the generation thread
     # runs next_horizon: each horizon uses one label (its speed exactly), no call fails or sees a torn state
     import threading
+    import time
 
     synth, predictor, clock = make()
-    stop, errors = threading.Event(), []
+    stop, started, errors = threading.Event(), threading.Event(), []
 
     def feed():
         k = 0
         try:
             while not stop.is_set():
                 synth.set_label(LABELS[k % 2])
-                synth.push_seed(pose(x=0.01 * k), stamp=clock.now + k / FPS, received=clock.now)
+                synth.push_seed(pose(), stamp=clock.now + k / FPS, received=clock.now)
                 k += 1
+                started.set()
         except Exception as error:  # noqa: BLE001 - reported below
             errors.append(error)
 
     thread = threading.Thread(target=feed)
     thread.start()
+    assert started.wait(10.0)
+    horizons = []
     try:
-        horizons = [synth.next_horizon() for _ in range(200)]
+        for _ in range(200):
+            horizons.append(synth.next_horizon())
+            time.sleep(0.001)                   # the feeder runs between horizons, not only inside them
     finally:
         stop.set()
         thread.join(5.0)
