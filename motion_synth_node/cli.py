@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
+from pathlib import Path
 
 from motion_synth_node.errors import MotionSynthError
 
@@ -25,8 +27,6 @@ SUBCOMMAND_MODULES = (
 
 def output_folder(text: str) -> str:
     """Check a ``--out DIR`` for argparse: refused at once when a file (not a folder) is in the way."""
-    from pathlib import Path
-
     if Path(text).exists() and not Path(text).is_dir():
         raise argparse.ArgumentTypeError(f'{text} is a file, not a folder')
     return text
@@ -34,8 +34,6 @@ def output_folder(text: str) -> str:
 
 def number(kind=float, above: float | None = None, at_least: float | None = None):
     """Return an argparse type: ``kind`` (float or int), finite, ``> above`` and ``>= at_least``."""
-    import math
-
     def parse(text: str):
         try:
             value = kind(text)

@@ -1,7 +1,18 @@
 """Reading YAML config files and ``--set KEY=VALUE`` overrides, with errors a user can act on."""
+import math
 from pathlib import Path
 
 from motion_synth_node.errors import ConfigError
+
+
+def is_integer(value) -> bool:
+    """Whether a YAML/JSON value is an integer (true and false are not)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def is_number(value) -> bool:
+    """Whether a YAML/JSON value is a finite number (true and false are not)."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def read_yaml_mapping(path, what: str = 'options') -> dict:

@@ -2,11 +2,10 @@
 from __future__ import annotations
 
 import copy
-import math
 import os
 from pathlib import Path
 
-from motion_synth_node.config_file import parse_override, read_yaml_mapping
+from motion_synth_node.config_file import is_integer, is_number, parse_override, read_yaml_mapping
 from motion_synth_node.errors import ConfigError
 
 #: every key of a data config, with its default
@@ -88,14 +87,6 @@ def _relative_to(folder: Path, sources):
     return resolved
 
 
-def _is_integer(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _names(value, where: str, key: str) -> list[str]:
     """Return a list of names (a single name is a list of one); ConfigError for anything else."""
     if isinstance(value, str):
@@ -106,10 +97,10 @@ def _names(value, where: str, key: str) -> list[str]:
 
 
 def _check(config: dict, where: str):
-    if not _is_number(config['fps']) or config['fps'] <= 0:
+    if not is_number(config['fps']) or config['fps'] <= 0:
         raise ConfigError(f'{where}: fps must be a positive number, got {config["fps"]!r}')
     for key in ('seed_frames', 'future_frames', 'rollout_windows', 'stride'):
-        if not _is_integer(config[key]) or config[key] < 1:
+        if not is_integer(config[key]) or config[key] < 1:
             raise ConfigError(f'{where}: {key} must be a positive integer, got {config[key]!r}')
     for key in ('wrap_cyclic', 'pad_short'):
         if not isinstance(config[key], bool):
@@ -133,7 +124,7 @@ def _check(config: dict, where: str):
         raise ConfigError(f'{where}: rosbag_topic: expected a topic name or null, '
                           f'got {config["rosbag_topic"]!r}')
     if not isinstance(config['time_warp'], list) or any(
-            not _is_number(factor) or factor <= 0 for factor in config['time_warp']):
+            not is_number(factor) or factor <= 0 for factor in config['time_warp']):
         raise ConfigError(f'{where}: time_warp must be a list of positive speed factors, '
                           f'got {config["time_warp"]!r}')
     config['mirror_splits'] = _names(config['mirror_splits'], where, 'mirror_splits')
@@ -141,14 +132,14 @@ def _check(config: dict, where: str):
     if unknown:
         raise ConfigError(f'{where}: mirror_splits names unknown splits {sorted(unknown)}')
     split = config['split']
-    if not _is_integer(split['seed']) or split['seed'] < 0:
+    if not is_integer(split['seed']) or split['seed'] < 0:
         raise ConfigError(f'{where}: split.seed: expected an integer >= 0, got {split["seed"]!r}')
     for key in ('val_fraction', 'test_fraction'):
-        if not _is_number(split[key]) or not 0 <= split[key] < 1:
+        if not is_number(split[key]) or not 0 <= split[key] < 1:
             raise ConfigError(f'{where}: split.{key} must be in [0, 1), got {split[key]!r}')
     if split['val_fraction'] + split['test_fraction'] >= 1:
         raise ConfigError(f'{where}: split.val_fraction + split.test_fraction must be < 1')
-    if not _is_integer(split['gap_frames']) or split['gap_frames'] < 0:
+    if not is_integer(split['gap_frames']) or split['gap_frames'] < 0:
         raise ConfigError(f'{where}: split.gap_frames must be a non-negative integer, '
                           f'got {split["gap_frames"]!r}')
     held = split['held_out_takes']
@@ -157,7 +148,7 @@ def _check(config: dict, where: str):
     both = set(split['held_out_takes']['val']) & set(split['held_out_takes']['test'])
     if both:
         raise ConfigError(f'{where}: takes held out for both val and test: {sorted(both)}')
-    if config['bvh_scale'] is not None and not (_is_number(config['bvh_scale']) and config['bvh_scale'] > 0):
+    if config['bvh_scale'] is not None and not (is_number(config['bvh_scale']) and config['bvh_scale'] > 0):
         raise ConfigError(f'{where}: bvh_scale must be a positive number or null, '
                           f'got {config["bvh_scale"]!r}')
 

@@ -23,12 +23,12 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from motion_synth_node.config_file import is_number
 from motion_synth_node.data.bvh import _AXES, axes_rotation
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.labels import label_from_path, take_from_path
@@ -82,8 +82,7 @@ def _pair(value, names, where, what):
 
 def positive_number(value, where, what):
     """Return ``value`` as a float if it is a finite number > 0 (not a bool); MotionDataError otherwise."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) \
-            or value <= 0:
+    if not is_number(value) or value <= 0:
         raise MotionDataError(f'{where}: {what} must be a positive number, got {value!r}')
     return float(value)
 

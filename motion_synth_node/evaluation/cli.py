@@ -151,7 +151,7 @@ def run_evaluate(args) -> int:
     if data_config is None and args.dataset is None:
         raise ConfigError('give the data: --data config/data/pybullet.yaml or --dataset DIR')
     for spec in args.checkpoint:              # every checkpoint readable before the data and recogniser work
-        _check_checkpoint(parse_checkpoint_spec(spec)[1])
+        check_checkpoint(parse_checkpoint_spec(spec)[1])
     out = Path(args.out)
     data = load_eval_data(config, data_config=data_config, dataset_dir=args.dataset,
                           progress=not args.no_progress)
@@ -232,7 +232,7 @@ def _first_reference(data) -> dict:
     return {int(k): int(np.flatnonzero(labels == k)[0]) for k in np.unique(labels)}
 
 
-def _check_checkpoint(source: str):
+def check_checkpoint(source: str):
     """Raise CheckpointError unless ``source`` is 'default' or a readable, intact checkpoint file."""
     from motion_synth_node.checkpoint import read_container
     if source != 'default':
@@ -243,7 +243,7 @@ def _check_checkpoint(source: str):
 
 def _load_checkpoint(source: str):
     from motion_synth_node.checkpoint import load_predictor
-    _check_checkpoint(source)
+    check_checkpoint(source)
     return load_predictor(None if source == 'default' else source)
 
 

@@ -252,7 +252,7 @@ def check_before_work(config: dict, runs: list[TrainRun]):
     read them (also for ``--dry-run``).
     """
     from motion_synth_node.data.config import load_data_config
-    from motion_synth_node.evaluation.cli import _check_checkpoint, load_eval_config, parse_checkpoint_spec
+    from motion_synth_node.evaluation.cli import check_checkpoint, load_eval_config, parse_checkpoint_spec
     from motion_synth_node.training.config import load_train_config
 
     for run in runs:
@@ -264,7 +264,7 @@ def check_before_work(config: dict, runs: list[TrainRun]):
     evaluation = config.get('evaluation') or {}
     load_eval_config(evaluation.get('config'), dict(evaluation.get('set') or {}))
     for spec in config.get('checkpoints') or []:
-        _check_checkpoint(parse_checkpoint_spec(spec)[1])
+        check_checkpoint(parse_checkpoint_spec(spec)[1])
 
 
 def _reused_step(previous: list, what: str, command: list, checkpoint: Path) -> dict:

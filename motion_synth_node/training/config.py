@@ -5,7 +5,7 @@ import copy
 import math
 from pathlib import Path
 
-from motion_synth_node.config_file import parse_override, read_yaml_mapping
+from motion_synth_node.config_file import is_integer, parse_override, read_yaml_mapping
 from motion_synth_node.errors import ConfigError
 
 #: every key of a training config, with its default (the default model's values)
@@ -127,7 +127,7 @@ def _check_type(default, value, where: str):
         if not isinstance(value, bool):
             raise ConfigError(f'{where}: expected true or false, got {value!r}')
     elif isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
+        if not is_integer(value):
             raise ConfigError(f'{where}: expected an integer, got {value!r}')
     elif isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
