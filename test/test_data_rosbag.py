@@ -114,3 +114,21 @@ def test_duplicate_joint_state_names_are_refused_not_overwritten(tmp_path, walk)
     _skeleton_json(bag, walk, fps=30)
     with pytest.raises(MotionDataError, match='dupes: message 0 of /js: JointState has duplicate names'):
         load_rosbag(bag)
+
+
+def test_a_bag_that_did_not_close_is_named_as_such(tmp_path, walk):
+    """A killed recording (storage files, no metadata.yaml): the error says so, not 'no motion files'."""
+    bag = tmp_path / 'killed_session'
+    messages = [_pose_array(frame, k / 30) for k, frame in enumerate(walk.positions[:30])]
+    _write_bag(bag, '/pose', 'geometry_msgs/msg/PoseArray', messages, StoragePlugin.MCAP)
+    _skeleton_json(bag, walk)
+    (bag / 'metadata.yaml').unlink()
+    storage = next(bag.glob('*.mcap'))
+    for source in (bag, storage):
+        with pytest.raises(MotionDataError, match=r'killed_session: rosbag2 storage \(killed_session.mcap\) '
+                                                  r'without metadata.yaml: the recording did not close'):
+            load_clips([source])
+    empty = tmp_path / 'nothing_here'
+    empty.mkdir()
+    with pytest.raises(MotionDataError, match='nothing_here: no motion files'):
+        load_clips([empty])

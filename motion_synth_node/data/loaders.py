@@ -5,6 +5,7 @@ import glob
 from collections.abc import Iterable
 from pathlib import Path
 
+from motion_synth_node.bag.storage import STORAGE_SUFFIXES
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.rosbag import bag_folder
 from motion_synth_node.errors import ConfigError, MotionDataError
@@ -35,9 +36,11 @@ def expand_sources(sources: Iterable[str | Path]) -> list[Path]:
         elif path.is_dir():
             found = _motion_files(path)
             if not found:
-                raise MotionDataError(f'{path}: no motion files '
+                raise MotionDataError(_unclosed_bag(path) or f'{path}: no motion files '
                                       f'({", ".join(MOTION_SUFFIXES)}) in this folder')
             paths.extend(found)
+        elif path.is_file() and path.suffix.lower() in STORAGE_SUFFIXES:
+            raise MotionDataError(_unclosed_bag(path.parent))
         elif path.exists():
             paths.append(path)
         elif any(ch in text for ch in '*?['):
@@ -49,6 +52,18 @@ def expand_sources(sources: Iterable[str | Path]) -> list[Path]:
             raise MotionDataError(f'{path}: no such file or directory')
     unique = list(dict.fromkeys(p.resolve() for p in paths))
     return unique
+
+
+def _unclosed_bag(folder: Path) -> str | None:
+    """Return the error for a folder of rosbag2 storage files without metadata.yaml, else None."""
+    storage = sorted(p.name for p in folder.iterdir() if p.is_file() and p.suffix.lower() in STORAGE_SUFFIXES)
+    if not storage:
+        return None
+    named = ', '.join(storage[:3]) + (', ...' if len(storage) > 3 else '')
+    return (f'{folder}: rosbag2 storage ({named}) without metadata.yaml: the recording did not close '
+            '(e.g. it was killed); training reads closed bags only. '
+            f'`ros2 bag reindex {folder}` writes the metadata; `motion-synth bag eval` reads what it can '
+            'of such a bag')
 
 
 def _motion_files(folder: Path) -> list[Path]:
