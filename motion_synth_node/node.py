@@ -100,6 +100,7 @@ DEVICE_PATTERN = re.compile(r'^(cpu|cuda(:\d+)?|mps)$')
 THREAD_JOIN_TIMEOUT_S = 2.0
 GIL_SWITCH_INTERVAL_S = 1e-4        # sys.setswitchinterval while active (see on_activate)
 DDS_PROFILE = Path(__file__).with_name('fastdds_dynamic_memory.xml')
+CONTROL_LOG_STEP = 0.005                          # control weights changing less than this log nothing
 INFERENCE_WINDOW = 300                           # inference times kept for the diagnostics percentiles
 
 
@@ -204,26 +205,41 @@ PARAMETERS = {
                                                constraints='read on configure')),
     'diagnostics_period_s': (1.0, _descriptor('period of the /diagnostics status (0 = none)', low=0.0,
                                               high=60.0, constraints='read on configure')),
-    'seed_qos_depth': (1, _descriptor('queue depth of the seed subscriptions', low=1, high=1000)),
+    'seed_qos_depth': (1, _descriptor('queue depth of the seed subscriptions', low=1, high=1000,
+                                      constraints='read on configure')),
     'seed_qos_reliability': ('best_effort', _descriptor('seed subscription reliability (best_effort also '
                                                         'accepts reliable publishers)',
-                                                        constraints='best_effort or reliable')),
+                                                        constraints='best_effort or reliable; read on '
+                                                                    'configure')),
     'control_qos_depth': (10, _descriptor('queue depth of the control subscriptions (reliable)', low=1,
-                                          high=1000)),
+                                          high=1000, constraints='read on configure')),
     'output_qos_depth': (10, _descriptor('queue depth of the output publishers (reliable)', low=1,
-                                         high=1000)),
+                                         high=1000, constraints='read on configure')),
     'streams': ([''], _descriptor("skeleton streams served by one batched model call; [''] = one stream on "
                                   'the plain topic names, [a, b] = topics under a/ and b/',
                                   constraints='read on configure; names are topic tokens')),
     'marker_namespace': ('motion_synth', _descriptor('MarkerArray namespace (per stream: '
-                                                     '<namespace>/<stream>)')),
+                                                     '<namespace>/<stream>)',
+                                                     constraints='read on configure')),
     'warning_throttle_s': (2.0, _descriptor('at most one warning per kind of bad message per this many '
-                                            'seconds', low=0.0, high=3600.0)),
+                                            'seconds', low=0.0, high=3600.0,
+                                            constraints='read on configure')),
     **{name: (topic, _descriptor(f'topic name (relative names follow the namespace); default {topic}',
                                  constraints='read on configure'))
        for name, topic in TOPIC_PARAMETERS.items()},
 }
 
+
+def _horizon_problem(horizon_s: float, predictor) -> str | None:
+    """Return why ``horizon_s`` does not fit the predictor's horizon, or None."""
+    if 1 <= int(round(horizon_s * predictor.fps)) <= predictor.future_frames:
+        return None
+    return (f'horizon_s {horizon_s:g} is outside the model horizon: 1 frame '
+            f'({1 / predictor.fps:.3g} s) to {predictor.future_frames / predictor.fps:g} s')
+
+
+#: parameters that act while the node runs; every other one is read on configure
+RUN_TIME_PARAMETERS = ('label',)
 
 STREAM_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 
@@ -358,14 +374,10 @@ class MotionSynthNode(LifecycleNode):
         self.playback: Playback | None = None
         self.dropped: dict[str, int] = {}            # reason -> count of bad messages dropped (all streams)
         self.stream_dropped: list[dict[str, int]] = []   # per stream: reason -> count
-        self.horizons = 0                             # plans generated since activation (played + re-plans)
-        self.replans = 0                              # receding-horizon re-plans since activation
-        self.frames_skipped = 0                       # frames skipped because the frame thread ran late
         self.frame_thread_realtime = False            # the frame thread runs SCHED_FIFO
-        self.inference_failures = 0                   # consecutive failed inference calls
-        self.fault_reason = ''                        # why the node deactivated itself, if it did
         self.last_horizon = None
         self.inference_ms: deque[float] = deque(maxlen=INFERENCE_WINDOW)
+        self._reset_counters()
         self._last_warning: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
         self._configured_entities = []                # publishers, subscriptions, timers of configure
@@ -382,7 +394,7 @@ class MotionSynthNode(LifecycleNode):
         self._wake = threading.Event()                # wakes the generation thread
         self._active = False
         self._start_ns = 0                            # clock time of frame 0 (= its stamp)
-        self._last_source = None
+        self._last_source: dict[int, str] = {}
         self.autostart_failed = False
         if self.get_parameter('autostart').value:
             self.autostart_failed = not self._autostart()
@@ -406,9 +418,9 @@ class MotionSynthNode(LifecycleNode):
             if settings.traced_inference and hasattr(predictor, 'trace'):
                 self._trace(predictor)
             horizon_frames = int(round(settings.horizon_s * predictor.fps))
-            if not 1 <= horizon_frames <= predictor.future_frames:
-                raise MotionSynthError(f'horizon_s {settings.horizon_s} is beyond the model horizon of '
-                                       f'{predictor.future_frames / predictor.fps:g} s')
+            problem = _horizon_problem(settings.horizon_s, predictor)
+            if problem:
+                raise MotionSynthError(f'invalid parameter: {problem}')
             default_label = settings.default_label or None       # None: walk, else the first label
             synthesizer = Synthesizer(predictor, num_streams=len(settings.streams),
                                       horizon_frames=horizon_frames, seed_timeout_s=settings.seed_timeout_s,
@@ -425,6 +437,9 @@ class MotionSynthNode(LifecycleNode):
                                       real_fallback=settings.real_fallback,
                                       random_seed=settings.random_seed if settings.random_seed >= 0 else None)
             label = self.get_parameter('label').value
+            if label and label not in synthesizer.label_names:
+                raise MotionSynthError(f'invalid parameter: unknown label {label!r}; valid labels: '
+                                       f'{", ".join(synthesizer.label_names)}')
             if label:
                 synthesizer.set_label(label)
         except Exception as error:  # noqa: BLE001 - a missing/corrupt model or bad settings: stay unconfigured
@@ -458,13 +473,11 @@ class MotionSynthNode(LifecycleNode):
         try:
             # no played history kept: re-plans pad young tracks with the synthesizer's own plans
             self.playback = Playback(self.synthesizer.fps, settings.fps)
-            self.horizons = self.replans = self.frames_skipped = self.inference_failures = 0
-            self.inference_ms.clear()
-            self.fault_reason = ''
+            self._reset_counters()
             for outputs in self._outputs:
                 outputs.texts.clear()
                 outputs.text = ''
-            self._last_source = None
+            self._last_source.clear()
             result = super().on_activate(state)      # enables the lifecycle publishers
             self._start_ns = self.get_clock().now().nanoseconds
             if self._start_ns:                       # else sim time before the first /clock: the frame thread
@@ -490,6 +503,8 @@ class MotionSynthNode(LifecycleNode):
         """Stop the frame and generation threads (the model and the topics stay)."""
         self._active = False
         self._stop_threads()
+        if self.playback is not None:         # the diagnostics show the last activation's counts
+            self.frames_published, self.underruns = self.playback.frames_out, self.playback.underruns
         self.playback = None
         self.get_logger().info('inactive' + (f' ({self.fault_reason})' if self.fault_reason else ''))
         return super().on_deactivate(state)
@@ -498,6 +513,7 @@ class MotionSynthNode(LifecycleNode):
         """Free the topics and the model."""
         self._destroy_entities()
         self._free_model()
+        self._reset_counters()
         self.get_logger().info('cleaned up')
         return TransitionCallbackReturn.SUCCESS
 
@@ -513,6 +529,16 @@ class MotionSynthNode(LifecycleNode):
         """Free everything and return to unconfigured."""
         self.on_shutdown(state)
         return TransitionCallbackReturn.SUCCESS
+
+    def _reset_counters(self):
+        """Zero the counts the diagnostics report (they cover one activation, kept while inactive)."""
+        self.horizons = 0                     # plans generated (played + re-plans)
+        self.replans = 0                      # receding-horizon re-plans
+        self.frames_skipped = 0               # frames skipped because the frame thread ran late
+        self.frames_published = self.underruns = 0          # of the last activation, while inactive
+        self.inference_failures = 0           # consecutive failed inference calls
+        self.fault_reason = ''                # why the node deactivated itself, if it did
+        self.inference_ms.clear()
 
     def _free_model(self):
         with self._generate_lock:
@@ -577,9 +603,18 @@ class MotionSynthNode(LifecycleNode):
                     and value not in self.synthesizer.label_names:
                 problem = (f'unknown label {value!r}; valid labels: '
                            f'{", ".join(self.synthesizer.label_names)}')
+            elif name == 'horizon_s' and self.predictor is not None:
+                problem = _horizon_problem(value, self.predictor)
             if problem:
                 self.get_logger().warning(f'parameter {name} refused: {problem}')
                 return SetParametersResult(successful=False, reason=problem)
+        later = [parameter.name for parameter in parameters
+                 if parameter.name in PARAMETERS and parameter.name not in RUN_TIME_PARAMETERS]
+        if later and self.synthesizer is not None:        # configured: the value waits for a configure
+            # logged: rclpy drops the reason of a successful result, so `ros2 param set` cannot show it
+            self.get_logger().info(f'parameter {", ".join(later)}: read on configure; the '
+                                   f'{self.lifecycle_state()} node keeps its current value until the next '
+                                   'configure (deactivate, cleanup, configure, activate)')
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters: list[Parameter]):
@@ -845,12 +880,11 @@ class MotionSynthNode(LifecycleNode):
                 outputs.trajectory.publish(encoder.encode(sec, nanosec, horizon.frames[row]))
         for row, (stream, start) in enumerate(zip(streams, starts, strict=True)):     # after: not urgent
             self._outputs[stream].texts.append((start, self._control_text(horizon, row)))
-        if not horizon.streams and horizon.sources != self._last_source:
-            for stream, source in enumerate(horizon.sources):
-                if self._last_source is None or self._last_source[stream] != source:
-                    prefix = f'{settings.streams[stream]}: ' if settings.streams[stream] else ''
-                    self.get_logger().info(prefix + SOURCE_MESSAGES.get(source, source))
-            self._last_source = horizon.sources
+        for stream, source in zip(streams, horizon.sources, strict=True):     # re-plans too
+            if self._last_source.get(stream) != source:
+                prefix = f'{settings.streams[stream]}: ' if settings.streams[stream] else ''
+                self.get_logger().info(prefix + SOURCE_MESSAGES.get(source, source))
+                self._last_source[stream] = source
 
     def _stamp_ns(self, frame_index: int) -> int:
         """Stamp (ns) of output frame ``frame_index``: start + k / fps."""
@@ -936,10 +970,25 @@ class MotionSynthNode(LifecycleNode):
             self.get_logger().info(f'{settings.streams[stream]}: label -> {label} (from the next horizon)')
 
     def _on_control_vector(self, stream: int, topic: str, message: Float32MultiArray):
+        synthesizer = self.synthesizer
+        before = synthesizer.control(stream)
         try:
-            self.synthesizer.set_control(np.asarray(message.data, dtype=np.float64), stream=stream)
+            synthesizer.set_control(np.asarray(message.data, dtype=np.float64), stream=stream)
         except InputRejected as error:
             self._drop(stream, error.reason, f'{topic}: {error}')
+            return
+        after, label = synthesizer.control(stream), synthesizer.label(stream)
+        if np.abs(after - before).max() < CONTROL_LOG_STEP:
+            return                            # a repeated (or barely changed) vector logs nothing
+        if label is not None and synthesizer.num_streams == 1:
+            self.set_parameters([Parameter('label', Parameter.Type.STRING, label)])    # in step, logs it
+            return
+        name = self.settings.streams[stream]
+        order = [index for index in np.argsort(-after, kind='stable') if after[index] >= CONTROL_LOG_STEP]
+        weights = ', '.join(f'{synthesizer.label_names[index]} {after[index]:.2f}' for index in order)
+        self._warn(f'control_vector_{stream}',
+                   f'{name + ": " if name else ""}control -> {weights} (from the next horizon; the guards '
+                   'follow the heaviest label)', level='info')
 
     # -- diagnostics ----------------------------------------------------------------------------------
     def _publish_diagnostics(self):
@@ -970,10 +1019,10 @@ class MotionSynthNode(LifecycleNode):
                 level = DiagnosticStatus.WARN
             values = {
                 'mode': mode,
-                'frames_published': playback.frames_out if playback else 0,
+                'frames_published': playback.frames_out if playback else self.frames_published,
                 'frames_skipped': self.frames_skipped,
                 'frame_thread_realtime': str(self.frame_thread_realtime).lower(),
-                'underruns': playback.underruns if playback else 0,
+                'underruns': playback.underruns if playback else self.underruns,
                 'plans': self.horizons, 'replans': self.replans,
                 'inference_ms_p50': f'{np.percentile(times, 50):.2f}',
                 'inference_ms_p99': f'{np.percentile(times, 99):.2f}',

@@ -21,7 +21,7 @@ from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import DescribeParameters, SetParameters
+from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, String
@@ -242,6 +242,8 @@ def test_seed_input_moves_the_output_to_the_seed(node, client, walk):
     after = positions(records[-1][1])
     # the output now lives where the input is, in the seed's frame
     assert np.linalg.norm(after[0, :2] - last_seed[0, :2]) < 1.0
+    # receding mode re-plans from the input; the log says when input took over (re-plans log it too)
+    assert 'seeding from real input' in node.log_path.read_text()
 
 
 def test_joint_state_seeds_in_any_name_order_are_used(node, client, walk):
@@ -341,6 +343,17 @@ def test_a_control_vector_blends_labels_from_the_next_horizon(node, client):
     to_run = float(np.median(predictor.motion_db.pose_distance('run', settled)))
     to_walk = float(np.median(predictor.motion_db.pose_distance('walk', settled)))
     assert to_run < to_walk, (to_run, to_walk)
+    assert 'control -> run 0.75, walk 0.25 (from the next horizon' in node.log_path.read_text()
+    # a one-hot vector is a label switch: with one stream it keeps the label parameter in step
+    weights = [0.0] * len(labels)
+    weights[labels.index('jump')] = 2.0
+    client.vector.publish(Float32MultiArray(data=weights))
+    deadline = time.monotonic() + 5.0
+    while 'label -> jump' not in node.log_path.read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert 'label -> jump' in node.log_path.read_text()
+    label = client.call(GetParameters, 'motion_synth/get_parameters', GetParameters.Request(names=['label']))
+    assert label.values[0].string_value == 'jump'
     client.label.publish(String(data='walk'))
     client.wait_for('synthesized/trajectory', since=time.monotonic(), timeout=3.0)
 
@@ -433,6 +446,19 @@ def test_parameters_have_ranges_and_the_label_parameter_is_validated(node, clien
     result = client.call(SetParameters, 'motion_synth/set_parameters',
                          SetParameters.Request(parameters=[parameter('fps', 1000.0)])).results[0]
     assert not result.successful
+    # a configure-time value set while active is taken, and the log says it waits for a configure
+    result = client.call(SetParameters, 'motion_synth/set_parameters',
+                         SetParameters.Request(parameters=[parameter('fps', 30.0)])).results[0]
+    assert result.successful
+    deadline = time.monotonic() + 5.0
+    while 'parameter fps: read on configure; the active node keeps' not in node.log_path.read_text() \
+            and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert 'parameter fps: read on configure; the active node keeps' in node.log_path.read_text()
+    # the loaded model bounds horizon_s (the declared range alone allows 10 s)
+    result = client.call(SetParameters, 'motion_synth/set_parameters',
+                         SetParameters.Request(parameters=[parameter('horizon_s', 5.0)])).results[0]
+    assert not result.successful and 'outside the model horizon' in result.reason, result.reason
     result = client.call(SetParameters, 'motion_synth/set_parameters',
                          SetParameters.Request(parameters=[parameter('label', 'moonwalk')])).results[0]
     assert not result.successful and 'valid labels' in result.reason

@@ -247,6 +247,36 @@ def test_diagnostics_report_frames_drops_inference_and_mode(nodes, client):
     np.testing.assert_allclose(np.diff(stamps), 1.0, atol=0.4)     # 1 Hz, not 2 or 0.5; loose under load
 
 
+def test_diagnostics_keep_the_last_activation_while_inactive_and_cleanup_zeroes_them(nodes, client):
+    arrays = []
+    client.node.create_subscription(DiagnosticArray, '/diagnostics', arrays.append, 10)
+    node = nodes(checkpoint=BASELINE, diagnostics_period_s=0.2)
+
+    def next_status(mode, timeout=10.0):
+        deadline, since = time.monotonic() + timeout, len(arrays)
+        while time.monotonic() < deadline:
+            for array in arrays[since:]:
+                values = {value.key: value.value for value in array.status[0].values}
+                if values['mode'].startswith(mode):
+                    return values
+            time.sleep(0.05)
+        raise AssertionError(f'no {mode!r} status within {timeout} s')
+
+    deadline = time.monotonic() + 10.0
+    while (node.node.playback is None or node.node.playback.frames_out < 30) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    node.node.trigger_deactivate()
+    assert node.node.lifecycle_state() == 'inactive'
+    inactive = next_status('inactive')
+    assert int(inactive['plans']) >= 2 and int(inactive['frames_published']) >= 30, inactive
+    assert inactive['frames_published'] == next_status('inactive')['frames_published']   # held, not counting
+    node.node.trigger_cleanup()
+    node.node.trigger_configure()
+    assert node.node.lifecycle_state() == 'inactive'
+    fresh = next_status('inactive')
+    assert (fresh['plans'], fresh['frames_published'], fresh['inference_ms_p50']) == ('0', '0', 'nan'), fresh
+
+
 def test_input_over_the_rate_limit_is_dropped_and_input_within_it_still_acts(nodes, client, capfd):
     from std_msgs.msg import String
 
