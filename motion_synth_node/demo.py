@@ -1,8 +1,10 @@
 """``motion-synth demo --out DIR``: the node, a seed publisher and a client, end to end, as a GIF.
 
 Starts the installed ``motion_synth_node`` executable (the shipped default
-model unless ``--checkpoint``) and the ``seed_publisher`` (the pybullet walk
-clip) as real processes, listens to ``synthesized/pose_array`` like any
+model unless ``--checkpoint``) and the ``seed_publisher`` as real processes
+(the seed: ``--seed-clip``, else the pybullet clip of ``--seed-label`` for a
+model of the pybullet skeleton, else real frames of that label from the
+model's own motion database, written to ``DIR/seed_clip.npz``), listens to ``synthesized/pose_array`` like any
 client, switches through a few labels on ``control_label`` once the seed has
 stopped, and writes what was streamed:
 
@@ -47,12 +49,52 @@ def register(subparsers):
                         help='labels to switch through after the seed, comma-separated '
                              f'(default: {DEFAULT_LABELS})')
     parser.add_argument('--seed-seconds', type=POSITIVE, default=4.0,
-                        help='seconds of real seed input (the walk clip) before the labels (default: 4)')
+                        help='seconds of real seed input before the labels (default: 4)')
+    parser.add_argument('--seed-label', default='',
+                        help="label of the seed input ('' = walk if the model has it, else its first label)")
+    parser.add_argument('--seed-clip', default='', metavar='FILE',
+                        help="motion file to seed with, of the model's skeleton (default: the pybullet clip "
+                             'of --seed-label for a pybullet-skeleton model, else real frames of that label '
+                             "from the model's motion database)")
     parser.add_argument('--label-seconds', type=POSITIVE, default=6.0, help='seconds per label (default: 6)')
     parser.add_argument('--gif-fps', type=POSITIVE, default=10.0, help='GIF frame rate (default: 10)')
     parser.add_argument('--startup-timeout', type=POSITIVE, default=60.0,
                         help='seconds to wait for the first frame (default: 60)')
     parser.set_defaults(func=run_demo)
+
+
+def seed_input(predictor, label: str, clip_path: str, out: Path) -> tuple[str, str]:
+    """Return (seed label, motion file for the seed publisher; '' = its pybullet clip of the label).
+
+    MotionSynthError where the seed cannot fit the model: a ``clip_path`` of another skeleton, or a
+    model of another skeleton than pybullet's with no motion database of ``label`` to seed from.
+    """
+    from motion_synth_node.data.positions import save_positions
+    from motion_synth_node.seed_publisher import find_clip
+
+    names = list(predictor.skeleton.joint_names)
+    label = label or ('walk' if 'walk' in predictor.label_names else predictor.label_names[0])
+    if label not in predictor.label_names:
+        raise MotionSynthError(f'unknown seed label {label!r}; the model has: '
+                               f'{", ".join(predictor.label_names)}')
+    if clip_path:
+        clip = find_clip(clip_path, label)
+        if list(clip.skeleton.joint_names) != names:
+            raise MotionSynthError(f'{clip_path}: its skeleton ({clip.skeleton.num_joints} joints: '
+                                   f'{", ".join(clip.skeleton.joint_names[:4])}, ...) is not the model\'s '
+                                   f'({len(names)} joints: {", ".join(names[:4])}, ...)')
+        return label, str(clip_path)
+    try:
+        if list(find_clip('', label).skeleton.joint_names) == names:
+            return label, ''
+    except MotionSynthError:                 # no pybullet clip of the label
+        pass
+    db = getattr(predictor, 'motion_db', None)
+    if db is None or not db.has_label(label):
+        raise MotionSynthError(f"the model's skeleton ({len(names)} joints) is not the pybullet clips' "
+                               f'and it holds no real {label} motion to seed with: give --seed-clip FILE '
+                               'of its skeleton')
+    return label, str(save_positions(db.first_clip(label), out / 'seed_clip.npz'))
 
 
 class StreamListener(BackgroundNode):
@@ -105,9 +147,6 @@ def run_demo(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     labels = [label.strip() for label in args.labels.split(',') if label.strip()]
     node_args = ['--ros-args', '-p', f'checkpoint:={args.checkpoint}'] if args.checkpoint else []
-    # start the clip once both the node and this client are matched (DDS drops earlier messages)
-    seed_args = ['--ros-args', '-p', 'label:=walk', '-p', f'seed_duration_s:={args.seed_seconds}',
-                 '-p', 'min_subscribers:=2']
     # Ctrl-C (once or twice) ends the schedule early; what was received is still written
     ShutdownSignal(interrupt=True)
     listener = StreamListener()
@@ -120,6 +159,11 @@ def run_demo(args) -> int:
         if unknown:
             raise MotionSynthError(f'unknown labels {", ".join(unknown)}; the model has: '
                                    f'{", ".join(predictor.label_names)}')
+        seed_label, seed_clip = seed_input(predictor, args.seed_label, args.seed_clip, out)
+        # start the clip once both the node and this client are matched (DDS drops earlier messages)
+        seed_args = ['--ros-args', '-p', f'label:={seed_label}', '-p',
+                     f'seed_duration_s:={args.seed_seconds}', '-p', 'min_subscribers:=2'] \
+            + (['-p', f'clip:={seed_clip}'] if seed_clip else [])
         deadline = time.monotonic() + args.startup_timeout
         while listener.count() == 0:
             if node.poll() is not None or time.monotonic() > deadline:
@@ -127,7 +171,8 @@ def run_demo(args) -> int:
                                        + (out / 'node.log').read_text()[-2000:])
             time.sleep(0.05)
         schedule.append(('start (stored seed window)', listener.frames[0][0]))
-        print(f'node streaming; seeding it with the walk clip for {args.seed_seconds:g} s', flush=True)
+        print(f'node streaming; seeding it with real {seed_label} motion ({seed_clip or "pybullet clip"}) '
+              f'for {args.seed_seconds:g} s', flush=True)
         seeder = start_process_group(executable('seed_publisher') + seed_args, out / 'seed_publisher.log')
         deadline = time.monotonic() + args.startup_timeout
         while not listener.seed_times:
@@ -135,7 +180,7 @@ def run_demo(args) -> int:
                 raise MotionSynthError('the seed publisher published nothing; see '
                                        + str(out / 'seed_publisher.log'))
             time.sleep(0.02)
-        schedule.append(('walk (seed input)', listener.seed_times[0]))
+        schedule.append((f'{seed_label} (seed input)', listener.seed_times[0]))
         time.sleep(args.seed_seconds + 0.5)
         for label in labels:
             print(f'label -> {label}', flush=True)

@@ -146,6 +146,21 @@ class MotionDatabase:
         rows = self.segments[self.segments[:, 0] == self.label_names.index(label)]
         return np.concatenate([np.arange(*self._real_range(row)) for row in rows])
 
+    def first_clip(self, label: str):
+        """Return the label's first stored clip once, as a :class:`~motion_synth_node.data.clip.Clip`.
+
+        A cyclic one (its candidates span the whole cycle) ends on the first frame of its next cycle,
+        as cyclic clips do; a one-shot one is the clip as played, without its loop.
+        """
+        from motion_synth_node.data.clip import Clip
+
+        row = self.segments[self.segments[:, 0] == self.label_names.index(label)][0]
+        first, stop, cycle = int(row[2]), int(row[3]), int(row[5])
+        cyclic = stop - first == cycle
+        return Clip(positions=self.frames[first:first + cycle + int(cyclic)].copy(), fps=self.fps,
+                    label=label, skeleton=self.skeleton, source='motion database', take=f'{label}_motion_db',
+                    cyclic=cyclic)
+
     # -- construction and storage -------------------------------------------------------------------
     @classmethod
     def from_clips(cls, clips, label_names, fps: float, seed_frames: int, future_frames: int,

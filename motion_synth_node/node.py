@@ -62,7 +62,8 @@ from visualization_msgs.msg import MarkerArray
 
 from motion_synth_node import cdr, ros_convert
 from motion_synth_node.errors import MotionSynthError
-from motion_synth_node.ros_startup import init_ros, warn_unknown_parameters
+from motion_synth_node.ros_startup import help_requested, init_ros, print_help, warn_unknown_parameters
+from motion_synth_node.ros_teardown import bounded_teardown
 from motion_synth_node.shutdown_signal import ShutdownSignal
 from motion_synth_node.synthesizer import (
     SOURCE_FEEDBACK,
@@ -1093,9 +1094,14 @@ def use_dynamic_dds_memory():
 
 def main(argv=None) -> int:
     """Run the node until SIGINT/SIGTERM or the shutdown transition; return 1 if autostart failed."""
+    argv = list(argv if argv is not None else sys.argv)
+    if help_requested(argv):
+        print_help('motion_synth_node', __doc__.split('\n\n')[0], PARAMETERS,
+                   'docs/node.md (topics, parameters, behaviour), config/motion_synth.yaml')
+        return 0
     use_dynamic_dds_memory()
     stop = ShutdownSignal()    # Ctrl-C under ros2 launch arrives twice: one clean shutdown
-    if not init_ros(list(argv if argv is not None else sys.argv), NODE_NAME):
+    if not init_ros(argv, NODE_NAME):
         return 1
     node = None
     code = 0
@@ -1120,11 +1126,12 @@ def main(argv=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            if rclpy.ok() and node.lifecycle_state() != 'finalized':
-                node.trigger_shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        if node is not None and rclpy.ok() and node.lifecycle_state() != 'finalized':
+            node.trigger_shutdown()
+        with bounded_teardown(NODE_NAME):         # Fast DDS can deadlock here for good (ros_teardown)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
 
 

@@ -11,6 +11,8 @@ import sys
 import threading
 from pathlib import Path
 
+from motion_synth_node.ros_teardown import bounded_teardown
+
 PACKAGE = 'motion_synth_node'
 EXECUTABLE_MODULES = {'motion_synth_node': 'motion_synth_node.node',
                       'seed_publisher': 'motion_synth_node.seed_publisher'}
@@ -49,12 +51,15 @@ class BackgroundNode:
         The spin thread is joined before the node is destroyed: destroying its handles while the
         thread is inside the executor's wait once left that thread looping at full CPU for good
         (CPython's ExitStack walking a cyclic exception context) and the process never exited.
+        Destroying the node (the context's last) runs under :func:`bounded_teardown`: where Fast DDS
+        deadlocks in it, the process is killed after a few seconds instead of hanging.
         """
         self._closing.set()
         self.executor.shutdown()                  # wakes the wait; spin_once returns or raises
         self._thread.join(timeout=2.0)
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
+        with bounded_teardown():                  # Fast DDS can deadlock here for good (ros_teardown)
+            self.node.destroy_node()
+            self._rclpy.try_shutdown(context=self.context)
 
 
 def executable(name: str) -> list[str]:

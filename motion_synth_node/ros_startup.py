@@ -12,15 +12,45 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 
 IGNORED_PREFIXES = ('qos_overrides.',)      # declared by rclpy itself where a publisher allows them
+HELP_FLAGS = ('-h', '--help')
+
+
+def help_requested(argv: list[str]) -> bool:
+    """Whether ``argv`` asks for help: ``-h`` or ``--help`` before any ``--ros-args``."""
+    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    return any(arg in HELP_FLAGS for arg in own)
+
+
+def _value_range(descriptor) -> str:
+    ranges = list(descriptor.floating_point_range) or list(descriptor.integer_range)
+    shown = [f'{r.from_value:g}..{r.to_value:g}' for r in ranges]
+    notes = shown + ([descriptor.additional_constraints] if descriptor.additional_constraints else []) \
+        + (['read-only'] if descriptor.read_only else [])
+    return f' ({"; ".join(notes)})' if notes else ''
+
+
+def print_help(program: str, summary: str, parameters: dict, docs: str):
+    """Print the usage of an executable and its parameters (name -> (default, ParameterDescriptor))."""
+    lines = [f'usage: {program} [--ros-args [-p NAME:=VALUE]... [--params-file FILE] [-r FROM:=TO]...]', '',
+             summary.strip().replace('``', ''), '', 'parameters (-p NAME:=VALUE), with their defaults:']
+    for name, (default, descriptor) in parameters.items():
+        lines.append(f'  {name} = {default!r}: {descriptor.description}{_value_range(descriptor)}')
+    lines += ['', f'More: {docs}.']
+    print('\n'.join(lines))
 
 
 def init_ros(argv: list[str], program: str) -> bool:
     """``rclpy.init`` from ``argv`` (no signal handlers); False, with an error printed, where it fails."""
-    from rclpy._rclpy_pybind11 import RCLError
+    from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
     from rclpy.utilities import remove_ros_args
 
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except UnknownROSArgsError as error:
+        print(f'{program}: error: unknown ROS arguments {error} (after --ros-args: -p NAME:=VALUE, '
+              f'--params-file FILE, -r FROM:=TO, --log-level LEVEL; `{program} --help` lists the parameters)',
+              file=sys.stderr)
+        return False
     except RCLError as error:
         print(f'{program}: error: cannot read the ROS arguments (a --params-file that is missing or not '
               f'YAML of the ros__parameters form?): {error}', file=sys.stderr)

@@ -27,7 +27,8 @@ from std_msgs.msg import String
 from motion_synth_node import ros_convert
 from motion_synth_node.data.timeline import ClipLoop  # noqa: F401 - used here and by callers of this module
 from motion_synth_node.errors import MotionSynthError
-from motion_synth_node.ros_startup import init_ros, warn_unknown_parameters
+from motion_synth_node.ros_startup import help_requested, init_ros, print_help, warn_unknown_parameters
+from motion_synth_node.ros_teardown import bounded_teardown
 from motion_synth_node.shutdown_signal import ShutdownSignal
 
 DEFAULT_LABEL = 'walk'
@@ -53,43 +54,44 @@ def _float_range(low, high):
     return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
 
 
+def _described(description: str, **ranges) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, **ranges)
+
+
+# name -> (default, descriptor)
+PARAMETERS = {
+    'clip': ('', _described('motion file to replay (DeepMimic .txt, .bvh, .csv/.npz); empty = the pybullet '
+                            'clip of label')),
+    'label': (DEFAULT_LABEL, _described('which pybullet clip (when clip is empty), else the clip label')),
+    'fps': (0.0, _described("publish rate; the clip is resampled to it (real speed kept); 0 = the clip's "
+                            'rate', floating_point_range=_float_range(0.0, 1000.0))),
+    'loop': (True, _described('loop the clip')),
+    'seed_duration_s': (0.0, _described('stop publishing seeds after this many seconds (0 = never)',
+                                        floating_point_range=_float_range(0.0, 1e6))),
+    'frame_id': ('world', _described('header frame_id of the seeds')),
+    'publish_pose_array': (True, _described('publish seed/pose_array')),
+    'publish_joint_states': (False, _described('publish seed/joint_states')),
+    'pose_array_topic': ('seed/pose_array', _described('PoseArray topic')),
+    'joint_states_topic': ('seed/joint_states', _described('JointState topic')),
+    'control_labels': ([''], _described('labels to publish on control_label in turn (empty = none)')),
+    'control_period_s': (5.0, _described('seconds between control labels',
+                                         floating_point_range=_float_range(0.1, 1e6))),
+    'control_topic': ('control_label', _described('control label topic')),
+    'min_subscribers': (1, _described('start the clip (and the seed_duration_s clock) once this many '
+                                      'subscribers listen (0 = at once); DDS drops what is published before '
+                                      'a subscriber is matched',
+                                      integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)])),
+}
+
+
 class SeedPublisher(Node):
     """Replays a clip as seed skeletons; optionally cycles control labels."""
 
     def __init__(self, node_name: str = 'seed_publisher', **kwargs):
         super().__init__(node_name, **kwargs)
-        declare = self.declare_parameter
-        declare('clip', '', ParameterDescriptor(description='motion file to replay (DeepMimic .txt, .bvh, '
-                                                            '.csv/.npz); empty = the pybullet clip of label'))
-        declare('label', DEFAULT_LABEL, ParameterDescriptor(description='which pybullet clip (when clip is '
-                                                                        'empty), else the clip label'))
-        declare('fps', 0.0, ParameterDescriptor(
-            description="publish rate; the clip is resampled to it (real speed kept); 0 = the clip's rate",
-            floating_point_range=_float_range(0.0, 1000.0)))
-        declare('loop', True, ParameterDescriptor(description='loop the clip'))
-        declare('seed_duration_s', 0.0, ParameterDescriptor(
-            description='stop publishing seeds after this many seconds (0 = never)',
-            floating_point_range=_float_range(0.0, 1e6)))
-        declare('frame_id', 'world', ParameterDescriptor(description='header frame_id of the seeds'))
-        declare('publish_pose_array', True, ParameterDescriptor(description='publish seed/pose_array'))
-        declare('publish_joint_states', False, ParameterDescriptor(description='publish seed/joint_states'))
-        declare('pose_array_topic', 'seed/pose_array', ParameterDescriptor(description='PoseArray topic'))
-        declare('joint_states_topic', 'seed/joint_states',
-                ParameterDescriptor(description='JointState topic'))
-        declare('control_labels', [''], ParameterDescriptor(
-            description='labels to publish on control_label in turn (empty = none)'))
-        declare('control_period_s', 5.0, ParameterDescriptor(
-            description='seconds between control labels', floating_point_range=_float_range(0.1, 1e6)))
-        declare('control_topic', 'control_label', ParameterDescriptor(description='control label topic'))
-        declare('min_subscribers', 1, ParameterDescriptor(
-            description='start the clip (and the seed_duration_s clock) once this many subscribers listen '
-                        '(0 = at once); DDS drops what is published before a subscriber is matched',
-            integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]))
-
-        value = {name: self.get_parameter(name).value for name in (
-            'clip', 'label', 'fps', 'loop', 'seed_duration_s', 'frame_id', 'publish_pose_array',
-            'publish_joint_states', 'pose_array_topic', 'joint_states_topic', 'control_labels',
-            'control_period_s', 'control_topic', 'min_subscribers')}
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        value = {name: self.get_parameter(name).value for name in PARAMETERS}
         self.clip = find_clip(value['clip'], value['label'])
         if value['fps'] and abs(value['fps'] - self.clip.fps) > 1e-6:
             from motion_synth_node.data.timeline import resample
@@ -160,8 +162,12 @@ class SeedPublisher(Node):
 
 def main(argv=None) -> int:
     """Run the seed publisher until SIGINT/SIGTERM."""
+    argv = list(argv if argv is not None else sys.argv)
+    if help_requested(argv):
+        print_help('seed_publisher', __doc__.split('\n\n')[0], PARAMETERS, 'docs/node.md, The seed publisher')
+        return 0
     stop = ShutdownSignal()    # Ctrl-C under ros2 launch arrives twice: one clean shutdown
-    if not init_ros(list(argv if argv is not None else sys.argv), 'seed_publisher'):
+    if not init_ros(argv, 'seed_publisher'):
         return 1
     node = None
     code = 0
@@ -182,9 +188,10 @@ def main(argv=None) -> int:
         print(f'seed_publisher: error: {error}', file=sys.stderr)
         code = 1
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with bounded_teardown('seed_publisher'):  # Fast DDS can deadlock here for good (ros_teardown)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
 
 

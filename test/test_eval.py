@@ -54,6 +54,9 @@ def test_held_out_windows_come_from_held_out_takes(setting):
     assert data.summary['takes'] == ['0walk_forward', 'turn_right1']
     assert data.windows.shape[1] == data.seed_frames + 3 * data.step_frames  # rollout_windows 3: 90 >= 70
     assert len(data.windows) <= config.max_windows
+    # both held-out takes' labels are in the subsample; the labels with no held-out take are named
+    assert set(data.summary['windows_per_label']) == {'walk', 'turn_right'}
+    assert set(data.summary['labels_without_windows']) == set(data.label_names) - {'walk', 'turn_right'}
     # every label has real reference windows, the held-out ones from their held-out take
     assert set(data.reference_split) == set(data.label_names)
     assert data.reference_split['walk'] == 'test' and data.reference_split['turn_left'] == 'val'
@@ -225,3 +228,14 @@ def test_evaluate_reads_a_prepared_dataset_directory(tmp_path):
     assert document['data']['window_frames'] == 90
     # the Fig. 2 curve stops where the ground truth does
     assert len(document['groups']['zero_velocity']['curves']['mean_angle_truth']) == 60
+
+
+def test_a_subsample_keeps_a_window_of_every_held_out_label():
+    labels = np.array([0] * 500 + [1])                      # label 1: one window in 501
+    pool = np.arange(501)
+    rng = np.random.default_rng(0)
+    chosen = ev._cover_labels(np.sort(rng.choice(pool[:500], 32, replace=False)), pool, labels, rng)
+    assert len(chosen) == 32 and len(set(chosen)) == 32 and 500 in chosen
+    untouched = np.arange(10, 42)
+    covered = ev._cover_labels(untouched, np.arange(50), np.zeros(50, int), rng)
+    np.testing.assert_array_equal(covered, untouched)                  # one label: nothing swapped

@@ -347,6 +347,23 @@ def test_a_start_up_value_rclpy_refuses_ends_the_executable_with_the_reason(over
     assert 'Traceback' not in result.stderr, result.stderr
 
 
+@pytest.mark.parametrize('module, parameters', [
+    ('motion_synth_node.node', ('checkpoint', 'horizon_s', 'label')),
+    ('motion_synth_node.seed_publisher', ('clip', 'label', 'fps'))])
+def test_help_lists_the_parameters_and_unknown_ros_arguments_end_with_the_reason(module, parameters):
+    def run(*args):
+        return subprocess.run([sys.executable, '-m', module, *args], capture_output=True, text=True,
+                              timeout=60)
+
+    result = run('--help')
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith('usage: ')
+    assert all(f'\n  {name} = ' in result.stdout for name in parameters), result.stdout
+    result = run('--ros-args', '--bogus')
+    assert result.returncode == 1 and "unknown ROS arguments ['--bogus']" in result.stderr, result.stderr
+    assert 'Traceback' not in result.stderr, result.stderr
+
+
 def test_a_params_file_that_cannot_be_read_ends_the_executable_with_the_reason(tmp_path):
     broken = tmp_path / 'broken.yaml'
     broken.write_text('motion_synth:\n  ros__parameters:\n    fps: [30\n')

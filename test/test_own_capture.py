@@ -18,6 +18,10 @@ from motion_synth_node.data import load_clips
 from motion_synth_node.data.bvh import load_bvh
 from motion_synth_node.data.prepared import PreparedDataset
 from motion_synth_node.data.timeline import resample
+from motion_synth_node.demo import seed_input
+from motion_synth_node.errors import MotionSynthError
+from motion_synth_node.seed_publisher import find_clip
+from motion_synth_node.synthesizer import load_synthesis_predictor
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'data' / 'own_mocap_walk.yaml'
@@ -81,6 +85,16 @@ def test_prepare_train_and_evaluate_run_unchanged_with_time_based_splits(capture
     predictor = load_predictor(run / 'model.safetensors')
     assert predictor.label_names == ['walk']
     assert predictor.skeleton.joint_names == dataset.skeleton.joint_names
+
+    # the demo seeds this skeleton with real motion of its own data (the pybullet clip would be dropped)
+    served = load_synthesis_predictor(str(run / 'model.safetensors'))
+    label, seed_clip = seed_input(served, '', '', tmp_path)
+    clip = find_clip(seed_clip, label)
+    assert label == 'walk' and clip.skeleton.joint_names == dataset.skeleton.joint_names
+    travel = np.linalg.norm(clip.positions[-1, 0, :2] - clip.positions[0, 0, :2])
+    assert clip.num_frames >= 60 and travel > 1.0
+    with pytest.raises(MotionSynthError, match='20 joints: Hips'):
+        seed_input(served, '', find_clip('', 'walk').source, tmp_path)     # the 15-joint pybullet walk
 
     results = tmp_path / 'results'
     assert main(['evaluate', '--checkpoint', f'gan={run / "model.safetensors"}',

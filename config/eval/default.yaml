@@ -6,7 +6,7 @@ reference_splits: [test, val, train]  # per label, the first split holding it gi
 reference_windows_per_label: 64  # cap on real reference windows per label
 rollout_windows: 3               # ground truth of K horizons (3 x 1 s >= the 70 frames of Fig. 2)
 include_mirrored: false          # mirror-augmented windows are not real takes: left out
-max_windows: 512                 # cap on held-out windows
+max_windows: 512                 # cap on held-out windows (a random subsample that keeps one of each label)
 angle_curve_frames: 70           # Fig. 2: mean joint angle over 70 generated frames
 horizons_ms: [80, 160, 320, 400, 560, 1000]  # angle error and MPJPE reported here
 long_seconds: [1, 10, 30]        # autoregressive rollout lengths (bone error, energy, NPSS)

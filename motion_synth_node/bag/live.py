@@ -72,8 +72,11 @@ class _Ros:
             Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
 
     def close(self):
-        self.node.destroy_node()
-        self.rclpy.try_shutdown()
+        from motion_synth_node.ros_teardown import bounded_teardown
+
+        with bounded_teardown():                  # Fast DDS can deadlock here for good (ros_teardown)
+            self.node.destroy_node()
+            self.rclpy.try_shutdown()
 
 
 def play_bag(path, rate: float = 1.0, loop: bool = False, start_offset_s: float = 0.0, topics=None,

@@ -161,6 +161,11 @@ def run_evaluate(args) -> int:
     print(f'held-out: {data.summary["windows"]} windows of {data.summary["window_frames"]} frames '
           f'({", ".join(data.summary["takes"]) or data.summary["split"]}); recogniser accuracy on them '
           f'{references.recognizer_real_accuracy:.2f}')
+    if data.summary.get('labels_without_windows'):
+        split, missing = data.summary['split'], ', '.join(data.summary['labels_without_windows'])
+        print(f'warning: no held-out {split} windows of {missing} (shorter than one window of '
+              f'{data.summary["window_frames"]} frames in the {split} split, or absent): the held-out '
+              'metrics leave them out', file=sys.stderr)
 
     predictors = []  # (group, name, source, loader)
     for spec in args.checkpoint:

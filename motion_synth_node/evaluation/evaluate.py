@@ -188,7 +188,8 @@ def eval_data_from_dataset(dataset, config: EvalConfig, source: str = '') -> Eva
     if index.size == 0:
         raise MotionDataError(f'{source}: the {config.split} split has no windows to evaluate on')
     if index.size > config.max_windows:
-        index = np.sort(rng.choice(index, config.max_windows, replace=False))
+        index = _cover_labels(np.sort(rng.choice(index, config.max_windows, replace=False)), index,
+                              held_out.labels, rng)
     label_names = list(dataset.label_names)
     reference, reference_labels, reference_split = [], [], {}
     for label in range(len(label_names)):
@@ -213,6 +214,7 @@ def eval_data_from_dataset(dataset, config: EvalConfig, source: str = '') -> Eva
         'window_frames': int(windows.shape[1]), 'seed_frames': int(dataset.seed_frames),
         'fps': float(dataset.fps), 'mirrored_included': bool(config.include_mirrored),
         'windows_per_label': _counts(labels, label_names),
+        'labels_without_windows': [name for k, name in enumerate(label_names) if not np.any(labels == k)],
         'takes': sorted({str(takes[t]) for t in held_out.takes[index]}) if takes else [],
         'reference_split': reference_split,
         'reference_windows_per_label': _counts(np.concatenate(reference_labels), label_names),
@@ -231,6 +233,20 @@ def eval_data_from_dataset(dataset, config: EvalConfig, source: str = '') -> Eva
 def _unmirrored(windows, config: EvalConfig) -> np.ndarray:
     keep = np.ones(len(windows.labels), dtype=bool) if config.include_mirrored else ~windows.mirrored
     return np.flatnonzero(keep)
+
+
+def _cover_labels(chosen: np.ndarray, pool: np.ndarray, labels: np.ndarray, rng) -> np.ndarray:
+    """Return ``chosen`` (indices drawn from ``pool``) with every label of ``pool`` in it.
+
+    Each label it missed gets one window in place of one of its most frequent label's, so a rare
+    label is not left out of a subsample.
+    """
+    chosen = chosen.copy()
+    for label in np.setdiff1d(np.unique(labels[pool]), labels[chosen]):
+        names, counts = np.unique(labels[chosen], return_counts=True)
+        drop = rng.choice(np.flatnonzero(labels[chosen] == names[np.argmax(counts)]))
+        chosen[drop] = rng.choice(pool[labels[pool] == label])
+    return np.sort(chosen)
 
 
 def _counts(labels: np.ndarray, label_names) -> dict:

@@ -1,0 +1,67 @@
+"""A bounded ROS teardown: a process closing its last node ends, even when Fast DDS deadlocks there.
+
+Destroying a context's last node makes rmw_fastrtps destroy the DDS participant, which starts
+with ``DomainParticipant::set_listener(nullptr)``: that call waits until no discovery callback of
+the participant is running. In the Fast DDS of the PyPI ROS wheels (ros-fastdds 3.2.3, built
+against glibc 2.17, so libstdc++ has no ``pthread_cond_clockwait``) the wait cannot work:
+libstdc++ moves its "forever" deadline (``steady_clock::time_point::max()``) onto the system
+clock, where it overflows to a negative time with negative nanoseconds, and
+``pthread_cond_timedwait`` refuses that (EINVAL) without releasing the mutex. The caller spins
+at 100 % CPU holding the mutex that the running callback needs to finish, for good, with the
+Python GIL held (no signal handler or thread of the process runs again). A remote participant
+appearing or leaving while a process closes (another node starting or stopping, all of a launch
+file's nodes stopping at once) is enough; ``benchmarks/dds_close_deadlock.sh`` shows it in
+isolation. A ROS install built against a newer glibc waits properly.
+
+:func:`bounded_teardown` runs a teardown under a watchdog outside the process (``sh``, in a
+session of its own so that Ctrl-C does not stop it): a teardown not done within ``timeout_s``
+is named on stderr and the process killed (SIGKILL: nothing else stops a thread spinning in
+native code); a teardown that returns stops the watchdog. ROS-free itself.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from contextlib import contextmanager
+
+#: seconds a ROS teardown may take (it takes well under 1 s) before the process is killed
+TEARDOWN_TIMEOUT_S = 5.0
+
+
+def _watchdog(what: str, timeout_s: float) -> subprocess.Popen | None:
+    """Start the watchdog shell of :func:`bounded_teardown`; None where there is no ``sh``."""
+    shell = shutil.which('sh')
+    if shell is None:
+        return None
+    pid = os.getpid()
+    message = (f'{what}: the ROS teardown has not returned within {timeout_s:g} s: Fast DDS deadlocked '
+               'destroying its participant (a discovery callback ran as it closed; docs/node.md, '
+               f'Shutdown); killing process {pid}')
+    script = (f'sleep {timeout_s:g}; kill -0 {pid} 2>/dev/null || exit 0; '
+              f'printf "%s\\n" "$0" >&2; kill -KILL {pid}')
+    return subprocess.Popen([shell, '-c', script, message], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, start_new_session=True)
+
+
+@contextmanager
+def bounded_teardown(what: str | None = None, timeout_s: float = TEARDOWN_TIMEOUT_S):
+    """Run the block (destroy the last node, shut the context down); kill the process if it hangs.
+
+    Args:
+        what: the name in the message (default: this program's name).
+        timeout_s: how long the block may take.
+
+    """
+    watchdog = _watchdog(what or os.path.basename(sys.argv[0] or 'python'), timeout_s)
+    try:
+        yield
+    finally:
+        if watchdog is not None:
+            try:
+                os.killpg(watchdog.pid, signal.SIGKILL)      # the shell and its sleep
+            except ProcessLookupError:
+                pass
+            watchdog.wait()
