@@ -191,12 +191,22 @@ def run_demo(args) -> int:
     except KeyboardInterrupt:
         end = time.monotonic()
         print('interrupted: stopping the node and the seed publisher', flush=True)
-        if not schedule:
-            return 0
+    except BaseException:
+        listener.close()
+        raise
     finally:
         codes = {'seed_publisher': stop_process_group(seeder) if seeder else None,
                  'motion_synth_node': stop_process_group(node)}
+    try:                  # the outputs first: closing the client is where Fast DDS can deadlock
+        if schedule:
+            write_outputs(out, listener, end, schedule, predictor, codes, args)
+    finally:
         listener.close()
+    return 0
+
+
+def write_outputs(out: Path, listener: StreamListener, end: float, schedule, predictor, codes, args):
+    """Write DIR/frames.npz, motion.gif and summary.json of the frames received until ``end``."""
     frames = [frame for frame in listener.frames if frame[0] <= end]
     if len(frames) < 2:
         raise MotionSynthError('too few frames received to make a demo')
@@ -211,7 +221,6 @@ def run_demo(args) -> int:
     (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
     print(json.dumps(summary, indent=2))
     print(f'wrote {out / "motion.gif"} and {out / "summary.json"}')
-    return 0
 
 
 def _phase(schedule, received: float) -> str:

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 from motion_synth_node.ros_teardown import bounded_teardown
@@ -45,15 +46,37 @@ class BackgroundNode:
             except Exception:  # noqa: BLE001 - the executor or the context was shut down under us
                 return
 
+    def _wait_for_quiet_graph(self, quiet_s: float = 0.3, timeout_s: float = 3.0):
+        """Wait (at most ``timeout_s``) until the ROS graph seen here has not changed for ``quiet_s``.
+
+        Its changes come from DDS discovery callbacks; destroying the participant while one runs is
+        Fast DDS's close deadlock (ros_teardown), likeliest just after another process stopped.
+        """
+        def graph():
+            try:
+                return (sorted(self.node.get_node_names_and_namespaces()),
+                        sorted((name, tuple(types)) for name, types in self.node.get_topic_names_and_types()))
+            except Exception:  # noqa: BLE001 - a context already shut down: nothing to wait for
+                return None
+
+        deadline, last, since = time.monotonic() + timeout_s, graph(), time.monotonic()
+        while last is not None and time.monotonic() < deadline and time.monotonic() - since < quiet_s:
+            time.sleep(0.05)
+            now = graph()
+            if now != last:
+                last, since = now, time.monotonic()
+
     def close(self):
         """Stop spinning, then shut the node and its context down.
 
         The spin thread is joined before the node is destroyed: destroying its handles while the
         thread is inside the executor's wait once left that thread looping at full CPU for good
         (CPython's ExitStack walking a cyclic exception context) and the process never exited.
-        Destroying the node (the context's last) runs under :func:`bounded_teardown`: where Fast DDS
-        deadlocks in it, the process is killed after a few seconds instead of hanging.
+        Destroying the node (the context's last) waits for a quiet graph first and runs under
+        :func:`bounded_teardown`: where Fast DDS deadlocks in it all the same, the process is killed
+        after a few seconds instead of hanging.
         """
+        self._wait_for_quiet_graph()
         self._closing.set()
         self.executor.shutdown()                  # wakes the wait; spin_once returns or raises
         self._thread.join(timeout=2.0)
