@@ -4,7 +4,7 @@
 // (no pthread_cond_clockwait), libstdc++'s wait_until(steady_clock::time_point::max()) becomes a
 // negative system-clock deadline that pthread_cond_timedwait refuses without releasing the mutex,
 // so the caller spins holding the mutex that the callback needs to finish. Built and run by
-// dds_close_deadlock.sh; prints one JSON line.
+// dds_close_deadlock.sh; prints two JSON lines (that deadline and its answer; the set_listener call).
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <ctime>
@@ -37,6 +38,26 @@ struct SlowListener : public DomainParticipantListener
     }
 };
 
+// What libstdc++'s wait_until(steady_clock::time_point::max()) hands pthread_cond_timedwait where it has no
+// pthread_cond_clockwait: the deadline moved onto the system clock (it overflows), and the answer.
+static void print_fallback_deadline()
+{
+    using namespace std::chrono;
+    auto atime = time_point<steady_clock>::max();
+    auto system_atime = system_clock::now() + duration_cast<system_clock::duration>(atime - steady_clock::now());
+    auto whole = time_point_cast<seconds>(system_atime);
+    timespec deadline{static_cast<time_t>(whole.time_since_epoch().count()),
+                      static_cast<long>(duration_cast<nanoseconds>(system_atime - whole).count())};
+    pthread_mutex_t mutex = PTHREAD_MUTEX_INITIALIZER;
+    pthread_cond_t condition = PTHREAD_COND_INITIALIZER;
+    pthread_mutex_lock(&mutex);
+    int code = pthread_cond_timedwait(&condition, &mutex, &deadline);
+    pthread_mutex_unlock(&mutex);
+    printf("{\"fallback_deadline\": [%lld, %ld], \"pthread_cond_timedwait\": \"%s\"}\n",
+           static_cast<long long>(deadline.tv_sec), deadline.tv_nsec,
+           code == EINVAL ? "EINVAL" : code == ETIMEDOUT ? "ETIMEDOUT" : "other");
+}
+
 static double cpu_seconds(clockid_t clock)
 {
     timespec t;
@@ -46,6 +67,7 @@ static double cpu_seconds(clockid_t clock)
 
 int main()
 {
+    print_fallback_deadline();
     SlowListener listener;
     auto* factory = DomainParticipantFactory::get_instance();
     DomainParticipant* closing = factory->create_participant(97, PARTICIPANT_QOS_DEFAULT, &listener);

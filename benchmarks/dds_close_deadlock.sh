@@ -2,7 +2,8 @@
 # The Fast DDS close deadlock of the PyPI ROS wheels, in isolation (motion_synth_node/ros_teardown.py):
 #   bash benchmarks/dds_close_deadlock.sh            (needs g++ and `make setup`'s .venv)
 # Builds dds_close_deadlock.cpp against the wheels' Fast DDS headers and library in a scratch folder
-# and runs it: one JSON line; set_listener_returned false with caller_cpu_s near waited_s is the
+# and runs it: two JSON lines (the deadline libstdc++ hands pthread_cond_timedwait, and its answer;
+# the set_listener call); set_listener_returned false with caller_cpu_s near waited_s is the
 # deadlock (the caller spinning), after the callback itself had finished.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)

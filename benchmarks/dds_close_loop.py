@@ -72,10 +72,13 @@ def main():
                                        '--report', str(work / 'sender.json')],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             logs = [work / f'listener_{k}.log' for k in range(2)]
-            listeners = [subprocess.Popen([sys.executable, str(HOSTILE), '--role', 'listener', '--stop',
-                                           str(stop), '--report', str(work / f'listener_{k}.npy')],
-                                          stdout=subprocess.DEVNULL, stderr=open(logs[k], 'w'))
-                         for k in range(2)]
+            listeners = []
+            for k in range(2):
+                with open(logs[k], 'w') as log:           # the child keeps its own descriptor
+                    listeners.append(subprocess.Popen([sys.executable, str(HOSTILE), '--role', 'listener',
+                                                       '--stop', str(stop), '--report',
+                                                       str(work / f'listener_{k}.npy')],
+                                                      stdout=subprocess.DEVNULL, stderr=log))
             running = [sender, *listeners]
             time.sleep(3.5)
             stop.write_text('stop')

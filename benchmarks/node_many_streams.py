@@ -44,8 +44,9 @@ def run_listener(args) -> int:
         client.node.create_subscription(PoseArray, f's{stream}/synthesized/pose_array', record, qos, raw=True)
     while not Path(args.stop).exists():
         time.sleep(0.05)
+    snapshot = [list(r) for r in records]     # saved before the close (where Fast DDS can deadlock)
+    np.savez(args.report, *[np.array(r, dtype=np.float64).reshape(-1, 2) for r in snapshot])
     client.close()
-    np.savez(args.report, *[np.array(r, dtype=np.float64).reshape(-1, 2) for r in records])
     return 0
 
 

@@ -153,51 +153,49 @@ def run_demo(args) -> int:
     node = start_process_group(executable('motion_synth_node') + node_args, out / 'node.log')
     seeder = None
     schedule = []                      # (phase name, start receive time)
-    try:
-        predictor = load_synthesis_predictor(args.checkpoint)   # labels, skeleton (while the node starts)
-        unknown = [label for label in labels if label not in predictor.label_names]
-        if unknown:
-            raise MotionSynthError(f'unknown labels {", ".join(unknown)}; the model has: '
-                                   f'{", ".join(predictor.label_names)}')
-        seed_label, seed_clip = seed_input(predictor, args.seed_label, args.seed_clip, out)
-        # start the clip once both the node and this client are matched (DDS drops earlier messages)
-        seed_args = ['--ros-args', '-p', f'label:={seed_label}', '-p',
-                     f'seed_duration_s:={args.seed_seconds}', '-p', 'min_subscribers:=2'] \
-            + (['-p', f'clip:={seed_clip}'] if seed_clip else [])
-        deadline = time.monotonic() + args.startup_timeout
-        while listener.count() == 0:
-            if node.poll() is not None or time.monotonic() > deadline:
-                raise MotionSynthError('the node streamed nothing; see ' + str(out / 'node.log') + ':\n'
-                                       + (out / 'node.log').read_text()[-2000:])
-            time.sleep(0.05)
-        schedule.append(('start (stored seed window)', listener.frames[0][0]))
-        print(f'node streaming; seeding it with real {seed_label} motion ({seed_clip or "pybullet clip"}) '
-              f'for {args.seed_seconds:g} s', flush=True)
-        seeder = start_process_group(executable('seed_publisher') + seed_args, out / 'seed_publisher.log')
-        deadline = time.monotonic() + args.startup_timeout
-        while not listener.seed_times:
-            if seeder.poll() is not None or time.monotonic() > deadline:
-                raise MotionSynthError('the seed publisher published nothing; see '
-                                       + str(out / 'seed_publisher.log'))
-            time.sleep(0.02)
-        schedule.append((f'{seed_label} (seed input)', listener.seed_times[0]))
-        time.sleep(args.seed_seconds + 0.5)
-        for label in labels:
-            print(f'label -> {label}', flush=True)
-            listener.publish_label(label)
-            schedule.append((label, time.monotonic()))
-            time.sleep(args.label_seconds)
-        end = time.monotonic()
-    except KeyboardInterrupt:
-        end = time.monotonic()
-        print('interrupted: stopping the node and the seed publisher', flush=True)
-    except BaseException:
-        listener.close()
-        raise
-    finally:
-        codes = {'seed_publisher': stop_process_group(seeder) if seeder else None,
-                 'motion_synth_node': stop_process_group(node)}
-    try:                  # the outputs first: closing the client is where Fast DDS can deadlock
+    try:                  # the client closes last: where Fast DDS can deadlock (ros_teardown)
+        try:
+            predictor = load_synthesis_predictor(args.checkpoint)   # labels, skeleton (while the node starts)
+            unknown = [label for label in labels if label not in predictor.label_names]
+            if unknown:
+                raise MotionSynthError(f'unknown labels {", ".join(unknown)}; the model has: '
+                                       f'{", ".join(predictor.label_names)}')
+            seed_label, seed_clip = seed_input(predictor, args.seed_label, args.seed_clip, out)
+            # start the clip once both the node and this client are matched (DDS drops earlier messages)
+            seed_args = ['--ros-args', '-p', f'label:={seed_label}', '-p',
+                         f'seed_duration_s:={args.seed_seconds}', '-p', 'min_subscribers:=2'] \
+                + (['-p', f'clip:={seed_clip}'] if seed_clip else [])
+            deadline = time.monotonic() + args.startup_timeout
+            while listener.count() == 0:
+                if node.poll() is not None or time.monotonic() > deadline:
+                    raise MotionSynthError('the node streamed nothing; see ' + str(out / 'node.log') + ':\n'
+                                           + (out / 'node.log').read_text()[-2000:])
+                time.sleep(0.05)
+            schedule.append(('start (stored seed window)', listener.frames[0][0]))
+            source = seed_clip or 'pybullet clip'
+            print(f'node streaming; seeding it with real {seed_label} motion ({source}) for '
+                  f'{args.seed_seconds:g} s', flush=True)
+            seeder = start_process_group(executable('seed_publisher') + seed_args, out / 'seed_publisher.log')
+            deadline = time.monotonic() + args.startup_timeout
+            while not listener.seed_times:
+                if seeder.poll() is not None or time.monotonic() > deadline:
+                    raise MotionSynthError('the seed publisher published nothing; see '
+                                           + str(out / 'seed_publisher.log'))
+                time.sleep(0.02)
+            schedule.append((f'{seed_label} (seed input)', listener.seed_times[0]))
+            time.sleep(args.seed_seconds + 0.5)
+            for label in labels:
+                print(f'label -> {label}', flush=True)
+                listener.publish_label(label)
+                schedule.append((label, time.monotonic()))
+                time.sleep(args.label_seconds)
+            end = time.monotonic()
+        except KeyboardInterrupt:
+            end = time.monotonic()
+            print('interrupted: stopping the node and the seed publisher', flush=True)
+        finally:
+            codes = {'seed_publisher': stop_process_group(seeder) if seeder else None,
+                     'motion_synth_node': stop_process_group(node)}
         if schedule:
             write_outputs(out, listener, end, schedule, predictor, codes, args)
     finally:

@@ -9,10 +9,9 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
-from motion_synth_node.ros_teardown import bounded_teardown
+from motion_synth_node.ros_teardown import bounded_teardown, wait_for_quiet_graph
 
 PACKAGE = 'motion_synth_node'
 EXECUTABLE_MODULES = {'motion_synth_node': 'motion_synth_node.node',
@@ -46,26 +45,6 @@ class BackgroundNode:
             except Exception:  # noqa: BLE001 - the executor or the context was shut down under us
                 return
 
-    def _wait_for_quiet_graph(self, quiet_s: float = 0.3, timeout_s: float = 3.0):
-        """Wait (at most ``timeout_s``) until the ROS graph seen here has not changed for ``quiet_s``.
-
-        Its changes come from DDS discovery callbacks; destroying the participant while one runs is
-        Fast DDS's close deadlock (ros_teardown), likeliest just after another process stopped.
-        """
-        def graph():
-            try:
-                return (sorted(self.node.get_node_names_and_namespaces()),
-                        sorted((name, tuple(types)) for name, types in self.node.get_topic_names_and_types()))
-            except Exception:  # noqa: BLE001 - a context already shut down: nothing to wait for
-                return None
-
-        deadline, last, since = time.monotonic() + timeout_s, graph(), time.monotonic()
-        while last is not None and time.monotonic() < deadline and time.monotonic() - since < quiet_s:
-            time.sleep(0.05)
-            now = graph()
-            if now != last:
-                last, since = now, time.monotonic()
-
     def close(self):
         """Stop spinning, then shut the node and its context down.
 
@@ -76,10 +55,10 @@ class BackgroundNode:
         :func:`bounded_teardown`: where Fast DDS deadlocks in it all the same, the process is killed
         after a few seconds instead of hanging.
         """
-        self._wait_for_quiet_graph()
         self._closing.set()
         self.executor.shutdown()                  # wakes the wait; spin_once returns or raises
         self._thread.join(timeout=2.0)
+        wait_for_quiet_graph(self.node)           # right before: the graph needs no spinning
         with bounded_teardown():                  # Fast DDS can deadlock here for good (ros_teardown)
             self.node.destroy_node()
             self._rclpy.try_shutdown(context=self.context)

@@ -23,7 +23,8 @@ def help_requested(argv: list[str]) -> bool:
 
 def _value_range(descriptor) -> str:
     ranges = list(descriptor.floating_point_range) or list(descriptor.integer_range)
-    shown = [f'{r.from_value:g}..{r.to_value:g}' for r in ranges]
+    shown = [f'{r.from_value}..{r.to_value}' if isinstance(r.from_value, int)
+             else f'{r.from_value:g}..{r.to_value:g}' for r in ranges]
     notes = shown + ([descriptor.additional_constraints] if descriptor.additional_constraints else []) \
         + (['read-only'] if descriptor.read_only else [])
     return f' ({"; ".join(notes)})' if notes else ''

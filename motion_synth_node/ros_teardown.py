@@ -13,6 +13,8 @@ appearing or leaving while a process closes (another node starting or stopping, 
 file's nodes stopping at once) is enough; ``benchmarks/dds_close_deadlock.sh`` shows it in
 isolation. A ROS install built against a newer glibc waits properly.
 
+:func:`wait_for_quiet_graph` makes the deadlock rarer: called before the teardown, it waits until
+the node's view of the ROS graph, which discovery callbacks update, has stopped changing.
 :func:`bounded_teardown` runs a teardown under a watchdog outside the process (``sh``, in a
 session of its own so that Ctrl-C does not stop it): a teardown not done within ``timeout_s``
 is named on stderr and the process killed (SIGKILL: nothing else stops a thread spinning in
@@ -25,6 +27,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from contextlib import contextmanager
 
 #: seconds a ROS teardown may take (it takes well under 1 s) before the process is killed
@@ -32,18 +35,27 @@ TEARDOWN_TIMEOUT_S = 5.0
 
 
 def _watchdog(what: str, timeout_s: float) -> subprocess.Popen | None:
-    """Start the watchdog shell of :func:`bounded_teardown`; None where there is no ``sh``."""
+    """Start the watchdog shell of :func:`bounded_teardown`; None (with a warning) where none can start.
+
+    The shell reaps its own ``sleep``; SIGTERM ends both. A ``sleep`` that fails ends it too, so
+    a watchdog that cannot time never kills.
+    """
     shell = shutil.which('sh')
     if shell is None:
         return None
     pid = os.getpid()
     message = (f'{what}: the ROS teardown has not returned within {timeout_s:g} s: Fast DDS deadlocked '
                'destroying its participant (a discovery callback ran as it closed; docs/node.md, '
-               f'Shutdown); killing process {pid}')
-    script = (f'sleep {timeout_s:g}; kill -0 {pid} 2>/dev/null || exit 0; '
-              f'printf "%s\\n" "$0" >&2; kill -KILL {pid}')
-    return subprocess.Popen([shell, '-c', script, message], stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, start_new_session=True)
+               f'Behaviour); killing process {pid}')
+    script = (f"exec 3>&2 2>/dev/null; trap 'kill $s; wait $s; exit 0' TERM; sleep {timeout_s:.3f} & s=$!; "
+              f'wait $s || exit 0; kill -0 {pid} || exit 0; printf "%s\\n" "$0" >&3; kill -KILL {pid}')
+    try:
+        return subprocess.Popen([shell, '-c', script, message], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, start_new_session=True)
+    except OSError as error:
+        print(f'{what}: warning: no teardown watchdog ({error}); a Fast DDS close deadlock would hang',
+              file=sys.stderr)
+        return None
 
 
 @contextmanager
@@ -60,8 +72,31 @@ def bounded_teardown(what: str | None = None, timeout_s: float = TEARDOWN_TIMEOU
         yield
     finally:
         if watchdog is not None:
+            watchdog.terminate()                             # the shell ends its sleep, reaps it, exits
             try:
-                os.killpg(watchdog.pid, signal.SIGKILL)      # the shell and its sleep
-            except ProcessLookupError:
-                pass
-            watchdog.wait()
+                watchdog.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                os.killpg(watchdog.pid, signal.SIGKILL)
+                watchdog.wait()
+
+
+def wait_for_quiet_graph(node, quiet_s: float = 0.3, timeout_s: float = 3.0):
+    """Wait (at most ``timeout_s``) until the ROS graph ``node`` sees has not changed for ``quiet_s``.
+
+    Its changes come from DDS discovery callbacks, the ones Fast DDS's close deadlock needs; they
+    come in bursts when another process stops or starts, as at the end of a launch or a test.
+    """
+    def graph():
+        try:
+            return (sorted(node.get_node_names_and_namespaces()),
+                    sorted((name, tuple(types)) for name, types in node.get_topic_names_and_types()))
+        except Exception:  # noqa: BLE001 - a node or context already shut down: nothing to wait for
+            return None
+
+    start = time.monotonic()
+    last, since = graph(), start
+    while last is not None and time.monotonic() - start < timeout_s and time.monotonic() - since < quiet_s:
+        time.sleep(0.05)
+        now = graph()
+        if now != last:
+            last, since = now, time.monotonic()

@@ -1,6 +1,7 @@
 """The bounded ROS teardown: a teardown stuck holding the GIL (as Fast DDS's close deadlock does) ends
-the process with a message; one that returns leaves no watchdog behind."""
+the process with a message; one that returns leaves no watchdog behind; the quiet-graph wait before it."""
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -30,6 +31,16 @@ def test_a_teardown_that_hangs_holding_the_gil_is_killed_with_the_reason():
     assert elapsed < 10.0, elapsed
 
 
+def test_a_watchdog_that_cannot_time_never_kills(tmp_path):
+    # a PATH with sh but no sleep: the watchdog's sleep fails at once, and it must not kill a healthy teardown
+    (tmp_path / 'sh').symlink_to(shutil.which('sh'))
+    quick = ('import time\nfrom motion_synth_node.ros_teardown import bounded_teardown\n'
+             "with bounded_teardown('healthy', timeout_s=0.2):\n    time.sleep(1.0)\nprint('returned')\n")
+    result = subprocess.run([sys.executable, '-c', quick], capture_output=True, text=True, timeout=20,
+                            env={**os.environ, 'PATH': str(tmp_path)})
+    assert result.returncode == 0 and 'returned' in result.stdout, (result.returncode, result.stderr)
+
+
 def test_a_teardown_that_returns_stops_its_watchdog():
     import motion_synth_node.ros_teardown as teardown
 
@@ -57,3 +68,30 @@ def test_a_teardown_that_returns_stops_its_watchdog():
         time.sleep(0.02)
     with pytest.raises(ProcessLookupError):
         os.killpg(watchdog.pid, 0)
+
+
+class ChangingGraph:
+    """A node's graph queries: a new node name each call until ``changes`` run out."""
+
+    def __init__(self, changes):
+        self.changes, self.calls = changes, 0
+
+    def get_node_names_and_namespaces(self):
+        self.calls += 1
+        return [(f'node_{min(self.calls, self.changes)}', '/')]
+
+    def get_topic_names_and_types(self):
+        return [('/a', ['std_msgs/msg/String'])]
+
+
+def test_the_quiet_graph_wait_returns_once_discovery_settles_and_never_waits_past_its_timeout():
+    from motion_synth_node.ros_teardown import wait_for_quiet_graph
+
+    settling = ChangingGraph(changes=5)              # five changes 50 ms apart, then quiet
+    started = time.monotonic()
+    wait_for_quiet_graph(settling, quiet_s=0.3, timeout_s=5.0)
+    assert 0.5 <= time.monotonic() - started < 3.0 and settling.calls > 5
+    busy = ChangingGraph(changes=10**9)              # discovery never settles
+    started = time.monotonic()
+    wait_for_quiet_graph(busy, quiet_s=0.3, timeout_s=1.0)
+    assert 1.0 <= time.monotonic() - started < 2.5

@@ -244,6 +244,8 @@ def _cover_labels(chosen: np.ndarray, pool: np.ndarray, labels: np.ndarray, rng)
     chosen = chosen.copy()
     for label in np.setdiff1d(np.unique(labels[pool]), labels[chosen]):
         names, counts = np.unique(labels[chosen], return_counts=True)
+        if counts.max() < 2:                  # fewer windows than labels: one each as far as they go
+            break
         drop = rng.choice(np.flatnonzero(labels[chosen] == names[np.argmax(counts)]))
         chosen[drop] = rng.choice(pool[labels[pool] == label])
     return np.sort(chosen)
