@@ -29,6 +29,7 @@ import subprocess
 import sys
 import time
 from contextlib import contextmanager
+from pathlib import Path
 
 #: seconds a ROS teardown may take (it takes well under 1 s) before the process is killed
 TEARDOWN_TIMEOUT_S = 5.0
@@ -58,6 +59,12 @@ def _watchdog(what: str, timeout_s: float) -> subprocess.Popen | None:
         return None
 
 
+def _program() -> str:
+    """Return this program's name: the script, or the package of ``python -m PACKAGE``."""
+    path = Path(sys.argv[0] or 'python')
+    return path.parent.name if path.name == '__main__.py' else path.name
+
+
 @contextmanager
 def bounded_teardown(what: str | None = None, timeout_s: float = TEARDOWN_TIMEOUT_S):
     """Run the block (destroy the last node, shut the context down); kill the process if it hangs.
@@ -67,7 +74,7 @@ def bounded_teardown(what: str | None = None, timeout_s: float = TEARDOWN_TIMEOU
         timeout_s: how long the block may take.
 
     """
-    watchdog = _watchdog(what or os.path.basename(sys.argv[0] or 'python'), timeout_s)
+    watchdog = _watchdog(what or _program(), timeout_s)
     try:
         yield
     finally:
