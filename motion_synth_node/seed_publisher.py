@@ -89,6 +89,15 @@ class SeedPublisher(Node):
 
     def __init__(self, node_name: str = 'seed_publisher', **kwargs):
         super().__init__(node_name, **kwargs)
+        try:
+            self._set_up()
+        except BaseException:                # a bad clip or value: no half-built node left for exit
+            wait_for_quiet_graph(self)
+            with bounded_teardown('seed_publisher'):
+                self.destroy_node()
+            raise
+
+    def _set_up(self):
         for name, (default, descriptor) in PARAMETERS.items():
             self.declare_parameter(name, default, descriptor)
         value = {name: self.get_parameter(name).value for name in PARAMETERS}
