@@ -109,3 +109,32 @@ def test_play_options_and_record_by_discovered_type(tmp_path):
     seconds = recording['duration']['nanoseconds'] * 1e-9
     assert 4.5 <= seconds <= 6.5, log
     assert topic['message_count'] / seconds == pytest.approx(120.0, rel=0.15), log
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_recording_killed_with_sigkill_keeps_what_it_had_recorded_a_second_before(tmp_path, storage):
+    import signal
+
+    from motion_synth_node.bag.storage import open_bag
+
+    walk = next(c for c in load_clips(['pybullet']) if c.take == '0walk_forward')
+    source = export_clips([walk], tmp_path / 'walk.bag', min_seconds=6.0, start_s=1000.0).path
+    player = start_process_group(CLI + ['play', str(source), '--topics', '/seed/pose_array', '--loop'],
+                                 tmp_path / 'play.log')
+    record = ['record', str(tmp_path / 'killed'), '--storage', storage, '--topics',
+              '/seed/pose_array:geometry_msgs/msg/PoseArray']
+    recorder = start_process_group(CLI + record, tmp_path / 'record.log')
+    try:
+        _wait_for_line(tmp_path / 'record.log', 'recording 1 topics', recorder, 30.0)
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and 'playing' not in (tmp_path / 'play.log').read_text():
+            time.sleep(0.1)
+        time.sleep(4.0)                                   # about 3 s of 30 Hz seeds after matching
+        os.killpg(recorder.pid, signal.SIGKILL)           # no close: no metadata.yaml, no summary
+        recorder.wait(10)
+    finally:
+        stop_process_group(player)
+    assert not (tmp_path / 'killed' / 'metadata.yaml').exists()
+    with open_bag(tmp_path / 'killed') as bag:
+        messages = sum(1 for _ in bag.messages(topics=['/seed/pose_array']))
+    assert messages >= 30, (messages, (tmp_path / 'record.log').read_text())   # at least a second's worth

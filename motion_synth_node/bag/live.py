@@ -18,6 +18,7 @@ from motion_synth_node.bag import storage
 from motion_synth_node.errors import MotionSynthError
 
 CLOCK_TOPIC = '/clock'
+RECORD_FLUSH_S = 1.0                 # bag record puts what it got on disk this often (kill -9 loses the rest)
 
 
 def message_class(msgtype: str):
@@ -194,7 +195,7 @@ def record_bag(out, topics, storage_name: str = 'mcap', duration_s: float | None
     wanted = dict(_parse_topic(spec) for spec in topics)
     ros = _Ros('motion_synth_bag_record', use_sim_time=use_sim_time)
     writer = None
-    counts = {}
+    counts, before_clock = {}, {}
     try:
         deadline = time.monotonic() + discovery_timeout_s
         while any(t is None for t in wanted.values()) and time.monotonic() < deadline:
@@ -225,27 +226,39 @@ def record_bag(out, topics, storage_name: str = 'mcap', duration_s: float | None
             connection = storage.add_topic(writer, topic, msgtype, offered)
             counts[topic] = 0
             ros.node.create_subscription(message_class(msgtype), topic,
-                                         _writer_callback(writer, connection, ros.node, counts, topic), qos,
+                                         _writer_callback(writer, connection, ros.node, counts, topic,
+                                                          before_clock), qos,
                                          raw=True)
         log(f'recording {len(chosen)} topics to {out}: {", ".join(sorted(chosen))}')
         sys.stdout.flush()
         executor = SingleThreadedExecutor()
         executor.add_node(ros.node)
         end = time.monotonic() + duration_s if duration_s else None
+        flushed = time.monotonic()
         while end is None or time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() - flushed >= RECORD_FLUSH_S:    # a kill -9 loses at most this much
+                storage.flush_writer(writer)
+                flushed = time.monotonic()
     except KeyboardInterrupt:
         pass
     finally:
         if writer is not None:
             writer.close()
             log(f'wrote {out}: ' + ', '.join(f'{t} {n}' for t, n in sorted(counts.items())))
+            if before_clock:
+                log('not recorded, received before the first /clock (use_sim_time): '
+                    + ', '.join(f'{t} {n}' for t, n in sorted(before_clock.items())))
         ros.close()
     return 0
 
 
-def _writer_callback(writer, connection, node, counts, topic):
+def _writer_callback(writer, connection, node, counts, topic, before_clock):
     def write(raw: bytes):
-        writer.write(connection, node.get_clock().now().nanoseconds, raw)
+        stamp = node.get_clock().now().nanoseconds
+        if stamp == 0:                        # use_sim_time before the first /clock: no time to log it at
+            before_clock[topic] = before_clock.get(topic, 0) + 1
+            return
+        writer.write(connection, stamp, raw)
         counts[topic] += 1
     return write

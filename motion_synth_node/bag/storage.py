@@ -338,6 +338,25 @@ def create_writer(path, storage: str = 'mcap', overwrite: bool = False):
     return Writer(path, version=9, storage_plugin=plugin)
 
 
+def flush_writer(writer) -> None:
+    """Put on disk what an open rosbags writer holds, so a recording killed later keeps it.
+
+    rosbags (0.11) keeps an mcap chunk in memory until it holds 1 MiB and commits sqlite3 only on
+    close: a recording killed with SIGKILL kept nothing (an empty .mcap, an empty database).
+    Here the pending mcap chunk, if it holds messages, is closed and the file flushed, or the
+    sqlite3 transaction committed; :func:`open_bag` reads such a bag without its metadata.yaml.
+    """
+    backend = getattr(writer, 'storage', None)
+    if backend is None:
+        return
+    if hasattr(backend, 'conn'):                                  # sqlite3
+        backend.conn.commit()
+    elif hasattr(backend, 'close_chunk') and hasattr(backend, 'bio'):   # mcap
+        if getattr(backend.chunk, 'msgs', None):
+            backend.close_chunk()
+        backend.bio.flush()
+
+
 def add_topic(writer, topic: str, msgtype: str, qos=None, msgdef: str | None = None,
               rihs01: str | None = None):
     """Add a connection for ``topic`` to an open writer (message definition from the typestore if known)."""
