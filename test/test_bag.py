@@ -16,6 +16,7 @@ from motion_synth_node.bag.replay import read_recording
 from motion_synth_node.cli import main as cli_main
 from motion_synth_node.data import load_clips
 from motion_synth_node.data.rosbag import load_rosbag
+from motion_synth_node.errors import MotionDataError
 from motion_synth_node.synthesizer import load_synthesis_predictor
 
 START = 1000.0
@@ -89,10 +90,16 @@ def test_export_writes_seed_topics_at_real_timing_with_qos_and_definitions(tmp_p
     steps = np.diff(times) * 1e-9
     assert steps.min() == pytest.approx(1 / walk.fps, abs=1e-6)          # frame timing within a clip
     assert steps.max() == pytest.approx(2.0 + 1 / walk.fps, abs=0.05)    # the gap between the clips
-    # the same rules read it back: the bag is also training data (skeleton.json beside the data)
-    clip = load_rosbag(out, topic='/seed/joint_states')
-    assert clip.num_frames >= walk.num_frames
-    np.testing.assert_allclose(clip.positions[:walk.num_frames], walk.positions, atol=1e-5)
+    # the same rules read it back: the bag is also training data (skeleton.json beside the data), one
+    # take per clip: the 2 s between them is a gap, not motion to interpolate
+    first, second = load_clips([out], rosbag_topic='/seed/joint_states')
+    assert (first.take, second.take) == ('session.bag_1', 'session.bag_2'), (first.take, second.take)
+    assert first.num_frames >= walk.num_frames and second.num_frames >= 3.0 * clips[1].fps - 1
+    np.testing.assert_allclose(first.positions[:walk.num_frames], walk.positions, atol=1e-5)
+    np.testing.assert_allclose(second.positions[:clips[1].num_frames], clips[1].positions, atol=1e-5)
+    two_takes = r'1 gap\(s\) over 0.5 s, so 2 takes \(session.bag_1, session.bag_2\)'
+    with pytest.raises(MotionDataError, match=two_takes):
+        load_rosbag(out, topic='/seed/joint_states')
 
 
 def test_export_cli_filters_labels_and_refuses_an_existing_bag(tmp_path, capsys):

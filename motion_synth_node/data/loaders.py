@@ -121,9 +121,16 @@ def load_clips(paths: Iterable[str | Path], labels: dict[str, str] | None = None
 
     """
     labels = labels or {}
-    files = expand_sources(paths)
-    clips = [load_clip(path, label=labels.get(path.stem), bvh_scale=bvh_scale, rosbag_topic=rosbag_topic)
-             for path in files]
+    files, clips = [], []
+    for path in expand_sources(paths):
+        if bag_folder(path) is not None:          # a bag with gaps holds several takes
+            from motion_synth_node.data.rosbag import load_rosbag_takes
+            loaded = load_rosbag_takes(path, topic=rosbag_topic, label=labels.get(path.stem))
+        else:
+            loaded = [load_clip(path, label=labels.get(path.stem), bvh_scale=bvh_scale,
+                                rosbag_topic=rosbag_topic)]
+        clips += loaded
+        files += [path] * len(loaded)
     stems = [clip.take for clip in clips]
     for clip, path in zip(clips, files, strict=True):
         if stems.count(clip.take) > 1:

@@ -7,7 +7,8 @@ skeletons in this package's wire conventions: ``geometry_msgs/PoseArray``
 as for CSV/NPZ data (``skeleton.json`` inside the bag folder, or
 ``<bag>.skeleton.json`` beside it; see ``positions``). Frame times are the
 header stamps (the recording time where a stamp is zero); uneven times are
-resampled to their median step. Positions are taken as REP-103 metres unless
+resampled to their median step, and a silence over ``MAX_GAP_S`` parts the
+stream into takes (:func:`load_rosbag_takes`). Positions are taken as REP-103 metres unless
 the skeleton JSON says otherwise (``scale``, ``up``, ``forward``). Messages are
 read by the same rules as the node's (``skeleton_messages``: duplicate names
 refused, any name order); a damaged bag is refused for training (``motion-synth
@@ -33,6 +34,9 @@ from motion_synth_node.skeleton_messages import (
     stamp_is_set,
     stamp_to_seconds,
 )
+
+#: a silence longer than this (s; and than 10 frame steps) in a bag's skeleton stream parts two takes
+MAX_GAP_S = 0.5
 
 
 def bag_folder(path: str | Path) -> Path | None:
@@ -73,7 +77,27 @@ def _pick_topic(folder, topics, topic):
 
 def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = None,
                 take: str | None = None) -> Clip:
-    """Load the skeleton topic of a rosbag2 recording as a Clip (see the module doc)."""
+    """Load the skeleton topic of a rosbag2 recording as one Clip (see the module doc).
+
+    MotionDataError where the stream has gaps (:func:`load_rosbag_takes` reads each part).
+    """
+    clips = load_rosbag_takes(path, topic, label, take)
+    if len(clips) > 1:
+        raise MotionDataError(f'{bag_folder(path) or path}: the stream has {len(clips) - 1} gap(s) over '
+                              f'{MAX_GAP_S:g} s, so {len(clips)} takes ({", ".join(c.take for c in clips)}); '
+                              'load them with load_clips (data configs and `motion-synth data` do)')
+    return clips[0]
+
+
+def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | None = None,
+                      take: str | None = None) -> list[Clip]:
+    """Load the skeleton topic of a rosbag2 recording as clips, one per part between gaps.
+
+    A gap is a silence over :data:`MAX_GAP_S` (and over 10 frame steps): several takes in one bag
+    (``bag export`` leaves 2 s between clips) or a stream that stopped. The parts become takes
+    ``<take>_1``, ``<take>_2``, ... (one part keeps ``<take>``); shorter silences are dropped
+    messages, filled by interpolation. A part of one frame is left out.
+    """
     from motion_synth_node.bag.storage import open_bag
 
     folder = bag_folder(path)
@@ -113,13 +137,33 @@ def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = 
     if 'heading' in fields:  # a guessed heading pair must not be degenerate in the data
         heading = heading_joints_from_names(skeleton.joint_names, skeleton.mirror_pairs, positions[0])
         skeleton = Skeleton(skeleton.joint_names, skeleton.parents, skeleton.mirror_pairs, heading)
-    positions, fps = _uniform(folder, positions, times, skeleton)
-    fps = fps or fields.get('fps')
-    if not fps:
-        raise MotionDataError(f'{folder}: one message and no "fps" in the skeleton JSON: no frame rate')
+    parts = _parts(times)
+    if len(times) > 1 and all(stop - start < 2 for start, stop in parts):
+        raise MotionDataError(f'{folder}: no two messages of {topic} within {MAX_GAP_S:g} s of each other')
     rotation = axes_rotation(fields.get('up', 'z'), fields.get('forward', 'x'))
-    positions = positions @ rotation.T * float(fields.get('scale', 1.0))
-    return Clip(positions=positions.astype(np.float32), fps=float(fps),
-                label=label or fields.get('label') or label_from_path(folder), skeleton=skeleton,
-                source=str(folder), take=take or fields.get('take') or folder.name,
-                cyclic=bool(fields.get('cyclic', False)))
+    name = take or fields.get('take') or folder.name
+    clips = []
+    for number, (start, stop) in enumerate(parts, start=1):
+        if len(parts) > 1 and stop - start < 2:
+            continue
+        part, fps = _uniform(folder, positions[start:stop], times[start:stop], skeleton)
+        fps = fps or fields.get('fps')
+        if not fps:
+            raise MotionDataError(f'{folder}: one message and no "fps" in the skeleton JSON: no frame rate')
+        part = part @ rotation.T * float(fields.get('scale', 1.0))
+        clips.append(Clip(positions=part.astype(np.float32), fps=float(fps),
+                          label=label or fields.get('label') or label_from_path(folder), skeleton=skeleton,
+                          source=str(folder), take=name if len(parts) == 1 else f'{name}_{number}',
+                          cyclic=bool(fields.get('cyclic', False))))
+    return clips
+
+
+def _parts(times: np.ndarray) -> list[tuple[int, int]]:
+    """Return [start, stop) index ranges of ``times`` (s, increasing) between gaps (:data:`MAX_GAP_S`)."""
+    if len(times) < 2:
+        return [(0, len(times))]
+    steps = np.diff(times)
+    gap = max(MAX_GAP_S, 10.0 * float(np.median(steps)))
+    cuts = np.flatnonzero(steps > gap) + 1
+    bounds = [0, *cuts.tolist(), len(times)]
+    return list(zip(bounds[:-1], bounds[1:], strict=True))
