@@ -295,7 +295,7 @@ def test_broken_metadata_falls_back_to_the_storage_file_and_garbage_is_refused(t
     bag = export_clips([walk], tmp_path / 'walk', start_s=START, joint_states=False).path
     (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9')
     with storage.open_bag(bag) as opened:
-        assert 'metadata.yaml unusable' in opened.problems[0]
+        assert 'cannot be opened through its metadata.yaml' in opened.problems[0]
         assert opened.topics['/seed/pose_array'].count == int(np.ceil(6.0 * walk.fps))   # 6 s by default
     garbage = tmp_path / 'garbage'
     garbage.mkdir()

@@ -161,10 +161,13 @@ def write_report(results: dict, out: Path, skeleton, fps: float, example: dict |
                 lines += ['', f'MPJPE mean {_cell(stream["mpjpe_mm_mean"])} mm, median '
                           f'{_cell(stream["mpjpe_mm_median"])} mm, p95 {_cell(stream["mpjpe_mm_p95"])} mm.']
                 if 'lag_s' in stream:
-                    lines += ['', f'It matches the real motion best {stream["lag_s"] * 1e3:.0f} ms '
-                              f'{"earlier" if stream["lag_s"] >= 0 else "later"} (median MPJPE '
+                    lag_ms = stream['lag_s'] * 1e3
+                    relation = (f'trails the input by about {lag_ms:.0f} ms' if lag_ms >= 0
+                                else f'runs about {-lag_ms:.0f} ms ahead of the input')
+                    lines += ['', f'It matches the real motion best {abs(lag_ms):.0f} ms '
+                              f'{"earlier" if lag_ms >= 0 else "later"} (median MPJPE '
                               f'{_cell(stream["mpjpe_mm_median_at_lag"])} mm at that shift): the output '
-                              'trails the input by about that much (positive = behind).']
+                              f'{relation} (lag_s {stream["lag_s"]:+.3f}; positive = behind).']
             else:
                 lines += ['', stream['note']]
             if 'nearest_real_pose_mm' in stream:

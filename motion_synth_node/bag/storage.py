@@ -161,8 +161,8 @@ def open_bag(path) -> Bag:
             reader.open()
             readers = [reader]
         except Exception as error:  # noqa: BLE001 - rosbags raises many kinds on broken metadata
-            problems.append(f'{path.name}/metadata.yaml unusable ({type(error).__name__}: {error}); '
-                            'reading the storage files directly')
+            problems.append(f'{path.name}: cannot be opened through its metadata.yaml '
+                            f'({type(error).__name__}: {error}); reading the storage files directly')
     elif path.is_dir():
         if _storage_files(path):
             problems.append(f'{path.name}: no metadata.yaml (the recording did not close, e.g. killed); '
@@ -217,7 +217,8 @@ def _open_storage(file: Path, tmp):
                       f'({type(error).__name__}: {error})'), tmp
     if mcap:
         return reader, (f'{file.name}: no summary/footer (the recording did not close, e.g. killed): '
-                        f'read its {records} complete records; anything after them is lost'), tmp
+                        f'read its {records} complete mcap records (chunks of messages); anything after '
+                        'them is lost'), tmp
     return reader, (f'{file.name}: damaged or truncated database ({first}): recovered its first {records} '
                     'messages; the rest is lost'), tmp
 
