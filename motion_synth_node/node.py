@@ -63,7 +63,7 @@ from visualization_msgs.msg import MarkerArray
 from motion_synth_node import cdr, ros_convert
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.ros_startup import help_requested, init_ros, print_help, warn_unknown_parameters
-from motion_synth_node.ros_teardown import bounded_teardown, wait_for_quiet_graph
+from motion_synth_node.ros_teardown import EXIT_QUIET_WAIT_S, bounded_teardown, wait_for_quiet_graph
 from motion_synth_node.shutdown_signal import ShutdownSignal
 from motion_synth_node.synthesizer import (
     SOURCE_FEEDBACK,
@@ -1129,7 +1129,8 @@ def main(argv=None) -> int:
         if node is not None and rclpy.ok() and node.lifecycle_state() != 'finalized':
             node.trigger_shutdown()
         if node is not None:
-            wait_for_quiet_graph(node)
+            node.get_logger().info('shutting down')
+            wait_for_quiet_graph(node, timeout_s=EXIT_QUIET_WAIT_S)
         with bounded_teardown(NODE_NAME):         # Fast DDS can deadlock here for good (ros_teardown)
             if node is not None:
                 node.destroy_node()

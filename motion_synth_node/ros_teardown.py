@@ -33,6 +33,9 @@ from pathlib import Path
 
 #: seconds a ROS teardown may take (it takes well under 1 s) before the process is killed
 TEARDOWN_TIMEOUT_S = 5.0
+#: at most this long the node, the seed publisher and ``bag`` play/record wait for a quiet graph as
+#: they exit (a launch file's nodes stop together); BackgroundNode clients wait up to 3 s
+EXIT_QUIET_WAIT_S = 1.5
 
 
 def _watchdog(what: str, timeout_s: float) -> subprocess.Popen | None:

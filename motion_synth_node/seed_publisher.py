@@ -28,7 +28,7 @@ from motion_synth_node import ros_convert
 from motion_synth_node.data.timeline import ClipLoop  # noqa: F401 - used here and by callers of this module
 from motion_synth_node.errors import MotionSynthError
 from motion_synth_node.ros_startup import help_requested, init_ros, print_help, warn_unknown_parameters
-from motion_synth_node.ros_teardown import bounded_teardown, wait_for_quiet_graph
+from motion_synth_node.ros_teardown import EXIT_QUIET_WAIT_S, bounded_teardown, wait_for_quiet_graph
 from motion_synth_node.shutdown_signal import ShutdownSignal
 
 DEFAULT_LABEL = 'walk'
@@ -198,7 +198,7 @@ def main(argv=None) -> int:
         code = 1
     finally:
         if node is not None:
-            wait_for_quiet_graph(node)
+            wait_for_quiet_graph(node, timeout_s=EXIT_QUIET_WAIT_S)
         with bounded_teardown('seed_publisher'):  # Fast DDS can deadlock here for good (ros_teardown)
             if node is not None:
                 node.destroy_node()

@@ -73,9 +73,9 @@ class _Ros:
             Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
 
     def close(self):
-        from motion_synth_node.ros_teardown import bounded_teardown, wait_for_quiet_graph
+        from motion_synth_node.ros_teardown import EXIT_QUIET_WAIT_S, bounded_teardown, wait_for_quiet_graph
 
-        wait_for_quiet_graph(self.node)
+        wait_for_quiet_graph(self.node, timeout_s=EXIT_QUIET_WAIT_S)
         with bounded_teardown():                  # Fast DDS can deadlock here for good (ros_teardown)
             self.node.destroy_node()
             self.rclpy.try_shutdown()
