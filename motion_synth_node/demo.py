@@ -69,6 +69,9 @@ def seed_input(predictor, label: str, clip_path: str, out: Path) -> tuple[str, s
     MotionSynthError where the seed cannot fit the model: a ``clip_path`` of another skeleton, or a
     model of another skeleton than pybullet's with no motion database of ``label`` to seed from.
     """
+    from motion_synth_node.data import pybullet_clip_paths
+    from motion_synth_node.data.deepmimic import humanoid_skeleton
+    from motion_synth_node.data.labels import label_from_path
     from motion_synth_node.data.positions import save_positions
     from motion_synth_node.seed_publisher import find_clip
 
@@ -84,11 +87,9 @@ def seed_input(predictor, label: str, clip_path: str, out: Path) -> tuple[str, s
                                    f'{", ".join(clip.skeleton.joint_names[:4])}, ...) is not the model\'s '
                                    f'({len(names)} joints: {", ".join(names[:4])}, ...)')
         return label, str(clip_path)
-    try:
-        if list(find_clip('', label).skeleton.joint_names) == names:
-            return label, ''
-    except MotionSynthError:                 # no pybullet clip of the label
-        pass
+    if list(humanoid_skeleton().joint_names) == names \
+            and any(label_from_path(path) == label for path in pybullet_clip_paths()):
+        return label, ''                     # the seed publisher's own pybullet clip of the label
     db = getattr(predictor, 'motion_db', None)
     if db is None or not db.has_label(label):
         raise MotionSynthError(f"the model's skeleton ({len(names)} joints) is not the pybullet clips' "

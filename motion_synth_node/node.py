@@ -44,7 +44,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
@@ -62,7 +62,13 @@ from visualization_msgs.msg import MarkerArray
 
 from motion_synth_node import cdr, ros_convert
 from motion_synth_node.errors import MotionSynthError
-from motion_synth_node.ros_startup import help_requested, init_ros, print_help, warn_unknown_parameters
+from motion_synth_node.ros_startup import (
+    help_requested,
+    init_ros,
+    print_help,
+    warn_unknown_parameters,
+)
+from motion_synth_node.ros_startup import parameter_descriptor as _descriptor
 from motion_synth_node.ros_teardown import EXIT_QUIET_WAIT_S, bounded_teardown, wait_for_quiet_graph
 from motion_synth_node.shutdown_signal import ShutdownSignal
 from motion_synth_node.synthesizer import (
@@ -103,18 +109,6 @@ GIL_SWITCH_INTERVAL_S = 1e-4        # sys.setswitchinterval while active (see on
 DDS_PROFILE = Path(__file__).with_name('fastdds_dynamic_memory.xml')
 CONTROL_LOG_STEP = 0.005                          # control weights changing less than this log nothing
 INFERENCE_WINDOW = 300                           # inference times kept for the diagnostics percentiles
-
-
-def _descriptor(description: str, *, low=None, high=None, step=None, read_only=False, constraints=''):
-    """Return a ParameterDescriptor with an optional integer or floating-point range."""
-    descriptor = ParameterDescriptor(description=description, read_only=read_only,
-                                     additional_constraints=constraints)
-    if isinstance(low, int) and isinstance(high, int):
-        descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=step or 1)]
-    elif low is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
-                                                              step=float(step or 0.0))]
-    return descriptor
 
 
 # name -> (default, descriptor); every one of them is also in config/motion_synth.yaml.

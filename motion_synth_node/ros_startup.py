@@ -9,10 +9,24 @@ from __future__ import annotations
 import sys
 
 import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.signals import SignalHandlerOptions
 
 IGNORED_PREFIXES = ('qos_overrides.',)      # declared by rclpy itself where a publisher allows them
 HELP_FLAGS = ('-h', '--help')
+
+
+def parameter_descriptor(description: str, *, low=None, high=None, step=None, read_only=False,
+                         constraints='') -> ParameterDescriptor:
+    """Return a ParameterDescriptor with an optional integer (int bounds) or floating-point range."""
+    descriptor = ParameterDescriptor(description=description, read_only=read_only,
+                                     additional_constraints=constraints)
+    if isinstance(low, int) and isinstance(high, int):
+        descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=step or 1)]
+    elif low is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
+                                                              step=float(step or 0.0))]
+    return descriptor
 
 
 def help_requested(argv: list[str]) -> bool:

@@ -31,7 +31,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-#: seconds a ROS teardown may take (it takes well under 1 s) before the process is killed
+#: seconds a ROS teardown may take before the process is killed
 TEARDOWN_TIMEOUT_S = 5.0
 #: at most this long the node, the seed publisher and ``bag`` play/record wait for a quiet graph as
 #: they exit (a launch file's nodes stop together); BackgroundNode clients wait up to 3 s

@@ -16,7 +16,6 @@ import sys
 
 import rclpy
 from geometry_msgs.msg import PoseArray
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -27,7 +26,13 @@ from std_msgs.msg import String
 from motion_synth_node import ros_convert
 from motion_synth_node.data.timeline import ClipLoop  # noqa: F401 - used here and by callers of this module
 from motion_synth_node.errors import MotionSynthError
-from motion_synth_node.ros_startup import help_requested, init_ros, print_help, warn_unknown_parameters
+from motion_synth_node.ros_startup import (
+    help_requested,
+    init_ros,
+    print_help,
+    warn_unknown_parameters,
+)
+from motion_synth_node.ros_startup import parameter_descriptor as _descriptor
 from motion_synth_node.ros_teardown import EXIT_QUIET_WAIT_S, bounded_teardown, wait_for_quiet_graph
 from motion_synth_node.shutdown_signal import ShutdownSignal
 
@@ -50,37 +55,27 @@ def find_clip(clip_path: str = '', label: str = DEFAULT_LABEL):
                            f'{", ".join(sorted({label_from_path(path) for path in paths}))}')
 
 
-def _float_range(low, high):
-    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
-
-
-def _described(description: str, **ranges) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, **ranges)
-
-
 # name -> (default, descriptor)
 PARAMETERS = {
-    'clip': ('', _described('motion file to replay (DeepMimic .txt, .bvh, .csv/.npz); empty = the pybullet '
-                            'clip of label')),
-    'label': (DEFAULT_LABEL, _described('which pybullet clip (when clip is empty), else the clip label')),
-    'fps': (0.0, _described("publish rate; the clip is resampled to it (real speed kept); 0 = the clip's "
-                            'rate', floating_point_range=_float_range(0.0, 1000.0))),
-    'loop': (True, _described('loop the clip')),
-    'seed_duration_s': (0.0, _described('stop publishing seeds after this many seconds (0 = never)',
-                                        floating_point_range=_float_range(0.0, 1e6))),
-    'frame_id': ('world', _described('header frame_id of the seeds')),
-    'publish_pose_array': (True, _described('publish seed/pose_array')),
-    'publish_joint_states': (False, _described('publish seed/joint_states')),
-    'pose_array_topic': ('seed/pose_array', _described('PoseArray topic')),
-    'joint_states_topic': ('seed/joint_states', _described('JointState topic')),
-    'control_labels': ([''], _described('labels to publish on control_label in turn (empty = none)')),
-    'control_period_s': (5.0, _described('seconds between control labels',
-                                         floating_point_range=_float_range(0.1, 1e6))),
-    'control_topic': ('control_label', _described('control label topic')),
-    'min_subscribers': (1, _described('start the clip (and the seed_duration_s clock) once this many '
-                                      'subscribers listen (0 = at once); DDS drops what is published before '
-                                      'a subscriber is matched',
-                                      integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)])),
+    'clip': ('', _descriptor('motion file to replay (DeepMimic .txt, .bvh, .csv/.npz); empty = the pybullet '
+                             'clip of label')),
+    'label': (DEFAULT_LABEL, _descriptor('which pybullet clip (when clip is empty), else the clip label')),
+    'fps': (0.0, _descriptor("publish rate; the clip is resampled to it (real speed kept); 0 = the clip's "
+                             'rate', low=0.0, high=1000.0)),
+    'loop': (True, _descriptor('loop the clip')),
+    'seed_duration_s': (0.0, _descriptor('stop publishing seeds after this many seconds (0 = never)',
+                                         low=0.0, high=1e6)),
+    'frame_id': ('world', _descriptor('header frame_id of the seeds')),
+    'publish_pose_array': (True, _descriptor('publish seed/pose_array')),
+    'publish_joint_states': (False, _descriptor('publish seed/joint_states')),
+    'pose_array_topic': ('seed/pose_array', _descriptor('PoseArray topic')),
+    'joint_states_topic': ('seed/joint_states', _descriptor('JointState topic')),
+    'control_labels': ([''], _descriptor('labels to publish on control_label in turn (empty = none)')),
+    'control_period_s': (5.0, _descriptor('seconds between control labels', low=0.1, high=1e6)),
+    'control_topic': ('control_label', _descriptor('control label topic')),
+    'min_subscribers': (1, _descriptor('start the clip (and the seed_duration_s clock) once this many '
+                                       'subscribers listen (0 = at once); DDS drops what is published '
+                                       'before a subscriber is matched', low=0, high=1000)),
 }
 
 
@@ -92,7 +87,7 @@ class SeedPublisher(Node):
         try:
             self._set_up()
         except BaseException:                # a bad clip or value: no half-built node left for exit
-            wait_for_quiet_graph(self)
+            wait_for_quiet_graph(self, timeout_s=EXIT_QUIET_WAIT_S)
             with bounded_teardown('seed_publisher'):
                 self.destroy_node()
             raise

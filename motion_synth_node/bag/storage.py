@@ -136,10 +136,11 @@ def is_bag(path) -> bool:
     path = Path(path)
     if path.is_file():
         return path.suffix.lower() in STORAGE_SUFFIXES or path.name == 'metadata.yaml'
-    return path.is_dir() and ((path / 'metadata.yaml').is_file() or bool(_storage_files(path)))
+    return path.is_dir() and ((path / 'metadata.yaml').is_file() or bool(storage_files(path)))
 
 
-def _storage_files(folder: Path) -> list[Path]:
+def storage_files(folder: Path) -> list[Path]:
+    """Return the rosbag2 storage files (.mcap, .db3) directly in ``folder``, sorted."""
     return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in STORAGE_SUFFIXES)
 
 
@@ -164,11 +165,11 @@ def open_bag(path) -> Bag:
             problems.append(f'{path.name}: cannot be opened through its metadata.yaml '
                             f'({type(error).__name__}: {error}); reading the storage files directly')
     elif path.is_dir():
-        if _storage_files(path):
+        if storage_files(path):
             problems.append(f'{path.name}: no metadata.yaml (the recording did not close, e.g. killed); '
                             'reading the storage files directly')
     if not readers:
-        files = _storage_files(path) if path.is_dir() else [path]
+        files = storage_files(path) if path.is_dir() else [path]
         if not files:
             raise BagError(f'{path}: not a rosbag2 bag (no metadata.yaml, .mcap or .db3 file)')
         for file in files:
@@ -179,7 +180,7 @@ def open_bag(path) -> Bag:
                 readers.append(reader)
         if not readers:
             raise BagError(f'{path}: nothing readable: ' + '; '.join(problems))
-    files = _storage_files(path) if path.is_dir() else [path]
+    files = storage_files(path) if path.is_dir() else [path]
     storage = 'sqlite3' if any(f.suffix.lower() == '.db3' for f in files) else 'mcap'
     topics: dict[str, Topic] = {}
     for reader in readers:

@@ -5,7 +5,7 @@ import glob
 from collections.abc import Iterable
 from pathlib import Path
 
-from motion_synth_node.bag.storage import STORAGE_SUFFIXES
+from motion_synth_node.bag.storage import STORAGE_SUFFIXES, storage_files
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.rosbag import bag_folder
 from motion_synth_node.errors import ConfigError, MotionDataError
@@ -56,7 +56,7 @@ def expand_sources(sources: Iterable[str | Path]) -> list[Path]:
 
 def _unclosed_bag(folder: Path) -> str | None:
     """Return the error for a folder of rosbag2 storage files without metadata.yaml, else None."""
-    storage = sorted(p.name for p in folder.iterdir() if p.is_file() and p.suffix.lower() in STORAGE_SUFFIXES)
+    storage = [p.name for p in storage_files(folder)]
     if not storage:
         return None
     named = ', '.join(storage[:3]) + (', ...' if len(storage) > 3 else '')
