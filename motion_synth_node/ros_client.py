@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import threading
+import traceback
 from pathlib import Path
 
 from motion_synth_node.ros_teardown import bounded_teardown, wait_for_quiet_graph
@@ -39,11 +40,27 @@ class BackgroundNode:
         self._thread.start()
 
     def _spin(self):
+        """Spin until :meth:`close` or the context's shutdown; nothing else stops the thread.
+
+        rclpy's executor raises InvalidHandle when another thread destroys an entity (a lifecycle
+        transition's publisher, timer or QoS event handler) while it builds its wait set; the next
+        spin builds it anew. Returning there left the node silent for good (a test that cleaned
+        up and configured from its own thread saw no timer run again, 1 run in ~10).
+        """
+        from rclpy.exceptions import InvalidHandle
+        from rclpy.executors import ExternalShutdownException, ShutdownException
+
         while self.context.ok() and not self._closing.is_set():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - the executor or the context was shut down under us
+            except InvalidHandle:
+                continue
+            except (ShutdownException, ExternalShutdownException):
                 return
+            except Exception:  # noqa: BLE001 - a callback's error: report it, keep the node served
+                if self._closing.is_set() or not self.context.ok():
+                    return
+                self.node.get_logger().error(f'a callback raised:\n{traceback.format_exc()}')
 
     def close(self):
         """Stop spinning, then shut the node and its context down.
