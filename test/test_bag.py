@@ -94,6 +94,7 @@ def test_export_writes_seed_topics_at_real_timing_with_qos_and_definitions(tmp_p
     # take per clip: the 2 s between them is a gap, not motion to interpolate
     first, second = load_clips([out], rosbag_topic='/seed/joint_states')
     assert (first.take, second.take) == ('session.bag_1', 'session.bag_2'), (first.take, second.take)
+    assert (first.label, second.label) == ('walk', 'run')           # from its /control_label
     assert first.num_frames >= walk.num_frames and second.num_frames >= 3.0 * clips[1].fps - 1
     np.testing.assert_allclose(first.positions[:walk.num_frames], walk.positions, atol=1e-5)
     np.testing.assert_allclose(second.positions[:clips[1].num_frames], clips[1].positions, atol=1e-5)

@@ -132,3 +132,50 @@ def test_a_bag_that_did_not_close_is_named_as_such(tmp_path, walk):
     empty.mkdir()
     with pytest.raises(MotionDataError, match='nothing_here: no motion files'):
         load_clips([empty])
+
+
+def _write_labelled_bag(folder, walk, skeleton_topic, labels):
+    """4 s of the walk at 30 fps on ``skeleton_topic`` (log time = stamp = 100 s + k / 30) and
+    ``labels``: {topic: [(seconds after the start, text)]} of std_msgs/String."""
+    with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        poses = writer.add_connection(skeleton_topic, sm.POSE_ARRAY, typestore=STORE)
+        strings = {topic: writer.add_connection(topic, sm.STRING, typestore=STORE) for topic in labels}
+        messages = [(100.0 + k / 30, poses, _pose_array(walk.positions[k % walk.num_frames], 100.0 + k / 30),
+                     sm.POSE_ARRAY) for k in range(120)]
+        messages += [(100.0 + seconds, strings[topic], STORE.types[sm.STRING](data=text), sm.STRING)
+                     for topic, texts in labels.items() for seconds, text in texts]
+        for seconds, connection, message, msgtype in sorted(messages, key=lambda m: m[0]):
+            writer.write(connection, int(round(seconds * 1e9)), STORE.serialize_cdr(message, msgtype))
+    _skeleton_json(folder, walk)
+
+
+def test_a_control_label_topic_labels_the_frames_after_each_message_and_parts_the_takes(tmp_path, walk):
+    bag = tmp_path / 'session'
+    # no label for the first 0.5 s; a repeated label and an empty one change nothing
+    _write_labelled_bag(bag, walk, '/seed/pose_array', {'/control_label': [
+        (0.49, ''), (0.5, 'walk'), (1.0, 'walk'), (2.0, 'run'), (3.0, 'run')]})
+    clips = load_clips([bag])
+    assert [(c.take, c.label, c.num_frames) for c in clips] == [
+        ('session_1', 'session', 15), ('session_2', 'walk', 45), ('session_3', 'run', 60)]
+    np.testing.assert_allclose(clips[1].positions[0], walk.positions[15], atol=1e-6)
+    # a label named for the bag in a data config wins: one take, every frame
+    (clip,) = load_clips([bag], labels={'session': 'dance'})
+    assert (clip.take, clip.label, clip.num_frames) == ('session', 'dance', 120)
+    with pytest.raises(MotionDataError, match='so 3 takes'):
+        load_rosbag(bag)
+
+
+def test_a_multi_stream_recording_takes_the_label_topic_of_the_skeleton_topics_namespace(tmp_path, walk):
+    bag = tmp_path / 'two_robots'
+    _write_labelled_bag(bag, walk, '/bob/seed/pose_array', {
+        '/control_label': [(0.0, 'walk')], '/bob/control_label': [(0.0, 'run')],
+        '/alice/control_label': [(0.0, 'jump')]})
+    (clip,) = load_clips([bag])
+    assert clip.label == 'run' and clip.take == 'two_robots'
+    odd = tmp_path / 'odd'
+    _write_labelled_bag(odd, walk, '/seed/pose_array', {
+        '/bob/control_label': [(0.0, 'run')], '/alice/control_label': [(0.0, 'jump')]})
+    with pytest.raises(MotionDataError, match=r"several control_label topics \['/alice/control_label', "
+                                              r"'/bob/control_label'\] and none in the namespace of "
+                                              r'/seed/pose_array'):
+        load_clips([odd])

@@ -8,11 +8,15 @@ as for CSV/NPZ data (``skeleton.json`` inside the bag folder, or
 ``<bag>.skeleton.json`` beside it; see ``positions``). Frame times are the
 header stamps (the recording time where a stamp is zero); uneven times are
 resampled to their median step, and a silence over ``MAX_GAP_S`` parts the
-stream into takes (:func:`load_rosbag_takes`). Positions are taken as REP-103 metres unless
-the skeleton JSON says otherwise (``scale``, ``up``, ``forward``). Messages are
-read by the same rules as the node's (``skeleton_messages``: duplicate names
-refused, any name order); a damaged bag is refused for training (``motion-synth
-bag eval`` reads what it can of one).
+stream into takes (:func:`load_rosbag_takes`). A ``control_label`` topic
+(``std_msgs/String``, as the node reads and ``bag export`` writes) labels the
+frames recorded after each of its messages, and each change of label starts a
+take; without one, the label is the skeleton JSON's or the folder name.
+Positions are taken as REP-103 metres unless the skeleton JSON says otherwise
+(``scale``, ``up``, ``forward``). Messages are read by the same rules as the
+node's (``skeleton_messages``: duplicate names refused, any name order); a
+damaged bag is refused for training (``motion-synth bag eval`` reads what it
+can of one).
 """
 from __future__ import annotations
 
@@ -29,6 +33,7 @@ from motion_synth_node.skeleton import Skeleton, heading_joints_from_names
 from motion_synth_node.skeleton_messages import (
     JOINT_STATE,
     POSE_ARRAY,
+    STRING,
     MessageError,
     skeleton_positions,
     stamp_is_set,
@@ -37,6 +42,8 @@ from motion_synth_node.skeleton_messages import (
 
 #: a silence longer than this (s; and than 10 frame steps) in a bag's skeleton stream parts two takes
 MAX_GAP_S = 0.5
+#: the last name of the String topic whose messages label the frames recorded after them
+LABEL_TOPIC = 'control_label'
 
 
 def bag_folder(path: str | Path) -> Path | None:
@@ -75,6 +82,24 @@ def _pick_topic(folder, topics, topic):
                           f'{sorted(t.name for t in topics) or "none"}')
 
 
+def _pick_label_topic(folder, topics, skeleton_topic: str) -> str | None:
+    """Return the ``control_label`` String topic that labels ``skeleton_topic``, else None.
+
+    Several (one per stream of a multi-stream recording): the one whose namespace holds the skeleton
+    topic's, the deepest such; none of them: an error naming them.
+    """
+    names = sorted(t.name for t in topics if t.msgtype == STRING and t.name.rsplit('/', 1)[-1] == LABEL_TOPIC)
+    if len(names) <= 1:
+        return names[0] if names else None
+    holding = [n for n in names if skeleton_topic.startswith(n.rsplit('/', 1)[0] + '/')]
+    depth = max((n.count('/') for n in holding), default=0)
+    deepest = [n for n in holding if n.count('/') == depth]
+    if len(deepest) != 1:
+        raise MotionDataError(f'{folder}: several {LABEL_TOPIC} topics {names} and none in the namespace '
+                              f'of {skeleton_topic}; name the label in the data config instead (labels:)')
+    return deepest[0]
+
+
 def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = None,
                 take: str | None = None) -> Clip:
     """Load the skeleton topic of a rosbag2 recording as one Clip (see the module doc).
@@ -97,6 +122,10 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
     (``bag export`` leaves 2 s between clips) or a stream that stopped. The parts become takes
     ``<take>_1``, ``<take>_2``, ... (one part keeps ``<take>``); shorter silences are dropped
     messages, filled by interpolation. A part of one frame is left out.
+
+    Labels: ``label`` where given (all frames); else a ``control_label`` topic's messages, each
+    labelling the frames logged after it (a change of label parts the stream too; frames before the
+    first message take the skeleton JSON's ``label`` or the folder name); else that fallback.
     """
     from motion_synth_node.bag.storage import open_bag
 
@@ -109,15 +138,25 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
             if bag.problems:
                 raise MotionDataError(f'{folder}: cannot read the bag: ' + '; '.join(bag.problems))
             topic = _pick_topic(folder, bag.topics.values(), topic)
-            times, frames = [], []
-            for number, (_, msgtype, stamp, raw) in enumerate(bag.messages(topics=[topic])):
+            label_topic = None if label else _pick_label_topic(folder, bag.topics.values(), topic)
+            times, log_times, frames, label_changes = [], [], [], []
+            number = 0
+            wanted = [topic, label_topic] if label_topic else [topic]
+            for name, msgtype, stamp, raw in bag.messages(topics=wanted):
                 message = bag.deserialize(raw, msgtype)
+                if name == label_topic:
+                    text = message.data.strip()
+                    if text and (not label_changes or label_changes[-1][1] != text):
+                        label_changes.append((stamp, text))
+                    continue
                 try:
                     frames.append(skeleton_positions(message, msgtype, skeleton, finite=False))
                 except MessageError as error:
                     raise MotionDataError(f'{folder}: message {number} of {topic}: {error}') from None
+                number += 1
                 header = message.header.stamp
                 times.append(stamp_to_seconds(header) if stamp_is_set(header) else stamp * 1e-9)
+                log_times.append(stamp)
             if bag.problems:
                 raise MotionDataError(f'{folder}: cannot read the bag: ' + '; '.join(bag.problems))
     except MotionDataError:
@@ -129,15 +168,18 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
     order = np.argsort(times, kind='stable')
     times = np.asarray(times)[order]
     positions = np.stack(frames)[order]
+    log_times = np.asarray(log_times, dtype=np.int64)[order]
     keep = np.concatenate([[True], np.diff(times) > 0])  # drop repeated stamps
-    times, positions = times[keep], positions[keep]
+    times, positions, log_times = times[keep], positions[keep], log_times[keep]
     if not np.isfinite(positions).all():
         frame = int(np.nonzero(~np.isfinite(positions).all(axis=(1, 2)))[0][0])
         raise MotionDataError(f'{folder}: NaN or infinite positions in message {frame} of {topic}')
     if 'heading' in fields:  # a guessed heading pair must not be degenerate in the data
         heading = heading_joints_from_names(skeleton.joint_names, skeleton.mirror_pairs, positions[0])
         skeleton = Skeleton(skeleton.joint_names, skeleton.parents, skeleton.mirror_pairs, heading)
-    parts = _parts(times)
+    fallback = label or fields.get('label') or label_from_path(folder)
+    frame_labels = _frame_labels(log_times, label_changes, fallback)
+    parts = _parts(times, frame_labels)
     if len(times) > 1 and all(stop - start < 2 for start, stop in parts):
         raise MotionDataError(f'{folder}: no two messages of {topic} within {MAX_GAP_S:g} s of each other')
     rotation = axes_rotation(fields.get('up', 'z'), fields.get('forward', 'x'))
@@ -151,19 +193,32 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
         if not fps:
             raise MotionDataError(f'{folder}: one message and no "fps" in the skeleton JSON: no frame rate')
         part = part @ rotation.T * float(fields.get('scale', 1.0))
-        clips.append(Clip(positions=part.astype(np.float32), fps=float(fps),
-                          label=label or fields.get('label') or label_from_path(folder), skeleton=skeleton,
-                          source=str(folder), take=name if len(parts) == 1 else f'{name}_{number}',
+        clips.append(Clip(positions=part.astype(np.float32), fps=float(fps), label=frame_labels[start],
+                          skeleton=skeleton, source=str(folder),
+                          take=name if len(parts) == 1 else f'{name}_{number}',
                           cyclic=bool(fields.get('cyclic', False))))
     return clips
 
 
-def _parts(times: np.ndarray) -> list[tuple[int, int]]:
-    """Return [start, stop) index ranges of ``times`` (s, increasing) between gaps (:data:`MAX_GAP_S`)."""
+def _frame_labels(log_times: np.ndarray, changes: list[tuple[int, str]], fallback: str) -> list[str]:
+    """Label of each frame (log times, ns): the last change logged at or before it, else ``fallback``."""
+    if not changes:
+        return [fallback] * len(log_times)
+    change_times = np.array([stamp for stamp, _ in changes], dtype=np.int64)
+    at = np.searchsorted(change_times, log_times, side='right') - 1
+    return [changes[k][1] if k >= 0 else fallback for k in at.tolist()]
+
+
+def _parts(times: np.ndarray, labels: list[str]) -> list[tuple[int, int]]:
+    """Return [start, stop) ranges of ``times`` (s, increasing) between gaps and label changes.
+
+    A gap: a step over :data:`MAX_GAP_S` and 10 median steps; a change: ``labels[k] != labels[k + 1]``.
+    """
     if len(times) < 2:
         return [(0, len(times))]
     steps = np.diff(times)
     gap = max(MAX_GAP_S, 10.0 * float(np.median(steps)))
-    cuts = np.flatnonzero(steps > gap) + 1
+    changed = np.array([a != b for a, b in zip(labels[:-1], labels[1:], strict=True)])
+    cuts = np.flatnonzero((steps > gap) | changed) + 1
     bounds = [0, *cuts.tolist(), len(times)]
     return list(zip(bounds[:-1], bounds[1:], strict=True))
