@@ -193,6 +193,29 @@ def test_recorded_output_and_trajectory_are_scored_at_their_stamps(tmp_path, wal
     assert "## The node's recorded output" in (tmp_path / 'eval' / 'report.md').read_text()
 
 
+def test_an_output_only_recording_gets_its_rate_and_the_realism_of_each_label_asked(tmp_path, walk,
+                                                                                     default_model):
+    """``ros2 bag record /synthesized/pose_array /control_label``: no seed, so no ground truth, but the
+    output's rate and how near each frame is to real poses of the label asked when it was logged."""
+    frames = seed_messages(walk, 3.0)             # real walk poses as the "output", 30 Hz
+    bag = write_bag(tmp_path / 'served.bag', {
+        '/synthesized/pose_array': (sm.POSE_ARRAY, frames),
+        '/control_label': (sm.STRING, [(START + 0.49, label('walk')), (START + 2.0 - 0.01, label('run'))])})
+    results = evaluate_bag(bag, default_model, tmp_path / 'eval')
+    stream = results['recorded_output']['stream']
+    assert stream['frames'] == len(frames) and stream['scored'] == 0
+    assert stream['rate_hz_stamps'] == pytest.approx(walk.fps, rel=1e-3) and stream['frames_missing'] == 0
+    assert stream['note'] == 'no seed stream was recorded: no ground truth for the output'
+    realism = stream['label_realism']
+    assert realism['not_scored'] == {'before the first label sent': 15}
+    assert {label: row['frames'] for label, row in realism['by_label'].items()} == {'walk': 45, 'run': 30}
+    walking, running = (realism['by_label'][name]['nearest_pose_mm_median'] for name in ('walk', 'run'))
+    assert walking < 40.0 and running > 3 * walking    # another take of walking; walking is not running
+    report = (tmp_path / 'eval' / 'report.md').read_text()
+    assert '| label asked | frames | nearest real pose, median mm | p95 mm |' in report
+    assert '| walk | 45 |' in report and 'no seed stream was recorded' in report
+
+
 # -- messy bags --------------------------------------------------------------------------------------
 def test_missing_seed_topic_is_a_clear_message_not_a_crash(tmp_path, zero_velocity):
     bag = write_bag(tmp_path / 'labels_only', {'/control_label': (sm.STRING, [(START, label('run'))])})

@@ -64,7 +64,7 @@ def evaluate_bag(bag, predictor, out, stride_s: float | None = None, seed_topic:
                              'speed_vs_real_time': span / replay_s if replay_s > 0 else None,
                              'random_seed': random_seed, 'blend_s': blend_s}
         results['predictions'] = score_predictions(replayed, recording, skeleton, fps)
-    output = score_output(recording, skeleton, fps) if seed is not None else None
+    output = score_output(recording, skeleton, fps, motion_db=getattr(predictor, 'motion_db', None))
     if output:
         results['recorded_output'] = output
     example = results.get('predictions', {}).pop('example', None)
@@ -175,6 +175,17 @@ def write_report(results: dict, out: Path, skeleton, fps: float, example: dict |
                           f'distance to the nearest real pose of the recording, mean '
                           f'{_cell(stream["nearest_real_pose_mm"])} mm, p95 '
                           f'{_cell(stream["nearest_real_pose_mm_p95"])} mm.']
+            realism = stream.get('label_realism')
+            if realism is not None:
+                lines += ['', 'Each output frame against the real poses of the label asked when it was '
+                          "logged (the model's motion database; nearest-pose distance, docs/evaluation.md); "
+                          f'not scored: {_counts(realism["not_scored"])}.']
+                if realism['by_label']:
+                    lines += ['', '| label asked | frames | nearest real pose, median mm | p95 mm |',
+                              '|---|---|---|---|']
+                    lines += [f'| {label} | {row["frames"]} | {_cell(row["nearest_pose_mm_median"])} | '
+                              f'{_cell(row["nearest_pose_mm_p95"])} |'
+                              for label, row in realism['by_label'].items()]
             lines.append('')
         trajectory = output.get('trajectory')
         if trajectory:

@@ -423,6 +423,36 @@ def real_pose_bank(recording: Recording, fps: float):
     return PoseBank.from_sequences(recording.skeleton, fps, {RECORDING: frames})
 
 
+def label_realism(output: Stream, labels: list[tuple[float, str]], motion_db) -> dict:
+    """Nearest-pose distance (mm) of each output frame to the real frames of the label asked, per label.
+
+    The label asked is the last ``labels`` entry (log time s, label) at or before the frame's log
+    time; frames before the first label sent, or of a label without real frames in ``motion_db``,
+    are counted, not scored.
+    """
+    times = np.array([t for t, _ in labels], dtype=np.float64)
+    asked = np.searchsorted(times, output.log_times, side='right') - 1                  # (F,) -1: none yet
+    known = set(motion_db.pose_bank.labels)
+    per_label, not_scored = {}, Counter()
+    for index in np.unique(asked):
+        rows = np.flatnonzero(asked == index)
+        if index < 0:
+            not_scored['before the first label sent'] += len(rows)
+            continue
+        label = labels[index][1]
+        if label not in known:
+            not_scored[f'label {label!r} has no real frames in the model'] += len(rows)
+            continue
+        distance, _ = motion_db.pose_bank.nearest(label, output.frames[rows])
+        per_label.setdefault(label, []).append(distance)
+    by_label = {}
+    for label, parts in sorted(per_label.items()):
+        distance = np.concatenate(parts)
+        by_label[label] = {'frames': len(distance), 'nearest_pose_mm_median': float(np.median(distance)),
+                           'nearest_pose_mm_p95': float(np.percentile(distance, 95))}
+    return {'by_label': by_label, 'not_scored': dict(not_scored)}
+
+
 def score_predictions(result: Replay, recording: Recording, skeleton, fps: float) -> dict:
     """Score every input-seeded prediction whose predicted second the recording covers.
 
@@ -487,15 +517,19 @@ def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, fps: floa
     return {'lag_s': float(lags[best]), 'mpjpe_mm_median_at_lag': medians[best]}
 
 
-def score_output(recording: Recording, skeleton, fps: float) -> dict | None:
-    """Score the node's recorded output against the recorded seed at the output's stamps (None if absent)."""
+def score_output(recording: Recording, skeleton, fps: float, motion_db=None) -> dict | None:
+    """Score the node's recorded output (None if absent).
+
+    Its rate and missing frames; against the recorded seed at its stamps where there is one; each
+    frame against the real poses of the label asked when it was logged (:func:`label_realism`) where
+    ``motion_db`` (the model's motion database) is given.
+    """
     stamps, frames = recording.truth()
     max_gap = GAP_FRAMES / fps
     result = {}
     output = recording.output
     if output is not None and output.count:
         truth, valid = truth_at(stamps, frames, output.stamps, max_gap)
-        errors = 1000.0 * np.linalg.norm(output.frames - truth, axis=-1).mean(axis=-1)     # (F,)
         steps = np.diff(np.sort(output.stamps))
         rate = float(1.0 / np.median(steps)) if len(steps) else float('nan')
         grid = np.maximum(np.round(steps * rate), 1.0) if len(steps) else np.zeros(0)
@@ -503,19 +537,22 @@ def score_output(recording: Recording, skeleton, fps: float) -> dict | None:
                  'rate_hz_stamps': rate, 'frames_missing': int((grid - 1).sum()),
                  'duration_s': float(output.log_times[-1] - output.log_times[0]) if output.count > 1 else 0.0}
         if valid.any():
-            scored = errors[valid]
+            scored = 1000.0 * np.linalg.norm(output.frames[valid] - truth[valid], axis=-1).mean(axis=-1)
             entry.update({'mpjpe_mm_mean': float(scored.mean()), 'mpjpe_mm_median': float(np.median(scored)),
                           'mpjpe_mm_p95': float(np.percentile(scored, 95)),
                           'timeline': {'time_s': (output.stamps[valid] - stamps[0]).tolist(),
                                        'mpjpe_mm': scored.tolist()}})
             entry.update(output_lag(output, stamps, frames, fps))
+        elif len(frames):
+            entry['note'] = 'no output frame lies inside the recorded seed stream (another clock?)'
         else:
-            entry['note'] = ('no output frame lies inside the recorded seed stream (other clock, or the '
-                             'seed was not recorded)')
+            entry['note'] = 'no seed stream was recorded: no ground truth for the output'
         if len(frames) > 1:      # realism of every output frame, where there is ground truth or not
             distance, _ = real_pose_bank(recording, fps).nearest(RECORDING, output.frames)
             entry.update({'nearest_real_pose_mm': float(distance.mean()),
                           'nearest_real_pose_mm_p95': float(np.percentile(distance, 95))})
+        if motion_db is not None:
+            entry['label_realism'] = label_realism(output, recording.labels, motion_db)
         result['stream'] = entry
     trajectories = recording.trajectories
     if trajectories is not None and trajectories.frames:
