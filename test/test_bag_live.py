@@ -105,6 +105,10 @@ def test_play_options_and_record_by_discovered_type(tmp_path):
     (topic,) = recording['topics_with_message_count']
     assert topic['topic_metadata']['name'] == '/seed/joint_states'
     assert topic['topic_metadata']['type'] == 'sensor_msgs/msg/JointState'
+    # the offered QoS as discovered: reliable, volatile; DDS announces no history (rosbag2 writes the same)
+    (offered,) = topic['topic_metadata']['offered_qos_profiles']
+    assert (offered['reliability'], offered['durability']) == ('reliable', 'volatile'), offered
+    assert (offered['history'], offered['depth']) == ('unknown', 0), offered
     # played at 4 x 30 Hz (120 messages per wall second), looping past the bag's 4 s after the offset
     seconds = recording['duration']['nanoseconds'] * 1e-9
     assert 4.5 <= seconds <= 6.5, log

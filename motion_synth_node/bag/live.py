@@ -48,11 +48,16 @@ def _rclpy_qos(profiles):
 
 
 def _bag_qos(profile):
-    """Return the rosbags Qos written to a bag for an rclpy QoSProfile."""
-    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    """Return the rosbags Qos written to a bag for a discovered publisher's rclpy QoSProfile.
 
+    Discovery carries no history (rmw reports it unknown, depth 0): written as such, as rosbag2
+    does, not as a keep-last depth the publisher never had; ``bag play`` then uses keep-last 10.
+    """
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+
+    known = profile.history == HistoryPolicy.KEEP_LAST and profile.depth > 0
     return storage.qos_profile(reliable=profile.reliability != ReliabilityPolicy.BEST_EFFORT,
-                               depth=max(int(profile.depth or 1), 1),
+                               depth=int(profile.depth) if known else None,
                                transient_local=profile.durability == DurabilityPolicy.TRANSIENT_LOCAL)
 
 

@@ -313,12 +313,16 @@ def recover_sqlite(source: Path, target: Path) -> int:
     return count
 
 
-def qos_profile(reliable: bool = True, depth: int = 10, transient_local: bool = False):
-    """Return a rosbags Qos (history keep-last ``depth``) as written into the bag's metadata."""
+def qos_profile(reliable: bool = True, depth: int | None = 10, transient_local: bool = False):
+    """Return a rosbags Qos as written into the bag's metadata (history keep-last ``depth``).
+
+    ``depth`` None: history unknown, depth 0 (a discovered publisher: DDS does not announce history).
+    """
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
     infinite = QosTime(sec=0, nsec=0)
-    return Qos(history=QosHistory.KEEP_LAST, depth=depth,
+    history = QosHistory.UNKNOWN if depth is None else QosHistory.KEEP_LAST
+    return Qos(history=history, depth=0 if depth is None else depth,
                reliability=QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
                durability=QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
                deadline=infinite, lifespan=infinite, liveliness=QosLiveliness.AUTOMATIC,
