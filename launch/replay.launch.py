@@ -1,8 +1,8 @@
 """Replay a bag into the node and record what it does, in one command: play + node + record.
 
-    ros2 launch motion_synth_node replay.launch.py bag:=walk.bag
-    ros2 launch motion_synth_node replay.launch.py bag:=session.bag out:=replayed.bag rate:=2.0
-    motion-synth bag eval replayed.bag          # then score it
+    ros2 launch motion_synth_node replay.launch.py bag:=walk_bag
+    ros2 launch motion_synth_node replay.launch.py bag:=session_bag out:=replayed_bag rate:=2.0
+    motion-synth bag eval replayed_bag          # then score it
 
 ``motion-synth bag play --clock`` publishes the bag (its seed topics by
 default) with /clock, the node runs on that clock (``use_sim_time``), and
@@ -75,7 +75,7 @@ def generate_launch_description():
                           'log_level': LaunchConfiguration('log_level')}.items())
     return LaunchDescription([
         DeclareLaunchArgument('bag', description='bag to play (e.g. from `motion-synth bag export`)'),
-        DeclareLaunchArgument('out', default_value='replayed.bag', description='bag to record into'),
+        DeclareLaunchArgument('out', default_value='replayed_bag', description='bag to record into'),
         DeclareLaunchArgument('storage', default_value='mcap', description='mcap or sqlite3'),
         DeclareLaunchArgument('rate', default_value='1.0', description='playback speed factor'),
         DeclareLaunchArgument('start_offset', default_value='0.0', description='seconds of the bag to skip'),

@@ -25,7 +25,7 @@ def register(subparsers):
                              '(its sources, labels and BVH scale, as `motion-synth data prepare` reads them)')
     export.add_argument('--split', choices=('train', 'val', 'test'),
                         help='with a data config: only the clips (or time-cut parts) of this split')
-    export.add_argument('out', metavar='OUT.bag', help='bag folder to create')
+    export.add_argument('out', metavar='OUT', help='bag folder to create')
     export.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap', help='default: mcap')
     export.add_argument('--label', action='append', default=[], metavar='LABEL',
                         help='only clips with this label (repeatable)')
@@ -40,7 +40,7 @@ def register(subparsers):
     export.add_argument('--frame-id', default='world')
     export.add_argument('--no-joint-states', action='store_true', help='write seed/pose_array only')
     export.add_argument('--no-pose-array', action='store_true', help='write seed/joint_states only')
-    export.add_argument('--overwrite', action='store_true', help='replace OUT.bag if it exists')
+    export.add_argument('--overwrite', action='store_true', help='replace OUT if it exists')
     export.set_defaults(func=run_export)
 
     evaluate = commands.add_parser(
