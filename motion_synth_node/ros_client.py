@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 import traceback
 from pathlib import Path
 
@@ -43,24 +44,42 @@ class BackgroundNode:
         """Spin until :meth:`close` or the context's shutdown; nothing else stops the thread.
 
         rclpy's executor raises InvalidHandle when another thread destroys an entity (a lifecycle
-        transition's publisher, timer or QoS event handler) while it builds its wait set; the next
-        spin builds it anew. Returning there left the node silent for good (a test that cleaned
-        up and configured from its own thread saw no timer run again, 1 run in ~10).
+        transition's publisher, timer or QoS event handler) while it builds its wait set; the spin
+        after the owner has removed it builds the set anew. Returning there left the node silent for
+        good (a test that cleaned up and configured from its own thread saw no timer run again, 1 run
+        in ~10). Such a spin waits 10 ms before the next (an entity destroyed but never removed would
+        fail every spin) and a failure that lasts 1 s is logged; a callback's error, InvalidHandle
+        included, is logged with its traceback.
         """
         from rclpy.exceptions import InvalidHandle
-        from rclpy.executors import ExternalShutdownException, ShutdownException
+        from rclpy.executors import ExternalShutdownException
 
+        failing_since = None
         while self.context.ok() and not self._closing.is_set():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
-            except InvalidHandle:
-                continue
-            except (ShutdownException, ExternalShutdownException):
+                failing_since = None
+            except ExternalShutdownException:
                 return
+            except InvalidHandle as error:
+                if not _raised_building_the_wait_set(error):
+                    self._log_callback_error()
+                    continue
+                now = time.monotonic()
+                failing_since = now if failing_since is None else failing_since
+                if now - failing_since >= 1.0:
+                    self.node.get_logger().warning(
+                        'the executor has not built its wait set for 1 s: an entity of the node was '
+                        f'destroyed but is still listed ({error})')
+                    failing_since = now
+                self._closing.wait(0.01)
             except Exception:  # noqa: BLE001 - a callback's error: report it, keep the node served
                 if self._closing.is_set() or not self.context.ok():
                     return
-                self.node.get_logger().error(f'a callback raised:\n{traceback.format_exc()}')
+                self._log_callback_error()
+
+    def _log_callback_error(self):
+        self.node.get_logger().error(f'a callback raised:\n{traceback.format_exc()}')
 
     def close(self):
         """Stop spinning, then shut the node and its context down.
@@ -79,6 +98,12 @@ class BackgroundNode:
         with bounded_teardown():                  # Fast DDS can deadlock here for good (ros_teardown)
             self.node.destroy_node()
             self._rclpy.try_shutdown(context=self.context)
+
+
+def _raised_building_the_wait_set(error: BaseException) -> bool:
+    """Whether rclpy's executor raised ``error`` gathering entities into its wait set (not a callback)."""
+    frames = traceback.extract_tb(error.__traceback__)
+    return any(frame.name == '_wait_for_ready_callbacks' for frame in frames)
 
 
 def executable(name: str) -> list[str]:

@@ -98,7 +98,7 @@ def test_export_writes_seed_topics_at_real_timing_with_qos_and_definitions(tmp_p
     assert first.num_frames >= walk.num_frames and second.num_frames >= 3.0 * clips[1].fps - 1
     np.testing.assert_allclose(first.positions[:walk.num_frames], walk.positions, atol=1e-5)
     np.testing.assert_allclose(second.positions[:clips[1].num_frames], clips[1].positions, atol=1e-5)
-    two_takes = r'1 gap\(s\) over 0.5 s, so 2 takes \(session.bag_1, session.bag_2\)'
+    two_takes = r'parts into 2 takes \(session.bag_1, session.bag_2\) at gaps over 0.5 s'
     with pytest.raises(MotionDataError, match=two_takes):
         load_rosbag(out, topic='/seed/joint_states')
 

@@ -154,15 +154,44 @@ def test_a_control_label_topic_labels_the_frames_after_each_message_and_parts_th
     # no label for the first 0.5 s; a repeated label and an empty one change nothing
     _write_labelled_bag(bag, walk, '/seed/pose_array', {'/control_label': [
         (0.49, ''), (0.5, 'walk'), (1.0, 'walk'), (2.0, 'run'), (3.0, 'run')]})
+    # the first 0.5 s has no label: left out with a warning (not a class named after the folder)
+    with pytest.warns(UserWarning, match='session: 15 frames of /seed/pose_array before its first '
+                                         '/control_label message are left out'):
+        clips = load_clips([bag])
+    assert [(c.take, c.label, c.num_frames) for c in clips] == [('session_2', 'walk', 45),
+                                                                ('session_3', 'run', 60)]
+    np.testing.assert_allclose(clips[0].positions[0], walk.positions[15], atol=1e-6)
+    # ... unless the skeleton JSON names a label for them
+    _skeleton_json(bag, walk, label='stand')
     clips = load_clips([bag])
-    assert [(c.take, c.label, c.num_frames) for c in clips] == [
-        ('session_1', 'session', 15), ('session_2', 'walk', 45), ('session_3', 'run', 60)]
-    np.testing.assert_allclose(clips[1].positions[0], walk.positions[15], atol=1e-6)
+    assert [(c.take, c.label, c.num_frames) for c in clips][0] == ('session_1', 'stand', 15)
     # a label named for the bag in a data config wins: one take, every frame
     (clip,) = load_clips([bag], labels={'session': 'dance'})
     assert (clip.take, clip.label, clip.num_frames) == ('session', 'dance', 120)
-    with pytest.raises(MotionDataError, match='so 3 takes'):
+    with pytest.raises(MotionDataError, match=r'parts into 3 takes .* or changes of its control_label'):
         load_rosbag(bag)
+
+
+def test_labels_follow_log_time_and_a_bag_labelled_only_after_its_frames_is_refused(tmp_path, walk):
+    bag = tmp_path / 'late'
+    # header stamps 100 s + k / 30, log times 95 s later (another clock): labels go by log time
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        poses = writer.add_connection('/pose', sm.POSE_ARRAY, typestore=STORE)
+        labels = writer.add_connection('/control_label', sm.STRING, typestore=STORE)
+        for k in range(60):
+            frame = walk.positions[k % walk.num_frames]
+            message = STORE.serialize_cdr(_pose_array(frame, 100.0 + k / 30), sm.POSE_ARRAY)
+            writer.write(poses, int(round((195.0 + k / 30) * 1e9)), message)
+            if k == 30:
+                writer.write(labels, int(round((195.0 + k / 30) * 1e9)),
+                             STORE.serialize_cdr(STORE.types[sm.STRING](data='run'), sm.STRING))
+    _skeleton_json(bag, walk, label='walk')
+    assert [(c.label, c.num_frames) for c in load_clips([bag])] == [('walk', 30), ('run', 30)]
+    never = tmp_path / 'never'
+    _write_labelled_bag(never, walk, '/seed/pose_array', {'/control_label': [(10.0, 'walk')]})
+    with pytest.raises(MotionDataError, match='every message of /seed/pose_array was logged before the first '
+                                              '/control_label message: no frame has a label'):
+        load_clips([never])
 
 
 def test_a_multi_stream_recording_takes_the_label_topic_of_the_skeleton_topics_namespace(tmp_path, walk):
@@ -172,10 +201,12 @@ def test_a_multi_stream_recording_takes_the_label_topic_of_the_skeleton_topics_n
         '/alice/control_label': [(0.0, 'jump')]})
     (clip,) = load_clips([bag])
     assert clip.label == 'run' and clip.take == 'two_robots'
-    odd = tmp_path / 'odd'
-    _write_labelled_bag(odd, walk, '/seed/pose_array', {
-        '/bob/control_label': [(0.0, 'run')], '/alice/control_label': [(0.0, 'jump')]})
-    with pytest.raises(MotionDataError, match=r"several control_label topics \['/alice/control_label', "
-                                              r"'/bob/control_label'\] and none in the namespace of "
-                                              r'/seed/pose_array'):
-        load_clips([odd])
+    # one label topic of another stream is not this stream's either
+    cases = (('odd', '/seed/pose_array', ['/bob/control_label', '/alice/control_label']),
+             ('other', '/bob/seed/pose_array', ['/alice/control_label']))
+    for name, skeleton_topic, topics in cases:
+        folder = tmp_path / name
+        _write_labelled_bag(folder, walk, skeleton_topic, {topic: [(0.0, 'run')] for topic in topics})
+        unclear = rf'control_label topic\(s\) \[.*\], none in the namespace of {skeleton_topic}: whose labels'
+        with pytest.raises(MotionDataError, match=unclear):
+            load_clips([folder])

@@ -20,6 +20,7 @@ can of one).
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -85,18 +86,20 @@ def _pick_topic(folder, topics, topic):
 def _pick_label_topic(folder, topics, skeleton_topic: str) -> str | None:
     """Return the ``control_label`` String topic that labels ``skeleton_topic``, else None.
 
-    Several (one per stream of a multi-stream recording): the one whose namespace holds the skeleton
-    topic's, the deepest such; none of them: an error naming them.
+    The one whose namespace holds the skeleton topic's (``/control_label`` holds every topic), the
+    deepest such where there are several (one per stream of a multi-stream recording); label topics
+    of which none does: an error naming them.
     """
     names = sorted(t.name for t in topics if t.msgtype == STRING and t.name.rsplit('/', 1)[-1] == LABEL_TOPIC)
-    if len(names) <= 1:
-        return names[0] if names else None
+    if not names:
+        return None
     holding = [n for n in names if skeleton_topic.startswith(n.rsplit('/', 1)[0] + '/')]
     depth = max((n.count('/') for n in holding), default=0)
     deepest = [n for n in holding if n.count('/') == depth]
     if len(deepest) != 1:
-        raise MotionDataError(f'{folder}: several {LABEL_TOPIC} topics {names} and none in the namespace '
-                              f'of {skeleton_topic}; name the label in the data config instead (labels:)')
+        raise MotionDataError(f'{folder}: {LABEL_TOPIC} topic(s) {names}, none in the namespace of '
+                              f'{skeleton_topic}: whose labels they are is unclear; name the label in the '
+                              'data config instead (labels: {<bag>: label})')
     return deepest[0]
 
 
@@ -108,9 +111,10 @@ def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = 
     """
     clips = load_rosbag_takes(path, topic, label, take)
     if len(clips) > 1:
-        raise MotionDataError(f'{bag_folder(path) or path}: the stream has {len(clips) - 1} gap(s) over '
-                              f'{MAX_GAP_S:g} s, so {len(clips)} takes ({", ".join(c.take for c in clips)}); '
-                              'load them with load_clips (data configs and `motion-synth data` do)')
+        raise MotionDataError(f'{bag_folder(path) or path}: the stream parts into {len(clips)} takes '
+                              f'({", ".join(c.take for c in clips)}) at gaps over {MAX_GAP_S:g} s or changes '
+                              f'of its {LABEL_TOPIC}; load them with load_clips (data configs and '
+                              '`motion-synth data` do)')
     return clips[0]
 
 
@@ -125,7 +129,8 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
 
     Labels: ``label`` where given (all frames); else a ``control_label`` topic's messages, each
     labelling the frames logged after it (a change of label parts the stream too; frames before the
-    first message take the skeleton JSON's ``label`` or the folder name); else that fallback.
+    first message take the skeleton JSON's ``label``, or are left out with a warning where it has
+    none); else the skeleton JSON's ``label`` or the folder name.
     """
     from motion_synth_node.bag.storage import open_bag
 
@@ -177,16 +182,27 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
     if 'heading' in fields:  # a guessed heading pair must not be degenerate in the data
         heading = heading_joints_from_names(skeleton.joint_names, skeleton.mirror_pairs, positions[0])
         skeleton = Skeleton(skeleton.joint_names, skeleton.parents, skeleton.mirror_pairs, heading)
-    fallback = label or fields.get('label') or label_from_path(folder)
+    if label_changes:
+        fallback = label or fields.get('label')
+    else:
+        fallback = label or fields.get('label') or label_from_path(folder)
     frame_labels = _frame_labels(log_times, label_changes, fallback)
     parts = _parts(times, frame_labels)
     if len(times) > 1 and all(stop - start < 2 for start, stop in parts):
-        raise MotionDataError(f'{folder}: no two messages of {topic} within {MAX_GAP_S:g} s of each other')
+        why = f'within {MAX_GAP_S:g} s of each other' + (' and under one label' if label_changes else '')
+        raise MotionDataError(f'{folder}: no two messages of {topic} {why}')
+    unlabelled = sum(stop - start for start, stop in parts if frame_labels[start] is None)
+    if unlabelled:
+        if unlabelled == len(times):
+            raise MotionDataError(f'{folder}: every message of {topic} was logged before the first '
+                                  f'{label_topic} message: no frame has a label')
+        warnings.warn(f'{folder}: {unlabelled} frames of {topic} before its first {label_topic} message '
+                      'are left out (no label; a "label" in the skeleton JSON labels them)', stacklevel=2)
     rotation = axes_rotation(fields.get('up', 'z'), fields.get('forward', 'x'))
     name = take or fields.get('take') or folder.name
     clips = []
     for number, (start, stop) in enumerate(parts, start=1):
-        if len(parts) > 1 and stop - start < 2:
+        if (len(parts) > 1 and stop - start < 2) or frame_labels[start] is None:
             continue
         part, fps = _uniform(folder, positions[start:stop], times[start:stop], skeleton)
         fps = fps or fields.get('fps')
@@ -200,7 +216,8 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
     return clips
 
 
-def _frame_labels(log_times: np.ndarray, changes: list[tuple[int, str]], fallback: str) -> list[str]:
+def _frame_labels(log_times: np.ndarray, changes: list[tuple[int, str]],
+                  fallback: str | None) -> list[str | None]:
     """Label of each frame (log times, ns): the last change logged at or before it, else ``fallback``."""
     if not changes:
         return [fallback] * len(log_times)
