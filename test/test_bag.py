@@ -193,27 +193,36 @@ def test_recorded_output_and_trajectory_are_scored_at_their_stamps(tmp_path, wal
     assert "## The node's recorded output" in (tmp_path / 'eval' / 'report.md').read_text()
 
 
-def test_an_output_only_recording_gets_its_rate_and_the_realism_of_each_label_asked(tmp_path, walk,
-                                                                                     default_model):
+def test_an_output_only_recording_gets_its_rate_and_the_realism_of_each_label_served(tmp_path, walk,
+                                                                                      default_model):
     """``ros2 bag record /synthesized/pose_array /control_label``: no seed, so no ground truth, but the
-    output's rate and how near each frame is to real poses of the label asked when it was logged."""
-    frames = seed_messages(walk, 3.0)             # real walk poses as the "output", 30 Hz
-    bag = write_bag(tmp_path / 'served.bag', {
+    output's rate and how near each frame is to real poses of the label the node served then."""
+    frames = seed_messages(walk, 6.0)             # real walk poses as the "output", 30 Hz
+    labels_of = default_model.label_names
+    run_vector = storage.typestore().types[sm.FLOAT32_MULTI_ARRAY](
+        layout=storage.typestore().types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+        data=np.array([1.0 if name == 'run' else 0.0 for name in labels_of], dtype=np.float32))
+    bag = write_bag(tmp_path / 'served_bag', {
         '/synthesized/pose_array': (sm.POSE_ARRAY, frames),
-        '/control_label': (sm.STRING, [(START + 0.49, label('walk')), (START + 2.0 - 0.01, label('run'))])})
+        # the node ignores an empty or unknown label and keeps what it serves; a one-hot vector switches
+        '/control_label': (sm.STRING, [(START + 1.0, label('walk')), (START + 1.5, label('')),
+                                       (START + 2.0, label('dance_z'))]),
+        '/control_vector': (sm.FLOAT32_MULTI_ARRAY, [(START + 3.0 - 0.001, run_vector)])})
     results = evaluate_bag(bag, default_model, tmp_path / 'eval')
+    assert results['labels_sent'][0]['time_s'] == pytest.approx(1.0, abs=1e-6)   # from the output's start
     stream = results['recorded_output']['stream']
     assert stream['frames'] == len(frames) and stream['scored'] == 0
     assert stream['rate_hz_stamps'] == pytest.approx(walk.fps, rel=1e-3) and stream['frames_missing'] == 0
     assert stream['note'] == 'no seed stream was recorded: no ground truth for the output'
     realism = stream['label_realism']
-    assert realism['not_scored'] == {'before the first label sent': 15}
-    assert {label: row['frames'] for label, row in realism['by_label'].items()} == {'walk': 45, 'run': 30}
+    # walk (the default label) throughout 0-3 s; run from 3 s, its first second in transition
+    assert realism['not_scored'] == {'within 1 s of a label change': 30}
+    assert {name: row['frames'] for name, row in realism['by_label'].items()} == {'walk': 90, 'run': 60}
     walking, running = (realism['by_label'][name]['nearest_pose_mm_median'] for name in ('walk', 'run'))
     assert walking < 40.0 and running > 3 * walking    # another take of walking; walking is not running
     report = (tmp_path / 'eval' / 'report.md').read_text()
-    assert '| label asked | frames | nearest real pose, median mm | p95 mm |' in report
-    assert '| walk | 45 |' in report and 'no seed stream was recorded' in report
+    assert '| label served | frames | nearest real pose, median mm | p95 mm |' in report
+    assert '| walk | 90 |' in report and 'no seed stream was recorded' in report
 
 
 # -- messy bags --------------------------------------------------------------------------------------

@@ -42,7 +42,8 @@ def evaluate_bag(bag, predictor, out, stride_s: float | None = None, seed_topic:
         'topics': recording.topics, 'problems': list(recording.problems),
     }
     seed = recording.seed
-    start = float(seed.log_times[0]) if seed is not None and seed.count else 0.0
+    first = seed if seed is not None and seed.count else recording.output
+    start = float(first.log_times[0]) if first is not None and first.count else 0.0
     results['labels_sent'] = [{'time_s': t - start, 'label': label} for t, label in recording.labels]
     if seed is not None and seed.count:
         span = float(seed.log_times[-1] - seed.log_times[0])
@@ -64,7 +65,7 @@ def evaluate_bag(bag, predictor, out, stride_s: float | None = None, seed_topic:
                              'speed_vs_real_time': span / replay_s if replay_s > 0 else None,
                              'random_seed': random_seed, 'blend_s': blend_s}
         results['predictions'] = score_predictions(replayed, recording, skeleton, fps)
-    output = score_output(recording, skeleton, fps, motion_db=getattr(predictor, 'motion_db', None))
+    output = score_output(recording, skeleton, fps, predictor=predictor)
     if output:
         results['recorded_output'] = output
     example = results.get('predictions', {}).pop('example', None)
@@ -177,11 +178,11 @@ def write_report(results: dict, out: Path, skeleton, fps: float, example: dict |
                           f'{_cell(stream["nearest_real_pose_mm_p95"])} mm.']
             realism = stream.get('label_realism')
             if realism is not None:
-                lines += ['', 'Each output frame against the real poses of the label asked when it was '
-                          "logged (the model's motion database; nearest-pose distance, docs/evaluation.md); "
-                          f'not scored: {_counts(realism["not_scored"])}.']
+                lines += ['', 'Each output frame against the real poses of the label the node served when '
+                          "it was logged (the model's motion database; nearest-pose distance, "
+                          f'docs/evaluation.md); not scored: {_counts(realism["not_scored"])}.']
                 if realism['by_label']:
-                    lines += ['', '| label asked | frames | nearest real pose, median mm | p95 mm |',
+                    lines += ['', '| label served | frames | nearest real pose, median mm | p95 mm |',
                               '|---|---|---|---|']
                     lines += [f'| {label} | {row["frames"]} | {_cell(row["nearest_pose_mm_median"])} | '
                               f'{_cell(row["nearest_pose_mm_p95"])} |'

@@ -423,23 +423,48 @@ def real_pose_bank(recording: Recording, fps: float):
     return PoseBank.from_sequences(recording.skeleton, fps, {RECORDING: frames})
 
 
-def label_realism(output: Stream, labels: list[tuple[float, str]], motion_db) -> dict:
-    """Nearest-pose distance (mm) of each output frame to the real frames of the label asked, per label.
+def served_labels(recording: Recording, predictor) -> list[tuple[float, str]]:
+    """Return (log time s, label) of each label the node serves from then on, the first at -inf.
 
-    The label asked is the last ``labels`` entry (log time s, label) at or before the frame's log
-    time; frames before the first label sent, or of a label without real frames in ``motion_db``,
-    are counted, not scored.
+    As the node and :func:`replay` apply them: the synthesizer's default label until the first
+    ``control_label`` or ``control_vector`` it accepts (refused ones change nothing); a blend serves
+    its heaviest label (the one its guards follow).
     """
-    times = np.array([t for t, _ in labels], dtype=np.float64)
-    asked = np.searchsorted(times, output.log_times, side='right') - 1                  # (F,) -1: none yet
-    known = set(motion_db.pose_bank.labels)
-    per_label, not_scored = {}, Counter()
-    for index in np.unique(asked):
-        rows = np.flatnonzero(asked == index)
-        if index < 0:
-            not_scored['before the first label sent'] += len(rows)
+    synthesizer = Synthesizer(predictor, horizon_frames=predictor.future_frames)
+    served = [(-np.inf, synthesizer.default_label)]
+    events = sorted([(t, 0, i) for i, (t, _) in enumerate(recording.labels)]
+                    + [(t, 1, i) for i, (t, _) in enumerate(recording.vectors)])
+    for time, kind, index in events:
+        try:
+            if kind == 0:
+                synthesizer.set_label(recording.labels[index][1])
+            else:
+                synthesizer.set_control(recording.vectors[index][1])
+        except InputRejected:
             continue
-        label = labels[index][1]
+        label = synthesizer.label() or synthesizer.label_names[int(np.argmax(synthesizer.control()))]
+        if label != served[-1][1]:
+            served.append((time, label))
+    return served
+
+
+def label_realism(output: Stream, served: list[tuple[float, str]], motion_db, transition_s: float) -> dict:
+    """Nearest-pose distance (mm) of each output frame to the real frames of the label served, per label.
+
+    ``served``: (log time s, label) from :func:`served_labels`. Frames logged within ``transition_s``
+    (the model's horizon: the node switches from its next horizon) after a change, or of a label
+    without real frames in ``motion_db``, are counted, not scored.
+    """
+    times = np.array([t for t, _ in served], dtype=np.float64)
+    current = np.searchsorted(times, output.log_times, side='right') - 1                # (F,) into served
+    switching = (current > 0) & (output.log_times - times[np.maximum(current, 0)] < transition_s)
+    known = set(motion_db.pose_bank.labels) if len(motion_db.segments) else set()
+    per_label, not_scored = {}, Counter()
+    if switching.any():
+        not_scored[f'within {transition_s:g} s of a label change'] = int(switching.sum())
+    for index in np.unique(current[~switching]):
+        rows = np.flatnonzero((current == index) & ~switching)
+        label = served[index][1]
         if label not in known:
             not_scored[f'label {label!r} has no real frames in the model'] += len(rows)
             continue
@@ -517,12 +542,12 @@ def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, fps: floa
     return {'lag_s': float(lags[best]), 'mpjpe_mm_median_at_lag': medians[best]}
 
 
-def score_output(recording: Recording, skeleton, fps: float, motion_db=None) -> dict | None:
+def score_output(recording: Recording, skeleton, fps: float, predictor=None) -> dict | None:
     """Score the node's recorded output (None if absent).
 
     Its rate and missing frames; against the recorded seed at its stamps where there is one; each
-    frame against the real poses of the label asked when it was logged (:func:`label_realism`) where
-    ``motion_db`` (the model's motion database) is given.
+    frame against the real poses of the label served when it was logged (:func:`label_realism`)
+    where ``predictor`` has a motion database.
     """
     stamps, frames = recording.truth()
     max_gap = GAP_FRAMES / fps
@@ -551,8 +576,10 @@ def score_output(recording: Recording, skeleton, fps: float, motion_db=None) -> 
             distance, _ = real_pose_bank(recording, fps).nearest(RECORDING, output.frames)
             entry.update({'nearest_real_pose_mm': float(distance.mean()),
                           'nearest_real_pose_mm_p95': float(np.percentile(distance, 95))})
+        motion_db = getattr(predictor, 'motion_db', None)
         if motion_db is not None:
-            entry['label_realism'] = label_realism(output, recording.labels, motion_db)
+            entry['label_realism'] = label_realism(output, served_labels(recording, predictor), motion_db,
+                                                   transition_s=predictor.future_frames / fps)
         result['stream'] = entry
     trajectories = recording.trajectories
     if trajectories is not None and trajectories.frames:
