@@ -57,6 +57,17 @@ def test_inspect_reads_every_pybullet_clip(capsys):
     assert 'fps: 16  frames: 29' in out  # backflip at its own rate
 
 
+def test_inspect_lists_each_take_of_a_bag(tmp_path, capsys):
+    """A bag export of three labels reads back as its takes, each with its control_label (it was an error)."""
+    bag = str(tmp_path / 'session_bag')
+    assert main(['bag', 'export', 'pybullet', bag, '--label', 'jump', '--label', 'run']) == 0
+    capsys.readouterr()
+    assert main(['data', 'inspect', bag]) == 0
+    out = capsys.readouterr().out
+    assert 'label: jump  take: session_bag_1' in out and 'label: run  take: session_bag_2' in out
+    assert '2 clips' in out and '2 labels: jump, run' in out
+
+
 def test_inspect_a_folder_of_bvh_with_a_bad_file(tmp_path, capsys):
     (tmp_path / 'stand_01.bvh').write_text(SMALL_BVH)
     (tmp_path / 'broken.bvh').write_text(SMALL_BVH[:-40])

@@ -74,14 +74,14 @@ def run_inspect(args) -> int:
     """Handle ``motion-synth data inspect``; exit 1 if any file could not be read."""
     import json
 
-    from motion_synth_node.data.loaders import expand_sources, load_clip
+    from motion_synth_node.data.loaders import expand_sources, load_takes
     from motion_synth_node.errors import MotionDataError
 
     files = expand_sources(args.paths)
     clips, entries, failures, shown = [], [], 0, None
     for path in files:
         try:
-            clip = load_clip(path, bvh_scale=args.bvh_scale, rosbag_topic=args.topic)
+            takes = load_takes(path, bvh_scale=args.bvh_scale, rosbag_topic=args.topic)
         except MotionDataError as error:
             entries.append({'path': str(path), 'error': str(error)})
             print(f'{path}\n  error: {error}', file=sys.stderr)
@@ -93,23 +93,24 @@ def run_inspect(args) -> int:
             print(f'{path}\n  error: {message}', file=sys.stderr)
             failures += 1
             continue
-        clips.append(clip)
-        entry = _summary(path, clip, args.bvh_scale)
-        entries.append(entry)
-        if args.json:
-            continue
-        print(path)
-        units = entry.get('bvh_units')
-        units = f', BVH units: {units["metres_per_unit"]:g} m/unit ({units["unit"]})' if units else ''
-        print(f'  label: {clip.label}  take: {clip.take}  cyclic: {"yes" if clip.cyclic else "no"}')
-        print(f'  fps: {clip.fps:g}  frames: {clip.num_frames}  duration: {clip.duration:.3f} s{units}')
-        low, high = entry['height_range_m']
-        print(f'  height range: {low:.3f} .. {high:.3f} m; root travel: {entry["root_travel_m"]:.3f} m')
-        if shown is None or clip.skeleton != shown:
-            print('\n'.join(_describe_skeleton(clip.skeleton, args.joints)))
-            shown = clip.skeleton
-        else:
-            print('  skeleton: same as above')
+        for clip in takes:                # a bag may hold several takes (gaps, label changes)
+            clips.append(clip)
+            entry = _summary(path, clip, args.bvh_scale)
+            entries.append(entry)
+            if args.json:
+                continue
+            print(path)
+            units = entry.get('bvh_units')
+            units = f', BVH units: {units["metres_per_unit"]:g} m/unit ({units["unit"]})' if units else ''
+            print(f'  label: {clip.label}  take: {clip.take}  cyclic: {"yes" if clip.cyclic else "no"}')
+            print(f'  fps: {clip.fps:g}  frames: {clip.num_frames}  duration: {clip.duration:.3f} s{units}')
+            low, high = entry['height_range_m']
+            print(f'  height range: {low:.3f} .. {high:.3f} m; root travel: {entry["root_travel_m"]:.3f} m')
+            if shown is None or clip.skeleton != shown:
+                print('\n'.join(_describe_skeleton(clip.skeleton, args.joints)))
+                shown = clip.skeleton
+            else:
+                print('  skeleton: same as above')
     if args.json:
         print(json.dumps(entries, indent=1))
     elif clips:

@@ -105,6 +105,15 @@ def load_clip(path: str | Path, label: str | None = None, bvh_scale: float | Non
                           f'readable: {", ".join(MOTION_SUFFIXES)}')
 
 
+def load_takes(path: str | Path, label: str | None = None, bvh_scale: float | None = None,
+               rosbag_topic: str | None = None) -> list[Clip]:
+    """Load one motion file or rosbag2 recording as its clips: one, or a bag's takes (gaps, labels)."""
+    if bag_folder(path) is not None:
+        from motion_synth_node.data.rosbag import load_rosbag_takes
+        return load_rosbag_takes(path, topic=rosbag_topic, label=label)
+    return [load_clip(path, label=label, bvh_scale=bvh_scale, rosbag_topic=rosbag_topic)]
+
+
 def load_clips(paths: Iterable[str | Path], labels: dict[str, str] | None = None,
                bvh_scale: float | None = None, rosbag_topic: str | None = None) -> list[Clip]:
     """Load motion files (or ``pybullet`` / directories / globs) as clips.
@@ -123,12 +132,7 @@ def load_clips(paths: Iterable[str | Path], labels: dict[str, str] | None = None
     labels = labels or {}
     files, clips = [], []
     for path in expand_sources(paths):
-        if bag_folder(path) is not None:          # a bag with gaps holds several takes
-            from motion_synth_node.data.rosbag import load_rosbag_takes
-            loaded = load_rosbag_takes(path, topic=rosbag_topic, label=labels.get(path.stem))
-        else:
-            loaded = [load_clip(path, label=labels.get(path.stem), bvh_scale=bvh_scale,
-                                rosbag_topic=rosbag_topic)]
+        loaded = load_takes(path, label=labels.get(path.stem), bvh_scale=bvh_scale, rosbag_topic=rosbag_topic)
         clips += loaded
         files += [path] * len(loaded)
     stems = [clip.take for clip in clips]
