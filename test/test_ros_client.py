@@ -32,7 +32,7 @@ def test_an_entity_destroyed_under_the_executor_does_not_stop_the_spin_thread(ba
     # the executor still lists the waitable (every spin raises InvalidHandle until it is removed)
     handler.destroy()
     cpu, wall = time.process_time(), time.monotonic()
-    time.sleep(1.3)
+    time.sleep(2.0)
     cpu, wall = time.process_time() - cpu, time.monotonic() - wall
     background.node.destroy_publisher(publisher)     # removes the handler from the node's waitables
     assert background._thread.is_alive()
