@@ -66,6 +66,11 @@ def test_bag_played_into_the_node_is_recorded_and_scored(tmp_path):
               for t in metadata['rosbag2_bagfile_information']['topics_with_message_count']}
     assert counts['/seed/pose_array'] >= 200 and counts['/control_label'] == 1, (counts, logs)
     assert counts['/synthesized/pose_array'] >= 150, (counts, logs)
+    # offered QoS: none for a topic subscribed by its given type before any publisher (the player
+    # started later), as rosbag2 writes it; one per discovered publisher: the next test
+    offered = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
+               for t in metadata['rosbag2_bagfile_information']['topics_with_message_count']}
+    assert offered['/seed/pose_array'] == [], offered
 
     predictor = load_synthesis_predictor(CHECKPOINT)
     results = evaluate_bag(tmp_path / 'session', predictor, tmp_path / 'eval')

@@ -227,7 +227,7 @@ def record_bag(out, topics, storage_name: str = 'mcap', duration_s: float | None
             best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
             qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT if best_effort
                              else ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-            offered = _bag_qos(infos[0].qos_profile) if infos else storage.qos_profile()
+            offered = [_bag_qos(info.qos_profile) for info in infos]    # none known yet: [] as rosbag2
             connection = storage.add_topic(writer, topic, msgtype, offered)
             counts[topic] = 0
             ros.node.create_subscription(message_class(msgtype), topic,

@@ -365,8 +365,11 @@ def flush_writer(writer) -> None:
 
 def add_topic(writer, topic: str, msgtype: str, qos=None, msgdef: str | None = None,
               rihs01: str | None = None):
-    """Add a connection for ``topic`` to an open writer (message definition from the typestore if known)."""
-    profiles = [qos or qos_profile()]
+    """Add a connection for ``topic`` to an open writer (message definition from the typestore if known).
+
+    ``qos``: one rosbags Qos (default :func:`qos_profile`) or a list, one per publisher (may be empty).
+    """
+    profiles = list(qos) if isinstance(qos, list) else [qos or qos_profile()]   # a Qos is a tuple
     if msgdef is not None:
         return writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01,
                                      offered_qos_profiles=profiles)
