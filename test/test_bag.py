@@ -359,6 +359,29 @@ def test_read_recording_picks_the_seed_by_namespace(tmp_path, walk, zero_velocit
         read_recording(bag, zero_velocity.skeleton, seed_topic='/carol/seed/pose_array')
 
 
+def test_bag_eval_names_streams_labels_and_topics_it_does_not_use(tmp_path, walk, default_model):
+    seeds = seed_messages(walk, 3.0)
+    bag = write_bag(tmp_path / 'two_streams', {
+        '/alice/seed/pose_array': (sm.POSE_ARRAY, seeds), '/bob/seed/pose_array': (sm.POSE_ARRAY, seeds),
+        '/alice/control_label': (sm.STRING, [(START, label('sprint')), (START + 1.0, label('run'))]),
+        '/control_label': (sm.STRING, [(START, label('walk'))])})
+    results = evaluate_bag(bag, default_model, tmp_path / 'eval')
+    problems = '\n'.join(results['problems'])
+    assert 'seed streams in several namespaces (/alice/, /bob/): /alice/seed/pose_array replayed; ' \
+           '--seed-topic picks another' in problems, problems
+    assert "/control_label: outside the seed stream's namespace /alice/: a node there does not hear it" \
+        in problems, problems
+    assert "control_label 'sprint' (1 message) is not a label of the model (" in problems, problems
+    assert results['topics']['/alice/control_label']['use'] == 'control_label'
+    # no seed at all: the labels of the recorded output's namespace
+    output_only = write_bag(tmp_path / 'bob_output', {
+        '/bob/synthesized/pose_array': (sm.POSE_ARRAY, seeds),
+        '/bob/control_label': (sm.STRING, [(START, label('run'))])})
+    results = evaluate_bag(output_only, default_model, tmp_path / 'eval_bob')
+    assert results['topics']['/bob/control_label']['use'] == 'control_label'
+    assert [entry['label'] for entry in results['labels_sent']] == ['run']
+
+
 def test_replay_launch_file_compiles_and_names_the_play_record_and_node_topics():
     """launch_testing is not installable here (test_launch_replay.py skips): at least the file is sound."""
     source = (Path(__file__).resolve().parents[1] / 'launch' / 'replay.launch.py').read_text()

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +43,12 @@ def evaluate_bag(bag, predictor, out, stride_s: float | None = None, seed_topic:
         'topics': recording.topics, 'problems': list(recording.problems),
     }
     seed = recording.seed
+    sent = Counter(label for _, label in recording.labels if label)
+    for label, count in sorted(sent.items()):
+        if label not in predictor.label_names:
+            results['problems'].append(f'control_label {label!r} ({count} message{"s" if count > 1 else ""}) '
+                                       f'is not a label of the model ({", ".join(predictor.label_names)}): '
+                                       'the node ignores it and keeps its label')
     first = seed if seed is not None and seed.count else recording.output
     start = float(first.log_times[0]) if first is not None and first.count else 0.0
     results['labels_sent'] = [{'time_s': t - start, 'label': label} for t, label in recording.labels]

@@ -122,7 +122,8 @@ def _pick_seed_topic(topics: dict, seed_topic: str | None) -> tuple[list[str], s
     if others:
         raise BagError(f'no seed/pose_array or seed/joint_states topic and several skeleton topics '
                        f'{others}: name one (--seed-topic)')
-    return [], '/'
+    outputs = {_namespace_of(n, OUTPUT_SUFFIXES) for n in skeleton_topics} - {None}
+    return [], outputs.pop() if len(outputs) == 1 else '/'     # no seed: the recorded output's namespace
 
 
 def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
@@ -153,6 +154,10 @@ def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
                     report[name]['use'] = 'unknown message type: ignored'
                     problems.append(f'{name}: message type {topic.msgtype} unknown (not a standard ROS 2 '
                                     'type): ignored')
+                elif name.rsplit('/', 1)[-1] in wanted and topic.msgtype == wanted[name.rsplit('/', 1)[-1]]:
+                    report[name]['use'] = f'not used (outside the seed namespace {prefix})'
+                    problems.append(f"{name}: outside the seed stream's namespace {prefix}: a node there "
+                                    f'does not hear it, so the replay does not use it')
                 elif _namespace_of(name, NOT_SCORED_SUFFIXES) is None:
                     report[name]['use'] = 'not used (extra topic)'
         streams = {name: _StreamBuilder(name, bag.topics[name].msgtype, skeleton)
@@ -206,6 +211,11 @@ def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
                             f'({_reasons(stream.dropped)})')
     if seed is None:
         problems.append('no usable seed stream: nothing to replay, no ground truth')
+    elif seed_topic is None:
+        others = sorted({_namespace_of(n, SEED_SUFFIXES) for n in candidates} - {prefix} - {None})
+        if others:
+            problems.append(f'seed streams in several namespaces ({", ".join([prefix, *others])}): '
+                            f'{seed.topic} replayed; --seed-topic picks another')
     output = None
     for role in ('synthesized/pose_array', 'synthesized/joint_states'):
         name = next((n for n, r in roles.items() if r == role), None)

@@ -78,7 +78,8 @@ def _pick_topic(folder, topics, topic):
         if len(names) == 1:
             return names[0]
         if len(names) > 1:
-            raise MotionDataError(f'{folder}: several {msgtype} topics {names}; name one (topic=...)')
+            raise MotionDataError(f'{folder}: several {msgtype} topics {names}; name one (`data inspect '
+                                  '--topic`, `rosbag_topic:` in a data config)')
     raise MotionDataError(f'{folder}: no PoseArray or JointState topic; topics: '
                           f'{sorted(t.name for t in topics) or "none"}')
 
