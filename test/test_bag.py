@@ -16,7 +16,7 @@ from motion_synth_node.bag.replay import read_recording
 from motion_synth_node.cli import main as cli_main
 from motion_synth_node.data import load_clips
 from motion_synth_node.data.rosbag import load_rosbag
-from motion_synth_node.errors import MotionDataError
+from motion_synth_node.errors import MotionDataError, MotionSynthError
 from motion_synth_node.synthesizer import load_synthesis_predictor
 
 START = 1000.0
@@ -278,7 +278,7 @@ def test_reordered_duplicated_stamps_gaps_and_nan_are_counted_and_scored_around(
     assert results['replay']['seed_restarts'] >= 1
     predictions = results['predictions']
     assert predictions['scored'] >= 3
-    assert predictions['not_scored']['future not covered by the recording (its end or a gap)'] >= 1
+    assert predictions['not_scored']['future not covered by the recording (its end, a gap or a jump)'] >= 1
 
 
 def _long_bag(tmp_path, walk, storage_name):
@@ -389,3 +389,24 @@ def test_replay_launch_file_compiles_and_names_the_play_record_and_node_topics()
     for needle in ("'bag', 'play'", "'--clock'", "'bag', 'record'", "'use_sim_time': 'true'",
                    "'synthesized/markers': 'visualization_msgs/msg/MarkerArray'", 'Shutdown('):
         assert needle in source, needle
+
+
+def test_clips_exported_without_a_gap_are_refused_and_a_jump_in_a_stream_is_not_scored(tmp_path, walk,
+                                                                                       zero_velocity):
+    with pytest.raises(MotionSynthError, match='a gap of 0 s between clips is too short'):
+        export_clips([walk, walk], tmp_path / 'joined', gap_s=0.0, start_s=START)
+    # a tracker reset: the walk goes on 5 m away from 3 s on; no future across it is scored
+    seeds = seed_messages(walk, 6.0)
+    types = storage.bag_message_types()
+    jumped = []
+    for k, (seconds, message) in enumerate(seeds):
+        shift = np.array([5.0, 0.0, 0.0]) if k >= 90 else np.zeros(3)
+        frame = sm.pose_array_to_positions(message, walk.skeleton.num_joints) + shift
+        jumped.append((seconds, sm.build_pose_array(types, frame, message.header.stamp, 'world')))
+    bag = write_bag(tmp_path / 'reset', {'/seed/pose_array': (sm.POSE_ARRAY, jumped)})
+    predictions = evaluate_bag(bag, zero_velocity, tmp_path / 'eval', blend_s=0.0)['predictions']
+    assert predictions['not_scored']['future not covered by the recording (its end, a gap or a jump)'] >= 2
+    assert predictions['scored'] >= 2 and predictions['model']['mpjpe_mm@1000ms'] < 3000.0   # no 5 m errors
+    (bag / 'skeleton.json').write_text(json.dumps(walk.skeleton.to_dict()))
+    clips = load_clips([bag])                                     # and the loader parts it into two takes
+    assert [c.take for c in clips] == ['reset_1', 'reset_2'] and clips[0].num_frames == 90

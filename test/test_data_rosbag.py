@@ -7,6 +7,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from motion_synth_node import skeleton_messages as sm
+from motion_synth_node.bag.export import clip_frames
 from motion_synth_node.bag.storage import bag_message_types
 from motion_synth_node.data import load_clips
 from motion_synth_node.data.rosbag import load_rosbag
@@ -140,8 +141,9 @@ def _write_labelled_bag(folder, walk, skeleton_topic, labels):
     with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         poses = writer.add_connection(skeleton_topic, sm.POSE_ARRAY, typestore=STORE)
         strings = {topic: writer.add_connection(topic, sm.STRING, typestore=STORE) for topic in labels}
-        messages = [(100.0 + k / 30, poses, _pose_array(walk.positions[k % walk.num_frames], 100.0 + k / 30),
-                     sm.POSE_ARRAY) for k in range(120)]
+        frames = clip_frames(walk, 4.0)        # the walk continued cycle after cycle, travel carried on
+        messages = [(100.0 + k / 30, poses, _pose_array(frames[k], 100.0 + k / 30), sm.POSE_ARRAY)
+                    for k in range(120)]
         messages += [(100.0 + seconds, strings[topic], STORE.types[sm.STRING](data=text), sm.STRING)
                      for topic, texts in labels.items() for seconds, text in texts]
         for seconds, connection, message, msgtype in sorted(messages, key=lambda m: m[0]):
@@ -178,8 +180,9 @@ def test_labels_follow_log_time_and_a_bag_labelled_only_after_its_frames_is_refu
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         poses = writer.add_connection('/pose', sm.POSE_ARRAY, typestore=STORE)
         labels = writer.add_connection('/control_label', sm.STRING, typestore=STORE)
+        frames = clip_frames(walk, 2.0)
         for k in range(60):
-            frame = walk.positions[k % walk.num_frames]
+            frame = frames[k]
             message = STORE.serialize_cdr(_pose_array(frame, 100.0 + k / 30), sm.POSE_ARRAY)
             writer.write(poses, int(round((195.0 + k / 30) * 1e9)), message)
             if k == 30:

@@ -33,7 +33,7 @@ def register(subparsers):
                         help='cyclic clips are continued (travel carried on) to at least this long '
                              '(default 6)')
     export.add_argument('--gap', type=NON_NEGATIVE, default=2.0,
-                        help='seconds of silence between clips (default 2)')
+                        help='seconds of silence between clips, over 0.5 (default 2)')
     export.add_argument('--start-time', type=float, help='stamp of the first frame, s since the epoch '
                                                         '(default: now)')
     export.add_argument('--namespace', default='', help='topic namespace (default: none)')

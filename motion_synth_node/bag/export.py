@@ -19,6 +19,7 @@ import numpy as np
 
 from motion_synth_node import skeleton_messages as sm
 from motion_synth_node.bag import storage
+from motion_synth_node.data.rosbag import MAX_GAP_S
 from motion_synth_node.errors import MotionSynthError
 
 SEED_POSE_ARRAY = '/seed/pose_array'
@@ -63,6 +64,10 @@ def export_clips(clips, out, storage_name: str = 'mcap', pose_array: bool = True
         raise MotionSynthError('no clips to export')
     if not (pose_array or joint_states):
         raise MotionSynthError('nothing to write: enable PoseArray and/or JointState')
+    if len(clips) > 1 and gap_s <= MAX_GAP_S:
+        raise MotionSynthError(f'a gap of {gap_s:g} s between clips is too short: over {MAX_GAP_S:g} s '
+                               'parts them into takes when read back and starts a fresh seed track in the '
+                               'node; shorter, the clips are joined by a jump')
     skeleton = clips[0].skeleton
     for clip in clips[1:]:
         if clip.skeleton.joint_names != skeleton.joint_names:

@@ -40,6 +40,9 @@ OUTPUT_SUFFIXES = {'synthesized/pose_array': sm.POSE_ARRAY, 'synthesized/joint_s
 NOT_SCORED_SUFFIXES = ('synthesized/markers',)
 #: truth frames further apart than this many model frames are a gap: no truth inside it
 GAP_FRAMES = 3.0
+#: a joint faster than this (m/s) between two seed frames is a jump, not motion (the node's default
+#: max_joint_speed_m_s): no ground truth is interpolated across it
+MAX_JOINT_SPEED_M_S = 20.0
 
 
 @dataclass
@@ -356,7 +359,11 @@ def replay(recording: Recording, predictor, stride_s: float | None = None, rando
 
 # -- scoring -----------------------------------------------------------------------------------------
 def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_s: float):
-    """Return (frames (K, J, 3) interpolated at ``times``, valid (K,): inside the recording, off gaps)."""
+    """Return (frames (K, J, 3) at ``times``, valid (K,): inside the recording, off gaps, off jumps).
+
+    A jump: a step in which a joint moved faster than :data:`MAX_JOINT_SPEED_M_S` (a tracker reset,
+    clips joined without a gap); there is no real motion in between.
+    """
     times = np.asarray(times, dtype=np.float64)
     if len(stamps) < 2:
         return np.zeros((len(times), *frames.shape[1:])), np.zeros(len(times), bool)
@@ -365,8 +372,12 @@ def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_
     span = stamps[upper] - stamps[lower]
     weight = np.clip((times - stamps[lower]) / np.maximum(span, 1e-12), 0.0, 1.0)[:, None, None]
     values = (1.0 - weight) * frames[lower] + weight * frames[upper]
+    steps = np.diff(stamps)
+    moved = np.linalg.norm(np.diff(frames, axis=0), axis=-1).max(axis=-1)              # (F - 1,) metres
+    jump = moved > MAX_JOINT_SPEED_M_S * np.maximum(steps, float(np.median(steps)))
     tolerance = 1e-6
-    valid = (times >= stamps[0] - tolerance) & (times <= stamps[-1] + tolerance) & (span <= max_gap_s)
+    valid = (times >= stamps[0] - tolerance) & (times <= stamps[-1] + tolerance) & (span <= max_gap_s) \
+        & ~jump[lower]
     return values, valid
 
 
@@ -505,7 +516,7 @@ def score_predictions(result: Replay, recording: Recording, skeleton, fps: float
         times = prediction.anchor + (np.arange(len(prediction.frames)) + 1) / fps
         truth, valid = truth_at(stamps, frames, times, max_gap)
         if not valid.all():
-            unscored['future not covered by the recording (its end or a gap)'] += 1
+            unscored['future not covered by the recording (its end, a gap or a jump)'] += 1
             continue
         scored.append((prediction, truth))
     summary = {'predictions': len(result.predictions), 'sources': dict(sources), 'scored': len(scored),
