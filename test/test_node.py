@@ -466,9 +466,15 @@ def test_parameters_have_ranges_and_the_label_parameter_is_validated(node, clien
     result = client.call(SetParameters, 'motion_synth/set_parameters',
                          SetParameters.Request(parameters=[parameter('label', 'run')])).results[0]
     assert result.successful
-    trajectory_time = client.wait_for('synthesized/trajectory', since=changed, timeout=3.0)[0][0]
-    markers = client.wait_for('synthesized/markers', since=trajectory_time + 0.5)[-1][1].markers
-    assert markers[2].text == 'run'
+    client.wait_for('synthesized/trajectory', since=changed, timeout=3.0)
+    # the label takes effect from the next horizon; a plan made as it was set may still be walk (seen
+    # once on a loaded machine), so the label shown above the head switches within two horizons
+    deadline, texts = time.monotonic() + 5.0, []
+    while 'run' not in texts and time.monotonic() < deadline:
+        texts = [m.markers[2].text for _, m in client.messages('synthesized/markers', changed)
+                 if len(m.markers) > 2]
+        time.sleep(0.05)
+    assert 'run' in texts, texts[-5:]
     client.call(SetParameters, 'motion_synth/set_parameters',
                 SetParameters.Request(parameters=[parameter('label', 'walk')]))
 
