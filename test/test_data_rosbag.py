@@ -170,7 +170,7 @@ def test_a_control_label_topic_labels_the_frames_after_each_message_and_parts_th
     # a label named for the bag in a data config wins: one take, every frame
     (clip,) = load_clips([bag], labels={'session': 'dance'})
     assert (clip.take, clip.label, clip.num_frames) == ('session', 'dance', 120)
-    with pytest.raises(MotionDataError, match=r'parts into 3 takes .* or changes of its control_label'):
+    with pytest.raises(MotionDataError, match=r'parts into 3 takes .* jumps or changes of its control_label'):
         load_rosbag(bag)
 
 

@@ -7,8 +7,8 @@ skeletons in this package's wire conventions: ``geometry_msgs/PoseArray``
 as for CSV/NPZ data (``skeleton.json`` inside the bag folder, or
 ``<bag>.skeleton.json`` beside it; see ``positions``). Frame times are the
 header stamps (the recording time where a stamp is zero); uneven times are
-resampled to their median step, and a silence over ``MAX_GAP_S`` parts the
-stream into takes (:func:`load_rosbag_takes`). A ``control_label`` topic
+resampled to their median step, and a silence over ``MAX_GAP_S`` or a jump
+parts the stream into takes (:func:`load_rosbag_takes`). A ``control_label`` topic
 (``std_msgs/String``, as the node reads and ``bag export`` writes) labels the
 frames recorded after each of its messages, and each change of label starts a
 take; without one, the label is the skeleton JSON's or the folder name.
@@ -116,8 +116,8 @@ def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = 
     clips = load_rosbag_takes(path, topic, label, take)
     if len(clips) > 1:
         raise MotionDataError(f'{bag_folder(path) or path}: the stream parts into {len(clips)} takes '
-                              f'({", ".join(c.take for c in clips)}) at gaps over {MAX_GAP_S:g} s or changes '
-                              f'of its {LABEL_TOPIC}; load them with load_clips (data configs and '
+                              f'({", ".join(c.take for c in clips)}) at gaps over {MAX_GAP_S:g} s, jumps or '
+                              f'changes of its {LABEL_TOPIC}; load them with load_clips (data configs and '
                               '`motion-synth data` do)')
     return clips[0]
 
