@@ -31,7 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motion_synth_node.data.timeline import constant_velocity_next, interpolate, interpolate_frame
+from motion_synth_node.data.timeline import (
+    MAX_JOINT_SPEED_M_S,
+    constant_velocity_next,
+    interpolate,
+    interpolate_frame,
+)
 from motion_synth_node.evaluation.realism import limb_speeds
 from motion_synth_node.predictor import MotionPredictor
 
@@ -65,7 +70,7 @@ class SeedBuffer:
     """
 
     def __init__(self, num_joints: int, span_s: float, gap_reset_s: float,
-                 max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = 20.0,
+                 max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = MAX_JOINT_SPEED_M_S,
                  capacity: int = 512, min_step_s: float = 1.0 / 30.0):
         self.num_joints = int(num_joints)
         self.span_s = float(span_s)
@@ -214,7 +219,7 @@ class Synthesizer:
 
     def __init__(self, predictor: MotionPredictor, num_streams: int = 1, horizon_frames: int | None = None,
                  seed_timeout_s: float = 0.5, default_label: str | None = None,
-                 max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = 20.0,
+                 max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = MAX_JOINT_SPEED_M_S,
                  blend_frames: int = 9, max_blend_m: float = 2.0,
                  clock=time.monotonic, generator=None, random_seed: int | None = None,
                  motion_matching: bool = True, match_on_switch: bool = True,

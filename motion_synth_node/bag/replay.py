@@ -31,6 +31,7 @@ import numpy as np
 
 from motion_synth_node import skeleton_messages as sm
 from motion_synth_node.bag.storage import BagError, open_bag
+from motion_synth_node.data.timeline import jump_steps
 from motion_synth_node.evaluation import metrics
 from motion_synth_node.synthesizer import SOURCE_INPUT, InputRejected, Synthesizer
 
@@ -40,9 +41,6 @@ OUTPUT_SUFFIXES = {'synthesized/pose_array': sm.POSE_ARRAY, 'synthesized/joint_s
 NOT_SCORED_SUFFIXES = ('synthesized/markers',)
 #: truth frames further apart than this many model frames are a gap: no truth inside it
 GAP_FRAMES = 3.0
-#: a joint faster than this (m/s) between two seed frames is a jump, not motion (the node's default
-#: max_joint_speed_m_s): no ground truth is interpolated across it
-MAX_JOINT_SPEED_M_S = 20.0
 
 
 @dataclass
@@ -358,11 +356,12 @@ def replay(recording: Recording, predictor, stride_s: float | None = None, rando
 
 
 # -- scoring -----------------------------------------------------------------------------------------
-def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_s: float):
+def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_s: float, jumps=None):
     """Return (frames (K, J, 3) at ``times``, valid (K,): inside the recording, off gaps, off jumps).
 
-    A jump: a step in which a joint moved faster than :data:`MAX_JOINT_SPEED_M_S` (a tracker reset,
-    clips joined without a gap); there is no real motion in between.
+    A jump (:func:`~motion_synth_node.data.timeline.jump_steps`, or ``jumps`` (F - 1,) computed once
+    by a caller that asks many times) is a tracker reset or clips joined without a gap: there is
+    no real motion in between.
     """
     times = np.asarray(times, dtype=np.float64)
     if len(stamps) < 2:
@@ -372,12 +371,10 @@ def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_
     span = stamps[upper] - stamps[lower]
     weight = np.clip((times - stamps[lower]) / np.maximum(span, 1e-12), 0.0, 1.0)[:, None, None]
     values = (1.0 - weight) * frames[lower] + weight * frames[upper]
-    steps = np.diff(stamps)
-    moved = np.linalg.norm(np.diff(frames, axis=0), axis=-1).max(axis=-1)              # (F - 1,) metres
-    jump = moved > MAX_JOINT_SPEED_M_S * np.maximum(steps, float(np.median(steps)))
+    jumps = jump_steps(stamps, frames) if jumps is None else jumps
     tolerance = 1e-6
     valid = (times >= stamps[0] - tolerance) & (times <= stamps[-1] + tolerance) & (span <= max_gap_s) \
-        & ~jump[lower]
+        & ~jumps[lower]
     return values, valid
 
 
@@ -553,7 +550,8 @@ def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, fps: floa
     by median MPJPE over the frames valid at every shift.
     """
     lags = np.arange(-round(max_lag_s * fps), round(max_lag_s * fps) + 1) / fps
-    truths = [truth_at(stamps, frames, output.stamps - lag, GAP_FRAMES / fps) for lag in lags]
+    jumps = jump_steps(stamps, frames) if len(stamps) > 1 else None
+    truths = [truth_at(stamps, frames, output.stamps - lag, GAP_FRAMES / fps, jumps) for lag in lags]
     valid = np.logical_and.reduce([v for _, v in truths])
     if not valid.any():
         return {}

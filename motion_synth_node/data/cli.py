@@ -70,6 +70,19 @@ def _summary(path, clip, bvh_scale) -> dict:
     return entry
 
 
+def _print_clip(path, clip, entry: dict, joints: bool, same_skeleton: bool) -> None:
+    """Print one clip of ``data inspect`` (its :func:`_summary` ``entry``; the skeleton unless as above)."""
+    print(path)
+    units = entry.get('bvh_units')
+    units = f', BVH units: {units["metres_per_unit"]:g} m/unit ({units["unit"]})' if units else ''
+    print(f'  label: {clip.label}  take: {clip.take}  cyclic: {"yes" if clip.cyclic else "no"}')
+    print(f'  fps: {clip.fps:g}  frames: {clip.num_frames}  duration: {clip.duration:.3f} s{units}')
+    low, high = entry['height_range_m']
+    print(f'  height range: {low:.3f} .. {high:.3f} m; root travel: {entry["root_travel_m"]:.3f} m')
+    lines = ['  skeleton: same as above'] if same_skeleton else _describe_skeleton(clip.skeleton, joints)
+    print('\n'.join(lines))
+
+
 def run_inspect(args) -> int:
     """Handle ``motion-synth data inspect``; exit 1 if any file could not be read."""
     import json
@@ -93,24 +106,12 @@ def run_inspect(args) -> int:
             print(f'{path}\n  error: {message}', file=sys.stderr)
             failures += 1
             continue
-        for clip in takes:                # a bag may hold several takes (gaps, label changes)
+        for clip in takes:                # a bag may hold several takes (gaps, jumps, label changes)
             clips.append(clip)
-            entry = _summary(path, clip, args.bvh_scale)
-            entries.append(entry)
-            if args.json:
-                continue
-            print(path)
-            units = entry.get('bvh_units')
-            units = f', BVH units: {units["metres_per_unit"]:g} m/unit ({units["unit"]})' if units else ''
-            print(f'  label: {clip.label}  take: {clip.take}  cyclic: {"yes" if clip.cyclic else "no"}')
-            print(f'  fps: {clip.fps:g}  frames: {clip.num_frames}  duration: {clip.duration:.3f} s{units}')
-            low, high = entry['height_range_m']
-            print(f'  height range: {low:.3f} .. {high:.3f} m; root travel: {entry["root_travel_m"]:.3f} m')
-            if shown is None or clip.skeleton != shown:
-                print('\n'.join(_describe_skeleton(clip.skeleton, args.joints)))
+            entries.append(_summary(path, clip, args.bvh_scale))
+            if not args.json:
+                _print_clip(path, clip, entries[-1], args.joints, same_skeleton=clip.skeleton == shown)
                 shown = clip.skeleton
-            else:
-                print('  skeleton: same as above')
     if args.json:
         print(json.dumps(entries, indent=1))
     elif clips:

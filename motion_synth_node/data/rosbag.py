@@ -29,6 +29,7 @@ from motion_synth_node.data.bvh import axes_rotation
 from motion_synth_node.data.clip import Clip
 from motion_synth_node.data.labels import label_from_path
 from motion_synth_node.data.positions import _uniform, read_skeleton_json
+from motion_synth_node.data.timeline import jump_steps
 from motion_synth_node.errors import MotionDataError
 from motion_synth_node.skeleton import Skeleton, heading_joints_from_names
 from motion_synth_node.skeleton_messages import (
@@ -43,9 +44,6 @@ from motion_synth_node.skeleton_messages import (
 
 #: a silence longer than this (s; and than 10 frame steps) in a bag's skeleton stream parts two takes
 MAX_GAP_S = 0.5
-#: a joint faster than this (m/s) between two messages is a jump (a tracker reset, clips joined
-#: without a gap; the node's default max_joint_speed_m_s): it parts two takes
-MAX_JOINT_SPEED_M_S = 20.0
 #: the last name of the String topic whose messages label the frames recorded after them
 LABEL_TOPIC = 'control_label'
 
@@ -127,8 +125,8 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
     """Load the skeleton topic of a rosbag2 recording as clips, one per part between gaps.
 
     A gap is a silence over :data:`MAX_GAP_S` (and over 10 frame steps): several takes in one bag
-    (``bag export`` leaves 2 s between clips) or a stream that stopped; a jump faster than
-    :data:`MAX_JOINT_SPEED_M_S` (a tracker reset) parts the stream too. The parts become takes
+    (``bag export`` leaves 2 s between clips) or a stream that stopped; a jump (a joint faster than
+    ``timeline.MAX_JOINT_SPEED_M_S``: a tracker reset) parts the stream too. The parts become takes
     ``<take>_1``, ``<take>_2``, ... (one part keeps ``<take>``); shorter silences are dropped
     messages, filled by interpolation. A part of one frame is left out.
 
@@ -192,8 +190,7 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
     else:
         fallback = label or fields.get('label') or label_from_path(folder)
     frame_labels = _frame_labels(log_times, label_changes, fallback)
-    moved_m = np.linalg.norm(np.diff(positions, axis=0), axis=-1).max(axis=-1) * float(fields.get('scale', 1))
-    parts = _parts(times, frame_labels, moved_m)
+    parts = _parts(times, frame_labels, jump_steps(times, positions * float(fields.get('scale', 1.0))))
     if len(times) > 1 and all(stop - start < 2 for start, stop in parts):
         why = f'within {MAX_GAP_S:g} s of each other' + (' and under one label' if label_changes else '')
         raise MotionDataError(f'{folder}: no two messages of {topic} {why}')
@@ -232,18 +229,16 @@ def _frame_labels(log_times: np.ndarray, changes: list[tuple[int, str]],
     return [changes[k][1] if k >= 0 else fallback for k in at.tolist()]
 
 
-def _parts(times: np.ndarray, labels: list, moved_m: np.ndarray) -> list[tuple[int, int]]:
+def _parts(times: np.ndarray, labels: list, jump: np.ndarray) -> list[tuple[int, int]]:
     """Return [start, stop) ranges of ``times`` (s, increasing) between gaps, jumps and label changes.
 
-    A gap: a step over :data:`MAX_GAP_S` and 10 median steps; a jump: a joint that moved (``moved_m``,
-    (F - 1,) the largest joint displacement of each step) faster than :data:`MAX_JOINT_SPEED_M_S`;
-    a change: ``labels[k] != labels[k + 1]``.
+    A gap: a step over :data:`MAX_GAP_S` and 10 median steps; a jump: ``jump`` (F - 1,), from
+    :func:`~motion_synth_node.data.timeline.jump_steps`; a change: ``labels[k] != labels[k + 1]``.
     """
     if len(times) < 2:
         return [(0, len(times))]
     steps = np.diff(times)
     gap = max(MAX_GAP_S, 10.0 * float(np.median(steps)))
-    jump = moved_m > MAX_JOINT_SPEED_M_S * np.maximum(steps, float(np.median(steps)))
     changed = np.array([a != b for a, b in zip(labels[:-1], labels[1:], strict=True)])
     cuts = np.flatnonzero((steps > gap) | jump | changed) + 1
     bounds = [0, *cuts.tolist(), len(times)]

@@ -8,6 +8,24 @@ import numpy as np
 from motion_synth_node.data.canonical import heading_frame, to_local, to_world
 from motion_synth_node.data.clip import Clip
 
+#: a joint faster than this (m/s) between two frames is a jump (a tracker reset, clips joined without
+#: a gap), not motion: the seed buffer restarts there (the node's ``max_joint_speed_m_s`` default),
+#: bags are parted into takes there and no ground truth is interpolated across one
+MAX_JOINT_SPEED_M_S = 20.0
+
+
+def jump_steps(times: np.ndarray, frames: np.ndarray, max_speed_m_s: float = MAX_JOINT_SPEED_M_S):
+    """Return (F - 1,) bool: the steps of ``frames`` (F, J, 3) metres at ``times`` (F,) s that are jumps.
+
+    A jump: a joint moved faster than ``max_speed_m_s``; a step shorter than the median is judged
+    over the median (stamp jitter is not speed).
+    """
+    steps = np.diff(times)
+    if not len(steps):
+        return np.zeros(0, bool)
+    moved = np.linalg.norm(np.diff(frames, axis=0), axis=-1).max(axis=-1)
+    return moved > max_speed_m_s * np.maximum(steps, float(np.median(steps)))
+
 
 def nominal_fps(fps: float) -> float:
     """Return ``fps`` rounded to a whole number when within 0.1 % of it (files store rounded frame times)."""
