@@ -14,6 +14,12 @@ from motion_synth_node.models import (
     SelfAttention,
 )
 from motion_synth_node.models.bones import bone_lengths, reproject_bone_lengths
+from motion_synth_node.models.layers import (
+    channels_to_motion,
+    motion_to_channels,
+    motion_to_tokens,
+    tokens_to_motion,
+)
 from motion_synth_node.models.priors import turn_continuation
 from motion_synth_node.skeleton import Skeleton
 
@@ -177,6 +183,46 @@ def test_generator_inference_path_gives_the_forward_future(options, batch):
     assert expected.abs().max() > 0.5                          # the network's output is not trivial
     torch.testing.assert_close(fast, expected, atol=1e-9, rtol=1e-9)
     torch.testing.assert_close(drawn.double(), expected, atol=1e-5, rtol=1e-5)   # noise drawn in float32
+
+
+@pytest.mark.parametrize('options', [
+    {'frames_per_token': 3},
+    {'frames_per_token': 2, 'kernel_size': 3, 'prior': 'turn', 'heading_joints': (1, 2),
+     'travel_input': False, 'travel_gain': 0.5},
+    {'frames_per_token': 6, 'attention': False, 'noise_dim': 0, 'velocity': False},
+])
+@pytest.mark.parametrize('batch', [1, 3])
+def test_token_generator_inference_path_gives_the_forward_future(options, batch):
+    torch.manual_seed(6)
+    net = Generator(GeneratorConfig(5, 3, 12, 6, hidden=16, **options))
+    net.set_normalizer(torch.full((5, 3), 0.1), torch.full((5, 3), 0.6))
+    with torch.no_grad():
+        for parameter in net.parameters():
+            parameter.add_(0.3 * torch.randn_like(parameter))
+    net.double()
+    seed, control = torch.randn(batch, 12, 5, 3).double(), torch.eye(3)[[0, 2, 1][:batch]].double()
+    noise = net.sample_noise(batch, 'cpu', torch.Generator().manual_seed(1)).double()
+    with torch.inference_mode():
+        expected = net(seed, control, noise=noise)
+        fast = net.infer(seed, control, noise=noise)
+    assert expected.shape == (batch, 6, 5, 3) and expected.abs().max() > 0.5
+    torch.testing.assert_close(fast, expected, atol=1e-9, rtol=1e-9)
+
+
+def test_tokens_hold_consecutive_frames_and_convolutions_run_over_the_tokens():
+    motion = torch.randn(2, 12, 5, 3)
+    tokens = motion_to_tokens(motion, 3)                                   # (B, 4, 3 * 15)
+    assert tokens.shape == (2, 4, 45)
+    torch.testing.assert_close(tokens[:, 1], motion[:, 3:6].flatten(1), atol=0, rtol=0)
+    torch.testing.assert_close(tokens_to_motion(tokens, 5, 3), motion, atol=0, rtol=0)
+    channels = motion_to_channels(motion, 3)
+    torch.testing.assert_close(channels_to_motion(channels, 5, 3), motion, atol=0, rtol=0)
+    net = Generator(GeneratorConfig(5, 3, 12, 6, hidden=16, frames_per_token=3))
+    assert net.encoder[0][0].in_channels == 45 + 3 + 8 and net.head.out_channels == 45
+    assert (net.time_map.in_features, net.time_map.out_features) == (4, 2)
+    for frames in ((12, 4), (10, 6)):                         # a frame count the tokens do not divide
+        with pytest.raises(ValueError, match='frames_per_token must be >= 1 and divide'):
+            Generator(GeneratorConfig(5, 3, *frames, hidden=16, frames_per_token=3))
 
 
 @pytest.mark.parametrize('residual', [True, False])

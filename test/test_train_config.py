@@ -45,6 +45,7 @@ def test_every_shipped_training_config_loads():
     (DEFAULT, 'model.generator.layers=-1', 'model.generator.layers must be >= 1, got -1'),
     (DEFAULT, 'model.generator.layers=0', 'model.generator.layers must be >= 1, got 0'),
     (DEFAULT, 'model.generator.noise_dim=-2', 'model.generator.noise_dim must be >= 0, got -2'),
+    (DEFAULT, 'model.generator.frames_per_token=0', 'model.generator.frames_per_token must be >= 1, got 0'),
     (DEFAULT, 'model.critic.hidden=0', 'model.critic.hidden must be >= 1, got 0'),
     (DEFAULT, 'model.critic.layers=-1', 'model.critic.layers must be >= 0, got -1'),
     (DEFAULT, 'model.critic.kernel_size=-3', 'model.critic.kernel_size must be odd and >= 1, got -3'),
@@ -231,3 +232,8 @@ def test_a_network_option_the_data_cannot_hold_is_a_config_error(tmp_path, capsy
                  '--set', 'training.sample_every=0']) == 1
     assert ('model.simlpe: siMLPe chunk_frames must be in [0, future_frames], got 45 (this data: 30 seed '
             'frames, 30 future frames)') in capsys.readouterr().err
+    assert main(['train', str(TRAIN / 'attention_wgan_gp.yaml'), '--out', str(tmp_path / 'tokens'),
+                 '--no-progress', '--set', 'model.generator.frames_per_token=4', '--set', 'training.steps=1',
+                 '--set', 'training.sample_every=0']) == 1
+    assert ('model.generator: generator frames_per_token must be >= 1 and divide the seed and future frame '
+            'counts (30, 30), got 4 (this data: 30 seed frames') in capsys.readouterr().err

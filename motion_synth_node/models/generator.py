@@ -12,6 +12,8 @@ from motion_synth_node.models.layers import (
     channels_to_motion,
     conv1d_time_major,
     motion_to_channels,
+    motion_to_tokens,
+    tokens_to_motion,
 )
 from motion_synth_node.models.priors import PriorMixin
 from motion_synth_node.models.simlpe import SiMLPe, SiMLPeConfig
@@ -57,6 +59,10 @@ class GeneratorConfig:
         travel_gain: with ``prior='turn'``, the share of the seed's mean walk the prior carries on (1:
             all of it). Below 1 the network has to add the rest, so in a long rollout the carried
             travel decays unless the network renews it (lever I against the runaway).
+        frames_per_token: P consecutive frames per time step of the conv backbone's features (1: one
+            frame each, the paper's form). The seed is read and the future written in tokens of P
+            frames, so every convolution and the attention run over T / P steps: about P times fewer
+            operations at the same hidden width (issue 9's speed condition). Divides both frame counts.
 
     """
 
@@ -78,6 +84,7 @@ class GeneratorConfig:
     heading_joints: tuple | None = None
     travel_input: bool = True
     travel_gain: float = 1.0
+    frames_per_token: int = 1
 
 
 class Generator(PriorMixin, nn.Module):
@@ -108,19 +115,23 @@ class Generator(PriorMixin, nn.Module):
         if not 0.0 <= c.travel_gain <= 1.0 or (c.travel_gain != 1.0 and c.prior != 'turn'):
             raise ValueError(f"generator travel_gain must be in [0, 1], other than 1 only with prior 'turn'; "
                              f'got {c.travel_gain} with {c.prior!r}')
+        p = c.frames_per_token
+        if p < 1 or c.seed_frames % p or c.future_frames % p:
+            raise ValueError(f'generator frames_per_token must be >= 1 and divide the seed and future frame '
+                             f'counts ({c.seed_frames}, {c.future_frames}), got {p}')
         condition = c.num_labels + c.noise_dim
         encoder = []
         for i in range(c.layers):
-            encoder.append(ConvBlock(3 * c.num_joints + condition if i == 0 else c.hidden, c.hidden,
+            encoder.append(ConvBlock(3 * p * c.num_joints + condition if i == 0 else c.hidden, c.hidden,
                                      c.kernel_size, attention=c.attention and i == c.layers - 1))
         self.encoder = nn.Sequential(*encoder)
-        self.time_map = nn.Linear(c.seed_frames, c.future_frames)   # mixes all seed frames per channel
+        self.time_map = nn.Linear(c.seed_frames // p, c.future_frames // p)  # all seed steps, per channel
         decoder = []
         for i in range(c.layers):
             decoder.append(ConvBlock(c.hidden + condition if i == 0 else c.hidden, c.hidden,
                                      c.kernel_size, attention=c.attention and i == c.layers - 1))
         self.decoder = nn.Sequential(*decoder)
-        self.head = nn.Conv1d(c.hidden, 3 * c.num_joints, c.kernel_size, padding=c.kernel_size // 2)
+        self.head = nn.Conv1d(c.hidden, 3 * p * c.num_joints, c.kernel_size, padding=c.kernel_size // 2)
         if c.residual:  # start as the zero-velocity baseline
             nn.init.zeros_(self.head.weight)
             nn.init.zeros_(self.head.bias)
@@ -144,13 +155,14 @@ class Generator(PriorMixin, nn.Module):
             return self.core(seed, control, noise, generator)
         if noise is None:
             noise = self.sample_noise(seed.shape[0], seed.device, generator)
+        p = c.frames_per_token
         condition = torch.cat([control, noise], dim=1)                               # (B, L + Z)
         seen = seed if c.travel_input else self._without_travel(seed)
-        x = torch.cat([motion_to_channels(seen), broadcast_condition(condition, c.seed_frames)], 1)
-        x = self.encoder(x)                                                          # (B, H, T_s)
-        x = self.time_map(x)                                                         # (B, H, T_f)
-        x = self.decoder(torch.cat([x, broadcast_condition(condition, c.future_frames)], 1))
-        return self._add_base(seed, channels_to_motion(self.head(x), c.num_joints))
+        x = torch.cat([motion_to_channels(seen, p), broadcast_condition(condition, c.seed_frames // p)], 1)
+        x = self.encoder(x)                                                          # (B, H, T_s / P)
+        x = self.time_map(x)                                                         # (B, H, T_f / P)
+        x = self.decoder(torch.cat([x, broadcast_condition(condition, c.future_frames // p)], 1))
+        return self._add_base(seed, channels_to_motion(self.head(x), c.num_joints, p))
 
     def infer(self, seed: torch.Tensor, control: torch.Tensor, noise: torch.Tensor | None = None,
               generator: torch.Generator | None = None) -> torch.Tensor:
@@ -167,16 +179,17 @@ class Generator(PriorMixin, nn.Module):
             return self.core(seed, control, noise, generator)
         if noise is None:
             noise = self.sample_noise(seed.shape[0], seed.device, generator)
+        p = c.frames_per_token
         condition = torch.cat([control, noise], dim=1)[:, None]                      # (B, 1, L + Z)
         seen = seed if c.travel_input else self._without_travel(seed)
-        x = torch.cat([seen.flatten(2), condition.expand(-1, c.seed_frames, -1)], 2)  # (B, T_s, 3J + L + Z)
-        for block in self.encoder:
-            x = block.forward_time_major(x)                                          # (B, T_s, H)
-        x = torch.matmul(self.time_map.weight, x) + self.time_map.bias[:, None]     # (B, T_f, H)
-        x = torch.cat([x, condition.expand(-1, c.future_frames, -1)], 2)
+        x = torch.cat([motion_to_tokens(seen, p), condition.expand(-1, c.seed_frames // p, -1)], 2)
+        for block in self.encoder:                                         # (B, T_s / P, P 3J + L + Z) in
+            x = block.forward_time_major(x)                                          # (B, T_s / P, H)
+        x = torch.matmul(self.time_map.weight, x) + self.time_map.bias[:, None]     # (B, T_f / P, H)
+        x = torch.cat([x, condition.expand(-1, c.future_frames // p, -1)], 2)
         for block in self.decoder:
             x = block.forward_time_major(x)
-        return self._add_base(seed, conv1d_time_major(x, self.head).unflatten(2, (c.num_joints, 3)))
+        return self._add_base(seed, tokens_to_motion(conv1d_time_major(x, self.head), c.num_joints, p))
 
     def _add_base(self, seed: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
         """Turn the head's output (B, T_f, J, 3) into the future: poses, or changes added to the prior."""

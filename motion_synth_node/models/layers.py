@@ -7,14 +7,29 @@ from torch import nn
 from motion_synth_node.models.attention import SelfAttention
 
 
-def motion_to_channels(motion: torch.Tensor) -> torch.Tensor:
-    """Return (B, 3J, T) channels-first features of a (B, T, J, 3) motion."""
-    return motion.flatten(2).transpose(1, 2)
+def motion_to_channels(motion: torch.Tensor, frames_per_token: int = 1) -> torch.Tensor:
+    """Return (B, P * 3J, T / P) channels-first features of a (B, T, J, 3) motion, P = ``frames_per_token``.
+
+    With P > 1 each time step of the features holds P consecutive frames (frame-major), as
+    :func:`motion_to_tokens` lays them out time-major.
+    """
+    return motion_to_tokens(motion, frames_per_token).transpose(1, 2)
 
 
-def channels_to_motion(features: torch.Tensor, num_joints: int) -> torch.Tensor:
-    """Return the (B, T, J, 3) motion of (B, 3J, T) features."""
-    return features.transpose(1, 2).reshape(features.shape[0], features.shape[2], num_joints, 3)
+def motion_to_tokens(motion: torch.Tensor, frames_per_token: int = 1) -> torch.Tensor:
+    """Return (B, T / P, P * 3J) time-major tokens of P consecutive frames of a (B, T, J, 3) motion."""
+    x = motion.flatten(2)                                                               # (B, T, 3J)
+    return x if frames_per_token == 1 else x.unflatten(1, (-1, frames_per_token)).flatten(2)
+
+
+def channels_to_motion(features: torch.Tensor, num_joints: int, frames_per_token: int = 1) -> torch.Tensor:
+    """Return the (B, T, J, 3) motion of (B, P * 3J, T / P) features (the inverse of motion_to_channels)."""
+    return tokens_to_motion(features.transpose(1, 2), num_joints, frames_per_token)
+
+
+def tokens_to_motion(tokens: torch.Tensor, num_joints: int, frames_per_token: int = 1) -> torch.Tensor:
+    """Return the (B, T, J, 3) motion of (B, T / P, P * 3J) time-major tokens."""
+    return tokens.unflatten(2, (frames_per_token, num_joints, 3)).flatten(1, 2)
 
 
 def broadcast_condition(condition: torch.Tensor, length: int) -> torch.Tensor:
@@ -41,8 +56,7 @@ def conv1d_time_major(x: torch.Tensor, conv: nn.Conv1d) -> torch.Tensor:
             weight = conv.weight.transpose(1, 2).flatten(1)                             # (C_out, K * C)
         else:
             x = x.unfold(1, kernel, 1).flatten(2)                                       # (B, T, C * K)
-    out = torch.matmul(x, weight.t())                                                   # (B, T, C_out)
-    return out if conv.bias is None else out.add_(conv.bias)
+    return nn.functional.linear(x, weight, conv.bias)                                   # (B, T, C_out)
 
 
 class ConvBlock(nn.Sequential):

@@ -9,19 +9,15 @@ prior keeps the data normaliser as buffers (``norm_mean``, ``norm_std``, saved w
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
+import numpy as np
 import torch
 from torch import nn
 
 from motion_synth_node.data.canonical import constant_like, cos_sin
 
 PRIORS = ('last', 'turn')
-
-
-def rotate_xy(vectors: torch.Tensor, cs: torch.Tensor) -> torch.Tensor:
-    """Rotate 2-D ``vectors`` (..., 2) by the angles whose cos and sin are ``cs`` (..., 2), broadcast."""
-    perpendicular = vectors.flip(-1) * constant_like(vectors, [-1.0, 1.0])              # (-y, x)
-    return cs[..., :1] * vectors + cs[..., 1:] * perpendicular
 
 
 def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None,
@@ -41,6 +37,7 @@ def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None,
     arithmetic.
     """
     span = int(seed.shape[1]) - 1                                      # a constant, also in a trace
+    joints = int(seed.shape[2])
     last = seed[:, -1]                                                                  # (B, J, 3)
     if heading_joints is None or span < 1:
         turned = seed.new_zeros(seed.shape[0], 1)
@@ -52,20 +49,51 @@ def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None,
         to_dot_cross = constant_like(seed, [[1.0, 0.0], [0.0, 1.0], [0.0, -1.0], [1.0, 0.0]])
         dot_cross = torch.matmul(products, to_dot_cross)                                # (B, 2)
         turned = torch.atan2(dot_cross[:, 1:], dot_cross[:, :1])  # the signed turn of the heading, (-pi, pi]
-    steps = torch.arange(1, frames + 1, dtype=seed.dtype, device=seed.device)         # (F,)
-    relative = last[..., :2] - last[:, :1, :2]                                          # (B, J, 2)
-    turn = cos_sin(turned * (steps / max(span, 1)))                                     # (B, F, 2)
-    posed = rotate_xy(relative[:, None], turn[:, :, None])                              # (B, F, J, 2)
+    # every angle at once: the pose's turn at frame f (rate f), then the heading of its step (rate (f - 1/2))
+    turns = [f / max(span, 1) for f in range(1, frames + 1)]
+    headings = [(f - 0.5) / span + 0.5 for f in range(1, frames + 1)] if span >= 1 else [0.0] * frames
+    cs = cos_sin(turned * constant_like(seed, turns + headings))                       # (B, 2F, 2)
     if span >= 1:
         moved = seed[:, -1, 0, :2] - seed[:, 0, 0, :2]                                   # (B, 2)
         sincs = torch.sinc(turned * constant_like(seed, [0.5 / (math.pi * span), 0.5 / math.pi]))
         arc = sincs[:, :1] / sincs[:, 1:]                    # span sin(turned / 2 span) / sin(turned / 2)
-        heading = cos_sin(turned * ((steps - 0.5) / span + 0.5))                        # (B, F, 2)
-        velocity = moved[:, None] * (arc[:, None] * constant_like(seed, travel_gain / span))  # (B, 1, 2)
-        step = rotate_xy(velocity, heading)                                              # (B, F, 2)
-        posed = posed + torch.cumsum(step, 1)[:, :, None]
-    xy = posed + last[:, None, :1, :2]
-    return torch.cat([xy, last[:, None, :, 2:].expand(-1, frames, -1, -1)], -1)
+        velocity = moved * (arc * constant_like(seed, travel_gain / span))              # (B, 2)
+    else:
+        velocity = seed.new_zeros(seed.shape[0], 2)
+    # frame f, joint j: root + R(turn_f) (p_j - root) + sum_{g <= f} R(heading_g) velocity, with
+    # R(a) q = cos a q + sin a perp(q): the frame's four coefficients (cos, sin of its turn; the summed
+    # cos, sin of the headings) times four rows built from the last pose and the velocity in one product
+    coefficients = torch.cat([cs[:, :frames], torch.cumsum(cs[:, frames:], 1)], 2)     # (B, F, 4)
+    rows = torch.matmul(torch.cat([last.flatten(1), velocity], 1), _prior_rows(joints).to(seed))
+    rows = rows.unflatten(1, (5, 3 * joints))                                          # (B, 5, 3J)
+    return torch.baddbmm(rows[:, 4:], coefficients, rows[:, :4]).unflatten(2, (joints, 3))
+
+
+@lru_cache(maxsize=32)
+def _prior_rows(joints: int) -> torch.Tensor:
+    """Return the (3J + 2, 5 * 3J) map of [last pose (J, 3) flattened, velocity (2)] to the prior's rows.
+
+    Five rows, each a (J, 3) pose flattened: every joint about the root (x, y; z 0), its perpendicular
+    (-y, x), the velocity at every joint, its perpendicular, and the root's x, y with each joint's own
+    height (the part that does not turn). CPU, float64, cached.
+    """
+    rows = np.zeros((3 * joints + 2, 5, joints, 3))
+    x, y, vx, vy = 0, 1, 3 * joints, 3 * joints + 1          # inputs: the root's x, y; the velocity
+    for j in range(joints):
+        jx, jy = 3 * j, 3 * j + 1
+        rows[jx, 0, j, 0] += 1.0
+        rows[x, 0, j, 0] -= 1.0                             # x_j - x_root
+        rows[jy, 0, j, 1] += 1.0
+        rows[y, 0, j, 1] -= 1.0                             # y_j - y_root
+        rows[jy, 1, j, 0] -= 1.0
+        rows[y, 1, j, 0] += 1.0                             # perpendicular: (-(y_j - y_root), ...
+        rows[jx, 1, j, 1] += 1.0
+        rows[x, 1, j, 1] -= 1.0                             # ... x_j - x_root)
+        rows[vx, 2, j, 0] = rows[vy, 2, j, 1] = 1.0         # the velocity
+        rows[vy, 3, j, 0], rows[vx, 3, j, 1] = -1.0, 1.0    # its perpendicular (-v_y, v_x)
+        rows[x, 4, j, 0] = rows[y, 4, j, 1] = 1.0           # the root's x, y
+        rows[3 * j + 2, 4, j, 2] = 1.0                      # the joint's height
+    return torch.from_numpy(rows.reshape(3 * joints + 2, -1))
 
 
 class PriorMixin:

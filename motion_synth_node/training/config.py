@@ -18,7 +18,8 @@ DEFAULTS = {
                       'backbone': 'conv',    # conv (the paper's) | simlpe (model.simlpe's network + noise)
                       'prior': 'turn',       # turn (the seed's walk and turn carried on) | last (the paper's)
                       'travel_input': True,   # false: the network sees the seed's poses, not its travel
-                      'travel_gain': 1.0},    # prior turn: share of the seed's mean walk carried on
+                      'travel_gain': 1.0,     # prior turn: share of the seed's mean walk carried on
+                      'frames_per_token': 1},  # consecutive frames per step of the conv features
         'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
@@ -93,6 +94,7 @@ DISTANCES = ('squared', 'euclidean')
 #: network sizes: (section, key, smallest value); checked when the config is loaded, before any data or
 #: model work (PyTorch's own errors come late and name no key)
 SIZES = (('generator', 'hidden', 1), ('generator', 'layers', 1), ('generator', 'noise_dim', 0),
+         ('generator', 'frames_per_token', 1),
          ('critic', 'hidden', 1), ('critic', 'layers', 0), ('classifier', 'hidden', 1),
          ('classifier', 'layers', 0), ('lstm', 'hidden', 1), ('simlpe', 'chunk_frames', 0))
 #: sections whose kernel_size must be odd (same-padding convolutions keep the frame count only then)
