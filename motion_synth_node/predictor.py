@@ -151,12 +151,16 @@ class NetworkPredictor(MotionPredictor):
 
     def predict_tensor(self, seed, control, generator=None, noise=None):
         """Torch path of :meth:`predict`: seed (B, T_s, J, 3), control (B, L) tensors -> (B, T_f, J, 3)."""
-        from motion_synth_node.data.canonical import canonicalize, to_world
+        from motion_synth_node.data.canonical import heading_frame, rotate_rows, z_rotation
 
-        local, origin, yaw = canonicalize(seed, self.seed_frames - 1, self.skeleton)
+        # canonicalize / to_world on the last seed frame, with one rotation and its transpose
+        origin, yaw = heading_frame(seed[:, -1], self.skeleton)
+        origin = origin[:, None, None]                                                  # (B, 1, 1, 3)
+        to_world = z_rotation(yaw)                                                      # (B, 3, 3)
+        local = rotate_rows(seed - origin, to_world.transpose(1, 2))
         future = predict_canonical(self.network, self.normalizer, self.skeleton, local, control, noise,
                                    generator, self.reproject_bones)
-        return to_world(future, origin, yaw)
+        return rotate_rows(future, to_world) + origin
 
     def trace(self, static_runtime: bool = False):
         """Run :meth:`predict` through a frozen TorchScript trace of :meth:`predict_tensor` from now on.

@@ -72,12 +72,25 @@ def _rotate_z(points, yaw):
         cos, sin = np.cos(yaw)[..., None, None], np.sin(yaw)[..., None, None]
         x, y = points[..., 0], points[..., 1]
         return np.stack([cos * x - sin * y, sin * x + cos * y, points[..., 2]], -1)
+    return rotate_rows(points, z_rotation(yaw))
+
+
+def z_rotation(yaw):
+    """Return (..., 3, 3) rotations R of torch ``yaw`` (...): p @ R turns row vectors p by yaw about z.
+
+    Built from one cosine and one matrix product; R's transpose turns by -yaw.
+    """
     import torch
     cs = cos_sin(yaw)                                                                   # (..., 2)
     # row vectors: p @ [[c, s, 0], [-s, c, 0], [0, 0, 1]] = (c x - s y, s x + c y, z)
     basis = constant_like(yaw, [[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
                             [0.0, 1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
-    rotation = (torch.matmul(cs, basis) + constant_like(yaw, [0.0] * 8 + [1.0])).unflatten(-1, (3, 3))
+    return (torch.matmul(cs, basis) + constant_like(yaw, [0.0] * 8 + [1.0])).unflatten(-1, (3, 3))
+
+
+def rotate_rows(points, rotation):
+    """Return torch points (..., T, J, 3) times rotations (..., 3, 3) of their leading dimensions."""
+    import torch
     return torch.matmul(points.flatten(-3, -2), rotation).view_as(points)
 
 
