@@ -4,8 +4,7 @@
         [--gap-ms 0] [--repeat 1] [--out FILE.json]
 
 CHECKPOINT "default" is the shipped model; ``:traced`` runs it through
-``NetworkPredictor.trace()`` (the node's ``traced_inference``), ``:static`` through
-``trace(static_runtime=True)`` (the node's ``static_runtime``); ``:forward`` runs a
+``NetworkPredictor.trace()`` (the node's ``traced_inference``); ``:forward`` runs a
 generator through its training ``forward`` (PyTorch's convolutions) instead of
 the predictor's ``Generator.infer`` (time-major matrix products, the same numbers). ``--gap-ms``
 sleeps that long before each call, as the node's generation thread idles between
@@ -49,13 +48,13 @@ def main():
         name, _, path = item.partition('=')
         path, _, mode = path.partition(':')
         predictors[name] = load_predictor(None if path == 'default' else path, num_threads=1)
-        if mode in ('traced', 'static'):
-            predictors[name].trace(static_runtime=mode == 'static')
+        if mode == 'traced':
+            predictors[name].trace()
         elif mode == 'forward':
             network = predictors[name].network
             network.infer = network.forward          # this instance only: the path before Generator.infer
         elif mode:
-            raise SystemExit(f'unknown mode {mode!r} (traced, static, forward)')
+            raise SystemExit(f'unknown mode {mode!r} (traced, forward)')
     inputs = {}
     for name, predictor in predictors.items():
         label = 'walk' if 'walk' in predictor.seed_windows else next(iter(predictor.seed_windows))

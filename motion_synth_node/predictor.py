@@ -7,8 +7,6 @@ evaluation only ever see metres.
 """
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 from motion_synth_node.skeleton import Skeleton
@@ -140,8 +138,6 @@ class NetworkPredictor(MotionPredictor):
         self.reproject_bones = bool(reproject_bones)
         self.metadata = {}
         self.traced = None               # the frozen TorchScript graph of the predict path, after trace()
-        self.static_runtime = False      # trace(static_runtime=True): run that graph in Static Runtime
-        self._static_modules = {}        # batch size -> its Static Runtime module (None: the traced graph)
 
     def sample_noise(self, batch: int, generator=None):
         """Return the (B, Z) noise the network would draw itself, or None for a network without noise."""
@@ -162,7 +158,7 @@ class NetworkPredictor(MotionPredictor):
                                    generator, self.reproject_bones)
         return rotate_rows(future, to_world) + origin
 
-    def trace(self, static_runtime: bool = False):
+    def trace(self):
         """Run :meth:`predict` through a frozen TorchScript trace of :meth:`predict_tensor` from now on.
 
         The same numbers for every batch size (the noise is drawn outside the
@@ -172,12 +168,9 @@ class NetworkPredictor(MotionPredictor):
         deprecated upstream for torch.compile, which needs a C++ compiler on
         the robot; the pinned torch still has it, and a failure here is the
         caller's to catch (the node then runs eager).
-
-        ``static_runtime``: run the graph in PyTorch's Static Runtime (``torch._C``'s
-        ``_jit_to_static_module``: the graph's operations called without the interpreter, their
-        outputs' memory planned once), one module per batch size, each checked against the traced
-        graph on its first call; where it is missing, fails or differs the traced graph runs.
         """
+        import warnings
+
         import torch
 
         predictor = self
@@ -208,33 +201,7 @@ class NetworkPredictor(MotionPredictor):
             for _ in range(3):                                           # the profiling runs
                 traced(*inputs)
         self.traced = traced
-        self.static_runtime = bool(static_runtime)
-        self._static_modules = {}
         return self
-
-    def _run_traced(self, *inputs):
-        """Return the traced graph's future for ``inputs``, through Static Runtime where that is on."""
-        import torch
-
-        if not self.static_runtime:
-            return self.traced(*inputs)
-        batch = inputs[0].shape[0]
-        if batch not in self._static_modules:
-            expected = self.traced(*inputs)
-            try:
-                module = torch._C._jit_to_static_module(self.traced._c)
-                same = torch.allclose(module(*inputs), expected, atol=1e-5, rtol=0)
-            except Exception as error:  # noqa: BLE001 - a private API of torch: the traced graph runs
-                warnings.warn(f'static_runtime: not used for batch {batch} ({error!r}); running the traced '
-                              'graph', RuntimeWarning, stacklevel=3)
-                module, same = None, True
-            if not same:
-                warnings.warn(f'static_runtime: batch {batch} differs from the traced graph; running the '
-                              'traced graph', RuntimeWarning, stacklevel=3)
-            self._static_modules[batch] = module if same else None
-            return expected
-        module = self._static_modules[batch]
-        return self.traced(*inputs) if module is None else module(*inputs)
 
     def predict(self, seed, control, generator=None):
         """Return the future (B, T_f, J, 3) metres in the seed's frame; see :class:`MotionPredictor`."""
@@ -247,8 +214,7 @@ class NetworkPredictor(MotionPredictor):
                 future = self.predict_tensor(seed, control, generator)
             else:
                 noise = self.sample_noise(seed.shape[0], generator)
-                inputs = (seed, control) if noise is None else (seed, control, noise)
-                future = self._run_traced(*inputs)
+                future = self.traced(seed, control) if noise is None else self.traced(seed, control, noise)
         return future.cpu().numpy().astype(np.float32)
 
 

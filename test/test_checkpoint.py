@@ -98,10 +98,8 @@ def test_round_trip_reproduces_outputs_exactly(tmp_path, skeleton, kind):
     assert isinstance(loaded, {'gan': GANPredictor, 'lstm': LSTMPredictor, 'simlpe': SiMLPePredictor}[kind])
 
 
-@pytest.mark.parametrize('kind, static_runtime', [('gan', False), ('lstm', False), ('simlpe', False),
-                                                   ('shipped', False), ('shipped', True), ('lstm', True)])
-def test_traced_predictor_gives_the_eager_numbers_for_every_batch_size(tmp_path, skeleton, kind,
-                                                                       static_runtime):
+@pytest.mark.parametrize('kind', ['gan', 'lstm', 'simlpe', 'shipped'])
+def test_traced_predictor_gives_the_eager_numbers_for_every_batch_size(tmp_path, skeleton, kind):
     if kind == 'shipped':                    # residual, turn prior, attention, bone re-projection
         predictor = load_predictor(None, num_threads=1)
         seeds = np.stack([predictor.seed_windows[label] for label in predictor.label_names[:5]])
@@ -112,13 +110,10 @@ def test_traced_predictor_gives_the_eager_numbers_for_every_batch_size(tmp_path,
     controls = np.eye(predictor.num_labels, dtype=np.float32)[np.arange(5) % predictor.num_labels]
     eager = {batch: predictor.predict(seeds[:batch], controls[:batch], torch.Generator().manual_seed(batch))
              for batch in (1, 2, 5)}
-    assert predictor.trace(static_runtime) is predictor and predictor.traced is not None
-    for batch, expected in [*eager.items(), *eager.items()]:      # static runtime: first and later calls
+    assert predictor.trace() is predictor and predictor.traced is not None
+    for batch, expected in eager.items():
         traced = predictor.predict(seeds[:batch], controls[:batch], torch.Generator().manual_seed(batch))
         np.testing.assert_allclose(traced, expected, atol=1e-5)
-    if static_runtime:             # one Static Runtime module per batch size, none fell back to the graph
-        assert sorted(predictor._static_modules) == [1, 2, 5]
-        assert all(module is not None for module in predictor._static_modules.values())
     if kind in ('gan', 'shipped'):           # the noise still comes from the generator
         a, b = (predictor.predict(seeds[:2], controls[:2], torch.Generator().manual_seed(s)) for s in (1, 2))
         assert not np.allclose(a, b)
