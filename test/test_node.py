@@ -216,6 +216,35 @@ def output_follows(client, distance_m=1.0):
     return follows
 
 
+def plan_text(client, trajectory, timeout=3.0) -> str:
+    """Return the text the markers show above the head at the first frame of a played ``trajectory``.
+
+    The node stamps a plan at its first frame and switches the text when that frame plays.
+    """
+    start = trajectory.header.stamp.sec + trajectory.header.stamp.nanosec * 1e-9
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for _, message in client.messages('synthesized/markers'):
+            stamp = message.markers[2].header.stamp if len(message.markers) > 2 else None
+            if stamp is not None and abs(stamp.sec + stamp.nanosec * 1e-9 - start) < 1e-4:
+                return message.markers[2].text
+        time.sleep(0.02)
+    raise AssertionError(f'no markers at the first frame of the plan stamped {start:.3f} within {timeout} s')
+
+
+def first_plan_showing(client, text, since, timeout=3.0):
+    """Return (received, trajectory): the first plan received after ``since`` that plays under ``text``.
+
+    A control takes effect from the next horizon, so a plan being made as the control arrived is
+    published after it and still plays the old one (a window of milliseconds per horizon); the plan
+    after that must be the new one.
+    """
+    received = client.wait_for('synthesized/trajectory', count=2, since=since, timeout=timeout + 1.0)
+    shown = [plan_text(client, trajectory) for _, trajectory in received[:2]]
+    assert text in shown, f'the two plans after the change show {shown}, not {text!r}'
+    return received[shown.index(text)]
+
+
 def test_streams_frames_at_the_configured_rate_with_the_right_joints(node, client, walk):
     records = client.collect('synthesized/pose_array', 2.0)
     assert_on_time(records, 2.0)
@@ -299,7 +328,8 @@ def test_label_change_changes_the_motion_within_one_horizon(node, client, walk):
     previous = client.wait_for('synthesized/trajectory', since=time.monotonic(), timeout=3.0)[-1][1]
     switched = time.monotonic()
     client.label.publish(String(data=switch_label))
-    trajectory = client.wait_for('synthesized/trajectory', since=switched, timeout=3.0)[0]
+    # the label shown above the head switches when the first horizon of the new label starts playing
+    trajectory = first_plan_showing(client, switch_label, since=switched)
     waited = trajectory[0] - switched
     assert waited <= 1.0 + 0.3, f'no new horizon {waited:.2f} s after the switch'
     generated = ros_convert.trajectory_to_frames(trajectory[1], predictor.skeleton)
@@ -320,9 +350,6 @@ def test_label_change_changes_the_motion_within_one_horizon(node, client, walk):
     to_new = float(np.median(db.pose_distance(switch_label, settled)))
     to_old = float(np.median(db.pose_distance('walk', settled)))
     assert to_new < 0.7 * to_old, (to_new, to_old)
-    # the label shown above the head switches when that horizon starts playing
-    markers = client.wait_for('synthesized/markers', since=trajectory[0] + 0.5)[-1][1].markers
-    assert markers[2].text == switch_label
     client.label.publish(String(data='walk'))
 
 
@@ -335,9 +362,8 @@ def test_a_control_vector_blends_labels_from_the_next_horizon(node, client):
     weights[labels.index('walk')], weights[labels.index('run')] = 1.0, 3.0
     sent = time.monotonic()
     client.vector.publish(Float32MultiArray(data=weights))
-    trajectory_time, trajectory = client.wait_for('synthesized/trajectory', since=sent, timeout=3.0)[0]
-    markers = client.wait_for('synthesized/markers', since=trajectory_time + 0.5)[-1][1].markers
-    assert markers[2].text == 'run 0.75 + walk 0.25'
+    trajectory_time, trajectory = first_plan_showing(client, 'run 0.75 + walk 0.25', since=sent)
+    assert trajectory_time - sent <= 1.0 + 0.3, f'no blended horizon {trajectory_time - sent:.2f} s after'
     # the motion follows the heavier label: the settled half of that horizon is nearer real run than walk
     settled = ros_convert.trajectory_to_frames(trajectory, predictor.skeleton)[predictor.future_frames // 2:]
     to_run = float(np.median(predictor.motion_db.pose_distance('run', settled)))
