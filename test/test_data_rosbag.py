@@ -213,3 +213,51 @@ def test_a_multi_stream_recording_takes_the_label_topic_of_the_skeleton_topics_n
         unclear = rf'control_label topic\(s\) \[.*\], none in the namespace of {skeleton_topic}: whose labels'
         with pytest.raises(MotionDataError, match=unclear):
             load_clips([folder])
+
+
+def test_a_list_of_rosbag_topics_reads_each_stream_of_a_recording_as_takes_of_its_own(tmp_path, walk):
+    from motion_synth_node.data.config import load_data_config
+    from motion_synth_node.errors import ConfigError
+
+    bag = tmp_path / 'session'
+    frames = clip_frames(walk, 4.0)
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        streams = {name: writer.add_connection(f'/{name}/seed/pose_array', sm.POSE_ARRAY, typestore=STORE)
+                   for name in ('alice', 'bob')}
+        labels = {name: writer.add_connection(f'/{name}/control_label', sm.STRING, typestore=STORE)
+                  for name in ('alice', 'bob')}
+        for name, text in (('alice', 'walk'), ('bob', 'run')):
+            writer.write(labels[name], 99_000_000_000, STORE.serialize_cdr(STORE.types[sm.STRING](data=text),
+                                                                          sm.STRING))
+        for k in range(120):
+            seconds = 100.0 + k / 30
+            for name, offset in (('alice', 0.0), ('bob', 2.0)):    # bob walks 2 m to the side
+                message = _pose_array(frames[k] + [0.0, offset, 0.0], seconds)
+                writer.write(streams[name], int(round(seconds * 1e9)),
+                             STORE.serialize_cdr(message, sm.POSE_ARRAY))
+    _skeleton_json(bag, walk)
+    with pytest.raises(MotionDataError, match='several .*PoseArray topics .* or list them in `rosbag_topic'):
+        load_clips([bag])
+    topics = ['/alice/seed/pose_array', '/bob/seed/pose_array', '/carol/seed/pose_array']   # carol: not here
+    clips = load_clips([bag], rosbag_topic=topics)
+    assert [(c.take, c.label, c.num_frames) for c in clips] == [
+        ('session/alice/seed/pose_array', 'walk', 120), ('session/bob/seed/pose_array', 'run', 120)]
+    np.testing.assert_allclose(clips[1].positions - clips[0].positions, np.broadcast_to([0.0, 2.0, 0.0],
+                                                                                          clips[0].positions.shape),
+                               atol=1e-5)
+    # a take id of a stream names it in a data config's labels
+    clips = load_clips([bag], rosbag_topic=topics, labels={'session/bob/seed/pose_array': 'dance'})
+    assert [c.label for c in clips] == ['walk', 'dance']
+    absent = (r"session: none of the rosbag_topic topics \['/carol/seed/pose_array'\]; skeleton topics: "
+              r"\['/alice/seed/pose_array', '/bob/seed/pose_array'\]")
+    with pytest.raises(MotionDataError, match=absent):
+        load_clips([bag], rosbag_topic=['/carol/seed/pose_array'])
+    config = tmp_path / 'data.yaml'
+    for value, message in (('[]', 'a list must name different topics'),
+                           ('[/a/pose, /a/pose]', 'a list must name different topics'),
+                           ('3', 'expected a topic name, a list of them or null')):
+        config.write_text(f'sources: [{bag}]\nrosbag_topic: {value}\n')
+        with pytest.raises(ConfigError, match=message):
+            load_data_config(config)
+    config.write_text(f'sources: [{bag}]\nrosbag_topic: [/alice/seed/pose_array, /bob/seed/pose_array]\n')
+    assert load_data_config(config)['rosbag_topic'] == topics[:2]

@@ -134,7 +134,8 @@ BAD_OVERRIDES = [
     ('mirror_splits=[1]', 'mirror_splits: expected a list of names'),
     ('time_warp=[.nan]', 'time_warp must be a list of positive speed factors'),
     ('bvh_scale=.nan', 'bvh_scale must be a positive number or null'),
-    ('rosbag_topic=3', 'rosbag_topic: expected a topic name or null'),
+    ('rosbag_topic=3', 'rosbag_topic: expected a topic name, a list of them or null'),
+    ('rosbag_topic=[]', 'rosbag_topic: a list must name different topics'),
     ('sources=5', 'sources: expected a list'),
 ]
 

@@ -13,7 +13,7 @@ DEFAULTS = {
     'sources': ['pybullet'],   # files, folders, globs, or 'pybullet'
     'labels': {},              # take id (file stem) -> label, overriding the file-name rule
     'bvh_scale': None,         # metres per BVH unit; None guesses from the skeleton size
-    'rosbag_topic': None,      # skeleton topic of rosbag2 sources; None: the only PoseArray/JointState one
+    'rosbag_topic': None,      # skeleton topic(s) of rosbag2 sources; None: the only PoseArray/JointState one
     'fps': 30,                 # every clip is resampled to this rate
     'seed_frames': 30,
     'future_frames': 30,
@@ -120,9 +120,15 @@ def _check(config: dict, where: str):
         if not isinstance(take, str) or not isinstance(label, str) or not label.strip():
             raise ConfigError(f'{where}: labels: expected take id: label (strings), got {take!r}: {label!r}')
     config['labels'] = labels
-    if config['rosbag_topic'] is not None and not isinstance(config['rosbag_topic'], str):
-        raise ConfigError(f'{where}: rosbag_topic: expected a topic name or null, '
-                          f'got {config["rosbag_topic"]!r}')
+    topic = config['rosbag_topic']
+    if isinstance(topic, list):
+        if not topic or not all(isinstance(t, str) and t.startswith('/') for t in topic) \
+                or len(set(topic)) != len(topic):
+            raise ConfigError(f'{where}: rosbag_topic: a list must name different topics (/...), '
+                              f'got {topic!r}')
+    elif topic is not None and not isinstance(topic, str):
+        raise ConfigError(f'{where}: rosbag_topic: expected a topic name, a list of them or null, '
+                          f'got {topic!r}')
     if not isinstance(config['time_warp'], list) or any(
             not is_number(factor) or factor <= 0 for factor in config['time_warp']):
         raise ConfigError(f'{where}: time_warp must be a list of positive speed factors, '

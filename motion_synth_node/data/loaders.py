@@ -88,6 +88,9 @@ def load_clip(path: str | Path, label: str | None = None, bvh_scale: float | Non
     path = Path(path)
     if bag_folder(path) is not None:
         from motion_synth_node.data.rosbag import load_rosbag
+        if isinstance(rosbag_topic, list):
+            raise MotionDataError(f'{path}: several rosbag topics {rosbag_topic} are several streams, not '
+                                  'one clip; load them with load_takes or load_clips')
         return load_rosbag(path, topic=rosbag_topic, label=label)
     if not path.is_file():
         raise MotionDataError(f'{path}: no such file')
@@ -106,23 +109,30 @@ def load_clip(path: str | Path, label: str | None = None, bvh_scale: float | Non
 
 
 def load_takes(path: str | Path, label: str | None = None, bvh_scale: float | None = None,
-               rosbag_topic: str | None = None) -> list[Clip]:
-    """Load one motion file or rosbag2 recording as its clips: one, or a bag's takes (gaps, labels)."""
+               rosbag_topic: str | list[str] | None = None) -> list[Clip]:
+    """Load one motion file or rosbag2 recording as its clips: one, or a bag's takes (gaps, labels).
+
+    ``rosbag_topic``: a bag's skeleton topic (None: its only one), or a list of topics, each read as
+    a stream of its own (:func:`~motion_synth_node.data.rosbag.load_rosbag_streams`).
+    """
     if bag_folder(path) is not None:
-        from motion_synth_node.data.rosbag import load_rosbag_takes
+        from motion_synth_node.data.rosbag import load_rosbag_streams, load_rosbag_takes
+        if isinstance(rosbag_topic, list):
+            return load_rosbag_streams(path, rosbag_topic, label=label)
         return load_rosbag_takes(path, topic=rosbag_topic, label=label)
     return [load_clip(path, label=label, bvh_scale=bvh_scale, rosbag_topic=rosbag_topic)]
 
 
 def load_clips(paths: Iterable[str | Path], labels: dict[str, str] | None = None,
-               bvh_scale: float | None = None, rosbag_topic: str | None = None) -> list[Clip]:
+               bvh_scale: float | None = None, rosbag_topic: str | list[str] | None = None) -> list[Clip]:
     """Load motion files (or ``pybullet`` / directories / globs) as clips.
 
     Args:
         paths: files, directories, glob patterns or the word ``pybullet``.
         labels: optional take id (file stem) -> label overrides.
         bvh_scale: metres per BVH unit (None: guessed from the skeleton's size).
-        rosbag_topic: skeleton topic of rosbag2 recordings (None: their only one).
+        rosbag_topic: skeleton topic of rosbag2 recordings (None: their only one), or a list of
+            topics, each a stream of takes of its own (``<bag><topic>``).
 
     Take ids are file stems; where two files share a stem, their parent folder
     names are prefixed (``walk/01`` and ``run/01``). A ``labels`` key is a file

@@ -80,7 +80,8 @@ def _pick_topic(folder, topics, topic):
             return names[0]
         if len(names) > 1:
             raise MotionDataError(f'{folder}: several {msgtype} topics {names}; name one (`data inspect '
-                                  '--topic`, `rosbag_topic:` in a data config)')
+                                  '--topic`, `rosbag_topic:` in a data config), or list them in '
+                                  '`rosbag_topic:` to read each as a stream of its own')
     raise MotionDataError(f'{folder}: no PoseArray or JointState topic; topics: '
                           f'{sorted(t.name for t in topics) or "none"}')
 
@@ -118,6 +119,35 @@ def load_rosbag(path: str | Path, topic: str | None = None, label: str | None = 
                               f'changes of its {LABEL_TOPIC}; load them with load_clips (data configs and '
                               '`motion-synth data` do)')
     return clips[0]
+
+
+def load_rosbag_streams(path: str | Path, topics: list[str], label: str | None = None) -> list[Clip]:
+    """Load each of ``topics`` that a rosbag2 recording holds as its own stream of takes.
+
+    The several skeleton topics of one recording (one per performer or robot of a multi-stream
+    session), each read as :func:`load_rosbag_takes` reads one, with the label topic of its own
+    namespace; the takes of topic ``/alice/seed/pose_array`` of bag ``session`` are
+    ``session/alice/seed/pose_array`` (``..._1``, ``..._2`` where it parts). Listed topics the bag
+    lacks are skipped; a bag with none of them is an error naming its skeleton topics.
+    """
+    from motion_synth_node.bag.storage import open_bag
+
+    folder = bag_folder(path)
+    if folder is None:
+        raise MotionDataError(f'{path}: not a rosbag2 recording (no metadata.yaml)')
+    try:
+        with open_bag(folder) as bag:
+            present = {t.name for t in bag.topics.values() if t.msgtype in (POSE_ARRAY, JOINT_STATE)}
+    except Exception as error:  # noqa: BLE001 - rosbags raises many types for damaged bags
+        raise MotionDataError(f'{folder}: cannot read the bag: {type(error).__name__}: {error}') from None
+    chosen = [topic for topic in topics if topic in present]
+    if not chosen:
+        raise MotionDataError(f'{folder}: none of the rosbag_topic topics {list(topics)}; skeleton topics: '
+                              f'{sorted(present) or "none"}')
+    clips = []
+    for topic in chosen:
+        clips += load_rosbag_takes(folder, topic, label, take=folder.name + topic)
+    return clips
 
 
 def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | None = None,
