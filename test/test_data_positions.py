@@ -131,3 +131,9 @@ def test_no_mirroring_without_left_right_pairs(tmp_path, walk):
     dataset = prepare_dataset({'sources': [str(tmp_path)], 'rollout_windows': 1}, progress=False)
     assert not dataset.split('train').mirrored.any()
     assert 'mirror augmentation skipped' in ' '.join(dataset.meta['split']['notes'])
+    # labels that differ only in case stay two classes, and the notes say so
+    dataset = prepare_dataset({'sources': [str(tmp_path)], 'rollout_windows': 1,
+                               'labels': {'walk0': 'Walk', 'walk1': 'walk'}}, progress=False)
+    assert dataset.label_names == ['Walk', 'walk']
+    notes = ' '.join(dataset.meta['split']['notes'])
+    assert 'labels Walk, walk differ only in case: they are 2 classes' in notes

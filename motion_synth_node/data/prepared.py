@@ -181,6 +181,16 @@ def time_warped(clip: Clip, factor: float, fps: float) -> Clip:
     return resample(clip.with_positions(clip.positions, fps=clip.fps * float(factor)), fps)
 
 
+def _case_notes(label_names: list[str]) -> list[str]:
+    """Return notes on labels that differ only in case (``Walk``, ``walk``): they stay separate classes."""
+    alike = {}
+    for name in label_names:
+        alike.setdefault(name.casefold(), []).append(name)
+    return [f'labels {", ".join(names)} differ only in case: they are {len(names)} classes (name them '
+            'alike with labels: in the data config, or in the recordings)'
+            for names in alike.values() if len(names) > 1]
+
+
 def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] | None = None,
                     progress: bool = True) -> PreparedDataset:
     """Load, resample, split, window, canonicalise and mirror clips; fit the normaliser on train.
@@ -207,6 +217,7 @@ def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] |
         # a reflection without swapping sides would put each left joint on the right
         notes.append('the skeleton has no left/right pairs: mirror augmentation skipped')
         mirror_splits = set()
+    notes += _case_notes(label_names)
     length = window_frames(config)
     seed_frames = config['seed_frames']
     collected = {name: ([], [], [], []) for name in SPLITS}
