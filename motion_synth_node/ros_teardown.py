@@ -38,21 +38,30 @@ TEARDOWN_TIMEOUT_S = 5.0
 EXIT_QUIET_WAIT_S = 1.5
 
 
-def _watchdog(what: str, timeout_s: float) -> subprocess.Popen | None:
+def _watchdog(what: str, timeout_s: float, pid: int | None = None) -> subprocess.Popen | None:
     """Start the watchdog shell of :func:`bounded_teardown`; None (with a warning) where none can start.
 
     The shell reaps its own ``sleep``; SIGTERM ends both. A ``sleep`` that fails ends it too, so
-    a watchdog that cannot time never kills.
+    a watchdog that cannot time never kills. Where ``/proc`` tells (Linux), it kills only while
+    ``pid`` (this process) is still its parent: a process that ended without stopping it (killed
+    from outside) leaves its PID free for another, which must not be killed; and a process stopped
+    (Ctrl-Z, SIGSTOP) is not killed while stopped: the countdown starts again once it runs.
     """
     shell = shutil.which('sh')
     if shell is None:
         return None
-    pid = os.getpid()
+    pid = os.getpid() if pid is None else pid
     message = (f'{what}: the ROS teardown has not returned within {timeout_s:g} s: Fast DDS deadlocked '
                'destroying its participant (a discovery callback ran as it closed; docs/node.md, '
                f'Behaviour); killing process {pid}')
-    script = (f"exec 3>&2 2>/dev/null; trap 'kill $s; wait $s; exit 0' TERM; sleep {timeout_s:.3f} & s=$!; "
-              f'wait $s || exit 0; kill -0 {pid} || exit 0; printf "%s\\n" "$0" >&3; kill -KILL {pid}')
+    # /proc/PID/stat after its "(name) ": state, parent, ...
+    fields = 'l=${l##*) } && set -- $l'
+    script = (f"exec 3>&2 2>/dev/null; trap 'kill $s; wait $s; exit 0' TERM; "
+              f'while :; do sleep {timeout_s:.3f} & s=$!; wait $s || exit 0; [ -r /proc/$$/stat ] || break; '
+              f'read -r l < /proc/$$/stat; {fields}; [ "$2" = {pid} ] || exit 0; stopped=0; '
+              f'while read -r l < /proc/{pid}/stat && {fields} && [ "$1" = T -o "$1" = t ]; do '
+              'stopped=1; sleep 0.2 & s=$!; wait $s || exit 0; done; [ $stopped = 1 ] || break; done; '
+              f'kill -0 {pid} || exit 0; printf "%s\\n" "$0" >&3; kill -KILL {pid}')
     try:
         return subprocess.Popen([shell, '-c', script, message], stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, start_new_session=True)

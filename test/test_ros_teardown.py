@@ -2,9 +2,11 @@
 the process with a message; one that returns leaves no watchdog behind; the quiet-graph wait before it."""
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -39,6 +41,40 @@ def test_a_watchdog_that_cannot_time_never_kills(tmp_path):
     result = subprocess.run([sys.executable, '-c', quick], capture_output=True, text=True, timeout=20,
                             env={**os.environ, 'PATH': str(tmp_path)})
     assert result.returncode == 0 and 'returned' in result.stdout, (result.returncode, result.stderr)
+
+
+@pytest.mark.skipif(not Path('/proc/self/stat').exists(), reason='needs /proc')
+def test_a_stopped_teardown_is_not_killed_while_stopped_and_is_once_it_runs_again():
+    """Ctrl-Z during the teardown: the watchdog waits while the process is stopped, then counts again."""
+    process = subprocess.Popen([sys.executable, '-c', STUCK.replace('0.5', '1.0')], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(0.5)                                         # inside the 1 s countdown
+        os.kill(process.pid, signal.SIGSTOP)
+        time.sleep(2.0)                                         # twice the countdown, stopped
+        assert process.poll() is None, 'killed while stopped'
+        os.kill(process.pid, signal.SIGCONT)
+        _, stderr = process.communicate(timeout=10)             # the countdown starts again: killed
+        assert process.returncode == -9 and 'stuck_node: the ROS teardown has not returned' in stderr
+    finally:
+        process.kill()
+        process.wait()
+
+
+@pytest.mark.skipif(not Path('/proc/self/stat').exists(), reason='needs /proc')
+def test_a_watchdog_kills_no_process_but_its_parent():
+    """A process killed from outside leaves its watchdog running; its PID, taken by another process by
+    then, is not killed (the watchdog checks that the PID is still its parent)."""
+    import motion_synth_node.ros_teardown as teardown
+
+    other = subprocess.Popen(['sleep', '30'])                   # stands for a process that reused the PID
+    try:
+        watchdog = teardown._watchdog('gone', 0.3, pid=other.pid)
+        assert watchdog.wait(timeout=10) == 0
+        assert other.poll() is None, 'the watchdog killed a process that is not its parent'
+    finally:
+        other.kill()
+        other.wait()
 
 
 def test_a_teardown_that_returns_stops_its_watchdog():
