@@ -22,6 +22,7 @@ native code); a teardown that returns stops the watchdog. ROS-free itself.
 """
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import signal
@@ -44,8 +45,8 @@ def _watchdog(what: str, timeout_s: float, pid: int | None = None) -> subprocess
     The shell reaps its own ``sleep``; SIGTERM ends both. A ``sleep`` that fails ends it too, so
     a watchdog that cannot time never kills. Where ``/proc`` tells (Linux), it kills only while
     ``pid`` (this process) is still its parent: a process that ended without stopping it (killed
-    from outside) leaves its PID free for another, which must not be killed; and a process stopped
-    (Ctrl-Z, SIGSTOP) is not killed while stopped: the countdown starts again once it runs.
+    from outside) leaves its PID free for another, which must not be killed; and time a process
+    spends stopped (Ctrl-Z, SIGSTOP) does not count: seen stopped, its countdown starts again.
     """
     shell = shutil.which('sh')
     if shell is None:
@@ -54,13 +55,17 @@ def _watchdog(what: str, timeout_s: float, pid: int | None = None) -> subprocess
     message = (f'{what}: the ROS teardown has not returned within {timeout_s:g} s: Fast DDS deadlocked '
                'destroying its participant (a discovery callback ran as it closed; docs/node.md, '
                f'Behaviour); killing process {pid}')
-    # /proc/PID/stat after its "(name) ": state, parent, ...
+    # counted in slices of <= 0.2 s; with /proc of this PID namespace (its first field is the shell's own
+    # PID), each slice checks that ``pid`` is still the shell's parent and restarts the count while
+    # ``pid`` is stopped (state T or t: the fields after "(name) " of /proc/PID/stat)
+    slices = max(1, math.ceil(timeout_s / 0.2))
     fields = 'l=${l##*) } && set -- $l'
-    script = (f"exec 3>&2 2>/dev/null; trap 'kill $s; wait $s; exit 0' TERM; "
-              f'while :; do sleep {timeout_s:.3f} & s=$!; wait $s || exit 0; [ -r /proc/$$/stat ] || break; '
-              f'read -r l < /proc/$$/stat; {fields}; [ "$2" = {pid} ] || exit 0; stopped=0; '
-              f'while read -r l < /proc/{pid}/stat && {fields} && [ "$1" = T -o "$1" = t ]; do '
-              'stopped=1; sleep 0.2 & s=$!; wait $s || exit 0; done; [ $stopped = 1 ] || break; done; '
+    script = (f"exec 3>&2 2>/dev/null; trap 'kill $s; wait $s; exit 0' TERM; proc=0; "
+              'if read -r l < /proc/$$/stat && [ "${l%% *}" = "$$" ]; then proc=1; fi; n=0; '
+              f'while [ $n -lt {slices} ]; do sleep {timeout_s / slices:.3f} & s=$!; wait $s || exit 0; '
+              f'n=$((n + 1)); if [ $proc = 1 ]; then read -r l < /proc/$$/stat && {fields} && '
+              f'[ "$2" = {pid} ] || exit 0; if read -r l < /proc/{pid}/stat && {fields} && '
+              '[ "$1" = T -o "$1" = t ]; then n=0; fi; fi; done; '
               f'kill -0 {pid} || exit 0; printf "%s\\n" "$0" >&3; kill -KILL {pid}')
     try:
         return subprocess.Popen([shell, '-c', script, message], stdin=subprocess.DEVNULL,

@@ -223,6 +223,8 @@ def test_tokens_hold_consecutive_frames_and_convolutions_run_over_the_tokens():
     for frames in ((12, 4), (10, 6)):                         # a frame count the tokens do not divide
         with pytest.raises(ValueError, match='frames_per_token must be >= 1 and divide'):
             Generator(GeneratorConfig(5, 3, *frames, hidden=16, frames_per_token=3))
+    with pytest.raises(ValueError, match='frames_per_token is an option of the conv backbone'):
+        Generator(GeneratorConfig(5, 3, 12, 6, backbone='simlpe', frames_per_token=3))
 
 
 @pytest.mark.parametrize('residual', [True, False])
@@ -292,3 +294,16 @@ def test_bone_reprojection_restores_reference_lengths_and_directions():
         torch.testing.assert_close(cosine, torch.ones_like(cosine))
     # already-correct poses are unchanged
     torch.testing.assert_close(reproject_bone_lengths(out, target, skeleton), out)
+
+
+def test_the_turn_priors_cached_rows_serve_training_after_a_first_use_in_inference_mode():
+    from motion_synth_node.models import priors
+
+    priors._prior_rows.cache_clear()
+    seed = torch.randn(2, 10, 4, 3)
+    with torch.inference_mode():                                   # the predictor's first horizon
+        turn_continuation(seed, 6, (1, 2))
+    net = Generator(GeneratorConfig(4, 2, 10, 6, hidden=8, prior='turn', heading_joints=(1, 2)))
+    fed_back = seed.clone().requires_grad_()          # a rollout's next seed is the network's own output
+    net(fed_back, torch.eye(2)).square().mean().backward()         # then a training step
+    assert fed_back.grad is not None and net.head.weight.grad is not None

@@ -216,33 +216,42 @@ def output_follows(client, distance_m=1.0):
     return follows
 
 
-def plan_text(client, trajectory, timeout=3.0) -> str:
-    """Return the text the markers show above the head at the first frame of a played ``trajectory``.
+def plan_text(client, received, trajectory, timeout=3.0) -> str:
+    """Return the text the markers show above the head as a played ``trajectory`` starts playing.
 
-    The node stamps a plan at its first frame and switches the text when that frame plays.
+    The node stamps a plan at its first frame and switches the text when that frame plays: the first
+    markers stamped at or after it (a frame skipped under load is not published), within the plan.
     """
     start = trajectory.header.stamp.sec + trajectory.header.stamp.nanosec * 1e-9
+    end = start + 0.5
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        for _, message in client.messages('synthesized/markers'):
-            stamp = message.markers[2].header.stamp if len(message.markers) > 2 else None
-            if stamp is not None and abs(stamp.sec + stamp.nanosec * 1e-9 - start) < 1e-4:
-                return message.markers[2].text
+        for _, message in client.messages('synthesized/markers', since=received - 1.0):
+            if len(message.markers) > 2:
+                stamp = message.markers[2].header.stamp
+                if start - 1e-4 <= stamp.sec + stamp.nanosec * 1e-9 < end:
+                    return message.markers[2].text
         time.sleep(0.02)
-    raise AssertionError(f'no markers at the first frame of the plan stamped {start:.3f} within {timeout} s')
+    raise AssertionError(f'no markers in the first 0.5 s of the plan stamped {start:.3f} within {timeout} s')
 
 
-def first_plan_showing(client, text, since, timeout=3.0):
+def first_plan_showing(client, text, since, timeout=3.0, in_flight_s=0.25):
     """Return (received, trajectory): the first plan received after ``since`` that plays under ``text``.
 
     A control takes effect from the next horizon, so a plan being made as the control arrived is
-    published after it and still plays the old one (a window of milliseconds per horizon); the plan
-    after that must be the new one.
+    published just after it and still plays the old one; only such a plan (received within
+    ``in_flight_s`` of ``since``) may precede the first plan of the new control.
     """
-    received = client.wait_for('synthesized/trajectory', count=2, since=since, timeout=timeout + 1.0)
-    shown = [plan_text(client, trajectory) for _, trajectory in received[:2]]
-    assert text in shown, f'the two plans after the change show {shown}, not {text!r}'
-    return received[shown.index(text)]
+    received = client.wait_for('synthesized/trajectory', count=1, since=since, timeout=timeout)
+    first = received[0]
+    shown = plan_text(client, *first)
+    if shown == text:
+        return first
+    late = first[0] - since
+    assert late < in_flight_s, f'the first plan, {late:.3f} s after the change, shows {shown!r}'
+    second = client.wait_for('synthesized/trajectory', count=2, since=since, timeout=timeout)[1]
+    assert plan_text(client, *second) == text, f'the plan after it shows {plan_text(client, *second)!r}'
+    return second
 
 
 def test_streams_frames_at_the_configured_rate_with_the_right_joints(node, client, walk):

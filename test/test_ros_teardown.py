@@ -45,17 +45,23 @@ def test_a_watchdog_that_cannot_time_never_kills(tmp_path):
 
 @pytest.mark.skipif(not Path('/proc/self/stat').exists(), reason='needs /proc')
 def test_a_stopped_teardown_is_not_killed_while_stopped_and_is_once_it_runs_again():
-    """Ctrl-Z during the teardown: the watchdog waits while the process is stopped, then counts again."""
-    process = subprocess.Popen([sys.executable, '-c', STUCK.replace('0.5', '1.0')], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+    """Ctrl-Z during the teardown: time stopped does not count, and each stop starts the countdown again."""
+    marked = "    print('tearing down', flush=True)\n    ctypes"
+    stuck = STUCK.replace('0.5', '1.0').replace('    ctypes', marked)
+    process = subprocess.Popen([sys.executable, '-c', stuck], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
     try:
-        time.sleep(0.5)                                         # inside the 1 s countdown
-        os.kill(process.pid, signal.SIGSTOP)
-        time.sleep(2.0)                                         # twice the countdown, stopped
-        assert process.poll() is None, 'killed while stopped'
-        os.kill(process.pid, signal.SIGCONT)
-        _, stderr = process.communicate(timeout=10)             # the countdown starts again: killed
+        assert process.stdout.readline() == 'tearing down\n'     # the 1 s countdown runs
+        for running, stopped in ((0.3, 0.6), (0.3, 2.0)):     # resumed 0.9 s in, before the deadline; then
+            time.sleep(running)                                 # stopped twice the countdown
+            os.kill(process.pid, signal.SIGSTOP)
+            time.sleep(stopped)
+            assert process.poll() is None, 'killed while stopped, or as it ran again'
+            os.kill(process.pid, signal.SIGCONT)
+        resumed = time.monotonic()
+        _, stderr = process.communicate(timeout=10)             # a new countdown, then killed
         assert process.returncode == -9 and 'stuck_node: the ROS teardown has not returned' in stderr
+        assert time.monotonic() - resumed > 0.6, 'killed without a new countdown after it resumed'
     finally:
         process.kill()
         process.wait()

@@ -61,8 +61,9 @@ class GeneratorConfig:
             travel decays unless the network renews it (lever I against the runaway).
         frames_per_token: P consecutive frames per time step of the conv backbone's features (1: one
             frame each, the paper's form). The seed is read and the future written in tokens of P
-            frames, so every convolution and the attention run over T / P steps: about P times fewer
-            operations at the same hidden width (issue 9's speed condition). Divides both frame counts.
+            frames, so every convolution and the attention run over T / P steps: the hidden layers do
+            about P times fewer operations at the same width, the first convolution and the head (P
+            times the channels) as many (issue 9's speed condition). Divides both frame counts.
 
     """
 
@@ -102,6 +103,8 @@ class Generator(PriorMixin, nn.Module):
         if c.backbone not in BACKBONES:
             raise ValueError(f'generator backbone must be one of {BACKBONES}, got {c.backbone!r}')
         if c.backbone == 'simlpe':
+            if c.frames_per_token != 1:
+                raise ValueError('generator frames_per_token is an option of the conv backbone, not simlpe')
             self.core = SiMLPe(SiMLPeConfig(c.num_joints, c.num_labels, c.seed_frames, c.future_frames,
                                             noise_dim=c.noise_dim, **(c.simlpe or {})))
             return

@@ -18,6 +18,7 @@ from torch import nn
 from motion_synth_node.data.canonical import constant_like, cos_sin
 
 PRIORS = ('last', 'turn')
+NUMPY_DTYPES = {torch.float32: np.float32, torch.float64: np.float64, torch.float16: np.float16}
 
 
 def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None,
@@ -64,18 +65,21 @@ def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None,
     # R(a) q = cos a q + sin a perp(q): the frame's four coefficients (cos, sin of its turn; the summed
     # cos, sin of the headings) times four rows built from the last pose and the velocity in one product
     coefficients = torch.cat([cs[:, :frames], torch.cumsum(cs[:, frames:], 1)], 2)     # (B, F, 4)
-    rows = torch.matmul(torch.cat([last.flatten(1), velocity], 1), _prior_rows(joints).to(seed))
+    rows = _prior_rows(joints, seed.dtype, seed.device)                                 # (3J + 2, 15J)
+    rows = torch.matmul(torch.cat([last.flatten(1), velocity], 1), rows)
     rows = rows.unflatten(1, (5, 3 * joints))                                          # (B, 5, 3J)
     return torch.baddbmm(rows[:, 4:], coefficients, rows[:, :4]).unflatten(2, (joints, 3))
 
 
 @lru_cache(maxsize=32)
-def _prior_rows(joints: int) -> torch.Tensor:
+def _prior_rows(joints: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
     """Return the (3J + 2, 5 * 3J) map of [last pose (J, 3) flattened, velocity (2)] to the prior's rows.
 
     Five rows, each a (J, 3) pose flattened: every joint about the root (x, y; z 0), its perpendicular
     (-y, x), the velocity at every joint, its perpendicular, and the root's x, y with each joint's own
-    height (the part that does not turn). CPU, float64, cached.
+    height (the part that does not turn). Cached per joint count, dtype and device; built in numpy
+    outside inference mode, so it serves inside and outside it, and a first call inside a trace
+    records a constant, not its construction.
     """
     rows = np.zeros((3 * joints + 2, 5, joints, 3))
     x, y, vx, vy = 0, 1, 3 * joints, 3 * joints + 1          # inputs: the root's x, y; the velocity
@@ -93,7 +97,11 @@ def _prior_rows(joints: int) -> torch.Tensor:
         rows[vy, 3, j, 0], rows[vx, 3, j, 1] = -1.0, 1.0    # its perpendicular (-v_y, v_x)
         rows[x, 4, j, 0] = rows[y, 4, j, 1] = 1.0           # the root's x, y
         rows[3 * j + 2, 4, j, 2] = 1.0                      # the joint's height
-    return torch.from_numpy(rows.reshape(3 * joints + 2, -1))
+    rows = rows.reshape(3 * joints + 2, -1)
+    with torch.inference_mode(False):
+        if dtype in NUMPY_DTYPES:
+            return torch.from_numpy(rows.astype(NUMPY_DTYPES[dtype])).to(device)
+        return torch.from_numpy(rows).to(dtype=dtype, device=device)
 
 
 class PriorMixin:
