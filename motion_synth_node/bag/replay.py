@@ -356,12 +356,13 @@ def replay(recording: Recording, predictor, stride_s: float | None = None, rando
 
 
 # -- scoring -----------------------------------------------------------------------------------------
-def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_s: float, jumps=None):
+def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_s: float,
+             jumps: np.ndarray):
     """Return (frames (K, J, 3) at ``times``, valid (K,): inside the recording, off gaps, off jumps).
 
-    A jump (:func:`~motion_synth_node.data.timeline.jump_steps`, or ``jumps`` (F - 1,) computed once
-    by a caller that asks many times) is a tracker reset or clips joined without a gap: there is
-    no real motion in between.
+    ``jumps`` (F - 1,): :func:`~motion_synth_node.data.timeline.jump_steps` of the recording,
+    computed once by the caller (a tracker reset or clips joined without a gap: no real motion in
+    between).
     """
     times = np.asarray(times, dtype=np.float64)
     if len(stamps) < 2:
@@ -371,7 +372,6 @@ def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_
     span = stamps[upper] - stamps[lower]
     weight = np.clip((times - stamps[lower]) / np.maximum(span, 1e-12), 0.0, 1.0)[:, None, None]
     values = (1.0 - weight) * frames[lower] + weight * frames[upper]
-    jumps = jump_steps(stamps, frames) if jumps is None else jumps
     tolerance = 1e-6
     valid = (times >= stamps[0] - tolerance) & (times <= stamps[-1] + tolerance) & (span <= max_gap_s) \
         & ~jumps[lower]
@@ -503,7 +503,7 @@ def score_predictions(result: Replay, recording: Recording, skeleton, fps: float
     windows) metric dicts, per-frame MPJPE curves, and per-prediction errors.
     """
     stamps, frames = recording.truth()
-    max_gap = GAP_FRAMES / fps
+    jumps, max_gap = jump_steps(stamps, frames), GAP_FRAMES / fps
     sources = Counter(p.source for p in result.predictions)
     scored, unscored = [], Counter()
     for prediction in result.predictions:
@@ -511,7 +511,7 @@ def score_predictions(result: Replay, recording: Recording, skeleton, fps: float
             unscored[f'seeded from {prediction.source}'] += 1
             continue
         times = prediction.anchor + (np.arange(len(prediction.frames)) + 1) / fps
-        truth, valid = truth_at(stamps, frames, times, max_gap)
+        truth, valid = truth_at(stamps, frames, times, max_gap, jumps)
         if not valid.all():
             unscored['future not covered by the recording (its end, a gap or a jump)'] += 1
             continue
@@ -541,7 +541,7 @@ def score_predictions(result: Replay, recording: Recording, skeleton, fps: float
     return summary
 
 
-def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, fps: float,
+def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, jumps: np.ndarray, fps: float,
                max_lag_s: float = 1.0) -> dict:
     """Return the shift (s) of the real motion that the output matches best, and the median error there.
 
@@ -550,7 +550,6 @@ def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, fps: floa
     by median MPJPE over the frames valid at every shift.
     """
     lags = np.arange(-round(max_lag_s * fps), round(max_lag_s * fps) + 1) / fps
-    jumps = jump_steps(stamps, frames) if len(stamps) > 1 else None
     truths = [truth_at(stamps, frames, output.stamps - lag, GAP_FRAMES / fps, jumps) for lag in lags]
     valid = np.logical_and.reduce([v for _, v in truths])
     if not valid.any():
@@ -569,11 +568,11 @@ def score_output(recording: Recording, skeleton, fps: float, predictor=None) -> 
     where ``predictor`` has a motion database.
     """
     stamps, frames = recording.truth()
-    max_gap = GAP_FRAMES / fps
+    jumps, max_gap = jump_steps(stamps, frames), GAP_FRAMES / fps
     result = {}
     output = recording.output
     if output is not None and output.count:
-        truth, valid = truth_at(stamps, frames, output.stamps, max_gap)
+        truth, valid = truth_at(stamps, frames, output.stamps, max_gap, jumps)
         steps = np.diff(np.sort(output.stamps))
         rate = float(1.0 / np.median(steps)) if len(steps) else float('nan')
         grid = np.maximum(np.round(steps * rate), 1.0) if len(steps) else np.zeros(0)
@@ -586,7 +585,7 @@ def score_output(recording: Recording, skeleton, fps: float, predictor=None) -> 
                           'mpjpe_mm_p95': float(np.percentile(scored, 95)),
                           'timeline': {'time_s': (output.stamps[valid] - stamps[0]).tolist(),
                                        'mpjpe_mm': scored.tolist()}})
-            entry.update(output_lag(output, stamps, frames, fps))
+            entry.update(output_lag(output, stamps, frames, jumps, fps))
         elif len(frames):
             entry['note'] = 'no output frame lies inside the recorded seed stream (another clock?)'
         else:
@@ -605,7 +604,7 @@ def score_output(recording: Recording, skeleton, fps: float, predictor=None) -> 
         curves = []
         for stamp, offsets, horizon in zip(trajectories.stamps, trajectories.offsets, trajectories.frames,
                                            strict=True):
-            truth, valid = truth_at(stamps, frames, stamp + offsets, max_gap)
+            truth, valid = truth_at(stamps, frames, stamp + offsets, max_gap, jumps)
             if valid.all():
                 curves.append(1000.0 * np.linalg.norm(horizon - truth, axis=-1).mean(axis=-1))
         entry = {'topic': trajectories.topic, 'messages': len(trajectories.frames), 'scored': len(curves)}
