@@ -190,6 +190,8 @@ def test_generator_inference_path_gives_the_forward_future(options, batch):
     {'frames_per_token': 2, 'kernel_size': 3, 'prior': 'turn', 'heading_joints': (1, 2),
      'travel_input': False, 'travel_gain': 0.5},
     {'frames_per_token': 6, 'attention': False, 'noise_dim': 0, 'velocity': False},
+    {'frames_per_token': 3, 'kernel_sizes': (3, 1, 1, 5, 3), 'prior': 'turn', 'heading_joints': (1, 2),
+     'travel_input': False, 'travel_gain': 0.5},
 ])
 @pytest.mark.parametrize('batch', [1, 3])
 def test_token_generator_inference_path_gives_the_forward_future(options, batch):
@@ -223,8 +225,24 @@ def test_tokens_hold_consecutive_frames_and_convolutions_run_over_the_tokens():
     for frames in ((12, 4), (10, 6)):                         # a frame count the tokens do not divide
         with pytest.raises(ValueError, match='frames_per_token must be >= 1 and divide'):
             Generator(GeneratorConfig(5, 3, *frames, hidden=16, frames_per_token=3))
-    with pytest.raises(ValueError, match='frames_per_token is an option of the conv backbone'):
+    with pytest.raises(ValueError, match='frames_per_token and kernel_sizes are options of the conv'):
         Generator(GeneratorConfig(5, 3, 12, 6, backbone='simlpe', frames_per_token=3))
+
+
+def test_each_convolution_takes_its_own_kernel_and_a_wrong_list_is_refused():
+    net = Generator(GeneratorConfig(5, 3, 12, 6, hidden=16, kernel_sizes=[3, 1, 1, 5, 3]))
+    convs = [block[0] for block in (*net.encoder, *net.decoder)] + [net.head]
+    assert [conv.kernel_size[0] for conv in convs] == [3, 1, 1, 5, 3]
+    assert [conv.padding[0] for conv in convs] == [1, 0, 0, 2, 1]         # every one keeps the frame count
+    assert net(torch.randn(2, 12, 5, 3), torch.eye(3)[:2]).shape == (2, 6, 5, 3)
+    plain = Generator(GeneratorConfig(5, 3, 12, 6, hidden=16, kernel_size=3))
+    plain_convs = [block[0] for block in (*plain.encoder, *plain.decoder)] + [plain.head]
+    assert {conv.kernel_size[0] for conv in plain_convs} == {3}
+    for wrong in ([3, 1, 1, 3], [3, 1, 2, 1, 3], [3, 1, 0, 1, 3]):          # 2 * layers + 1 odd sizes
+        with pytest.raises(ValueError, match=r'kernel_sizes must list 5 odd sizes >= 1 \(encoder, decoder'):
+            Generator(GeneratorConfig(5, 3, 12, 6, hidden=16, kernel_sizes=wrong))
+    with pytest.raises(ValueError, match='and kernel_sizes are options of the conv'):
+        Generator(GeneratorConfig(5, 3, 12, 6, backbone='simlpe', kernel_sizes=[1, 1, 1, 1, 1]))
 
 
 @pytest.mark.parametrize('residual', [True, False])

@@ -237,3 +237,8 @@ def test_a_network_option_the_data_cannot_hold_is_a_config_error(tmp_path, capsy
                  '--set', 'training.sample_every=0']) == 1
     assert ('model.generator: generator frames_per_token must be >= 1 and divide the seed and future frame '
             'counts (30, 30), got 4 (this data: 30 seed frames') in capsys.readouterr().err
+    assert main(['train', str(TRAIN / 'attention_wgan_gp.yaml'), '--out', str(tmp_path / 'kernels'),
+                 '--no-progress', '--set', 'model.generator.kernel_sizes=[3, 1, 3]',
+                 '--set', 'training.steps=1', '--set', 'training.sample_every=0']) == 1
+    assert ('model.generator: generator kernel_sizes must list 5 odd sizes >= 1 (encoder, decoder, head; '
+            'layers 2), got [3, 1, 3]') in capsys.readouterr().err

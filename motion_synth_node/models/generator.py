@@ -64,6 +64,10 @@ class GeneratorConfig:
             frames, so every convolution and the attention run over T / P steps: the hidden layers do
             about P times fewer operations at the same width, the first convolution and the head (P
             times the channels) as many (issue 9's speed condition). Divides both frame counts.
+        kernel_sizes: the temporal kernel of each convolution in order (the ``layers`` encoder ones,
+            the ``layers`` decoder ones, the head: 2 * layers + 1 odd sizes), overriding
+            ``kernel_size``; empty: every one ``kernel_size``. A kernel of 1 is a per-step layer, which
+            at batch 1 costs about a third of a kernel-3 one (issue 9's speed condition).
 
     """
 
@@ -86,6 +90,15 @@ class GeneratorConfig:
     travel_input: bool = True
     travel_gain: float = 1.0
     frames_per_token: int = 1
+    kernel_sizes: tuple = ()
+
+    def kernels(self) -> list[int]:
+        """Return the temporal kernel of every convolution: encoder, decoder, head (2 * layers + 1)."""
+        kernels = list(self.kernel_sizes) or [self.kernel_size] * (2 * self.layers + 1)
+        if len(kernels) != 2 * self.layers + 1 or any(k < 1 or k % 2 == 0 for k in kernels):
+            raise ValueError(f'generator kernel_sizes must list {2 * self.layers + 1} odd sizes >= 1 '
+                             f'(encoder, decoder, head; layers {self.layers}), got {list(self.kernel_sizes)}')
+        return kernels
 
 
 class Generator(PriorMixin, nn.Module):
@@ -103,8 +116,9 @@ class Generator(PriorMixin, nn.Module):
         if c.backbone not in BACKBONES:
             raise ValueError(f'generator backbone must be one of {BACKBONES}, got {c.backbone!r}')
         if c.backbone == 'simlpe':
-            if c.frames_per_token != 1:
-                raise ValueError('generator frames_per_token is an option of the conv backbone, not simlpe')
+            if c.frames_per_token != 1 or c.kernel_sizes:
+                raise ValueError('generator frames_per_token and kernel_sizes are options of the conv '
+                                 'backbone, not simlpe')
             self.core = SiMLPe(SiMLPeConfig(c.num_joints, c.num_labels, c.seed_frames, c.future_frames,
                                             noise_dim=c.noise_dim, **(c.simlpe or {})))
             return
@@ -122,19 +136,20 @@ class Generator(PriorMixin, nn.Module):
         if p < 1 or c.seed_frames % p or c.future_frames % p:
             raise ValueError(f'generator frames_per_token must be >= 1 and divide the seed and future frame '
                              f'counts ({c.seed_frames}, {c.future_frames}), got {p}')
+        kernels = c.kernels()
         condition = c.num_labels + c.noise_dim
         encoder = []
         for i in range(c.layers):
             encoder.append(ConvBlock(3 * p * c.num_joints + condition if i == 0 else c.hidden, c.hidden,
-                                     c.kernel_size, attention=c.attention and i == c.layers - 1))
+                                     kernels[i], attention=c.attention and i == c.layers - 1))
         self.encoder = nn.Sequential(*encoder)
         self.time_map = nn.Linear(c.seed_frames // p, c.future_frames // p)  # all seed steps, per channel
         decoder = []
         for i in range(c.layers):
             decoder.append(ConvBlock(c.hidden + condition if i == 0 else c.hidden, c.hidden,
-                                     c.kernel_size, attention=c.attention and i == c.layers - 1))
+                                     kernels[c.layers + i], attention=c.attention and i == c.layers - 1))
         self.decoder = nn.Sequential(*decoder)
-        self.head = nn.Conv1d(c.hidden, 3 * p * c.num_joints, c.kernel_size, padding=c.kernel_size // 2)
+        self.head = nn.Conv1d(c.hidden, 3 * p * c.num_joints, kernels[-1], padding=kernels[-1] // 2)
         if c.residual:  # start as the zero-velocity baseline
             nn.init.zeros_(self.head.weight)
             nn.init.zeros_(self.head.bias)

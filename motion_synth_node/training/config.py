@@ -19,7 +19,8 @@ DEFAULTS = {
                       'prior': 'turn',       # turn (the seed's walk and turn carried on) | last (the paper's)
                       'travel_input': True,   # false: the network sees the seed's poses, not its travel
                       'travel_gain': 1.0,     # prior turn: share of the seed's mean walk carried on
-                      'frames_per_token': 1},  # consecutive frames per step of the conv features
+                      'frames_per_token': 1,  # consecutive frames per step of the conv features
+                      'kernel_sizes': []},    # per convolution (encoder, decoder, head); []: kernel_size
         'critic': {'hidden': 64, 'layers': 2, 'kernel_size': 5, 'attention': True, 'label_projection': True},
         'classifier': {'hidden': 64, 'layers': 2, 'kernel_size': 5},
         'lstm': {'hidden': 256, 'residual': True},
