@@ -215,7 +215,9 @@ def test_a_multi_stream_recording_takes_the_label_topic_of_the_skeleton_topics_n
             load_clips([folder])
 
 
-def test_a_list_of_rosbag_topics_reads_each_stream_of_a_recording_as_takes_of_its_own(tmp_path, walk):
+def test_a_list_of_rosbag_topics_reads_each_stream_of_a_recording_as_takes_of_its_own(tmp_path, walk,
+                                                                                       monkeypatch):
+    from motion_synth_node.bag.storage import Bag
     from motion_synth_node.data.config import load_data_config
     from motion_synth_node.errors import ConfigError
 
@@ -239,7 +241,14 @@ def test_a_list_of_rosbag_topics_reads_each_stream_of_a_recording_as_takes_of_it
     with pytest.raises(MotionDataError, match='several .*PoseArray topics .* or list them in `rosbag_topic'):
         load_clips([bag])
     topics = ['/alice/seed/pose_array', '/bob/seed/pose_array', '/carol/seed/pose_array']   # carol: not here
+    passes = []
+    read_messages = Bag.messages
+    monkeypatch.setattr(Bag, 'messages', lambda self, topics=None: passes.append(topics) or
+                        read_messages(self, topics))
     clips = load_clips([bag], rosbag_topic=topics)
+    assert passes == [['/alice/seed/pose_array', '/bob/seed/pose_array', '/alice/control_label',
+                       '/bob/control_label']]                      # every stream in one pass over the bag
+    monkeypatch.undo()
     assert [(c.take, c.label, c.num_frames) for c in clips] == [
         ('session/alice/seed/pose_array', 'walk', 120), ('session/bob/seed/pose_array', 'run', 120)]
     np.testing.assert_allclose(clips[1].positions - clips[0].positions, np.broadcast_to([0.0, 2.0, 0.0],

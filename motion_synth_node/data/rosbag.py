@@ -21,6 +21,7 @@ can of one).
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -126,28 +127,24 @@ def load_rosbag_streams(path: str | Path, topics: list[str], label: str | None =
 
     The several skeleton topics of one recording (one per performer or robot of a multi-stream
     session), each read as :func:`load_rosbag_takes` reads one, with the label topic of its own
-    namespace; the takes of topic ``/alice/seed/pose_array`` of bag ``session`` are
-    ``session/alice/seed/pose_array`` (``..._1``, ``..._2`` where it parts). Listed topics the bag
-    lacks are skipped; a bag with none of them is an error naming its skeleton topics.
+    namespace, all in one pass over the bag; the takes of topic ``/alice/seed/pose_array`` of bag
+    ``session`` are ``session/alice/seed/pose_array`` (``..._1``, ``..._2`` where it parts). Listed
+    topics the bag lacks are skipped; a bag with none of them is an error naming its skeleton topics.
     """
-    from motion_synth_node.bag.storage import open_bag
+    folder = _bag_folder_of(path)
 
-    folder = bag_folder(path)
-    if folder is None:
-        raise MotionDataError(f'{path}: not a rosbag2 recording (no metadata.yaml)')
-    try:
-        with open_bag(folder) as bag:
-            present = {t.name for t in bag.topics.values() if t.msgtype in (POSE_ARRAY, JOINT_STATE)}
-    except Exception as error:  # noqa: BLE001 - rosbags raises many types for damaged bags
-        raise MotionDataError(f'{folder}: cannot read the bag: {type(error).__name__}: {error}') from None
-    chosen = [topic for topic in topics if topic in present]
-    if not chosen:
-        raise MotionDataError(f'{folder}: none of the rosbag_topic topics {list(topics)}; skeleton topics: '
-                              f'{sorted(present) or "none"}')
-    clips = []
-    for topic in chosen:
-        clips += load_rosbag_takes(folder, topic, label, take=folder.name + topic)
-    return clips
+    def chosen(bag_topics) -> list[str]:
+        present = {t.name for t in bag_topics if t.msgtype in (POSE_ARRAY, JOINT_STATE)}
+        listed = [topic for topic in topics if topic in present]
+        if not listed:
+            raise MotionDataError(f'{folder}: none of the rosbag_topic topics {list(topics)}; skeleton '
+                                  f'topics: {sorted(present) or "none"}')
+        return listed
+
+    skeleton, fields = _skeleton_for(folder)
+    streams = _read_streams(folder, skeleton, label, chosen)
+    return [clip for stream in streams
+            for clip in _stream_clips(folder, stream, skeleton, fields, label, folder.name + stream.topic)]
 
 
 def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | None = None,
@@ -165,48 +162,88 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
     first message take the skeleton JSON's ``label``, or are left out with a warning where it has
     none); else the skeleton JSON's ``label`` or the folder name.
     """
-    from motion_synth_node.bag.storage import open_bag
+    folder = _bag_folder_of(path)
+    skeleton, fields = _skeleton_for(folder)
+    stream, = _read_streams(folder, skeleton, label,
+                            lambda bag_topics: [_pick_topic(folder, bag_topics, topic)])
+    return _stream_clips(folder, stream, skeleton, fields, label, take)
 
+
+def _bag_folder_of(path) -> Path:
     folder = bag_folder(path)
     if folder is None:
         raise MotionDataError(f'{path}: not a rosbag2 recording (no metadata.yaml)')
-    skeleton, fields = _skeleton_for(folder)
+    return folder
+
+
+@dataclass
+class _Stream:
+    """What a pass over a bag collected for one skeleton topic (lists in the order logged)."""
+
+    topic: str
+    label_topic: str | None
+    times: list = field(default_factory=list)           # header stamps, s (log time where unset)
+    log_times: list = field(default_factory=list)       # log time, ns
+    frames: list = field(default_factory=list)          # (J, 3) positions as sent
+    label_changes: list = field(default_factory=list)   # (log time ns, label) of each change
+
+
+def _read_streams(folder: Path, skeleton: Skeleton, label: str | None, choose) -> list[_Stream]:
+    """Read the skeleton topics ``choose(bag topics)`` names, and their label topics, in one pass.
+
+    Without ``label`` each skeleton topic takes the ``control_label`` topic of its namespace. A
+    damaged bag, or a message that is not a skeleton of ``skeleton``: MotionDataError.
+    """
+    from motion_synth_node.bag.storage import open_bag
+
     try:
         with open_bag(folder) as bag:
             if bag.problems:
                 raise MotionDataError(f'{folder}: cannot read the bag: ' + '; '.join(bag.problems))
-            topic = _pick_topic(folder, bag.topics.values(), topic)
-            label_topic = None if label else _pick_label_topic(folder, bag.topics.values(), topic)
-            times, log_times, frames, label_changes = [], [], [], []
-            number = 0
-            wanted = [topic, label_topic] if label_topic else [topic]
-            for name, msgtype, stamp, raw in bag.messages(topics=wanted):
+            topics = bag.topics.values()
+            streams = [_Stream(topic, None if label else _pick_label_topic(folder, topics, topic))
+                       for topic in choose(topics)]
+            by_topic = {stream.topic: stream for stream in streams}
+            by_label_topic = {}
+            for stream in streams:
+                if stream.label_topic:
+                    by_label_topic.setdefault(stream.label_topic, []).append(stream)
+            for name, msgtype, stamp, raw in bag.messages(topics=[*by_topic, *by_label_topic]):
                 message = bag.deserialize(raw, msgtype)
-                if name == label_topic:
+                if name in by_label_topic:
                     text = message.data.strip()
-                    if text and (not label_changes or label_changes[-1][1] != text):
-                        label_changes.append((stamp, text))
+                    for stream in by_label_topic[name]:
+                        if text and (not stream.label_changes or stream.label_changes[-1][1] != text):
+                            stream.label_changes.append((stamp, text))
                     continue
+                stream = by_topic[name]
                 try:
-                    frames.append(skeleton_positions(message, msgtype, skeleton, finite=False))
+                    stream.frames.append(skeleton_positions(message, msgtype, skeleton, finite=False))
                 except MessageError as error:
-                    raise MotionDataError(f'{folder}: message {number} of {topic}: {error}') from None
-                number += 1
+                    number = len(stream.frames)
+                    raise MotionDataError(f'{folder}: message {number} of {name}: {error}') from None
                 header = message.header.stamp
-                times.append(stamp_to_seconds(header) if stamp_is_set(header) else stamp * 1e-9)
-                log_times.append(stamp)
+                stream.times.append(stamp_to_seconds(header) if stamp_is_set(header) else stamp * 1e-9)
+                stream.log_times.append(stamp)
             if bag.problems:
                 raise MotionDataError(f'{folder}: cannot read the bag: ' + '; '.join(bag.problems))
     except MotionDataError:
         raise
     except Exception as error:  # noqa: BLE001 - rosbags raises many types for damaged bags
         raise MotionDataError(f'{folder}: cannot read the bag: {type(error).__name__}: {error}') from None
-    if not frames:
+    return streams
+
+
+def _stream_clips(folder: Path, stream: _Stream, skeleton: Skeleton, fields: dict, label: str | None,
+                  take: str | None) -> list[Clip]:
+    """Return the takes of one stream read from a bag (see :func:`load_rosbag_takes`)."""
+    topic, label_topic, label_changes = stream.topic, stream.label_topic, stream.label_changes
+    if not stream.frames:
         raise MotionDataError(f'{folder}: topic {topic!r} has no messages; the clip has no frames')
-    order = np.argsort(times, kind='stable')
-    times = np.asarray(times)[order]
-    positions = np.stack(frames)[order]
-    log_times = np.asarray(log_times, dtype=np.int64)[order]
+    order = np.argsort(stream.times, kind='stable')
+    times = np.asarray(stream.times)[order]
+    positions = np.stack(stream.frames)[order]
+    log_times = np.asarray(stream.log_times, dtype=np.int64)[order]
     keep = np.concatenate([[True], np.diff(times) > 0])  # drop repeated stamps
     times, positions, log_times = times[keep], positions[keep], log_times[keep]
     if not np.isfinite(positions).all():
@@ -230,7 +267,7 @@ def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | N
             raise MotionDataError(f'{folder}: every message of {topic} was logged before the first '
                                   f'{label_topic} message: no frame has a label')
         warnings.warn(f'{folder}: {unlabelled} frames of {topic} before its first {label_topic} message '
-                      'are left out (no label; a "label" in the skeleton JSON labels them)', stacklevel=2)
+                      'are left out (no label; a "label" in the skeleton JSON labels them)', stacklevel=3)
     rotation = axes_rotation(fields.get('up', 'z'), fields.get('forward', 'x'))
     name = take or fields.get('take') or folder.name
     clips = []
