@@ -150,8 +150,8 @@ class NetworkPredictor(MotionPredictor):
         from motion_synth_node.data.canonical import heading_frame, rotate_rows, z_rotation
 
         # canonicalize / to_world on the last seed frame, with one rotation and its transpose
-        origin, yaw = heading_frame(seed[:, -1], self.skeleton)
-        origin = origin[:, None, None]                                                  # (B, 1, 1, 3)
+        origin, yaw = heading_frame(seed.select(1, -1), self.skeleton)
+        origin = origin.unsqueeze(1).unsqueeze(1)                                       # (B, 1, 1, 3)
         to_world = z_rotation(yaw)                                                      # (B, 3, 3)
         local = rotate_rows(seed - origin, to_world.transpose(1, 2))
         future = predict_canonical(self.network, self.normalizer, self.skeleton, local, control, noise,

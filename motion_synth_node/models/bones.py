@@ -87,4 +87,4 @@ def reproject_bone_lengths(positions: torch.Tensor, lengths: torch.Tensor, skele
     offsets = bone_vectors(positions, skeleton)                                         # (..., S, 3)
     bones = offsets / offsets.norm(dim=-1, keepdim=True).clamp_min(eps) * lengths[..., None]
     chained = torch.matmul(bones.flatten(-2), to_joints).unflatten(-1, (-1, 3))        # (..., J, 3)
-    return positions[..., :1, :] + chained                                              # root + its chain
+    return positions.narrow(-2, 0, 1) + chained                                         # root + its chain

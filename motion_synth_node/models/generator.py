@@ -198,7 +198,7 @@ class Generator(PriorMixin, nn.Module):
         if noise is None:
             noise = self.sample_noise(seed.shape[0], seed.device, generator)
         p = c.frames_per_token
-        condition = torch.cat([control, noise], dim=1)[:, None]                      # (B, 1, L + Z)
+        condition = torch.cat([control, noise], dim=1).unsqueeze(1)                  # (B, 1, L + Z)
         seen = seed if c.travel_input else self._without_travel(seed)
         x = torch.cat([motion_to_tokens(seen, p), condition.expand(-1, c.seed_frames // p, -1)], 2)
         for block in self.encoder:                                         # (B, T_s / P, P 3J + L + Z) in

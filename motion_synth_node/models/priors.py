@@ -39,36 +39,37 @@ def turn_continuation(seed: torch.Tensor, frames: int, heading_joints=None,
     """
     span = int(seed.shape[1]) - 1                                      # a constant, also in a trace
     joints = int(seed.shape[2])
-    last = seed[:, -1]                                                                  # (B, J, 3)
+    last = seed.select(1, -1)                                                           # (B, J, 3)
     if heading_joints is None or span < 1:
         turned = seed.new_zeros(seed.shape[0], 1)
     else:
         left, right = heading_joints
-        ends = seed[:, ::span, :, :2]                                     # frames 0 and span, (B, 2, J, 2)
-        across = ends[:, :, left] - ends[:, :, right]                                   # (B, 2, 2)
-        products = (across[:, 0, :, None] * across[:, 1, None, :]).flatten(1)     # (B, 4): first_i final_j
+        ends = seed[:, ::span, ..., :2]                                   # frames 0 and span, (B, 2, J, 2)
+        across = ends.select(2, left) - ends.select(2, right)                          # (B, 2, 2)
+        products = (across.select(1, 0).unsqueeze(2) * across.select(1, 1).unsqueeze(1)).flatten(1)  # (B, 4)
         to_dot_cross = constant_like(seed, [[1.0, 0.0], [0.0, 1.0], [0.0, -1.0], [1.0, 0.0]])
         dot_cross = torch.matmul(products, to_dot_cross)                                # (B, 2)
-        turned = torch.atan2(dot_cross[:, 1:], dot_cross[:, :1])  # the signed turn of the heading, (-pi, pi]
+        turned = torch.atan2(dot_cross[..., 1:], dot_cross[..., :1])  # the signed turn of the heading
     # every angle at once: the pose's turn at frame f (rate f), then the heading of its step (rate (f - 1/2))
     turns = [f / max(span, 1) for f in range(1, frames + 1)]
     headings = [(f - 0.5) / span + 0.5 for f in range(1, frames + 1)] if span >= 1 else [0.0] * frames
     cs = cos_sin(turned * constant_like(seed, turns + headings))                       # (B, 2F, 2)
     if span >= 1:
-        moved = seed[:, -1, 0, :2] - seed[:, 0, 0, :2]                                   # (B, 2)
+        roots = seed[:, ::span, 0, :2]                                      # frames 0 and span, (B, 2, 2)
+        moved = roots.select(1, 1) - roots.select(1, 0)                                 # (B, 2)
         sincs = torch.sinc(turned * constant_like(seed, [0.5 / (math.pi * span), 0.5 / math.pi]))
-        arc = sincs[:, :1] / sincs[:, 1:]                    # span sin(turned / 2 span) / sin(turned / 2)
+        arc = sincs[..., :1] / sincs[..., 1:]                # span sin(turned / 2 span) / sin(turned / 2)
         velocity = moved * (arc * constant_like(seed, travel_gain / span))              # (B, 2)
     else:
         velocity = seed.new_zeros(seed.shape[0], 2)
     # frame f, joint j: root + R(turn_f) (p_j - root) + sum_{g <= f} R(heading_g) velocity, with
     # R(a) q = cos a q + sin a perp(q): the frame's four coefficients (cos, sin of its turn; the summed
     # cos, sin of the headings) times four rows built from the last pose and the velocity in one product
-    coefficients = torch.cat([cs[:, :frames], torch.cumsum(cs[:, frames:], 1)], 2)     # (B, F, 4)
+    coefficients = torch.cat([cs.narrow(1, 0, frames), torch.cumsum(cs.narrow(1, frames, frames), 1)], 2)
     rows = _prior_rows(joints, seed.dtype, seed.device)                                 # (3J + 2, 15J)
     rows = torch.matmul(torch.cat([last.flatten(1), velocity], 1), rows)
     rows = rows.unflatten(1, (5, 3 * joints))                                          # (B, 5, 3J)
-    return torch.baddbmm(rows[:, 4:], coefficients, rows[:, :4]).unflatten(2, (joints, 3))
+    return torch.baddbmm(rows.narrow(1, 4, 1), coefficients, rows.narrow(1, 0, 4)).unflatten(2, (joints, 3))
 
 
 @lru_cache(maxsize=32)
@@ -132,7 +133,8 @@ class PriorMixin:
         times std_root / std_j (the means cancel).
         """
         ratio = self.norm_std[:1] / self.norm_std * constant_like(seed, [1.0, 1.0, 0.0])      # (J, 3)
-        return seed - (seed[:, :, :1] - seed[:, -1:, :1]) * ratio
+        roots = seed.narrow(2, 0, 1)                                                   # (B, T, 1, 3)
+        return seed - (roots - roots.narrow(1, int(seed.shape[1]) - 1, 1)) * ratio     # a constant in a trace
 
     def _prior_base(self, seed: torch.Tensor, frames: int, prior: str, heading_joints,
                     travel_gain: float = 1.0) -> torch.Tensor:
