@@ -270,3 +270,26 @@ def test_a_list_of_rosbag_topics_reads_each_stream_of_a_recording_as_takes_of_it
             load_data_config(config)
     config.write_text(f'sources: [{bag}]\nrosbag_topic: [/alice/seed/pose_array, /bob/seed/pose_array]\n')
     assert load_data_config(config)['rosbag_topic'] == topics[:2]
+
+
+def test_one_label_topic_labels_every_stream_it_holds(tmp_path, walk):
+    bag = tmp_path / 'duo'
+    frames = clip_frames(walk, 4.0)
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        streams = [writer.add_connection(f'/{name}/pose_array', sm.POSE_ARRAY, typestore=STORE)
+                   for name in ('alice', 'bob')]
+        label = writer.add_connection('/control_label', sm.STRING, typestore=STORE)
+        for seconds, text in ((99.0, 'walk'), (102.99, 'run')):
+            writer.write(label, int(seconds * 1e9),
+                         STORE.serialize_cdr(STORE.types[sm.STRING](data=text), sm.STRING))
+            for k in range(90 if text == 'walk' else 30):
+                frame = k + (0 if text == 'walk' else 90)
+                stamp = 100.0 + frame / 30
+                for offset, connection in enumerate(streams):
+                    writer.write(connection, int(round(stamp * 1e9)) + offset,
+                                 STORE.serialize_cdr(_pose_array(frames[frame], stamp), sm.POSE_ARRAY))
+    _skeleton_json(bag, walk)
+    clips = load_clips([bag], rosbag_topic=['/alice/pose_array', '/bob/pose_array'])
+    assert [(c.take, c.label, c.num_frames) for c in clips] == [
+        ('duo/alice/pose_array_1', 'walk', 90), ('duo/alice/pose_array_2', 'run', 30),
+        ('duo/bob/pose_array_1', 'walk', 90), ('duo/bob/pose_array_2', 'run', 30)]
