@@ -10,7 +10,7 @@ from motion_synth_node import skeleton_messages as sm
 from motion_synth_node.bag.export import clip_frames
 from motion_synth_node.bag.storage import bag_message_types
 from motion_synth_node.data import load_clips
-from motion_synth_node.data.rosbag import load_rosbag
+from motion_synth_node.data.rosbag import load_rosbag, load_rosbag_streams
 from motion_synth_node.errors import MotionDataError
 
 STORE = get_typestore(Stores.ROS2_KILTED)
@@ -261,6 +261,8 @@ def test_a_list_of_rosbag_topics_reads_each_stream_of_a_recording_as_takes_of_it
               r"\['/alice/seed/pose_array', '/bob/seed/pose_array'\]")
     with pytest.raises(MotionDataError, match=absent):
         load_clips([bag], rosbag_topic=['/carol/seed/pose_array'])
+    with pytest.raises(MotionDataError, match='session: rosbag_topic lists /bob/seed/pose_array more than'):
+        load_rosbag_streams(bag, ['/bob/seed/pose_array', '/alice/seed/pose_array', '/bob/seed/pose_array'])
     config = tmp_path / 'data.yaml'
     for value, message in (('[]', 'a list must name different topics'),
                            ('[/a/pose, /a/pose]', 'a list must name different topics'),

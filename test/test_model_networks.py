@@ -225,7 +225,7 @@ def test_tokens_hold_consecutive_frames_and_convolutions_run_over_the_tokens():
     for frames in ((12, 4), (10, 6)):                         # a frame count the tokens do not divide
         with pytest.raises(ValueError, match='frames_per_token must be >= 1 and divide'):
             Generator(GeneratorConfig(5, 3, *frames, hidden=16, frames_per_token=3))
-    with pytest.raises(ValueError, match='frames_per_token and kernel_sizes are options of the conv'):
+    with pytest.raises(ValueError, match='frames_per_token is an option of the conv backbone, not simlpe'):
         Generator(GeneratorConfig(5, 3, 12, 6, backbone='simlpe', frames_per_token=3))
 
 
@@ -238,10 +238,12 @@ def test_each_convolution_takes_its_own_kernel_and_a_wrong_list_is_refused():
     plain = Generator(GeneratorConfig(5, 3, 12, 6, hidden=16, kernel_size=3))
     plain_convs = [block[0] for block in (*plain.encoder, *plain.decoder)] + [plain.head]
     assert {conv.kernel_size[0] for conv in plain_convs} == {3}
-    for wrong in ([3, 1, 1, 3], [3, 1, 2, 1, 3], [3, 1, 0, 1, 3]):          # 2 * layers + 1 odd sizes
-        with pytest.raises(ValueError, match=r'kernel_sizes must list 5 odd sizes >= 1 \(encoder, decoder'):
+    for wrong in ([3, 1, 1, 3], [3, 1, 2, 1, 3], [3, 1, 0, 1, 3], [3.0, 1, 1, 1, 3], [True, 1, 1, 1, 3]):
+        with pytest.raises(ValueError, match=r'kernel_sizes must list 5 odd integers >= 1 \(encoder'):
             Generator(GeneratorConfig(5, 3, 12, 6, hidden=16, kernel_sizes=wrong))
-    with pytest.raises(ValueError, match='and kernel_sizes are options of the conv'):
+    with pytest.raises(ValueError, match='generator kernel_size must be odd and >= 1, got 4'):
+        Generator(GeneratorConfig(5, 3, 12, 6, hidden=16, kernel_size=4))
+    with pytest.raises(ValueError, match='kernel_sizes is an option of the conv backbone, not simlpe'):
         Generator(GeneratorConfig(5, 3, 12, 6, backbone='simlpe', kernel_sizes=[1, 1, 1, 1, 1]))
 
 

@@ -25,6 +25,9 @@ TINY = ['training.steps=2', 'training.warmup_steps=1', 'training.sample_every=0'
         'model.classifier.hidden=16', 'model.lstm.hidden=16']
 
 
+KERNEL_SIZES = 'model.generator.kernel_sizes must list 5 odd integers'
+
+
 def _sets(items):
     return [part for item in items for part in ('--set', item)]
 
@@ -42,6 +45,10 @@ def test_every_shipped_training_config_loads():
     (DEFAULT, 'model.generator.hidden=0', 'model.generator.hidden must be >= 1, got 0'),
     (DEFAULT, 'model.generator.kernel_size=0', 'model.generator.kernel_size must be odd and >= 1, got 0'),
     (DEFAULT, 'model.generator.kernel_size=4', 'model.generator.kernel_size must be odd and >= 1, got 4'),
+    (DEFAULT, "model.generator.kernel_sizes=['3', 1, 1, 1, 3]", KERNEL_SIZES),
+    (DEFAULT, 'model.generator.kernel_sizes=[3.0, 1, 1, 1, 3]', KERNEL_SIZES),
+    (DEFAULT, 'model.generator.kernel_sizes=[true, 1, 1, 1, 3]', KERNEL_SIZES),
+    (DEFAULT, 'model.generator.kernel_sizes=[3, 1, 1, 1, 3, 3]', KERNEL_SIZES),
     (DEFAULT, 'model.generator.layers=-1', 'model.generator.layers must be >= 1, got -1'),
     (DEFAULT, 'model.generator.layers=0', 'model.generator.layers must be >= 1, got 0'),
     (DEFAULT, 'model.generator.noise_dim=-2', 'model.generator.noise_dim must be >= 0, got -2'),
@@ -240,5 +247,5 @@ def test_a_network_option_the_data_cannot_hold_is_a_config_error(tmp_path, capsy
     assert main(['train', str(TRAIN / 'attention_wgan_gp.yaml'), '--out', str(tmp_path / 'kernels'),
                  '--no-progress', '--set', 'model.generator.kernel_sizes=[3, 1, 3]',
                  '--set', 'training.steps=1', '--set', 'training.sample_every=0']) == 1
-    assert ('model.generator: generator kernel_sizes must list 5 odd sizes >= 1 (encoder, decoder, head; '
-            'layers 2), got [3, 1, 3]') in capsys.readouterr().err
+    assert ('model.generator.kernel_sizes must list 5 odd integers >= 1 (the encoder, decoder and head '
+            'convolutions of layers 2), or be [] for kernel_size; got [3, 1, 3]') in capsys.readouterr().err

@@ -132,6 +132,9 @@ def load_rosbag_streams(path: str | Path, topics: list[str], label: str | None =
     topics the bag lacks are skipped; a bag with none of them is an error naming its skeleton topics.
     """
     folder = _bag_folder_of(path)
+    twice = sorted({topic for topic in topics if list(topics).count(topic) > 1})
+    if twice:
+        raise MotionDataError(f'{folder}: rosbag_topic lists {", ".join(twice)} more than once')
 
     def chosen(bag_topics) -> list[str]:
         present = {t.name for t in bag_topics if t.msgtype in (POSE_ARRAY, JOINT_STATE)}
@@ -142,9 +145,10 @@ def load_rosbag_streams(path: str | Path, topics: list[str], label: str | None =
         return listed
 
     skeleton, fields = _skeleton_for(folder)
-    streams = _read_streams(folder, skeleton, label, chosen)
-    return [clip for stream in streams
-            for clip in _stream_clips(folder, stream, skeleton, fields, label, folder.name + stream.topic)]
+    clips = []
+    for stream in _read_streams(folder, skeleton, label, chosen):    # a loop: the warnings' stacklevel
+        clips += _stream_clips(folder, stream, skeleton, fields, label, folder.name + stream.topic)
+    return clips
 
 
 def load_rosbag_takes(path: str | Path, topic: str | None = None, label: str | None = None,

@@ -94,10 +94,15 @@ class GeneratorConfig:
 
     def kernels(self) -> list[int]:
         """Return the temporal kernel of every convolution: encoder, decoder, head (2 * layers + 1)."""
-        kernels = list(self.kernel_sizes) or [self.kernel_size] * (2 * self.layers + 1)
-        if len(kernels) != 2 * self.layers + 1 or any(k < 1 or k % 2 == 0 for k in kernels):
-            raise ValueError(f'generator kernel_sizes must list {2 * self.layers + 1} odd sizes >= 1 '
-                             f'(encoder, decoder, head; layers {self.layers}), got {list(self.kernel_sizes)}')
+        if not self.kernel_sizes:
+            if self.kernel_size < 1 or self.kernel_size % 2 == 0:
+                raise ValueError(f'generator kernel_size must be odd and >= 1, got {self.kernel_size}')
+            return [self.kernel_size] * (2 * self.layers + 1)
+        kernels = list(self.kernel_sizes)
+        if len(kernels) != 2 * self.layers + 1 or \
+                not all(isinstance(k, int) and not isinstance(k, bool) and k >= 1 and k % 2 for k in kernels):
+            raise ValueError(f'generator kernel_sizes must list {2 * self.layers + 1} odd integers >= 1 '
+                             f'(encoder, decoder, head; layers {self.layers}), got {kernels}')
         return kernels
 
 
@@ -116,9 +121,10 @@ class Generator(PriorMixin, nn.Module):
         if c.backbone not in BACKBONES:
             raise ValueError(f'generator backbone must be one of {BACKBONES}, got {c.backbone!r}')
         if c.backbone == 'simlpe':
-            if c.frames_per_token != 1 or c.kernel_sizes:
-                raise ValueError('generator frames_per_token and kernel_sizes are options of the conv '
-                                 'backbone, not simlpe')
+            conv_only = (('frames_per_token', c.frames_per_token != 1), ('kernel_sizes', len(c.kernel_sizes)))
+            for option, given in conv_only:
+                if given:
+                    raise ValueError(f'generator {option} is an option of the conv backbone, not simlpe')
             self.core = SiMLPe(SiMLPeConfig(c.num_joints, c.num_labels, c.seed_frames, c.future_frames,
                                             noise_dim=c.noise_dim, **(c.simlpe or {})))
             return

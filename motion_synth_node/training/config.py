@@ -261,6 +261,12 @@ def _check_ranges(config: dict, where: str) -> None:
         kernel = model[section]['kernel_size']
         if kernel < 1 or kernel % 2 == 0:
             raise ConfigError(f'{where}: model.{section}.kernel_size must be odd and >= 1, got {kernel}')
+    kernels, convolutions = model['generator']['kernel_sizes'], 2 * model['generator']['layers'] + 1
+    odd = all(is_integer(k) and k >= 1 and k % 2 for k in kernels)
+    if kernels and (len(kernels) != convolutions or not odd):
+        raise ConfigError(f'{where}: model.generator.kernel_sizes must list {convolutions} odd integers >= 1 '
+                          f'(the encoder, decoder and head convolutions of layers '
+                          f'{model["generator"]["layers"]}), or be [] for kernel_size; got {kernels}')
     if model['simlpe']['init_gain'] < 0:
         raise ConfigError(f'{where}: model.simlpe.init_gain must be >= 0, got {model["simlpe"]["init_gain"]}')
     for key in LEARNING_RATES:
