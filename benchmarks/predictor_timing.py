@@ -4,7 +4,8 @@
         [--gap-ms 0] [--repeat 1] [--out FILE.json]
 
 CHECKPOINT "default" is the shipped model; ``:traced`` runs it through
-``NetworkPredictor.trace()`` (the node's ``traced_inference``); ``:forward`` runs a
+``NetworkPredictor.trace()`` (the node's ``traced_inference``); ``:compiled`` through torch.compile of
+the exported predict path (:func:`compile_predict_path`, batch 1 only); ``:forward`` runs a
 generator through its training ``forward`` (PyTorch's convolutions) instead of
 the predictor's ``Generator.infer`` (time-major matrix products, the same numbers). ``--gap-ms``
 sleeps that long before each call, as the node's generation thread idles between
@@ -33,6 +34,37 @@ from motion_synth_node.checkpoint import load_predictor
 REPO = Path(__file__).resolve().parents[1]
 
 
+def compile_predict_path(predictor):
+    """Run ``predictor.predict`` through torch.compile of its whole predict path instead of the traced graph.
+
+    ``predict_tensor`` exported (``torch.export``, non-strict, batch 1), then compiled by Inductor with
+    frozen weights and its C++ wrapper (needs a C++ compiler; 10-20 s a model); the predictor calls
+    it where it would call its traced graph. Tried for issue 9's speed condition, not in the package.
+    """
+    predictor.trace()                                           # weights frozen, noise drawn outside
+    label = next(iter(predictor.seed_windows))
+    seed = torch.from_numpy(predictor.seed_windows[label][None])
+    control = torch.from_numpy(predictor.label_vector(label)[None])
+    noise = predictor.sample_noise(1)
+
+    class PredictPath(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.network = predictor.network
+
+        def forward(self, seed, control, noise=None):
+            return predictor.predict_tensor(seed, control, noise=noise)
+
+    inputs = (seed, control) if noise is None else (seed, control, noise)
+    with torch.no_grad():
+        exported = torch.export.export(PredictPath().eval(), inputs, strict=False)
+    options = {'freezing': True, 'cpp_wrapper': True}
+    compiled = torch.compile(exported.module(), dynamic=False, options=options)
+    with torch.inference_mode():                                # as predict() calls it
+        compiled(*inputs)
+    predictor.traced = compiled
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument('models', nargs='+', metavar='NAME=CHECKPOINT')
@@ -50,11 +82,13 @@ def main():
         predictors[name] = load_predictor(None if path == 'default' else path, num_threads=1)
         if mode == 'traced':
             predictors[name].trace()
+        elif mode == 'compiled':
+            compile_predict_path(predictors[name])
         elif mode == 'forward':
             network = predictors[name].network
             network.infer = network.forward          # this instance only: the path before Generator.infer
         elif mode:
-            raise SystemExit(f'unknown mode {mode!r} (traced, forward)')
+            raise SystemExit(f'unknown mode {mode!r} (traced, compiled, forward)')
     inputs = {}
     for name, predictor in predictors.items():
         label = 'walk' if 'walk' in predictor.seed_windows else next(iter(predictor.seed_windows))
