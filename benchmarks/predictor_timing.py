@@ -46,18 +46,9 @@ def compile_predict_path(predictor):
     seed = torch.from_numpy(predictor.seed_windows[label][None])
     control = torch.from_numpy(predictor.label_vector(label)[None])
     noise = predictor.sample_noise(1)
-
-    class PredictPath(torch.nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.network = predictor.network
-
-        def forward(self, seed, control, noise=None):
-            return predictor.predict_tensor(seed, control, noise=noise)
-
     inputs = (seed, control) if noise is None else (seed, control, noise)
     with torch.no_grad():
-        exported = torch.export.export(PredictPath().eval(), inputs, strict=False)
+        exported = torch.export.export(predictor.predict_path(), inputs, strict=False)
     options = {'freezing': True, 'cpp_wrapper': True}
     compiled = torch.compile(exported.module(), dynamic=False, options=options)
     with torch.inference_mode():                                # as predict() calls it

@@ -158,19 +158,11 @@ class NetworkPredictor(MotionPredictor):
                                    generator, self.reproject_bones)
         return rotate_rows(future, to_world) + origin
 
-    def trace(self):
-        """Run :meth:`predict` through a frozen TorchScript trace of :meth:`predict_tensor` from now on.
+    def predict_path(self):
+        """Return :meth:`predict_tensor` as an eval-mode ``nn.Module``: (seed, control[, noise]) -> future.
 
-        The same numbers for every batch size (the noise is drawn outside the
-        graph, from the same generator), in about half the CPU time of batch 1
-        (the model card's Speed). The network's weights stop requiring
-        gradients: a traced predictor is for inference only. torch.jit is
-        deprecated upstream for torch.compile, which needs a C++ compiler on
-        the robot; the pinned torch still has it, and a failure here is the
-        caller's to catch (the node then runs eager).
+        What :meth:`trace` traces (and what a benchmark may export or compile); it holds the network.
         """
-        import warnings
-
         import torch
 
         predictor = self
@@ -182,6 +174,24 @@ class NetworkPredictor(MotionPredictor):
 
             def forward(self, seed, control, noise=None):
                 return predictor.predict_tensor(seed, control, noise=noise)
+
+        return PredictPath().eval()
+
+    def trace(self):
+        """Run :meth:`predict` through a frozen TorchScript trace of :meth:`predict_tensor` from now on.
+
+        The same numbers for every batch size (the noise is drawn outside the
+        graph, from the same generator), in about half the CPU time of batch 1
+        (the model card's Speed). The network's weights stop requiring
+        gradients: a traced predictor is for inference only. torch.jit is
+        deprecated upstream for torch.compile, which needs a C++ compiler on
+        the robot and was slower here than this trace
+        (benchmarks/predictor_timing_compiled.json); the pinned torch still has
+        it, and a failure here is the caller's to catch (the node then runs eager).
+        """
+        import warnings
+
+        import torch
 
         self.network.requires_grad_(False)
         window = next(iter(self.seed_windows.values()), None)     # any real pose traces the same graph
@@ -196,7 +206,7 @@ class NetworkPredictor(MotionPredictor):
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter('ignore', torch.jit.TracerWarning)     # shapes are fixed but the batch
             warnings.simplefilter('ignore', DeprecationWarning)
-            traced = torch.jit.trace(PredictPath().eval(), inputs, check_trace=False)
+            traced = torch.jit.trace(self.predict_path(), inputs, check_trace=False)
             traced = torch.jit.optimize_for_inference(torch.jit.freeze(traced))
             for _ in range(3):                                           # the profiling runs
                 traced(*inputs)
