@@ -185,8 +185,9 @@ class NetworkPredictor(MotionPredictor):
         (the model card's Speed). The network's weights stop requiring
         gradients: a traced predictor is for inference only. torch.jit is
         deprecated upstream for torch.compile, which needs a C++ compiler on
-        the robot and was slower here than this trace
-        (benchmarks/predictor_timing_compiled.json); the pinned torch still has
+        the robot; compiled, the generators were slower here than this trace
+        and the LSTM 3-6 % faster (benchmarks/predictor_timing_compiled.json);
+        the pinned torch still has
         it, and a failure here is the caller's to catch (the node then runs eager).
         """
         import warnings

@@ -1,5 +1,6 @@
 """rosbag2 recordings of PoseArray / JointState skeletons (written here with rosbags) -> clips."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ from motion_synth_node import skeleton_messages as sm
 from motion_synth_node.bag.export import clip_frames
 from motion_synth_node.bag.storage import bag_message_types
 from motion_synth_node.data import load_clips
-from motion_synth_node.data.rosbag import load_rosbag, load_rosbag_streams
+from motion_synth_node.data.rosbag import load_rosbag, load_rosbag_streams, load_rosbag_takes
 from motion_synth_node.errors import MotionDataError
 
 STORE = get_typestore(Stores.ROS2_KILTED)
@@ -160,6 +161,11 @@ def test_a_control_label_topic_labels_the_frames_after_each_message_and_parts_th
     with pytest.warns(UserWarning, match='session: 15 frames of /seed/pose_array before its first '
                                          '/control_label message are left out'):
         clips = load_clips([bag])
+    # the warning points at the code that asked for the bag, whichever reader it called
+    for read in (lambda: load_rosbag_takes(bag), lambda: load_rosbag_streams(bag, ['/seed/pose_array'])):
+        with pytest.warns(UserWarning, match='before its first /control_label message') as record:
+            read()
+        assert [Path(w.filename).name for w in record] == [Path(__file__).name]
     assert [(c.take, c.label, c.num_frames) for c in clips] == [('session_2', 'walk', 45),
                                                                 ('session_3', 'run', 60)]
     np.testing.assert_allclose(clips[0].positions[0], walk.positions[15], atol=1e-6)

@@ -67,7 +67,7 @@ class GeneratorConfig:
         kernel_sizes: the temporal kernel of each convolution in order (the ``layers`` encoder ones,
             the ``layers`` decoder ones, the head: 2 * layers + 1 odd sizes), overriding
             ``kernel_size``; empty: every one ``kernel_size``. A kernel of 1 is a per-step layer, which
-            at batch 1 costs about a third of a kernel-3 one (issue 9's speed condition).
+            at batch 1 costs about half a kernel-3 one (issue 9's speed condition).
 
     """
 
