@@ -5,7 +5,9 @@
 
 CHECKPOINT "default" is the shipped model; ``:traced`` runs it through
 ``NetworkPredictor.trace()`` (the node's ``traced_inference``); ``:compiled`` through torch.compile of
-the exported predict path (:func:`compile_predict_path`, batch 1 only); ``:forward`` runs a
+the exported predict path (:func:`compile_predict_path`, batch 1 only); ``:onnx`` through ONNX Runtime
+(:func:`onnx_predict_path`, batch 1 only; needs ``pip install onnxruntime==1.31.1 onnx==1.23.2
+onnxscript==0.7.2``, not package dependencies); ``:forward`` runs a
 generator through its training ``forward`` (PyTorch's convolutions) instead of
 the predictor's ``Generator.infer`` (time-major matrix products, the same numbers). ``--gap-ms``
 sleeps that long before each call, as the node's generation thread idles between
@@ -56,6 +58,46 @@ def compile_predict_path(predictor):
     predictor.traced = compiled
 
 
+def onnx_predict_path(predictor):
+    """Run ``predictor.predict`` through ONNX Runtime (one thread) of its exported predict path instead.
+
+    ``predict_tensor`` exported by ``torch.onnx.export`` (the dynamo exporter, batch 1) into a
+    temporary file, run by an ONNX Runtime CPU session with one intra-op and one inter-op thread and
+    every graph optimisation; the predictor calls it where it would call its traced graph. Tried for
+    issue 9's speed condition (another runtime with less overhead per operation), not in the package.
+    """
+    import tempfile
+    import warnings
+
+    import onnxruntime
+
+    predictor.trace()                                           # weights frozen, noise drawn outside
+    label = next(iter(predictor.seed_windows))
+    seed = torch.from_numpy(predictor.seed_windows[label][None])
+    control = torch.from_numpy(predictor.label_vector(label)[None])
+    noise = predictor.sample_noise(1)
+    inputs = (seed, control) if noise is None else (seed, control, noise)
+    options = onnxruntime.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    options.execution_mode = onnxruntime.ExecutionMode.ORT_SEQUENTIAL
+    options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL
+    with tempfile.TemporaryDirectory() as folder, torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter('ignore')
+        path = f'{folder}/predict_path.onnx'
+        torch.onnx.export(predictor.predict_path(), inputs, path, dynamo=True, optimize=True, verbose=False)
+        session = onnxruntime.InferenceSession(path, options, providers=['CPUExecutionProvider'])
+    names = [item.name for item in session.get_inputs()]
+
+    def run(*tensors):
+        feed = dict(zip(names, (t.numpy() for t in tensors), strict=True))
+        return torch.from_numpy(session.run(None, feed)[0])
+
+    difference = (run(*inputs) - predictor.traced(*inputs)).abs().max().item()
+    if difference > 1e-4:
+        raise SystemExit(f'ONNX Runtime differs from the traced graph by {difference:.3g} m')
+    predictor.traced = run
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument('models', nargs='+', metavar='NAME=CHECKPOINT')
@@ -75,11 +117,13 @@ def main():
             predictors[name].trace()
         elif mode == 'compiled':
             compile_predict_path(predictors[name])
+        elif mode == 'onnx':
+            onnx_predict_path(predictors[name])
         elif mode == 'forward':
             network = predictors[name].network
             network.infer = network.forward          # this instance only: the path before Generator.infer
         elif mode:
-            raise SystemExit(f'unknown mode {mode!r} (traced, compiled, forward)')
+            raise SystemExit(f'unknown mode {mode!r} (traced, compiled, onnx, forward)')
     inputs = {}
     for name, predictor in predictors.items():
         label = 'walk' if 'walk' in predictor.seed_windows else next(iter(predictor.seed_windows))
