@@ -39,8 +39,14 @@ def replay():
 
 
 def test_reference_holds_the_real_statistics_and_real_against_real_rows(setting):
-    _, data, _, references = setting
+    config, data, recognizer, references = setting
     reference = references.realism
+    # the recogniser's real accuracy per label is read at the realism stride, as the generated frames are
+    stride = config.realism_config().recognizer_stride
+    assert stride != config.recognizer_stride                                   # quick.yaml: 15 and 10
+    hits = recognizer.predict_sequence(data.reference_windows, stride) == data.reference_labels[:, None]
+    assert reference.recognizer_real == {data.label_names[k]: float(hits[data.reference_labels == k].mean())
+                                         for k in np.unique(data.reference_labels)}
     assert set(reference.speed) == set(data.label_names)
     assert [data.skeleton.joint_names[i] for i in reference.feet] == ['right_ankle', 'left_ankle']
     # distinct frames only (to 0.1 mm): the ~1,500 frames of the overlapping windows of one walk cycle of
@@ -166,7 +172,7 @@ def test_synthesizer_options_reach_the_synthesizer(setting, replay):
                                                'variants': {'long_horizon': {'horizon_frames': 30}}})
     assert options.variant_options() == {'served': {'horizon_frames': 10},
                                          'long_horizon': {'horizon_frames': 30}}
-    plans = realism.plans_for(['walk'], options, 1.0)
+    plans = realism.plans_for(['walk'], options)
     frames, horizon = realism.served_rollouts(replay, plans, 2.0, {'horizon_frames': 10})
     assert horizon == 10 and frames.shape == (1, 60, 15, 3)
     results = realism.evaluate_realism(replay, references.realism, recognizer, options)
@@ -214,3 +220,87 @@ def test_evaluate_writes_realism_rows_csv_and_report(tmp_path):
     report = write_report(out, tmp_path / 'report').read_text()
     assert '## Realism of the served motion' in report and '| walk | another take (test split)' in report
     assert (tmp_path / 'report' / 'realism_switch_zero_velocity_served.png').stat().st_size > 1000
+
+
+def test_measure_reads_the_last_half_its_medians_and_the_seams_at_whole_horizons():
+    """A synthetic stream whose halves differ: every quantity must come from frames[start:stop] only."""
+    from types import SimpleNamespace
+
+    horizon, start, stop, fps = 10, 30, 61, 30.0
+    t = np.arange(stop)
+    frames = np.zeros((stop, 3, 3))
+    frames[:, :, 0] = 0.01 * t[:, None] + 0.05 * (t // horizon)[:, None]   # 0.05 m jumps at every seam
+    frames[:, 1, 1] = 0.3
+    frames[:, 2, 1] = -0.3 + np.where(t < start, 0.1, 0.02) * np.sin(t)   # faster limb in the first half
+    pelvis = np.where(t < start, 2.0, 1.0)
+    pelvis[[40, 44, 48, 52, 56]] = 3.0                     # last half: median 1.0, mean 1.32
+    frames[:, 0, 2] = pelvis
+    frames[:, 1, 2] = 0.1
+    frames[5, 1, 2], frames[45, 1, 2] = -0.1, -0.02       # feet: 100 mm under the floor before, 20 after
+    distances = np.where(t < start, 500.0, 40.0)
+    distances[[41, 45, 49, 53, 57]] = 900.0                # last half: median 40
+    reference = SimpleNamespace(step={'walk': 0.01}, speed={'walk': 0.5}, pelvis_height={'walk': 1.0},
+                                energy={'walk': 0.8}, feet=(1, 2), floor_z=0.0, recognizer_real={'walk': 1.0})
+    values = realism.measure(frames, horizon, 'walk', start, stop, reference, None, distances, 10, fps)
+    part = frames[start:stop]
+    assert values['pose_mm'] == 40.0 and values['pelvis_ratio'] == 1.0
+    assert values['foot_depth_max_mm'] == pytest.approx(20.0)
+    assert values['speed_ratio'] == pytest.approx(realism.limb_speed(part, fps) / 0.5)
+    whole = realism.limb_speed(frames, fps)
+    assert abs(whole - realism.limb_speed(part, fps)) > 0.2 * whole                # the halves differ
+    seams = [30, 40, 50, 60]                               # the horizons' first frames from start on
+    seam_steps = [np.linalg.norm(frames[s] - frames[s - 1], axis=-1).mean() for s in seams]
+    assert values['seam_ratio'] == pytest.approx(np.mean(seam_steps) / 0.01)
+    assert values['seam_ratio'] > 4.0                      # the jumps, not the 0.01 m steps between them
+    assert np.isnan(values['recognizer_ratio'])
+
+
+def test_report_cells_and_the_first_bound_count_every_row():
+    from motion_synth_node.evaluation import realism_report
+
+    good = {'pose_mm': 0.0, 'speed_ratio': 1.0, 'pelvis_ratio': 1.0, 'seam_ratio': 1.0,
+            'recognizer_ratio': 1.0, 'pass': True}
+    bad = {**good, 'seam_ratio': 2.0, 'pass': False}
+    assert realism_report._cell([good] * 16).endswith('16/16 ✓')
+    assert realism_report._cell([good] * 15 + [bad]).endswith('15/16 ✗')       # every row, not any
+    assert realism_report._cell([good] * 10 + [bad] * 6).endswith('10/16 ✗')
+    assert realism_report._cell([bad]).endswith('✗') and realism_report._cell([good]).endswith('✓')
+    # a 0 mm row is within the first bound (150 mm, speed 0.6-1.5); a row of several seeds only where
+    # every seed is
+    assert realism.within_first_bound(good) and not realism.within_first_bound({**good, 'speed_ratio': 0.5})
+    assert not realism.within_first_bound({**good, 'pose_mm': None})
+    seeds = [{'realism': {'served': [{**good, 'condition': 'own_seed', 'source': 'walk', 'label': 'walk',
+                                      'seconds': 10.0, 'pose_mm': pose}]}} for pose in (100.0, 190.0)]
+    (row,) = realism.aggregate_rows([s['realism'] for s in seeds])['served']
+    assert row['pose_mm'] == 145.0 and not realism.within_first_bound(row)
+    one = {**good, 'condition': 'own_seed', 'source': 'walk', 'label': 'walk', 'seconds': 10.0,
+           'foot_depth_max_mm': 0}
+    table = realism_report.summary_table({'m': {'realism': {'served': [one]}}}, str)
+    assert table.splitlines()[-1].endswith('| 1/1 | 1/1 |')
+
+
+def test_the_switch_lead_in_is_seconds_whatever_the_served_horizon(replay, monkeypatch):
+    from motion_synth_node.synthesizer import Synthesizer
+
+    options = realism.RealismConfig.from_dict({'seconds': [1], 'switch_from': ['walk'], 'matrix_seconds': [],
+                                               'switch_lead_s': 2.0})
+    plans = [plan for plan in realism.plans_for(['walk', 'run'], options) if plan.condition == realism.SWITCH]
+    calls, switched_after = [0], []
+    next_horizon, set_label = Synthesizer.next_horizon, Synthesizer.set_label
+
+    def counting(self, *args, **kwargs):
+        calls[0] += 1
+        return next_horizon(self, *args, **kwargs)
+
+    def recording(self, label, stream=None):
+        if label == 'run':
+            switched_after.append(calls[0])
+        return set_label(self, label, stream)
+
+    monkeypatch.setattr(Synthesizer, 'next_horizon', counting)
+    monkeypatch.setattr(Synthesizer, 'set_label', recording)
+    for horizon_frames, horizons_before in ((30, 2), (10, 6)):                 # 2 s at 30 fps
+        calls[0], switched_after[:] = 0, []
+        frames, horizon = realism.served_rollouts(replay, plans, 1.0, {'horizon_frames': horizon_frames})
+        assert horizon == horizon_frames and switched_after == [horizons_before]
+        assert frames.shape[1] == 30

@@ -296,14 +296,20 @@ def build_references(data: EvalData, recognizer: ActionRecognizer, config: EvalC
         crops = [windows[:, s:s + width] for s in range(0, windows.shape[1] - width + 1, max(1, width // 2))]
         features[int(label)] = metrics.joint_angles(np.concatenate(crops), data.skeleton)
     held_out = recognizer.predict_sequence(data.windows, config.recognizer_stride) == data.labels[:, None]
-    reference = recognizer.predict_sequence(data.reference_windows, config.recognizer_stride)
-    hits = reference == data.reference_labels[:, None]
-    per_label = {data.label_names[k]: float(hits[data.reference_labels == k].mean())
-                 for k in np.unique(data.reference_labels)}
+
+    def real_per_label(stride: int) -> dict:                     # label -> accuracy on its reference windows
+        hits = recognizer.predict_sequence(data.reference_windows, stride) == data.reference_labels[:, None]
+        return {data.label_names[k]: float(hits[data.reference_labels == k].mean())
+                for k in np.unique(data.reference_labels)}
+
+    per_label = real_per_label(config.recognizer_stride)
     realism_reference = None
-    if config.realism_config().enabled:
+    realism_config = config.realism_config()
+    if realism_config.enabled:
         from motion_synth_node.evaluation.realism import build_reference
-        realism_reference = build_reference(data, per_label)
+        stride = realism_config.recognizer_stride                      # as the generated frames are read
+        realism_reference = build_reference(
+            data, per_label if stride == config.recognizer_stride else real_per_label(stride))
     return References(energy=energy, npss_features=features, mean_step=metrics.mean_step(data.windows),
                       recognizer_real_accuracy=float(held_out.mean()), recognizer_real_per_label=per_label,
                       realism=realism_reference)

@@ -32,7 +32,9 @@ frames of the label. Definitions (also in ``docs/evaluation.md``):
   training frames (all labels): real motion scores 0. Mean and max over the frames.
 - recogniser ratio: the independent recogniser's accuracy on the generated
   frames (windows every ``recognizer_stride`` frames, all inside the last
-  half) divided by its accuracy on the label's real held-out windows.
+  half) divided by its accuracy, at the same stride, on the label's real
+  reference windows (held-out where the label has a held-out take, else
+  training windows, which the recogniser was trained on).
 
 Real-against-real reference rows: another take of the label where the data
 has one (its held-out take against the training take), else the mirrored
@@ -186,7 +188,7 @@ class RealismReference:
         speed, pelvis_height, step: label -> limb speed (m/s), median root height (m), mean frame step (m).
         energy: label -> motion energy (m/s, the evaluation's energy ratio's: travel included).
         floor_z: lowest foot-joint height of the real training frames (m); feet: the foot joints.
-        recognizer_real: label -> the recogniser's accuracy on the label's real held-out windows.
+        recognizer_real: label -> the recogniser's accuracy on the label's real reference windows.
         rows: real-against-real rows (one per label).
 
     """
@@ -363,27 +365,28 @@ class ReplayPredictor(MotionPredictor):
 # -- served rollouts ---------------------------------------------------------------------------------
 @dataclass
 class Plan:
-    """One served stream: from ``source``'s stored seed, ``lead`` horizons under it, then ``label``."""
+    """One served stream: from ``source``'s stored seed, ``lead_s`` seconds under it, then ``label``."""
 
     condition: str
     source: str
     label: str
-    lead: int
+    lead_s: float           # rounded to whole served horizons of the synthesizer that rolls it out
     lengths: tuple = ()     # rollout lengths (s) measured
 
 
-def plans_for(labels, config: RealismConfig, horizon_s: float) -> list[Plan]:
+def plans_for(labels, config: RealismConfig) -> list[Plan]:
     """Own-seed plans for every label, switch plans from ``switch_from``, then the rest of the matrix.
 
     Own seeds are measured at ``seconds``; switches from ``switch_from`` (the
     sources the data has) at ``switch_seconds`` (default ``seconds``); switches
-    from every other label (the L x L matrix) at ``matrix_seconds``.
+    from every other label (the L x L matrix) at ``matrix_seconds``; a switch
+    comes ``switch_lead_s`` after the source's seed.
     """
     own = tuple(float(s) for s in config.seconds)
     switch = own if config.switch_seconds is None else tuple(float(s) for s in config.switch_seconds)
     sources = labels if config.switch_from == 'all' else [s for s in config.switch_from if s in labels]
-    lead = int(round(config.switch_lead_s / horizon_s))
-    plans = [Plan(OWN, label, label, 0, own) for label in labels]
+    lead = float(config.switch_lead_s)
+    plans = [Plan(OWN, label, label, 0.0, own) for label in labels]
     plans += [Plan(SWITCH, source, label, lead, switch)
               for source in sources for label in labels if label != source]
     matrix = tuple(float(s) for s in config.matrix_seconds)
@@ -399,21 +402,23 @@ def served_rollouts(predictor, plans: list[Plan], seconds: float, options: dict,
 
     Plans with the same lead-in share one :class:`Synthesizer` (one stream
     each, batched): every stream restarts from its source label's stored seed
-    window, runs ``lead`` horizons under it, then ``set_label`` switches it
-    (lead 0: before the first horizon); frames before the switch are dropped.
-    F = the whole horizons of H frames covering ``seconds``. Raises
-    ConfigError on Synthesizer options it does not take.
+    window, runs ``lead_s`` under it (in whole horizons of H frames, the
+    synthesizer's own), then ``set_label`` switches it (lead 0: before the
+    first horizon); frames before the switch are dropped. F = the whole
+    horizons covering ``seconds``. Raises ConfigError on Synthesizer options it
+    does not take.
     """
     from motion_synth_node.synthesizer import Synthesizer
 
     frames, horizon = [None] * len(plans), 0
-    for lead in sorted({plan.lead for plan in plans}):
-        members = [i for i, plan in enumerate(plans) if plan.lead == lead]
+    for lead_s in sorted({plan.lead_s for plan in plans}):
+        members = [i for i, plan in enumerate(plans) if plan.lead_s == lead_s]
         try:
             synthesizer = Synthesizer(predictor, num_streams=len(members), random_seed=random_seed, **options)
         except TypeError as error:
             raise ConfigError(f'realism synthesizer_options {options}: {error}') from None
         horizon = synthesizer.horizon_frames
+        lead = int(round(lead_s * synthesizer.fps / horizon))
         steps = int(np.ceil(seconds * synthesizer.fps / horizon))
         for stream, index in enumerate(members):
             synthesizer.set_label(plans[index].source, stream=stream)
@@ -477,7 +482,7 @@ def evaluate_realism(predictor, reference: RealismReference, recognizer, config:
         predictor = copy.copy(predictor)
         predictor.seed_windows = {**missing, **predictor.seed_windows}
     labels = [label for label in predictor.label_names if label in reference.speed]
-    plans = plans_for(labels, config, predictor.future_frames / predictor.fps)
+    plans = plans_for(labels, config)
     results = {}
     for variant, options in config.variant_options().items():
         rows = []
@@ -510,6 +515,17 @@ def passes(row: dict, targets: dict) -> bool:
     return True
 
 
+def within_first_bound(row: dict) -> bool:
+    """Whether a row is within 150 mm at a speed ratio of 0.6-1.5 (the issue's first measurement).
+
+    A row averaged over training seeds (:func:`aggregate_rows`) carries the answer of every seed.
+    """
+    if 'first_bound' in row:
+        return bool(row['first_bound'])
+    pose, speed = row.get('pose_mm'), row.get('speed_ratio')
+    return pose is not None and speed is not None and bool(pose <= 150 and 0.6 <= speed <= 1.5)
+
+
 def summary_metrics(results: dict, config: RealismConfig) -> dict:
     """Return scalar metrics for results.csv: per variant, condition and length, medians and pass rates.
 
@@ -534,8 +550,7 @@ def summary_metrics(results: dict, config: RealismConfig) -> dict:
                     metrics[f'{prefix}_{key}_{tag}'] = float(np.median(values)) if values.size else math.nan
                 metrics[f'{prefix}_foot_depth_max_mm_{tag}'] = max(r['foot_depth_max_mm'] for r in chosen)
                 metrics[f'{prefix}_pass_{tag}'] = float(np.mean([r['pass'] for r in chosen]))
-                metrics[f'{prefix}_issue_ok_{tag}'] = float(np.mean(
-                    [r['pose_mm'] <= 150 and 0.6 <= r['speed_ratio'] <= 1.5 for r in chosen]))
+                metrics[f'{prefix}_issue_ok_{tag}'] = float(np.mean([within_first_bound(r) for r in chosen]))
     return metrics
 
 
@@ -560,7 +575,8 @@ def aggregate_rows(members: list) -> dict:
                 finite = values[np.isfinite(values)]
                 row[key] = float(finite.mean()) if finite.size else None
             row['pass_runs'] = int(sum(bool(r.get('pass')) for r in group))
-            row['pass'] = row['pass_runs'] == len(group)
+            row['pass'] = row['pass_runs'] == len(group)                      # in every seed, as below
+            row['first_bound'] = all(within_first_bound(r) for r in group)
             rows.append(row)
         merged[variant] = rows
     return merged

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motion_synth_node.evaluation.realism import OWN, SWITCH
+from motion_synth_node.evaluation.realism import OWN, SWITCH, within_first_bound
 
 _SHORT = {'pose_mm': 'pose mm', 'speed_ratio': 'speed', 'pelvis_ratio': 'pelvis', 'seam_ratio': 'seam',
           'recognizer_ratio': 'recog.', 'foot_depth_max_mm': 'foot below floor max mm'}
@@ -52,8 +52,7 @@ def summary_table(groups: dict, display) -> str:
             for condition in (OWN, SWITCH):
                 for seconds in _lengths(rows, condition):
                     chosen = [r for r in rows if r['condition'] == condition and r['seconds'] == seconds]
-                    ok = sum(1 for r in chosen if (r['pose_mm'] or math.inf) <= 150
-                             and 0.6 <= (r['speed_ratio'] or 0) <= 1.5)
+                    ok = sum(1 for r in chosen if within_first_bound(r))
                     worst_foot = max((r['foot_depth_max_mm'] or 0) for r in chosen)
                     where = 'own seed' if condition == OWN else 'after switch'
                     lines.append(
@@ -70,9 +69,8 @@ def _cell(rows) -> str:
         return '–'
     values = ' / '.join(_number(_median(rows, k), k) for k in _CELL_KEYS)
     passed = sum(1 for r in rows if r['pass'])
-    verdict = ('✓' if passed else '✗') if len(rows) == 1 else f'{passed}/{len(rows)} ✓'.replace(
-        f'0/{len(rows)} ✓', f'0/{len(rows)} ✗')
-    return f'{values} {verdict}'
+    verdict = '✓' if passed == len(rows) else '✗'
+    return f'{values} {verdict}' if len(rows) == 1 else f'{values} {passed}/{len(rows)} {verdict}'
 
 
 def label_table(rows: list) -> str:
@@ -150,12 +148,15 @@ def realism_section(document: dict, out_dir: Path, display) -> list[str]:
         f'{_targets_text(reference["targets"])}.', '',
         'Real against real (what a real take scores):', '', reference_table(reference), '',
         'Medians over the conditioned labels; "all targets": rows meeting every target; the last column is '
-        'the looser bound the issue first measured:', '', summary_table(groups, display), '',
+        'the looser bound the issue first measured. For a model of several training seeds the quantities '
+        'are seed means and a row counts only where it meets the bound in every seed:', '',
+        summary_table(groups, display), '',
     ]
     for group, summary in groups.items():
         for variant, rows in (summary.get('realism') or {}).items():
             lines += [f'### {display(group)}, synthesizer `{variant}`: per label '
-                      '(pose mm / speed / pelvis / seam / recog.; ✓ = every target met)', '',
+                      '(pose mm / speed / pelvis / seam / recog.; ✓ = every target met, in every row of '
+                      'the cell and every training seed)', '',
                       label_table(rows), '']
             name = f'realism_switch_{group}_{variant}.png'
             if switch_heatmap(out_dir / name, rows, f'{display(group)} ({variant})'):
