@@ -36,6 +36,16 @@ from motion_synth_node.checkpoint import load_predictor
 REPO = Path(__file__).resolve().parents[1]
 
 
+def traced_batch_one(predictor) -> tuple:
+    """Trace ``predictor`` (weights frozen, noise drawn outside); return batch-1 (seed, control[, noise])."""
+    predictor.trace()
+    label = next(iter(predictor.seed_windows))
+    seed = torch.from_numpy(predictor.seed_windows[label][None])
+    control = torch.from_numpy(predictor.label_vector(label)[None])
+    noise = predictor.sample_noise(1)
+    return (seed, control) if noise is None else (seed, control, noise)
+
+
 def compile_predict_path(predictor):
     """Run ``predictor.predict`` through torch.compile of its whole predict path instead of the traced graph.
 
@@ -43,12 +53,7 @@ def compile_predict_path(predictor):
     frozen weights and its C++ wrapper (needs a C++ compiler; 10-20 s a model); the predictor calls
     it where it would call its traced graph. Tried for issue 9's speed condition, not in the package.
     """
-    predictor.trace()                                           # weights frozen, noise drawn outside
-    label = next(iter(predictor.seed_windows))
-    seed = torch.from_numpy(predictor.seed_windows[label][None])
-    control = torch.from_numpy(predictor.label_vector(label)[None])
-    noise = predictor.sample_noise(1)
-    inputs = (seed, control) if noise is None else (seed, control, noise)
+    inputs = traced_batch_one(predictor)
     with torch.no_grad():
         exported = torch.export.export(predictor.predict_path(), inputs, strict=False)
     options = {'freezing': True, 'cpp_wrapper': True}
@@ -71,12 +76,7 @@ def onnx_predict_path(predictor):
 
     import onnxruntime
 
-    predictor.trace()                                           # weights frozen, noise drawn outside
-    label = next(iter(predictor.seed_windows))
-    seed = torch.from_numpy(predictor.seed_windows[label][None])
-    control = torch.from_numpy(predictor.label_vector(label)[None])
-    noise = predictor.sample_noise(1)
-    inputs = (seed, control) if noise is None else (seed, control, noise)
+    inputs = traced_batch_one(predictor)
     options = onnxruntime.SessionOptions()
     options.intra_op_num_threads = options.inter_op_num_threads = 1
     options.execution_mode = onnxruntime.ExecutionMode.ORT_SEQUENTIAL
