@@ -50,6 +50,30 @@ def test_differences_within_the_seed_spread_are_inconclusive():
     assert attention.markdown().startswith('- **INCONCLUSIVE**')
 
 
+def test_rankings_within_the_seed_spread_are_inconclusive_and_a_frozen_pose_is_named():
+    groups = _paper_like()
+    groups[report.ZERO_VELOCITY]['metrics']['angle_deviation_paired_deg']['mean'] = 1.5   # beats every model
+    for name in (report.NO_ATTENTION, report.NO_SKEL_BLEND, report.LSTM):
+        for metric in groups[name]['metrics'].values():
+            metric['std'] = 10.0 * abs(metric['mean'])
+    verdicts = {v.claim: v for v in report.check_claims(groups)}
+    fig2 = next(v for c, v in verdicts.items() if c.startswith('Fig. 2'))
+    only = next(v for c, v in verdicts.items() if c.startswith('Only the Attention'))
+    assert fig2.verdict == ('inconclusive; 0 of 2 rankings beyond the seed spread, '
+                            '2 of 2 lean towards the claim')
+    assert only.verdict.startswith('inconclusive; 0 of 4 rankings')
+    assert 'per-motion deviation (at or below the best learned model, 2°)' in fig2.markdown()
+    assert 'Fig. 2 deviation (above the best learned model' in fig2.markdown()
+
+
+def test_closest_to_one_is_judged_on_the_log_scale():
+    groups = {'a': _group(energy=1.1), 'b': _group(energy=0.9)}      # both 10 % off one, spread 0.01
+    wins, clear, _ = report._versus(groups, 'a', 'b', 'energy', 'one')
+    assert wins and not clear                                        # |log 1.1| < |log 0.9| by less than 2 %
+    groups = {'a': _group(energy=1.02), 'b': _group(energy=0.8)}
+    assert report._versus(groups, 'a', 'b', 'energy', 'one')[:2] == (True, True)
+
+
 def test_verdicts_disagree_when_the_lstm_wins():
     groups = _paper_like()
     groups[report.LSTM] = copy.deepcopy(groups[report.PAPER_MODEL])
@@ -62,7 +86,7 @@ def test_verdicts_disagree_when_the_lstm_wins():
     fig2 = next(v for c, v in verdicts.items() if c.startswith('Fig. 2'))
     assert collapse.verdict == 'disagrees'
     assert beats_lstm.verdict.startswith('disagrees')
-    assert fig2.verdict == 'disagrees' and 'LSTM baseline 0.5' in fig2.markdown()
+    assert fig2.verdict.startswith('disagrees; 2 of 2 rankings') and 'LSTM baseline 0.5' in fig2.markdown()
 
 
 def test_missing_models_are_reported_as_not_tested():

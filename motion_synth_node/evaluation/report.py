@@ -69,7 +69,7 @@ LONG_TABLE = [
 CONTROL_TABLE = [
     ('control_accuracy', 'control accuracy', 'higher'),
     ('switch_success', 'switch shown', 'higher'),
-    ('switch_latency_frames', 'switch latency (frames)', 'lower'),
+    ('switch_latency_frames', 'switch latency (frames, of the switches shown)', 'lower'),
     ('switch_accuracy', 'accuracy after switch', 'higher'),
     ('diversity_mm', 'diversity (mm)', 'higher'),
     ('ms_per_horizon', 'ms per 1 s horizon', 'lower'),
@@ -161,6 +161,61 @@ class Verdict:
         return f'- **{head.upper()}**{detail} — {self.claim}{evidence}'
 
 
+def _beyond_spread(mean_a: float, std_a: float, mean_b: float, std_b: float, better: str) -> bool:
+    """Whether two seed means differ by more than the sum of their spreads, on the scale they are judged.
+
+    'closest to 1' compares |log r|, so its spread is the relative one (std / mean, the spread of log r).
+    """
+    if better != 'one':
+        return abs(mean_a - mean_b) > std_a + std_b
+    spread = std_a / max(abs(mean_a), 1e-6) + std_b / max(abs(mean_b), 1e-6)
+    return abs(_score(mean_a, better) - _score(mean_b, better)) > spread
+
+
+def _best_of(groups: dict, model: str, others: list, key: str, better: str) -> tuple[bool | None, bool, str]:
+    """Whether ``model`` is the best of ``others`` on one metric: (best?, resolved?, evidence).
+
+    Resolved for: better than every other beyond the seed spread; against: some other is better than it
+    beyond the spread. Otherwise unresolved, whatever the order of the means.
+    """
+    ranked = sorted((_score(m, better), name) for name in [model, *others]
+                    if (m := _stat(groups[name], key)[0]) is not None)
+    if len(ranked) < 2 or model not in [name for _, name in ranked]:
+        return None, False, f'{key}: not measured'
+    pairs = [_versus(groups, model, other, key, better) for _, other in ranked if other != model]
+    best = all(win for win, _, _ in pairs)
+    if best:
+        resolved = all(clear for _, clear, _ in pairs)
+    else:
+        resolved = any(clear and not win for win, clear, _ in pairs)
+    if best and resolved:
+        note = 'best, beyond the seed spread of every other'
+    elif resolved:
+        note = 'another is better beyond the seed spread'
+    else:
+        note = ('best' if best else 'not best') + ', within the seed spread'
+    return best, resolved, (f'{key} (best first): ' + ', '.join(
+        f'{display(n)} {format_stat(*_stat(groups[n], key))}' for _, n in ranked) + f' ({note})')
+
+
+def _ranking(groups: dict, model: str, others: list, checks) -> tuple[str, list[str]]:
+    """Judge "``model`` is the best of ``others``" on ``checks``; only rankings beyond the spread count."""
+    results = [_best_of(groups, model, others, key, better) for key, better in checks]
+    measured = [(best, resolved) for best, resolved, _ in results if best is not None]
+    evidence = [line for _, _, line in results]
+    if not measured:
+        return 'not tested', evidence
+    resolved = [best for best, clear in measured if clear]
+    if not resolved:
+        leaning = sum(best for best, _ in measured)
+        return (f'inconclusive; 0 of {len(measured)} rankings beyond the seed spread, '
+                f'{leaning} of {len(measured)} lean towards the claim'), evidence
+    share = sum(resolved) / len(resolved)
+    verdict = 'agrees' if share == 1 else 'disagrees' if share == 0 else 'mixed'
+    return (f'{verdict}; {len(resolved)} of {len(measured)} rankings beyond the seed spread, '
+            f'{sum(resolved)} of them for the claim'), evidence
+
+
 def _versus(groups: dict, model: str, other: str, key: str,
             better: str) -> tuple[bool | None, bool, str]:
     """Compare ``model`` with ``other`` on one metric: (model better?, beyond the seed spread?, evidence)."""
@@ -169,8 +224,7 @@ def _versus(groups: dict, model: str, other: str, key: str,
     if mean_a is None or mean_b is None:
         return None, False, f'{key}: not measured'
     wins = _score(mean_a, better) < _score(mean_b, better)
-    spread = (std_a or 0.0) + (std_b or 0.0)
-    clear = std_a is not None and std_b is not None and abs(mean_a - mean_b) > spread
+    clear = std_a is not None and std_b is not None and _beyond_spread(mean_a, std_a, mean_b, std_b, better)
     if std_a is None and std_b is None:
         note = 'single runs, no seed spread'
     else:
@@ -201,6 +255,23 @@ def _majority(groups, model, other, checks) -> tuple[str, list[str]]:
             f'{sum(resolved)} of them for the claim'), evidence
 
 
+def _frozen_pose_note(groups: dict, learned: list) -> str:
+    """Return what the zero-velocity baseline scores on both Fig. 2 deviations against the learned models."""
+    parts = []
+    for key, name in (('angle_deviation_deg', 'Fig. 2'), ('angle_deviation_paired_deg', 'per-motion')):
+        zero = _stat(groups[ZERO_VELOCITY], key)[0]
+        learned_means = [m for n in learned if (m := _stat(groups[n], key)[0]) is not None]
+        if zero is None or not learned_means:
+            continue
+        where = 'at or below' if zero <= min(learned_means) else 'above'
+        parts.append(f'{format_stat(zero, None)}° on the {name} deviation ({where} the best learned model, '
+                     f'{format_stat(min(learned_means), None)}°)')
+    return ('the zero-velocity baseline, a frozen pose, scores ' + ' and '.join(parts) + ': where it is '
+            'at or below the learned models, that deviation cannot tell a frozen pose from motion (a mean '
+            "angle over windows that start at every phase of a cycle stays near the truth's for a frozen "
+            'pose too)')
+
+
 def check_claims(groups: dict) -> list[Verdict]:
     """Check the paper's claims (Section III-C, Figs. 1-2) against aggregated results."""
     verdicts = []
@@ -218,20 +289,11 @@ def check_claims(groups: dict) -> list[Verdict]:
     if (why := missing(PAPER_MODEL)) or len(learned) < 2:
         verdicts.append(Verdict(claim, 'not tested', [why or 'fewer than two learned models']))
     else:
-        evidence, wins = [], []
-        for key in ('angle_deviation_deg', 'angle_deviation_paired_deg'):
-            ranked = sorted((m, name) for name in learned if (m := _stat(groups[name], key)[0]) is not None)
-            if ranked:
-                wins.append(ranked[0][1] == PAPER_MODEL)
-                evidence.append(f'{key}: ' + ', '.join(f'{display(n)} {format_stat(*_stat(groups[n], key))}'
-                                                      for _, n in ranked))
+        others = [name for name in learned if name != PAPER_MODEL]
+        verdict, evidence = _ranking(groups, PAPER_MODEL, others, [
+            ('angle_deviation_deg', 'lower'), ('angle_deviation_paired_deg', 'lower')])
         if ZERO_VELOCITY in groups:
-            zero = _stat(groups[ZERO_VELOCITY], 'angle_deviation_deg')[0]
-            evidence.append(f'the zero-velocity baseline scores {format_stat(zero, None)}° on the Fig. 2 '
-                            'deviation: averaged over windows that start at every phase of a cycle, the '
-                            'curve cannot tell a frozen pose from motion, so the per-motion deviation is '
-                            'the one to trust')
-        verdict = 'agrees' if all(wins) else 'disagrees' if not any(wins) else 'mixed'
+            evidence.append(_frozen_pose_note(groups, learned))
         verdicts.append(Verdict(claim, verdict, evidence))
 
     # LSTM: starts close to the ground truth, then collapses to a mean pose
@@ -278,18 +340,10 @@ def check_claims(groups: dict) -> list[Verdict]:
     if (why := missing(PAPER_MODEL)) or len(learned) < 2:
         verdicts.append(Verdict(claim, 'not tested', [why or 'fewer than two learned models']))
     else:
-        evidence, wins = [], []
-        for key, better in (('energy_ratio@10s', 'one'), ('energy_ratio@30s', 'one'), ('npss@30s', 'lower'),
-                            ('bone_error_raw_pct@30s', 'lower')):
-            ranked = sorted((_score(m, better), name) for name in learned
-                            if (m := _stat(groups[name], key)[0]) is not None)
-            if ranked:
-                wins.append(ranked[0][1] == PAPER_MODEL)
-                evidence.append(f'{key} (best first): ' + ', '.join(
-                    f'{display(n)} {format_stat(*_stat(groups[n], key))}' for _, n in ranked))
-        share = sum(wins) / max(len(wins), 1)
-        verdict = 'agrees' if share == 1 else 'disagrees' if share == 0 else 'mixed'
-        verdicts.append(Verdict(claim, verdict, evidence))
+        others = [name for name in learned if name != PAPER_MODEL]
+        verdicts.append(Verdict(claim, *_ranking(groups, PAPER_MODEL, others, [
+            ('energy_ratio@10s', 'one'), ('energy_ratio@30s', 'one'), ('npss@30s', 'lower'),
+            ('bone_error_raw_pct@30s', 'lower')])))
 
     # beats the LSTM
     claim = 'The Attention WGAN-GP outperforms the LSTM baseline, especially over long horizons.'
@@ -300,6 +354,35 @@ def check_claims(groups: dict) -> list[Verdict]:
             ('angle_deviation_paired_deg', 'lower'), ('mpjpe_mm@1000ms', 'lower'),
             ('energy_ratio@30s', 'one'), ('npss@30s', 'lower'), ('bone_error_raw_pct@30s', 'lower')])))
     return verdicts
+
+
+def claims_section(groups: dict) -> list[str]:
+    """Return the report's Markdown lines on the paper's claims, verdicts computed from ``groups``."""
+    lines = [
+        "## How our numbers compare with the paper's claims",
+        '',
+        'Each verdict below is computed from the table above (see `motion_synth_node/evaluation/report.py`).',
+        'Where model kinds are compared or ranked metric by metric, only differences larger than the seed '
+        'spread count (for ratios judged by their closeness to 1, on the log scale); with none, the '
+        'verdict is inconclusive.',
+        '',
+    ]
+    claim_groups = (PAPER_MODEL, NO_ATTENTION, NO_SKEL_BLEND, LSTM)      # what the claims rank
+    others = [display(g) for g in groups if g not in claim_groups]
+    if others:
+        lines += [f'Ranked among the model kinds trained alike; not ranked: {", ".join(others)}.', '']
+    verdicts = check_claims(groups)
+    counts = {}
+    for verdict in verdicts:
+        key = verdict.verdict.split(';')[0].replace(' (mostly)', '')
+        counts[key] = counts.get(key, 0) + 1
+    said = ' and '.join(f'{kind[:-1]} with {counts[kind]}' for kind in ('agrees', 'disagrees')
+                        if kind in counts)
+    rest = ', '.join(f'{n} {"is" if n == 1 else "are"} {kind}' for kind, n in counts.items()
+                     if kind not in ('agrees', 'disagrees'))
+    summary = f'our numbers {said}' + (f'; {rest}' if rest else '') if said else rest
+    lines += [f'In short: of {len(verdicts)} claims, {summary}.', '']
+    return lines + [verdict.markdown() for verdict in verdicts]
 
 
 def control_table(document: dict) -> str:
@@ -430,26 +513,8 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         control_table(document),
         '',
         *realism_section(document, out_dir, display),
-        "## How our numbers compare with the paper's claims",
-        '',
-        'Each verdict below is computed from the table above (see `motion_synth_node/evaluation/report.py`).',
-        'Where two model kinds are compared metric by metric, only differences larger than the seed spread '
-        'count; with none, the verdict is inconclusive.',
-        '',
+        *claims_section(groups),
     ]
-    claim_groups = (PAPER_MODEL, NO_ATTENTION, NO_SKEL_BLEND, LSTM, ZERO_VELOCITY)   # what the claims rank
-    others = [display(g) for g in groups if g not in claim_groups]
-    if others:
-        lines += [f'Ranked among the model kinds trained alike; not ranked: {", ".join(others)}.', '']
-    verdicts = check_claims(groups)
-    counts = {}
-    for verdict in verdicts:
-        key = verdict.verdict.split(';')[0].replace(' (mostly)', '')
-        counts[key] = counts.get(key, 0) + 1
-    lines += [f'In short: of {len(verdicts)} claims, our numbers '
-              + ', '.join(f'{kind[:-1]} with {n}' if kind in ('agrees', 'disagrees') else f'{n} {kind}'
-                          for kind, n in counts.items()) + '.', '']
-    lines += [verdict.markdown() for verdict in verdicts]
     lines += ['', '## Figures', '', '### Mean joint angle over 70 frames (style of Fig. 2)', '',
               '![mean angle](mean_angle.png)', '', '### Motion energy over 30 s', '',
               '![energy](energy.png)', '']
