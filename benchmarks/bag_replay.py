@@ -6,7 +6,7 @@
    bag and runs ``motion-synth bag eval`` on it with the shipped model: wall
    time, speed against real time, MPJPE per horizon against holding the last frame;
    again with ``--blend-s 0`` (the model's raw predictions, no easing in from the previous output).
-2. Live: plays the walk part of that bag (``bag play --clock``) into the
+2. Live: plays a 20 s walk exported apart (``bag play --clock``) into the
    installed node (``use_sim_time``), records seed and output with ``bag record``,
    and scores the recording: how far behind the input the node's output runs
    (lag) and its error at that lag.
@@ -64,7 +64,7 @@ def live(work: Path, walk) -> dict:
     results = evaluate_bag(work / 'session', load_synthesis_predictor(''), work / 'eval_live')
     stream = results['recorded_output']['stream']
     keys = ('frames', 'scored', 'rate_hz_stamps', 'frames_missing', 'mpjpe_mm_mean', 'mpjpe_mm_median',
-            'lag_s', 'mpjpe_mm_median_at_lag', 'nearest_real_pose_mm')
+            'lag_s', 'mpjpe_mm_median_at_lag', 'mpjpe_mm_median_at_0', 'nearest_real_pose_mm')
     return {key: stream.get(key) for key in keys}
 
 

@@ -169,8 +169,10 @@ def test_recorded_output_and_trajectory_are_scored_at_their_stamps(tmp_path, wal
             frame = sm.pose_array_to_positions(seeds[k - 6][1], walk.skeleton.num_joints) + shift
             outputs.append((seconds + 0.01, sm.build_joint_state(types, frame, names, message.header.stamp,
                                                                  'world')))
-        if k % 30 == 0:
-            horizon = np.stack([sm.pose_array_to_positions(m, None) for _, m in seeds[k:k + 30]]) + 2 * shift
+        if k % 30 == 0:                            # point j off by 100 mm x (1 + 10 j / fps): it grows
+            growth = (1.0 + 10.0 * np.arange(30) / walk.fps)[:, None, None]
+            real = np.stack([sm.pose_array_to_positions(m, None) for _, m in seeds[k:k + 30]])
+            horizon = real + growth * shift
             trajectories.append((seconds, sm.build_trajectory(types, horizon, names, walk.fps,
                                                               message.header.stamp, 'world')))
     bag = write_bag(tmp_path / 'robot.bag', {
@@ -184,11 +186,16 @@ def test_recorded_output_and_trajectory_are_scored_at_their_stamps(tmp_path, wal
     assert stream['mpjpe_mm_mean'] > 150.0                          # 100 mm off, and a walk of 200 ms behind
     assert stream['lag_s'] == pytest.approx(0.2, abs=1e-6)
     assert stream['mpjpe_mm_median_at_lag'] == pytest.approx(100.0, abs=1e-3)
+    assert stream['mpjpe_mm_median_at_0'] > 150.0                    # the same frames, unshifted
     assert stream['rate_hz_stamps'] == pytest.approx(walk.fps, rel=1e-3)
     assert stream['nearest_real_pose_mm'] < 1e-6           # real poses moved sideways are real poses
     trajectory = results['recorded_output']['trajectory']
     assert trajectory['scored'] == len(trajectories)
-    assert trajectory['mpjpe_mm'][1000] == pytest.approx(200.0, abs=1e-3)
+    # read as the predictions are, horizon h at frame index i = (i + 1) / fps after the stamp (80 ms: the
+    # 2nd frame, 67 ms; 560 ms: the 17th); the 30 points end at 967 ms, so there is no 1000 ms
+    assert trajectory['mpjpe_mm'][80] == pytest.approx(100.0 * (1 + 10 * 2 / 30), abs=1e-3)
+    assert trajectory['mpjpe_mm'][560] == pytest.approx(100.0 * (1 + 10 * 17 / 30), abs=1e-3)
+    assert np.isnan(trajectory['mpjpe_mm'][1000]) and trajectory['dropped'] == {}
     assert results['topics']['/robot/control_label']['use'] == 'control_label'
     assert "## The node's recorded output" in (tmp_path / 'eval' / 'report.md').read_text()
 
@@ -215,9 +222,10 @@ def test_an_output_only_recording_gets_its_rate_and_the_realism_of_each_label_se
     assert stream['rate_hz_stamps'] == pytest.approx(walk.fps, rel=1e-3) and stream['frames_missing'] == 0
     assert stream['note'] == 'no seed stream was recorded: no ground truth for the output'
     realism = stream['label_realism']
-    # walk (the default label) throughout 0-3 s; run from 3 s, its first second in transition
-    assert realism['not_scored'] == {'within 1 s of a label change': 30}
-    assert {name: row['frames'] for name, row in realism['by_label'].items()} == {'walk': 90, 'run': 60}
+    # walk (the default label) throughout 0-3 s; run from 3 s, its first 1.75 s in transition (a horizon,
+    # the node's generation lead and the ease-in of a matched horizon)
+    assert realism['not_scored'] == {'within 1.75 s of a label change': 53}
+    assert {name: row['frames'] for name, row in realism['by_label'].items()} == {'walk': 90, 'run': 37}
     walking, running = (realism['by_label'][name]['nearest_pose_mm_median'] for name in ('walk', 'run'))
     assert walking < 40.0 and running > 3 * walking    # another take of walking; walking is not running
     report = (tmp_path / 'eval' / 'report.md').read_text()
@@ -357,6 +365,28 @@ def test_read_recording_picks_the_seed_by_namespace(tmp_path, walk, zero_velocit
     assert recording.seed.topic == '/bob/seed/pose_array' and recording.seed.count == 10
     with pytest.raises(storage.BagError, match="no PoseArray or JointState topic '/carol/seed/pose_array'"):
         read_recording(bag, zero_velocity.skeleton, seed_topic='/carol/seed/pose_array')
+    # alice's seed has the wrong joint count: bob's seed is not replayed with alice's labels and output
+    mixed = write_bag(tmp_path / 'mixed', {
+        '/alice/seed/pose_array': (sm.POSE_ARRAY, seed_messages(walk, 3.0, joints=10)),
+        '/bob/seed/pose_array': (sm.POSE_ARRAY, seeds),
+        '/alice/control_label': (sm.STRING, [(START, label('run'))]),
+        '/bob/control_label': (sm.STRING, [(START, label('walk'))])})
+    recording = read_recording(mixed, zero_velocity.skeleton)
+    assert recording.seed is None and [text for _, text in recording.labels] == ['run']
+    assert recording.topics['/bob/seed/pose_array']['use'] == \
+        'seed of another namespace (--seed-topic picks it)'
+    assert any('the seed topics of /alice/ have no usable message; --seed-topic picks one of '
+               '/bob/seed/pose_array' in line for line in recording.problems), recording.problems
+    # an output PoseArray with no usable message does not hide the JointState output beside it
+    types, names = storage.bag_message_types(), sm.joint_state_names(walk.skeleton)
+    states = [(t, sm.build_joint_state(types, sm.pose_array_to_positions(m, None), names, m.header.stamp,
+                                       'world')) for t, m in seeds]
+    unusable = seed_messages(walk, 3.0, joints=10)
+    outputs = write_bag(tmp_path / 'outputs', {'/seed/pose_array': (sm.POSE_ARRAY, seeds),
+                                               '/synthesized/pose_array': (sm.POSE_ARRAY, unusable),
+                                               '/synthesized/joint_states': (sm.JOINT_STATE, states)})
+    recording = read_recording(outputs, zero_velocity.skeleton)
+    assert recording.output.topic == '/synthesized/joint_states' and recording.output.count == len(seeds)
 
 
 def test_bag_eval_names_streams_labels_and_topics_it_does_not_use(tmp_path, walk, default_model):
@@ -395,6 +425,13 @@ def test_clips_exported_without_a_gap_are_refused_and_a_jump_in_a_stream_is_not_
                                                                                        zero_velocity):
     with pytest.raises(MotionSynthError, match='a gap of 0 s between clips is too short'):
         export_clips([walk, walk], tmp_path / 'joined', gap_s=0.0, start_s=START)
+    # 16 fps clips: the reader parts a stream only where a step is over 10 of its frames (0.625 s)
+    backflip = next(c for c in load_clips(['pybullet']) if c.label == 'backflip')
+    assert backflip.fps == 16
+    with pytest.raises(MotionSynthError, match=r'a gap of 0.6 s between clips is too short: over 0.625 s'):
+        export_clips([backflip, backflip], tmp_path / 'flips', gap_s=0.6, start_s=START)
+    export_clips([backflip, backflip], tmp_path / 'flips', gap_s=0.7, start_s=START, min_seconds=0.0)
+    assert [c.num_frames for c in load_clips([tmp_path / 'flips'])] == [backflip.num_frames] * 2
     # a tracker reset: the walk goes on 5 m away from 3 s on; no future across it is scored
     seeds = seed_messages(walk, 6.0)
     types = storage.bag_message_types()
@@ -410,3 +447,20 @@ def test_clips_exported_without_a_gap_are_refused_and_a_jump_in_a_stream_is_not_
     (bag / 'skeleton.json').write_text(json.dumps(walk.skeleton.to_dict()))
     clips = load_clips([bag])                                     # and the loader parts it into two takes
     assert [c.take for c in clips] == ['reset_1', 'reset_2'] and clips[0].num_frames == 90
+
+
+def test_truth_between_messages_of_a_10_hz_stream_is_not_a_gap():
+    """A 10 Hz step is exactly the 3 model frames of GAP_FRAMES: float stamps must not make it a gap."""
+    from motion_synth_node.bag.replay import GAP_FRAMES, truth_at
+
+    for start in (1000.0, 1.7e9):
+        stamps = start + np.arange(50) / 10.0
+        frames = np.zeros((50, 2, 3))
+        frames[:, :, 0] = np.arange(50)[:, None]
+        times = start + np.arange(1, 140) / 30.0
+        truth, valid = truth_at(stamps, frames, times, GAP_FRAMES / 30.0, np.zeros(49, bool))
+        assert valid.all()
+        np.testing.assert_allclose(truth[:, 0, 0], (times - start) * 10.0, atol=1e-5)
+        wider = start + np.concatenate([np.arange(10) / 10.0, 1.2 + np.arange(10) / 10.0])   # a 0.3 s gap
+        _, valid = truth_at(wider, frames[:20], [start + 1.0], GAP_FRAMES / 30.0, np.zeros(19, bool))
+        assert not valid.any()

@@ -174,7 +174,9 @@ def write_report(results: dict, out: Path, skeleton, fps: float, example: dict |
                                 else f'runs about {-lag_ms:.0f} ms ahead of the input')
                     lines += ['', f'It matches the real motion best {abs(lag_ms):.0f} ms '
                               f'{"earlier" if lag_ms >= 0 else "later"} (median MPJPE '
-                              f'{_cell(stream["mpjpe_mm_median_at_lag"])} mm at that shift): the output '
+                              f'{_cell(stream["mpjpe_mm_median_at_lag"])} mm at that shift, '
+                              f'{_cell(stream.get("mpjpe_mm_median_at_0"))} mm unshifted on the same frames, '
+                              'those with truth at every shift searched): the output '
                               f'{relation} (lag_s {stream["lag_s"]:+.3f}; positive = behind).']
             else:
                 lines += ['', stream['note']]
@@ -198,9 +200,9 @@ def write_report(results: dict, out: Path, skeleton, fps: float, example: dict |
         trajectory = output.get('trajectory')
         if trajectory:
             lines += [f'`{trajectory["topic"]}`: {trajectory["messages"]} horizons, {trajectory["scored"]} '
-                      'within the recorded seed; MPJPE by point (point k at time_from_start k / fps, shown '
-                      'as (k + 1) / fps): ' + ', '.join(f'{ms} ms {_cell(v)}' for ms, v in
-                                                          (trajectory.get('mpjpe_mm') or {}).items()), '']
+                      'within the recorded seed; MPJPE at each time after the message stamp (its points '
+                      'at their time_from_start, interpolated): ' + ', '.join(
+                          f'{ms} ms {_cell(v)}' for ms, v in (trajectory.get('mpjpe_mm') or {}).items()), '']
     series = {}
     if predictions and predictions.get('per_prediction'):
         rows = predictions['per_prediction']

@@ -64,10 +64,13 @@ def export_clips(clips, out, storage_name: str = 'mcap', pose_array: bool = True
         raise MotionSynthError('no clips to export')
     if not (pose_array or joint_states):
         raise MotionSynthError('nothing to write: enable PoseArray and/or JointState')
-    if len(clips) > 1 and gap_s <= MAX_GAP_S:
-        raise MotionSynthError(f'a gap of {gap_s:g} s between clips is too short: over {MAX_GAP_S:g} s '
-                               'parts them into takes when read back and starts a fresh seed track in the '
-                               'node; shorter, the clips are joined by a jump')
+    # the reader parts a stream where a step is over MAX_GAP_S and 10 median steps (data.rosbag._parts)
+    shortest = max(MAX_GAP_S, 10.0 / min(float(clip.fps) for clip in clips))
+    if len(clips) > 1 and gap_s <= shortest:
+        raise MotionSynthError(f'a gap of {gap_s:g} s between clips is too short: over {shortest:g} s '
+                               f'(over {MAX_GAP_S:g} s and 10 frames of the slowest clip) parts them into '
+                               'takes when read back and starts a fresh seed track in the node; shorter, '
+                               'the clips are joined by a jump or read as one take')
     skeleton = clips[0].skeleton
     for clip in clips[1:]:
         if clip.skeleton.joint_names != skeleton.joint_names:

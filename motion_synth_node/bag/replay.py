@@ -41,6 +41,10 @@ OUTPUT_SUFFIXES = {'synthesized/pose_array': sm.POSE_ARRAY, 'synthesized/joint_s
 NOT_SCORED_SUFFIXES = ('synthesized/markers',)
 #: truth frames further apart than this many model frames are a gap: no truth inside it
 GAP_FRAMES = 3.0
+#: a label change shows from the node's next horizon, which it makes ``generation_lead_s`` (0.25 s by
+#: default) before the queue runs out and eases in over up to ``match_blend_s`` (0.5 s, a horizon matched on
+#: the switch): output frames logged within one horizon and this long of a change are counted, not scored
+SWITCH_SETTLE_S = 0.75
 
 
 @dataclass
@@ -194,12 +198,17 @@ def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
                 trajectories.offsets.append(sm.trajectory_offsets(message))
                 trajectories.frames.append(frames)
         problems += [line for line in bag.problems if line not in problems]   # found while reading
-    seed = None
+    seed, elsewhere = None, []
     for name in candidates:
         stream = streams[name].build()
-        if stream.count and seed is None:
+        # only a seed of the namespace whose controls and output were taken (a node there hears those)
+        here = seed_topic is not None or _namespace_of(name, SEED_SUFFIXES) in (prefix, None)
+        if stream.count and seed is None and here:
             seed = stream
             report[name]['use'] = 'seed (fed to the synthesizer, ground truth)'
+        elif not here:
+            report[name]['use'] = 'seed of another namespace (--seed-topic picks it)'
+            elsewhere += [name] if stream.count else []
         else:
             report[name]['use'] = ('seed: another seed topic was used' if stream.count else
                                    'seed: no usable message')
@@ -211,20 +220,28 @@ def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
                             f'{stream.count + sum(stream.dropped.values())} messages dropped '
                             f'({_reasons(stream.dropped)})')
     if seed is None:
-        problems.append('no usable seed stream: nothing to replay, no ground truth')
+        problems.append('no usable seed stream: nothing to replay, no ground truth' + (
+            f' (the seed topics of {prefix} have no usable message; --seed-topic picks one of '
+            f'{", ".join(elsewhere)})' if elsewhere else ''))
     elif seed_topic is None:
         others = sorted({_namespace_of(n, SEED_SUFFIXES) for n in candidates} - {prefix} - {None})
         if others:
             problems.append(f'seed streams in several namespaces ({", ".join([prefix, *others])}): '
                             f'{seed.topic} replayed; --seed-topic picks another')
     output = None
-    for role in ('synthesized/pose_array', 'synthesized/joint_states'):
+    for role in ('synthesized/pose_array', 'synthesized/joint_states'):   # the first with a usable message
         name = next((n for n, r in roles.items() if r == role), None)
         if name is not None and output is None:
-            output = streams[name].build()
-            if output.dropped:
-                problems.append(f'{name}: {sum(output.dropped.values())} messages dropped '
-                                f'({_reasons(output.dropped)})')
+            built = streams[name].build()
+            if built.dropped:
+                problems.append(f'{name}: {sum(built.dropped.values())} messages dropped '
+                                f'({_reasons(built.dropped)})')
+            output = built if built.count else None
+    if trajectories is not None and trajectories.dropped:
+        dropped = sum(trajectories.dropped.values())
+        problems.append(f'{trajectories.topic}: {dropped} of {dropped + len(trajectories.frames)} messages '
+                        f'dropped ({_reasons(trajectories.dropped)})' + ('' if trajectories.frames else
+                                                                          ': no recorded horizon to score'))
     return Recording(path=str(path), storage=bag.storage, topics=report, problems=problems, seed=seed,
                      labels=labels, vectors=vectors, output=output, trajectories=trajectories,
                      skeleton=skeleton)
@@ -373,8 +390,8 @@ def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_
     weight = np.clip((times - stamps[lower]) / np.maximum(span, 1e-12), 0.0, 1.0)[:, None, None]
     values = (1.0 - weight) * frames[lower] + weight * frames[upper]
     tolerance = 1e-6
-    valid = (times >= stamps[0] - tolerance) & (times <= stamps[-1] + tolerance) & (span <= max_gap_s) \
-        & ~jumps[lower]
+    valid = (times >= stamps[0] - tolerance) & (times <= stamps[-1] + tolerance) \
+        & (span <= max_gap_s + tolerance) & ~jumps[lower]          # a 10 Hz step of 3 frames is no gap
     return values, valid
 
 
@@ -547,7 +564,8 @@ def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, jumps: np
 
     lag L > 0: the output at stamp s shows best what really happened at s - L
     (it trails the input). Searched over -max_lag_s..max_lag_s in 1/fps steps
-    by median MPJPE over the frames valid at every shift.
+    by median MPJPE over the frames valid at every shift; ``mpjpe_mm_median_at_0`` is the median over
+    the same frames at no shift, the figure to set beside the one at the lag.
     """
     lags = np.arange(-round(max_lag_s * fps), round(max_lag_s * fps) + 1) / fps
     truths = [truth_at(stamps, frames, output.stamps - lag, GAP_FRAMES / fps, jumps) for lag in lags]
@@ -557,7 +575,8 @@ def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, jumps: np
     medians = [float(np.median(1000.0 * np.linalg.norm(output.frames[valid] - truth[valid], axis=-1)
                                .mean(axis=-1))) for truth, _ in truths]
     best = int(np.argmin(medians))
-    return {'lag_s': float(lags[best]), 'mpjpe_mm_median_at_lag': medians[best]}
+    return {'lag_s': float(lags[best]), 'mpjpe_mm_median_at_lag': medians[best],
+            'mpjpe_mm_median_at_0': medians[int(np.flatnonzero(np.isclose(lags, 0.0))[0])]}
 
 
 def score_output(recording: Recording, skeleton, fps: float, predictor=None) -> dict | None:
@@ -597,21 +616,28 @@ def score_output(recording: Recording, skeleton, fps: float, predictor=None) -> 
         motion_db = getattr(predictor, 'motion_db', None)
         if motion_db is not None:
             entry['label_realism'] = label_realism(output, served_labels(recording, predictor), motion_db,
-                                                   transition_s=predictor.future_frames / fps)
+                                                   transition_s=predictor.future_frames / fps
+                                                   + SWITCH_SETTLE_S)
         result['stream'] = entry
     trajectories = recording.trajectories
     if trajectories is not None and trajectories.frames:
-        curves = []
+        curves, points = [], []
         for stamp, offsets, horizon in zip(trajectories.stamps, trajectories.offsets, trajectories.frames,
                                            strict=True):
             truth, valid = truth_at(stamps, frames, stamp + offsets, max_gap, jumps)
             if valid.all():
                 curves.append(1000.0 * np.linalg.norm(horizon - truth, axis=-1).mean(axis=-1))
-        entry = {'topic': trajectories.topic, 'messages': len(trajectories.frames), 'scored': len(curves)}
+                points.append(np.asarray(offsets, dtype=np.float64))
+        entry = {'topic': trajectories.topic, 'messages': len(trajectories.frames), 'scored': len(curves),
+                 'dropped': dict(trajectories.dropped)}
         if curves:
             width = min(len(c) for c in curves)
-            curve = np.mean([c[:width] for c in curves], axis=0)
-            entry['mpjpe_curve_mm'] = curve.tolist()
-            entry['mpjpe_mm'] = metrics.at_horizons(curve, fps)
+            curve = np.mean([c[:width] for c in curves], axis=0)          # point k at time_from_start k
+            offsets = np.mean([o[:width] for o in points], axis=0)
+            # on the predictions' grid: frame i at (i + 1) / fps after the message's stamp
+            grid = np.arange(1, int(np.floor(offsets[-1] * fps + 1e-6)) + 1) / fps
+            aligned = np.interp(grid, offsets, curve)
+            entry['mpjpe_curve_mm'] = aligned.tolist()
+            entry['mpjpe_mm'] = metrics.at_horizons(aligned, fps)
         result['trajectory'] = entry
     return result or None
