@@ -115,7 +115,7 @@ class MotionDatabase:
         if len(self.segments) and (label.min() < 0 or label.max() >= len(self.label_names) or start.min() < 0
                                    or end.max() > len(self.frames) or np.any(first - start < seed_frames - 1)
                                    or np.any(first < start + 1) or np.any(stop <= first)
-                                   or np.any(end - stop < self.future_frames - 1)):
+                                   or np.any(end - stop < self.future_frames)):
             raise ValueError('motion database segments are inconsistent with its frames or seed length')
         self._candidates: dict[str, np.ndarray] = {}
         self._features: dict[str, np.ndarray] = {}
@@ -200,9 +200,9 @@ class MotionDatabase:
             else:
                 clip = pad_hold(clip, min_frames)          # held above already, unless of one frame
                 fade = _loop_fade(clip.num_frames, future_frames)
-                frames = np.concatenate([np.repeat(clip.positions[:1], lead, axis=0), clip.positions,
-                                         _looped(clip.positions, clip.skeleton, fade),
-                                         np.repeat(clip.positions[-1:], tail, axis=0)])
+                again = _looped(clip.positions, clip.skeleton, fade)       # the second performance
+                frames = np.concatenate([np.repeat(clip.positions[:1], lead, axis=0), clip.positions, again,
+                                         np.repeat(again[-1:], tail, axis=0)])   # held where it ends
                 first = lead
                 stop = lead + max(clip.num_frames - min(tail, clip.num_frames // 2), 1)
                 cycle = clip.num_frames

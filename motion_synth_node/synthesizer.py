@@ -63,10 +63,14 @@ class SeedBuffer:
     """Ring buffer of one stream's real frames (J, 3) with stamps in seconds.
 
     Frames must come with strictly increasing stamps. A gap longer than
-    ``gap_reset_s``, or a jump faster than ``max_joint_speed_m_s`` (a new
-    track, a tracker reset, a teleport), starts the buffer afresh, so a window
-    never interpolates across an outage or a jump. ``track_start`` is the stamp
-    of the first frame of the current track (kept while old frames are trimmed).
+    ``gap_reset_s``, a stamp more than ``gap_reset_s`` before the newest after
+    ``gap_reset_s`` without an accepted frame (a restarted clock, or a bogus
+    far-future stamp before it), or a jump faster than ``max_joint_speed_m_s``
+    (a new track, a tracker reset, a teleport) starts the buffer afresh, so a
+    window never interpolates across an outage or a jump; other stamps not
+    after the newest are refused (``stamp_backwards``).
+    ``track_start`` is the stamp of the first frame of the current track (kept
+    while old frames are trimmed).
     """
 
     def __init__(self, num_joints: int, span_s: float, gap_reset_s: float,
@@ -105,14 +109,22 @@ class SeedBuffer:
         self.track_start = None
 
     def covers(self, frames: int, fps: float) -> bool:
-        """Whether the current track spans a whole window of ``frames`` at ``fps`` (half a frame of slack)."""
+        """Whether the frames kept span a whole window of ``frames`` at ``fps`` (half a frame of slack).
+
+        The oldest frame kept, not the track's start: input faster than ``capacity`` frames per
+        span (about 500 Hz) loses its oldest frames, and a window reaching past them would hold one.
+        """
         latest = self.latest_stamp
         if latest is None or self.track_start is None:
             return False
-        return latest - self.track_start >= (frames - 1.5) / fps
+        return latest - self._stamps[0] >= (frames - 1.5) / fps
 
-    def check(self, positions, stamp: float) -> np.ndarray:
-        """Return ``positions`` as float32 (J, 3); InputRejected says why a frame is unusable."""
+    def check(self, positions, stamp: float, received: float | None = None) -> np.ndarray:
+        """Return ``positions`` as float32 (J, 3); InputRejected says why a frame is unusable.
+
+        A stamp before the newest is refused, unless it is more than ``gap_reset_s`` before it and
+        nothing was accepted for ``gap_reset_s`` (by ``received``): then it starts a new track.
+        """
         try:
             frame = np.asarray(positions, dtype=np.float32)
         except (TypeError, ValueError):
@@ -131,19 +143,27 @@ class SeedBuffer:
         if not np.isfinite(stamp):
             raise InputRejected('bad_stamp', f'seed stamp {stamp!r} is not finite')
         latest = self.latest_stamp
-        if latest is not None and stamp <= latest:
+        if latest is not None and stamp <= latest and not self._restarts_at(stamp, received):
             raise InputRejected('stamp_backwards', f'seed stamp {stamp:.6f} s is not after the previous '
                                                   f'one ({latest:.6f} s)')
         return frame
 
+    def _restarts_at(self, stamp: float, received: float | None) -> bool:
+        """Whether a stamp before the newest starts a new track: a restarted clock, or a bogus newest."""
+        return (received is not None and self.latest_received is not None
+                and stamp < self.latest_stamp - self.gap_reset_s
+                and received - self.latest_received > self.gap_reset_s)
+
     def push(self, positions, stamp: float, received: float):
         """Append a frame (J, 3) stamped ``stamp`` (s), received at ``received`` (s, local clock)."""
-        frame = self.check(positions, float(stamp))
+        frame = self.check(positions, float(stamp), received)
         latest = self.latest_stamp
         if latest is not None:
             step = stamp - latest
             jump = float(np.linalg.norm(frame - self._frames[-1], axis=-1).max())
-            if step > self.gap_reset_s or jump > self.max_joint_speed_m_s * max(step, self.min_step_s):
+            # step < 0 passed check(): the publisher's clock restarted, or the newest stamp was bogus
+            if step > self.gap_reset_s or step < 0 \
+                    or jump > self.max_joint_speed_m_s * max(step, self.min_step_s):
                 self.clear()
                 self.restarts += 1
         if self.track_start is None:
@@ -348,6 +368,7 @@ class Synthesizer:
         with self._lock:
             for state in self._targets(stream):
                 state.control, state.label = control.copy(), label
+                self._restart_stored(state)
 
     def set_control(self, weights, stream: int | None = None):
         """Blend labels with (L,) non-negative weights (normalised to sum 1) from the next horizon on.
@@ -371,6 +392,7 @@ class Synthesizer:
         with self._lock:
             for state in self._targets(stream):
                 state.control, state.label = vector.copy(), label
+                self._restart_stored(state)
 
     def control(self, stream: int = 0) -> np.ndarray:
         """Return the (L,) control the next horizon of ``stream`` uses."""
@@ -495,6 +517,11 @@ class Synthesizer:
         if future.shape != expected:
             raise RuntimeError(f'predictor {predictor.name!r} returned {future.shape}, expected {expected}')
         return future
+
+    def _restart_stored(self, state: _Stream):
+        """Start a stream that has not started yet from the stored seed window of its (heaviest) label."""
+        if not state.started:
+            state.history = self._stored_window(self._guard_label(state))
 
     def _guard_label(self, state: _Stream) -> str:
         """Return the label the guards keep ``state`` near: its label, or its blend's heaviest one."""
@@ -811,7 +838,8 @@ class Playback:
                 new = new.copy()
                 position = self._positions[stream]
                 if blend_frames:
-                    old = np.stack([self._sample(stream, position + k * self.step)
+                    # new[k] plays k model frames after the next output frame: so would the old motion
+                    old = np.stack([self._sample(stream, position + k)
                                     for k in range(min(blend_frames, len(new)))])
                     if np.linalg.norm(old[0] - new[0], axis=-1).max() <= max_blend_m:
                         weights = (np.arange(len(old), dtype=np.float32) + 1.0) / (blend_frames + 1.0)

@@ -166,6 +166,31 @@ def test_prepared_dataset_shapes_labels_and_no_take_leakage(dataset):
         dataset.split('validation')
 
 
+def test_a_mirrored_turn_is_labelled_as_the_other_turn(dataset):
+    """The mirror image of a left turn turns right: pybullet.yaml maps the turn labels onto each other."""
+    from motion_synth_node.data.config import load_data_config
+
+    train, names = dataset.split('train'), dataset.label_names
+    _, yaw = heading_frame(train.windows, dataset.skeleton)                          # (N, T)
+    turned = np.degrees(np.unwrap(yaw, axis=1)[:, -1] - yaw[:, 0])        # heading change over a window
+    for label, sign in (('turn_left', 1.0), ('turn_right', -1.0)):
+        rows = train.labels == names.index(label)
+        assert rows.sum() > 0 and (sign * turned[rows] > 20.0).mean() > 0.9, label   # all turn its way
+    other = {'turn_left': 'turn_right', 'turn_right': 'turn_left'}
+    assert load_data_config(CONFIG)['mirror_labels'] == other
+    # without the map, the mirrored half of each turn label turns the other way
+    plain = prepare_dataset({**load_data_config(CONFIG), 'mirror_labels': {}}, progress=False)
+    assert 'labels that name a side keep their label when mirrored: turn_left, turn_right' in \
+        ' '.join(plain.meta['split']['notes'])
+    rows = plain.split('train').labels == names.index('turn_left')
+    assert plain.split('train').mirrored[rows].mean() == 0.5
+    with pytest.raises(MotionDataError, match='mirror_labels names labels the data does not have: turn_up'):
+        prepare_dataset({**load_data_config(CONFIG), 'mirror_labels': {'turn_left': 'turn_up'}},
+                        progress=False)
+    with pytest.raises(ConfigError, match='mirror_labels: expected label: label of its mirror image'):
+        load_data_config({'mirror_labels': ['turn_left']})
+
+
 def test_prepared_dataset_save_load_round_trip(dataset, tmp_path):
     dataset.save(tmp_path / 'ds')
     assert sorted(p.name for p in (tmp_path / 'ds').iterdir()) == ['dataset.json', 'dataset.safetensors']

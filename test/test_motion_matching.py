@@ -89,6 +89,24 @@ def test_real_playback_wraps_inside_real_frames_without_a_jump(database):
         assert wraps >= 2
 
 
+@pytest.mark.parametrize('frames', [30, 39])
+def test_a_short_one_shot_plays_on_without_a_jump_where_its_second_performance_ends(frames):
+    """A one-shot shorter than a horizon and a fade: the frames after its looped copy hold where it ends."""
+    walk = next(clip for clip in load_clips(pybullet_clip_paths()) if clip.label == 'walk')
+    short = walk.with_positions(walk.positions[:frames], cyclic=False)
+    database = MotionDatabase.from_clips([short], ['walk'], 30.0, 30, 30)
+    real_step = np.linalg.norm(np.diff(walk.positions, axis=0), axis=-1).max()
+    index = int(database._candidates['walk'][0])
+    for _ in range(12):
+        window = database.window(index, database.frames[index], future=30)
+        assert np.linalg.norm(np.diff(window, axis=0), axis=-1).max() <= 2 * real_step, frames
+        index = database.advance(index, 30)
+    row = database.segments.copy()
+    row[:, 4] = row[:, 3] + 29                  # a frame short of a horizon after the last candidate
+    with pytest.raises(ValueError, match='segments are inconsistent'):
+        MotionDatabase(database.frames[:row[0, 4]], row, ['walk'], database.skeleton, 30.0, 30, 30)
+
+
 def test_a_get_up_loops_back_and_forth_on_its_own_poses_and_kick_starts_over(database):
     for label in ('getup_faceup', 'getup_facedown'):
         row = database.segments[database.segments[:, 0] == database.label_names.index(label)][0]

@@ -73,6 +73,19 @@ def root_speed(frames):
     return float(np.mean(np.diff(frames[..., 0, 0], axis=-1)) * FPS)
 
 
+def test_a_label_set_before_the_first_horizon_starts_from_its_own_stored_seed():
+    synth, predictor, _ = make()
+    synth.set_label('run')                                   # as the node does on configure with label:=run
+    first = synth.next_horizon()
+    assert first.sources == (SOURCE_STORED,)
+    np.testing.assert_allclose(first.seeds[0], predictor.seed_windows['run'])
+    synth.set_label('walk')                                  # once started, a switch keeps the roll-out
+    assert synth.next_horizon().sources == (SOURCE_FEEDBACK,)
+    synth, predictor, _ = make()
+    synth.set_control(np.array([0.8, 0.2], np.float32))     # LABELS: run, walk; a blend, mostly run
+    np.testing.assert_allclose(synth.next_horizon().seeds[0], predictor.seed_windows['run'])
+
+
 def test_starts_from_the_stored_seed_then_feeds_back_continuously():
     synth, predictor, _ = make()
     first = synth.next_horizon()
@@ -181,6 +194,31 @@ def test_a_gap_in_the_input_restarts_the_buffer():
     buffer.push(pose(3.0), stamp=5.0, received=5.0)
     assert len(buffer) == 1
     assert np.allclose(buffer.window(T, FPS)[:, 0, 0], 3.0)
+
+
+def test_a_far_future_stamp_or_a_restarted_clock_does_not_lock_the_input_out():
+    buffer = SeedBuffer(SKELETON.num_joints, span_s=1.1, gap_reset_s=0.5)
+    for index in range(10):
+        buffer.push(pose(0.0), stamp=100.0 + index / FPS, received=0.0)
+    buffer.push(pose(0.0), stamp=2.0 ** 31, received=0.0)            # one bogus stamp: a gap forward
+    assert buffer.restarts == 1
+    for received in (0.1, 0.4):                                      # the real clock: refused at first,
+        with pytest.raises(InputRejected, match='not after the previous'):   # as stale frames are
+            buffer.push(pose(1.0), stamp=100.4 + received, received=received)
+    buffer.push(pose(1.0), stamp=100.7, received=0.7)                # ... a new track after gap_reset_s
+    assert len(buffer) == 1 and buffer.restarts == 2 and buffer.latest_stamp == 100.7
+    buffer.push(pose(1.0), stamp=10.0, received=60.0)                # a publisher restarted at 10 s
+    assert buffer.latest_stamp == 10.0 and buffer.restarts == 3
+
+
+def test_input_too_dense_for_the_buffer_never_seeds_a_half_frozen_window():
+    buffer = SeedBuffer(SKELETON.num_joints, span_s=(T + 1) / FPS, gap_reset_s=0.5)   # 512 frames kept
+    for index in range(1200):                                         # 1.2 s at 1000 Hz
+        buffer.push(pose(index / 1000.0), stamp=index / 1000.0, received=index / 1000.0)
+    assert not buffer.covers(T, FPS)                                  # the 512 kept span 0.51 s
+    for index in range(600):                                          # 500 Hz: 512 frames span 1.02 s
+        buffer.push(pose(0.0), stamp=2.0 + index / 500.0, received=2.0)
+    assert buffer.covers(T, FPS) and buffer.restarts == 1           # the 0.8 s gap
 
 
 def test_buffer_keeps_about_one_second():
@@ -473,6 +511,24 @@ def test_playback_replace_blends_into_the_new_frames():
     assert playback.remaining_s == pytest.approx((T - 6) / FPS)
     assert playback.replace(walk_window(start_x=50.0)[None], [0], blend_frames=3, max_blend_m=2.0) == 16
     assert playback.next_frame()[0, 0, 0] == pytest.approx(50.0)   # a real jump is not blended
+
+
+@pytest.mark.parametrize('output_fps', [15.0, 60.0, 90.0])
+def test_playback_replace_with_the_motion_already_playing_changes_nothing_at_any_output_rate(output_fps):
+    """The cross-fade reads the old motion at the new frames' model times, whatever the output rate."""
+    playback = Playback(model_fps=30, output_fps=output_fps)
+    walk = walk_window(start_x=0.0)                          # x = k / 30 at model frame k
+    playback.append(walk[None])
+    for _ in range(7):
+        playback.next_frame()
+    position = 7 * 30.0 / output_fps                          # model frames played
+    start = int(np.ceil(position))
+    shift = position - start                                 # the next output frame, between model frames
+    again = (walk_window(start_x=0.0)[start:] + np.array([shift / FPS, 0, 0], np.float32))[None]
+    playback.replace(again, [0], blend_frames=9)
+    played = np.array([playback.next_frame()[0, 0, 0] for _ in range(8)])
+    expected = (position + np.arange(8) * 30.0 / output_fps) / FPS
+    np.testing.assert_allclose(played, expected, atol=1e-5)
 
 
 def test_playback_streams_have_their_own_timelines():

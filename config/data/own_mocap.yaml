@@ -15,6 +15,7 @@ stride: 2                  # long recordings: every other frame is plenty
 wrap_cyclic: true          # only clips marked cyclic (skeleton JSON "cyclic": true) wrap
 pad_short: false           # real recordings are long enough; drop clips shorter than a window
 mirror_splits: [train]
+mirror_labels: {}         # label: label of its mirror image, e.g. {turn_left: turn_right}
 split:
   seed: 0
   val_fraction: 0.15       # labels with one take are cut by time: train | gap | val | gap | test

@@ -12,6 +12,7 @@ stride: 1                  # frames between window starts
 wrap_cyclic: true          # DeepMimic "Loop": wrap clips continue into their next cycle
 pad_short: true            # kick/punch are shorter than a window: hold their first/last poses
 mirror_splits: [train]     # left/right mirror augmentation
+mirror_labels: {turn_left: turn_right, turn_right: turn_left}   # a mirrored left turn turns right
 split:
   seed: 0
   val_fraction: 0.15

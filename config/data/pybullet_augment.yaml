@@ -9,6 +9,7 @@ stride: 1
 wrap_cyclic: true
 pad_short: true
 mirror_splits: [train]
+mirror_labels: {turn_left: turn_right, turn_right: turn_left}
 time_warp: [0.8, 1.2]      # train clips also played 0.8x and 1.2x as fast
 split:
   seed: 0

@@ -9,6 +9,7 @@ stride: 1
 wrap_cyclic: true
 pad_short: true
 mirror_splits: [train]
+mirror_labels: {turn_left: turn_right, turn_right: turn_left}
 split:
   seed: 0
   val_fraction: 0.15

@@ -22,6 +22,7 @@ DEFAULTS = {
     'wrap_cyclic': True,       # windows of looping clips run on into the next cycle
     'pad_short': True,         # non-cyclic clips shorter than a window hold their end poses
     'mirror_splits': ['train'],  # splits augmented with left/right mirror images
+    'mirror_labels': {},         # label -> the label of its mirror image (turn_left: turn_right); else kept
     'time_warp': [],             # train clips also played this many times faster (e.g. [0.8, 1.2]); [] = off
     'split': {
         'seed': 0,
@@ -133,6 +134,12 @@ def _check(config: dict, where: str):
             not is_number(factor) or factor <= 0 for factor in config['time_warp']):
         raise ConfigError(f'{where}: time_warp must be a list of positive speed factors, '
                           f'got {config["time_warp"]!r}')
+    mirror_labels = config['mirror_labels'] if config['mirror_labels'] is not None else {}
+    if not isinstance(mirror_labels, dict) or not all(isinstance(a, str) and isinstance(b, str) and a.strip()
+                                                      and b.strip() for a, b in mirror_labels.items()):
+        raise ConfigError(f'{where}: mirror_labels: expected label: label of its mirror image (strings), '
+                          f'got {mirror_labels!r}')
+    config['mirror_labels'] = mirror_labels
     config['mirror_splits'] = _names(config['mirror_splits'], where, 'mirror_splits')
     unknown = set(config['mirror_splits']) - {'train', 'val', 'test'}
     if unknown:

@@ -10,6 +10,7 @@ counts, meta).
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -191,6 +192,28 @@ def _case_notes(label_names: list[str]) -> list[str]:
             for names in alike.values() if len(names) > 1]
 
 
+_SIDED = re.compile(r'(^|[_\W])(left|right)($|[_\W])', re.IGNORECASE)
+
+
+def _mirror_labels(config: dict, label_names: list[str], notes: list | None) -> dict:
+    """Return ``mirror_labels`` checked against the data's labels; note sided labels it leaves as they are.
+
+    A mirror image of a left turn turns right: without the map it would be trained as a left turn.
+    ``notes`` None: no split is mirrored (nothing to note).
+    """
+    mirror_of = dict(config['mirror_labels'])
+    unknown = sorted({label for pair in mirror_of.items() for label in pair} - set(label_names))
+    if unknown:
+        raise MotionDataError(f'mirror_labels names labels the data does not have: {", ".join(unknown)} '
+                              f'(labels: {", ".join(label_names)})')
+    if notes is not None:
+        sided = [label for label in label_names if _SIDED.search(label) and label not in mirror_of]
+        if sided:
+            notes.append(f'labels that name a side keep their label when mirrored: {", ".join(sided)} '
+                         '(mirror_labels maps them, e.g. turn_left: turn_right)')
+    return mirror_of
+
+
 def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] | None = None,
                     progress: bool = True) -> PreparedDataset:
     """Load, resample, split, window, canonicalise and mirror clips; fit the normaliser on train.
@@ -218,6 +241,7 @@ def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] |
         notes.append('the skeleton has no left/right pairs: mirror augmentation skipped')
         mirror_splits = set()
     notes += _case_notes(label_names)
+    mirror_of = _mirror_labels(config, label_names, notes if mirror_splits else None)
     length = window_frames(config)
     seed_frames = config['seed_frames']
     collected = {name: ([], [], [], []) for name in SPLITS}
@@ -233,7 +257,8 @@ def prepare_dataset(config: dict | str | Path | None = None, clips: list[Clip] |
                                             with_mirror=name in mirror_splits)
         windows, labels, take_ids, flags = collected[name]
         windows.append(local)
-        labels.append(np.full(len(local), label_names.index(clip.label), dtype=np.int64))
+        labels.append(np.where(mirrored, label_names.index(mirror_of.get(clip.label, clip.label)),
+                               label_names.index(clip.label)).astype(np.int64))
         take_ids.append(np.full(len(local), takes.index(clip.take), dtype=np.int64))
         flags.append(mirrored)
     sets = {}
