@@ -248,6 +248,11 @@ def test_gan_with_simlpe_backbone_trains_adversarially_and_round_trips(tmp_path)
 def test_bad_simlpe_options_are_named():
     with pytest.raises(ConfigError, match='model.generator.backbone must be one of'):
         load_train_config(GAN_CONFIG, ['model.generator.backbone=mlp'])
+    # the conv backbone's prior and travel levers do not reach siMLPe: said, not dropped silently
+    said = (r"backbone simlpe takes its prior from model.simlpe.prior \('last'\), not model.generator.prior "
+            r"\('turn'\); model.generator.travel_input")
+    with pytest.warns(UserWarning, match=said):
+        load_train_config(GAN_CONFIG, ['model.generator.backbone=simlpe'])
     with pytest.raises(ConfigError, match='loss.distance must be one of'):
         load_train_config(CONFIG, ['loss.distance=l1'])
     with pytest.raises(ConfigError, match='model.simlpe needs hidden >= 1'):

@@ -1,5 +1,6 @@
 """Training on the real pybullet clips: stage isolation, losses falling, exact resume, CLI and configs."""
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -182,6 +183,12 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatc
     # TensorBoard sees each step once: the resumed file purges the killed run's steps 4-5
     assert len(list((tmp_path / 'killed' / 'events').glob('events.out.tfevents.*'))) == 2
     _assert_events_match_csv(tmp_path / 'killed')
+    # resuming a finished run keeps its losses in the model and the summary
+    losses = read_container(tmp_path / 'killed' / 'model.safetensors')[1]['extra']['losses']
+    assert losses['step'] == 6 and losses['reconstruction'] > 0
+    assert _train(tmp_path / 'killed', 6, '--resume') == 0
+    assert read_container(tmp_path / 'killed' / 'model.safetensors')[1]['extra']['losses'] == losses
+    assert json.loads((tmp_path / 'killed' / 'summary.json').read_text())['losses'] == losses
     # resuming with a changed model is refused
     with pytest.raises(ConfigError, match='model.generator.hidden'):
         Trainer(load_train_config(DEFAULT, [*TINY, 'model.generator.hidden=32']), load_dataset(

@@ -351,3 +351,26 @@ def test_drift_seeds_resume_exactly(tmp_path, monkeypatch):
     assert a.keys() == b.keys() and 'drift.seeds' in a
     for key in a:
         assert torch.equal(a[key], b[key]), f'{key} differs after resume'
+
+
+def test_the_long_critic_sees_a_detached_rollout_with_gradients_and_from_the_seed_it_began(dataset):
+    """critic_long + detach_rollout: detaching cuts windows apart, not the critic's gradient."""
+    from motion_synth_node.training.objectives import long_motion
+    from motion_synth_node.training.rollout import rollout
+
+    seed_frames, future_frames = dataset.seed_frames, dataset.future_frames
+    windows = torch.from_numpy(dataset.split('train').windows[:4]).float()
+    control = torch.eye(len(dataset.label_names))[torch.from_numpy(dataset.split('train').labels[:4])]
+    gain = torch.nn.Parameter(torch.tensor(1.0))
+
+    def hold(seed, control):                           # holds the last seed pose, times a learnable gain
+        return gain * seed[:, -1:].expand(-1, future_frames, -1, -1)
+
+    offset = torch.full((4, 1, *windows.shape[2:]), 0.05)
+    roll = rollout(hold, windows, control, dataset.normalizer, dataset.skeleton, seed_frames,
+                   future_frames, 2, detach=True, seed_offset=offset)
+    long = long_motion(roll)
+    assert long.shape == (4, seed_frames + 2 * future_frames, *windows.shape[2:])
+    torch.testing.assert_close(long[:, :seed_frames], windows[:, :seed_frames] + offset)   # no jump
+    long.sum().backward()
+    assert gain.grad is not None and gain.grad.abs() > 0

@@ -34,6 +34,8 @@ models:                            # group name (as the report knows it) -> trai
   simlpe:                          # siMLPe (Guo et al. 2023) with its own recipe (3000 cheap steps)
     config: config/train/simlpe.yaml
   simlpe_wgan_gp:                  # the GAN recipe above with the siMLPe network as generator backbone
+                                   # (its prior is model.simlpe.prior, 'last': the recipe's turn prior and
+                                   # travel levers are the conv backbone's and do not apply; a warning says so)
     config: config/train/attention_wgan_gp.yaml
     set: {model.generator.backbone: simlpe, training.steps: 2250, training.warmup_steps: 1500}
 checkpoints: [default=default]     # also evaluate the shipped model as it is (its own group)

@@ -267,6 +267,16 @@ def _check_ranges(config: dict, where: str) -> None:
         raise ConfigError(f'{where}: model.generator.kernel_sizes must list {convolutions} odd integers >= 1 '
                           f'(the encoder, decoder and head convolutions of layers '
                           f'{model["generator"]["layers"]}), or be [] for kernel_size; got {kernels}')
+    generator = model['generator']
+    conv_levers = {key: generator[key] for key, plain in (('travel_input', True), ('travel_gain', 1.0))
+                   if generator[key] != plain}
+    if model['kind'] == 'gan' and generator['backbone'] == 'simlpe' and (
+            conv_levers or generator['prior'] != model['simlpe']['prior']):
+        import warnings
+        warnings.warn(f'{where}: backbone simlpe takes its prior from model.simlpe.prior '
+                      f'({model["simlpe"]["prior"]!r}), not model.generator.prior ({generator["prior"]!r})'
+                      + (f'; {", ".join(f"model.generator.{k}: {v}" for k, v in conv_levers.items())} '
+                         'apply to the conv backbone only' if conv_levers else ''), UserWarning, stacklevel=4)
     if model['simlpe']['init_gain'] < 0:
         raise ConfigError(f'{where}: model.simlpe.init_gain must be >= 0, got {model["simlpe"]["init_gain"]}')
     for key in LEARNING_RATES:

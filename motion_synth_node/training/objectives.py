@@ -118,7 +118,7 @@ class GeneratorObjective(nn.Module):
             if not use_critic:
                 scores = None
             elif self.critic_long:
-                long = long_motion(windows, roll, self.seed_frames)
+                long = long_motion(roll)
                 scores = critic(self.normalizer.normalize(long), control)
             else:
                 scores = critic(torch.cat([seed_n, future_n], 1), roll.control)
@@ -137,9 +137,13 @@ class GeneratorObjective(nn.Module):
         return loss, terms, roll
 
 
-def long_motion(windows: torch.Tensor, roll, seed_frames: int) -> torch.Tensor:
-    """Return the real first seed and every generated window (B, T_s + k T_f, J, 3), data window frame."""
-    return torch.cat([windows[:, :seed_frames], roll.generated], 1)
+def long_motion(roll) -> torch.Tensor:
+    """Return the first seed the rollout began from and every generated window (B, T_s + k T_f, J, 3).
+
+    In the data window's frame; the seed as the generator saw it (a noisy seed's offset included), so
+    the critic sees no jump that the generator could not avoid.
+    """
+    return torch.cat([roll.start, roll.generated], 1)
 
 
 def swap_labels(control: torch.Tensor, fraction: float) -> tuple[torch.Tensor, torch.Tensor]:

@@ -26,7 +26,9 @@ class Rollout:
             (the skeleton-loss reference, so bone lengths cannot drift over windows).
         real: (kB, T_s + T_f, J, 3) the real window k, canonical on its own last seed frame.
         control: (kB, L) control of each row.
-        generated: (B, k T_f, J, 3) generated frames in the data window's frame.
+        generated: (B, k T_f, J, 3) generated frames in the data window's frame (with their
+            gradients, also where ``detach`` cut them between windows).
+        start: (B, T_s, J, 3) the first seed as the rollout began (the data's plus any ``seed_offset``).
 
     """
 
@@ -37,6 +39,7 @@ class Rollout:
     real: torch.Tensor
     control: torch.Tensor
     generated: torch.Tensor
+    start: torch.Tensor
 
 
 def rollout(network, windows: torch.Tensor, control: torch.Tensor, normalizer, skeleton, seed_frames: int,
@@ -60,6 +63,7 @@ def rollout(network, windows: torch.Tensor, control: torch.Tensor, normalizer, s
 
     """
     history = windows[:, :seed_frames] if seed_offset is None else windows[:, :seed_frames] + seed_offset
+    start_seed, generated_windows = history, []
     parts = {name: [] for name in ('seed', 'future', 'target', 'reference', 'real')}
     for k in range(num_windows):
         start = seed_frames + k * future_frames
@@ -73,6 +77,8 @@ def rollout(network, windows: torch.Tensor, control: torch.Tensor, normalizer, s
                                   skeleton)
         parts['real'].append(real)
         generated = to_world(future, origin, yaw)
+        generated_windows.append(generated)                        # the critic of the whole rollout's
         history = torch.cat([history, generated.detach() if detach else generated], dim=1)
     return Rollout(**{name: torch.cat(values) for name, values in parts.items()},
-                   control=control.repeat(num_windows, 1), generated=history[:, seed_frames:])
+                   control=control.repeat(num_windows, 1), generated=torch.cat(generated_windows, dim=1),
+                   start=start_seed)

@@ -202,11 +202,12 @@ class Trainer:
         """
         train = self.config['training']
         index = torch.randint(len(self.windows), (train['batch_size'],), generator=self.data_rng)
-        windows = scale_bodies(self.windows[index], train['body_scale'], self.data_rng)
-        labels = self.labels[index]
+        windows, labels = self.windows[index], self.labels[index]
         if transitions and train['transition_fraction'] > 0:
             windows, labels = transition_windows(windows, labels, train['transition_fraction'],
                                                  self.seed_frames, self.data_rng)
+        # after the transitions, so a row's seed and the future it was given are one body's
+        windows = scale_bodies(windows, train['body_scale'], self.data_rng)
         real_seeds = windows[:, :self.seed_frames]
         if transitions and self.drift is not None:
             self.drift.advance(self.network, self.normalizer, len(self.label_names))
@@ -243,7 +244,7 @@ class Trainer:
                 roll = rollout(self.network, windows, control, self.normalizer, self.skeleton,
                                self.seed_frames, self.future_frames, self.num_windows)
                 if self.config['training']['critic_long']:
-                    real, fake = windows, long_motion(windows, roll, self.seed_frames)
+                    real, fake = windows, long_motion(roll)
                     scored_control = control
                 else:
                     real, fake = roll.real, torch.cat([roll.seed, roll.future], 1)
@@ -445,6 +446,10 @@ class Trainer:
         if resume and path.is_file():  # drop rows written after the checkpoint we resume from
             with open(path, newline='') as stream:
                 rows = [row for row in csv.DictReader(stream) if int(row['step']) <= self.step]
+            if rows:                   # the losses a finished run reports again, if no step is left
+                self.last_row = {key: int(value) if key == 'step' else float(value)
+                                 for key, value in rows[-1].items()
+                                 if key not in ('stage', 'wall_s') and value not in ('', None)}
         stream = open(path, 'w', newline='')
         writer = csv.DictWriter(stream, fieldnames=CSV_COLUMNS, extrasaction='ignore')
         writer.writeheader()
