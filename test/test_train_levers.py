@@ -374,3 +374,19 @@ def test_the_long_critic_sees_a_detached_rollout_with_gradients_and_from_the_see
     torch.testing.assert_close(long[:, :seed_frames], windows[:, :seed_frames] + offset)   # no jump
     long.sum().backward()
     assert gain.grad is not None and gain.grad.abs() > 0
+
+
+def test_a_transition_row_keeps_one_body_when_bodies_are_scaled(dataset, tmp_path):
+    """transition_fraction with body_scale: the future a row is given is scaled as its own seed is."""
+    from motion_synth_node.models.bones import bone_lengths
+    from motion_synth_node.training.trainer import Trainer
+
+    config = load_train_config(DEFAULT, [*TINY, 'training.warmup_steps=0', 'training.batch_size=32',
+                                         'training.transition_fraction=1', 'training.body_scale=0.15',
+                                         'training.recovery_fraction=0'])
+    windows, _, _ = Trainer(config, dataset, tmp_path / 't', progress=False).sample_generator_batch(
+        transitions=True)
+    seed = bone_lengths(windows[:, :dataset.seed_frames], dataset.skeleton).mean(dim=(1, 2))
+    future = bone_lengths(windows[:, dataset.seed_frames:], dataset.skeleton).mean(dim=(1, 2))
+    torch.testing.assert_close(future / seed, torch.ones_like(seed), atol=0.05, rtol=0)   # the ease-in: 2 %
+    assert (seed.max() / seed.min()) > 1.1                         # the bodies were scaled
