@@ -515,6 +515,8 @@ class Trainer:
                     if train['sample_every'] and self.step % train['sample_every'] == 0:
                         self.write_sample(f'step_{self.step:07d}')
                     if self.step % train['checkpoint_every'] == 0 and self.step < train['steps']:
+                        stream.flush()                # a resume keeps the rows up to here: on disk first
+                        events.flush()
                         self.checkpoint()
                 bar.update(1)
         finally:
