@@ -434,12 +434,17 @@ class Synthesizer:
         with self._lock:
             return self._has_input_window(self._stream(stream), now)
 
-    def reset(self, stream: int | None = None):
-        """Forget input and output: restart from the stored seed window of the current label."""
+    def reset(self, stream: int | None = None, seed_label: str | None = None):
+        """Forget input and output: restart from a stored seed window, under the current label.
+
+        The window of ``seed_label``, default the current label's.
+        """
+        if seed_label is not None:
+            self._label_control(seed_label)                          # InputRejected for an unknown one
         with self._lock:
             for state in self._targets(stream):
                 state.seeds.clear()
-                state.history = self._stored_window(state.label or self.default_label)
+                state.history = self._stored_window(seed_label or state.label or self.default_label)
                 state.started = False
 
     # -- generation ---------------------------------------------------------------------------------

@@ -201,6 +201,10 @@ def test_config_errors_name_the_problem():
                                'recognizer_ratio': 0.95}, realism.DEFAULT_TARGETS)
     assert not realism.passes({'pose_mm': 10.0, 'speed_ratio': 1.0, 'pelvis_ratio': 1.0, 'seam_ratio': 1.0,
                                'recognizer_ratio': float('nan')}, realism.DEFAULT_TARGETS)
+    at_bound = {'pose_mm': 10.0, 'speed_ratio': 1.0, 'pelvis_ratio': 1.0, 'seam_ratio': 1.0,
+                'recognizer_ratio': 0.75 / (5 / 6)}                     # 0.8999999999999999: 0.9 exactly
+    assert realism.passes(at_bound, realism.DEFAULT_TARGETS)
+    assert not realism.passes({**at_bound, 'recognizer_ratio': 0.899}, realism.DEFAULT_TARGETS)
 
 
 def test_evaluate_writes_realism_rows_csv_and_report(tmp_path):

@@ -428,6 +428,8 @@ def served_rollouts(predictor, plans: list[Plan], seconds: float, options: dict,
             if step == lead:
                 for stream, index in enumerate(members):
                     synthesizer.set_label(plans[index].label, stream=stream)
+                    if lead == 0:     # a switch at the start: still from the source's seed, not the label's
+                        synthesizer.reset(stream=stream, seed_label=plans[index].source)
             horizon_frames = synthesizer.next_horizon(now=0.0).frames          # (N', H, J, 3)
             if step >= lead:
                 outputs.append(horizon_frames)
@@ -504,13 +506,18 @@ def evaluate_realism(predictor, reference: RealismReference, recognizer, config:
 
 
 # -- verdicts and summaries --------------------------------------------------------------------------
+#: bounds are inclusive to float rounding: 3 of 4 windows against 5 of 6 is a recogniser ratio of 0.9
+BOUND_SLACK = 1e-9
+
+
 def passes(row: dict, targets: dict) -> bool:
     """Whether every targeted quantity of ``row`` is finite and inside its [low, high] bounds."""
     for key, (low, high) in targets.items():
         value = row.get(key)
         if value is None or not np.isfinite(value):
             return False
-        if (low is not None and value < low) or (high is not None and value > high):
+        if (low is not None and value < low - BOUND_SLACK) or \
+                (high is not None and value > high + BOUND_SLACK):
             return False
     return True
 
