@@ -200,19 +200,27 @@ def _best_of(groups: dict, model: str, others: list, key: str, better: str) -> t
 
 def _ranking(groups: dict, model: str, others: list, checks) -> tuple[str, list[str]]:
     """Judge "``model`` is the best of ``others``" on ``checks``; only rankings beyond the spread count."""
-    results = [_best_of(groups, model, others, key, better) for key, better in checks]
-    measured = [(best, resolved) for best, resolved, _ in results if best is not None]
+    return _tally([_best_of(groups, model, others, key, better) for key, better in checks], 'rankings')
+
+
+def _tally(results: list, what: str) -> tuple[str, list[str]]:
+    """Turn (for the claim?, beyond the seed spread?, evidence) per metric into (verdict, evidence).
+
+    No resolved one: 'inconclusive' (how many lean towards the claim is said); otherwise
+    'agrees' / 'disagrees' / 'mixed' by the resolved ones. ``what``: 'differences' or 'rankings'.
+    """
+    measured = [(win, clear) for win, clear, _ in results if win is not None]
     evidence = [line for _, _, line in results]
     if not measured:
         return 'not tested', evidence
-    resolved = [best for best, clear in measured if clear]
+    resolved = [win for win, clear in measured if clear]
     if not resolved:
-        leaning = sum(best for best, _ in measured)
-        return (f'inconclusive; 0 of {len(measured)} rankings beyond the seed spread, '
+        leaning = sum(win for win, _ in measured)
+        return (f'inconclusive; 0 of {len(measured)} {what} beyond the seed spread, '
                 f'{leaning} of {len(measured)} lean towards the claim'), evidence
     share = sum(resolved) / len(resolved)
     verdict = 'agrees' if share == 1 else 'disagrees' if share == 0 else 'mixed'
-    return (f'{verdict}; {len(resolved)} of {len(measured)} rankings beyond the seed spread, '
+    return (f'{verdict}; {len(resolved)} of {len(measured)} {what} beyond the seed spread, '
             f'{sum(resolved)} of them for the claim'), evidence
 
 
@@ -234,25 +242,8 @@ def _versus(groups: dict, model: str, other: str, key: str,
 
 
 def _majority(groups, model, other, checks) -> tuple[str, list[str]]:
-    """Judge ``model`` against ``other`` on ``checks``, counting only differences beyond the seed spread.
-
-    No such difference: 'inconclusive' (how many lean towards the claim is
-    said); otherwise 'agrees' / 'disagrees' / 'mixed' by the resolved ones.
-    """
-    results = [_versus(groups, model, other, key, better) for key, better in checks]
-    measured = [(win, clear) for win, clear, _ in results if win is not None]
-    evidence = [line for _, _, line in results]
-    if not measured:
-        return 'not tested', evidence
-    resolved = [win for win, clear in measured if clear]
-    if not resolved:
-        leaning = sum(win for win, _ in measured)
-        return (f'inconclusive; 0 of {len(measured)} differences beyond the seed spread, '
-                f'{leaning} of {len(measured)} lean towards the claim'), evidence
-    share = sum(resolved) / len(resolved)
-    verdict = 'agrees' if share == 1 else 'disagrees' if share == 0 else 'mixed'
-    return (f'{verdict}; {len(resolved)} of {len(measured)} differences beyond the seed spread, '
-            f'{sum(resolved)} of them for the claim'), evidence
+    """Judge ``model`` against ``other`` on ``checks``, counting only differences beyond the seed spread."""
+    return _tally([_versus(groups, model, other, key, better) for key, better in checks], 'differences')
 
 
 def _frozen_pose_note(groups: dict, learned: list) -> str:
