@@ -151,6 +151,29 @@ def test_report_command_writes_markdown_plots_and_animations(results_dir, tmp_pa
     assert samples[1]['generated'].shape[0] == 300
 
 
+def test_report_without_samples_keeps_the_earlier_figures(results_dir, tmp_path):
+    """The committed comparison has no samples.safetensors: its report is still remade from results.json."""
+    import shutil
+    results = tmp_path / 'results'
+    shutil.copytree(results_dir, results)
+    out = tmp_path / 'report'
+    report.write_report(results, out)                             # with the samples: draws the GIFs
+    gif = out / 'generation_zero_velocity.gif'
+    drawn = gif.read_bytes()
+    (results / 'samples.safetensors').unlink()
+    (out / 'generation_attention_wgan_gp.gif').unlink()           # one animation lost since
+    (out / 'report.md').unlink()
+    text = report.write_report(results, out).read_text()
+    assert 'samples.safetensors` is absent' in text and '1 strips, 1 of 2 animations' in text
+    assert '](generation_zero_velocity.gif)' in text and 'generation_attention_wgan_gp.gif' not in text
+    assert '](poses_10s.png)' in text and "How our numbers compare with the paper's claims" in text
+    assert gif.read_bytes() == drawn                              # kept, not redrawn
+    assert f'motion-synth report {results} --out {out}' in text
+    (results / 'samples.safetensors').write_bytes(b'not safetensors')
+    with pytest.raises(MotionSynthError, match='cannot read samples'):
+        report.load_results(results)
+
+
 def test_report_of_a_missing_directory_says_what_to_do(tmp_path):
     with pytest.raises(MotionSynthError, match='run `motion-synth evaluate` first'):
         report.load_results(tmp_path)

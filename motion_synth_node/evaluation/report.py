@@ -2,7 +2,9 @@
 
 Everything in the report is computed from ``results.json`` and
 ``samples.safetensors``; the section on the paper's claims compares the
-measured numbers and says for each claim whether they agree.
+measured numbers and says for each claim whether they agree. Without
+``samples.safetensors`` (it is not committed) the figures drawn from the
+generations are kept from ``out_dir`` where an earlier report left them.
 """
 from __future__ import annotations
 
@@ -38,6 +40,9 @@ DISPLAY_NAMES = {
 }
 #: an energy ratio below this after 30 s counts as a collapse to a (mean) still pose
 COLLAPSE_RATIO = 0.25
+
+#: pose strips are drawn of generations this long (where the samples are)
+STRIP_SECONDS = (10, 30)
 
 # (metric key, column title, better: 'lower' | 'higher' | 'one' (closest to 1))
 SHORT_TABLE = [
@@ -82,7 +87,11 @@ def display(group: str) -> str:
 
 
 def load_results(results_dir) -> tuple[dict, dict]:
-    """Return (results.json document, samples: run index -> dict of arrays + names)."""
+    """Return (results.json document, samples: run index -> dict of arrays + names).
+
+    The samples are ``{}`` when ``samples.safetensors`` is absent; a file
+    that is there but unreadable is an error.
+    """
     from safetensors import SafetensorError, safe_open
     results_dir = Path(results_dir)
     path = results_dir / 'results.json'
@@ -92,6 +101,8 @@ def load_results(results_dir) -> tuple[dict, dict]:
         raise MotionSynthError(f'{path}: not evaluation results (format {document.get("format")!r})')
     samples = {}
     samples_path = results_dir / 'samples.safetensors'
+    if not samples_path.exists():
+        return document, samples
     try:
         with safe_open(str(samples_path), framework='numpy') as handle:
             names = json.loads((handle.metadata() or {}).get('runs', '{}'))
@@ -415,6 +426,45 @@ def _caveats(document: dict) -> list[str]:
     return lines
 
 
+def _sample_figures(samples: dict, out_dir: Path, skeleton, fps: float) -> tuple[list, list]:
+    """Draw the pose strips and the 10 s animations of each group's first sample.
+
+    Returns (strips: (seconds, file name), animations: (group, file name)).
+    """
+    sample_of = {}
+    for index in sorted(samples):
+        sample_of.setdefault(samples[index]['group'], samples[index])
+    truth = next(iter(sample_of.values()))
+    rows = {'ground truth': truth['truth']}
+    rows.update({display(g): s['generated'] for g, s in sample_of.items()})
+    strips = []
+    for seconds in STRIP_SECONDS:
+        if max(len(s['generated']) for s in sample_of.values()) >= seconds * fps:
+            name = f'poses_{seconds}s.png'
+            caption = (f'{seconds} s generations ({truth["label"]}) beside the ground truth '
+                       f'({len(truth["truth"]) / fps:.0f} s real clip)')
+            render.pose_strip(out_dir / name, rows, skeleton, fps, seconds, title=caption)
+            strips.append((seconds, name))
+    animations = []
+    for group, sample in sample_of.items():
+        name = f'generation_{group}.gif'
+        generated = sample['generated'][:int(round(10 * fps))]
+        titles = [f'{display(group)} {frame / fps:4.1f}s' for frame in range(0, len(generated), 3)]
+        render.animate(out_dir / name, generated, skeleton, titles, every=3, gif_fps=fps / 3,
+                       ghost=sample['truth'])
+        animations.append((group, name))
+    return strips, animations
+
+
+def _kept_sample_figures(out_dir: Path, groups: dict) -> tuple[list, list]:
+    """Return the pose strips and animations an earlier report left in ``out_dir`` (same names)."""
+    strips = [(seconds, f'poses_{seconds}s.png') for seconds in STRIP_SECONDS
+              if (out_dir / f'poses_{seconds}s.png').is_file()]
+    animations = [(group, f'generation_{group}.gif') for group in groups
+                  if (out_dir / f'generation_{group}.gif').is_file()]
+    return strips, animations
+
+
 def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation', notes=()) -> Path:
     """Write ``report.md`` with tables, plots and animations into ``out_dir``; return its path."""
     document, samples = load_results(results_dir)
@@ -434,40 +484,26 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
                             curve('mean_angle_generated'), curve('angle_deviation'),
                             curve('angle_deviation_paired'), fps)
     plots.energy_figure(out_dir / 'energy.png', curve('energy_ratio_per_second'))
-    sample_of = {}
-    for index in sorted(samples):
-        sample_of.setdefault(samples[index]['group'], samples[index])
-    truth = next(iter(sample_of.values()))
-    rows = {'ground truth': truth['truth']}
-    rows.update({display(g): s['generated'] for g, s in sample_of.items()})
-    strips = []
-    for seconds in (10, 30):
-        if max(len(s['generated']) for s in sample_of.values()) >= seconds * fps:
-            name = f'poses_{seconds}s.png'
-            caption = (f'{seconds} s generations ({truth["label"]}) beside the ground truth '
-                       f'({len(truth["truth"]) / fps:.0f} s real clip)')
-            render.pose_strip(out_dir / name, rows, skeleton, fps, seconds, title=caption)
-            strips.append((seconds, name))
-    animations = []
-    for group, sample in sample_of.items():
-        name = f'generation_{group}.gif'
-        generated = sample['generated'][:int(round(10 * fps))]
-        titles = [f'{display(group)} {frame / fps:4.1f}s' for frame in range(0, len(generated), 3)]
-        render.animate(out_dir / name, generated, skeleton, titles, every=3, gif_fps=fps / 3,
-                       ghost=sample['truth'])
-        animations.append((group, name))
+    if samples:
+        strips, animations = _sample_figures(samples, out_dir, skeleton, fps)
+        kept = []
+    else:
+        strips, animations = _kept_sample_figures(out_dir, groups)
+        kept = [f'> `{Path(results_dir).name}/samples.safetensors` is absent: the pose strips and '
+                f'animations below are kept from an earlier report in this folder ({len(strips)} strips, '
+                f'{len(animations)} of {len(groups)} animations); every table and the other figures are '
+                'made from `results.json` now.', '']
 
     # --- text ---
     data = document['data']
     lines = [f'# {title}', '']
-    lines += [f'> {note}' for note in notes] + ([''] if notes else [])
+    lines += [f'> {note}' for note in notes] + ([''] if notes else []) + kept
     lines += [
         f'Generated by `motion-synth report` from `{Path(results_dir).name}/results.json` '
         f'(evaluated {document["created"]}). Metric definitions: `docs/evaluation.md`.',
         '',
         f'Regenerate the results with `{document.get("command", "motion-synth evaluate ...")}`'
-        + ('' if 'compare' in document.get('command', '') else
-           f' and this report with `motion-synth report {results_dir} --out {out_dir}`') + '.',
+        f' and this report alone with `motion-synth report {results_dir} --out {out_dir}`.',
         '',
         '## Data',
         '',
