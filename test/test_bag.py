@@ -464,3 +464,23 @@ def test_truth_between_messages_of_a_10_hz_stream_is_not_a_gap():
         wider = start + np.concatenate([np.arange(10) / 10.0, 1.2 + np.arange(10) / 10.0])   # a 0.3 s gap
         _, valid = truth_at(wider, frames[:20], [start + 1.0], GAP_FRAMES / 30.0, np.zeros(19, bool))
         assert not valid.any()
+
+
+def test_a_stray_first_frame_id_does_not_drop_the_stream(tmp_path, walk, zero_velocity):
+    """The node keeps seeds in its frame_id; the bag's majority frame (or --frame-id) stands in for it."""
+    seeds = seed_messages(walk, 3.0)
+    seeds[0][1].header.frame_id = 'camera'                  # one stray message first
+    seeds[5][1].header.frame_id = ''                        # empty: taken as the node's frame
+    bag = write_bag(tmp_path / 'stray', {'/seed/pose_array': (sm.POSE_ARRAY, seeds)})
+    recording = read_recording(bag, zero_velocity.skeleton)
+    assert recording.seed.count == len(seeds) - 1 and recording.seed.dropped == {'frame_id': 1}
+    np.testing.assert_allclose(recording.seed.stamps[0], seeds[1][0], atol=1e-6)
+    line = next(line for line in recording.problems if line.startswith('/seed/pose_array'))
+    assert "1 of 90 messages dropped (1 frame_id); first: frame 'camera', not 'world' (the frame most" in line
+    named = read_recording(bag, zero_velocity.skeleton, frame_id='camera')   # the node ran in 'camera'
+    assert named.seed.count == 2 and named.seed.dropped == {'frame_id': len(seeds) - 2}
+    assert cli_main(['bag', 'eval', str(bag), '--checkpoint', 'zero_velocity', '--frame-id', 'map',
+                     '--out', str(tmp_path / 'eval')]) == 0
+    results = json.loads((tmp_path / 'eval' / 'results.json').read_text())
+    assert results['seed']['frames'] == 1 and results['seed']['dropped'] == {'frame_id': len(seeds) - 1}
+    assert any("89 frame_id); first: frame 'camera', not 'map'" in line for line in results['problems'])

@@ -56,6 +56,9 @@ def register(subparsers):
                           help='output directory (default: out/bag_eval/<bag name>)')
     evaluate.add_argument('--seed-topic', help='the seed topic (default: */seed/pose_array, else '
                                                '*/seed/joint_states, else the only skeleton topic)')
+    evaluate.add_argument('--frame-id', metavar='FRAME',
+                          help="the node's frame_id: skeleton messages in another frame are dropped, as "
+                               "the node drops them (default: the frame most of the topic's messages carry)")
     evaluate.add_argument('--stride', type=POSITIVE,
                           help="seconds of bag time between horizons "
                                "(default: the model's horizon, as the node)")
@@ -152,7 +155,7 @@ def run_eval(args) -> int:
     out = Path(args.out) if args.out else Path('out', 'bag_eval', Path(args.bag).resolve().name)
     results = evaluate_bag(args.bag, predictor, out, stride_s=args.stride, seed_topic=args.seed_topic,
                            random_seed=args.random_seed, model_name=args.checkpoint or 'shipped default',
-                           blend_s=args.blend_s)
+                           blend_s=args.blend_s, frame_id=args.frame_id)
     for line in results['problems']:
         print(f'warning: {line}')
     model = (results.get('predictions') or {}).get('model')

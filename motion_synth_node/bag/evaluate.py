@@ -28,13 +28,18 @@ PREDICTION_ROWS = (
 
 
 def evaluate_bag(bag, predictor, out, stride_s: float | None = None, seed_topic: str | None = None,
-                 random_seed: int = 0, model_name: str = '', blend_s: float = 0.3) -> dict:
-    """Replay ``bag`` through ``predictor``, score it and write ``out``/results.json, report.md, PNGs."""
+                 random_seed: int = 0, model_name: str = '', blend_s: float = 0.3,
+                 frame_id: str | None = None) -> dict:
+    """Replay ``bag`` through ``predictor``, score it and write ``out``/results.json, report.md, PNGs.
+
+    ``frame_id``: the node's frame (skeleton messages in another are dropped); default: the frame
+    most of each topic's messages carry.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     skeleton, fps = predictor.skeleton, predictor.fps
     started = time.perf_counter()
-    recording = read_recording(bag, skeleton, seed_topic=seed_topic)
+    recording = read_recording(bag, skeleton, seed_topic=seed_topic, frame_id=frame_id)
     read_s = time.perf_counter() - started
     results = {
         'format': RESULTS_FORMAT, 'bag': str(bag), 'storage': recording.storage,

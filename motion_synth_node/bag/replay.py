@@ -131,11 +131,13 @@ def _pick_seed_topic(topics: dict, seed_topic: str | None) -> tuple[list[str], s
     return [], outputs.pop() if len(outputs) == 1 else '/'     # no seed: the recorded output's namespace
 
 
-def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
+def read_recording(path, skeleton, seed_topic: str | None = None, frame_id: str | None = None) -> Recording:
     """Read seed, controls and the node's recorded output of the bag at ``path`` for a model's ``skeleton``.
 
-    BagError when the file cannot be read at all; everything short of that
-    is a line in ``problems`` and partial data.
+    ``frame_id``: the node's frame; skeleton messages in another are dropped
+    (default: the frame most of a topic's messages carry). BagError when the
+    file cannot be read at all; everything short of that is a line in
+    ``problems`` and partial data.
     """
     with open_bag(path) as bag:
         problems = list(bag.problems)
@@ -165,7 +167,7 @@ def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
                                     f'does not hear it, so the replay does not use it')
                 elif _namespace_of(name, NOT_SCORED_SUFFIXES) is None:
                     report[name]['use'] = 'not used (extra topic)'
-        streams = {name: _StreamBuilder(name, bag.topics[name].msgtype, skeleton)
+        streams = {name: _StreamBuilder(name, bag.topics[name].msgtype, skeleton, frame_id)
                    for name in roles if roles[name] in ('seed candidate', 'synthesized/pose_array',
                                                         'synthesized/joint_states')}
         trajectories = None
@@ -214,11 +216,11 @@ def read_recording(path, skeleton, seed_topic: str | None = None) -> Recording:
                                    'seed: no usable message')
         if not stream.count:
             problems.append(f'{name}: none of {sum(stream.dropped.values())} messages usable '
-                            f'({_reasons(stream.dropped)}); {streams[name].first_error or ""}')
+                            f'({_reasons(stream.dropped)})' + _first(streams[name]))
         elif stream.dropped:
             problems.append(f'{name}: {sum(stream.dropped.values())} of '
                             f'{stream.count + sum(stream.dropped.values())} messages dropped '
-                            f'({_reasons(stream.dropped)})')
+                            f'({_reasons(stream.dropped)})' + _first(streams[name]))
     if seed is None:
         problems.append('no usable seed stream: nothing to replay, no ground truth' + (
             f' (the seed topics of {prefix} have no usable message; --seed-topic picks one of '
@@ -258,28 +260,31 @@ def _reasons(counter: Counter) -> str:
     return ', '.join(f'{count} {reason}' for reason, count in counter.most_common())
 
 
+def _first(builder) -> str:
+    return f'; {builder.first_error}' if builder.first_error else ''
+
+
 def _stamp(stamp, fallback: float) -> float:
     return sm.stamp_to_seconds(stamp) if sm.stamp_is_set(stamp) else fallback
 
 
 class _StreamBuilder:
-    """Collects one skeleton topic's frames, dropping (and counting) what the node would drop."""
+    """Collects one skeleton topic's frames, dropping (and counting) what the node would drop.
 
-    def __init__(self, topic: str, msgtype: str, skeleton):
+    The node accepts seeds in its ``frame_id`` (and with an empty one) only; a
+    bag does not record that parameter, so the frame kept is ``frame_id`` when
+    given, else the one most of the topic's messages carry (a stray first
+    message does not decide it). Messages in other frames are dropped.
+    """
+
+    def __init__(self, topic: str, msgtype: str, skeleton, frame_id: str | None = None):
         self.topic, self.msgtype, self.skeleton = topic, msgtype, skeleton
-        self.stamps, self.log_times, self.frames = [], [], []
+        self.frame_id = frame_id or None
+        self.stamps, self.log_times, self.frames, self.frame_ids = [], [], [], []
         self.dropped = Counter()
         self.first_error = None
-        self.frame_id = None           # the first frame_id seen; others are dropped, as the node does
 
     def add(self, message, log_time: float):
-        frame_id = message.header.frame_id
-        if frame_id and self.frame_id is None:
-            self.frame_id = frame_id
-        if frame_id and frame_id != self.frame_id:
-            self.dropped['frame_id'] += 1
-            self.first_error = self.first_error or f'first: frame {frame_id!r}, not {self.frame_id!r}'
-            return
         try:
             frame = sm.skeleton_positions(message, self.msgtype, self.skeleton, finite=True)
         except sm.MessageError as error:
@@ -289,12 +294,27 @@ class _StreamBuilder:
         self.stamps.append(_stamp(message.header.stamp, log_time))
         self.log_times.append(log_time)
         self.frames.append(frame)
+        self.frame_ids.append(message.header.frame_id)
+
+    def kept_frame_id(self) -> str | None:
+        """Return the frame whose messages are kept (None: no message names one)."""
+        named = Counter(frame_id for frame_id in self.frame_ids if frame_id)
+        return self.frame_id or (named.most_common(1)[0][0] if named else None)
 
     def build(self) -> Stream:
+        kept = self.kept_frame_id()
+        keep = [not frame_id or frame_id == kept for frame_id in self.frame_ids]
+        other = Counter(frame_id for frame_id, ok in zip(self.frame_ids, keep, strict=True) if not ok)
+        dropped = self.dropped + Counter({'frame_id': sum(other.values())})
+        if other and not self.first_error:
+            self.first_error = (f'first: frame {next(iter(other))!r}, not {kept!r}' + (
+                '' if self.frame_id else ' (the frame most messages carry; --frame-id picks another)'))
         joints = self.skeleton.num_joints
-        frames = np.stack(self.frames) if self.frames else np.zeros((0, joints, 3))
-        return Stream(self.topic, self.msgtype, np.asarray(self.stamps, np.float64),
-                      np.asarray(self.log_times, np.float64), frames.astype(np.float64), self.dropped)
+        frames = [frame for frame, ok in zip(self.frames, keep, strict=True) if ok]
+        frames = np.stack(frames) if frames else np.zeros((0, joints, 3))
+        pick = np.asarray(keep, dtype=bool)
+        return Stream(self.topic, self.msgtype, np.asarray(self.stamps, np.float64)[pick],
+                      np.asarray(self.log_times, np.float64)[pick], frames.astype(np.float64), dropped)
 
 
 # -- replay ------------------------------------------------------------------------------------------
