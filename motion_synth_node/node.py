@@ -72,6 +72,8 @@ from motion_synth_node.ros_startup import parameter_descriptor as _descriptor
 from motion_synth_node.ros_teardown import EXIT_QUIET_WAIT_S, bounded_teardown, wait_for_quiet_graph
 from motion_synth_node.shutdown_signal import ShutdownSignal
 from motion_synth_node.synthesizer import (
+    GENERATION_LEAD_S,
+    MATCH_BLEND_S,
     SOURCE_FEEDBACK,
     SOURCE_INPUT,
     SOURCE_MATCHED,
@@ -137,9 +139,9 @@ PARAMETERS = {
     'horizon_s': (1.0, _descriptor('seconds of each prediction played before the next one is generated; '
                                    "at most the model's horizon", low=0.05, high=10.0,
                                    constraints='read on configure')),
-    'generation_lead_s': (0.25, _descriptor('generate the next horizon when this much queued motion is '
-                                            'left (latency vs. safety margin)', low=0.0, high=10.0,
-                                            constraints='read on configure')),
+    'generation_lead_s': (GENERATION_LEAD_S, _descriptor(
+        'generate the next horizon when this much queued motion is left (latency vs. safety margin)',
+        low=0.0, high=10.0, constraints='read on configure')),
     'max_frame_lag_s': (0.1, _descriptor('when the frame timer falls further behind the clock than this '
                                          '(starved CPU), the frames whose time has passed are skipped so the '
                                          'output stays on time (0 = never skip: the output lags)',
@@ -173,8 +175,9 @@ PARAMETERS = {
     'speed_tolerance': (0.25, _descriptor(
         "guard: a horizon whose limb speed is off the label's mean real limb speed by more than this "
         'fraction has drifted (0 = never by speed)', low=0.0, high=100.0, constraints='read on configure')),
-    'match_blend_s': (0.5, _descriptor('a horizon re-anchored on real motion eases in over this long',
-                                       low=0.0, high=10.0, constraints='read on configure')),
+    'match_blend_s': (MATCH_BLEND_S, _descriptor(
+        'a horizon re-anchored on real motion eases in over this long', low=0.0, high=10.0,
+        constraints='read on configure')),
     'real_fallback': (True, _descriptor(
         'guard: where the prediction from a matched real window drifts too, play its real continuation',
         constraints='read on configure')),

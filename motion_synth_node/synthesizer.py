@@ -49,6 +49,10 @@ SOURCE_REAL = 'real_motion'       # no prediction: the real continuation of that
 ANCHOR_SWITCH = 'switch'          # why a stream was re-anchored on real motion: a label switch ...
 ANCHOR_DRIFT = 'drift'            # ... or its own roll-out drifted from real motion of the label
 PREFERRED_LABEL = 'walk'          # the default label where a model has it
+#: the node's defaults for when a horizon is made and how long a re-anchored one eases in (its parameters
+#: ``generation_lead_s`` and ``match_blend_s``; here for the ROS-free code that must agree with the node)
+GENERATION_LEAD_S = 0.25
+MATCH_BLEND_S = 0.5
 
 
 class InputRejected(ValueError):

@@ -33,7 +33,13 @@ from motion_synth_node import skeleton_messages as sm
 from motion_synth_node.bag.storage import BagError, open_bag
 from motion_synth_node.data.timeline import jump_steps
 from motion_synth_node.evaluation import metrics
-from motion_synth_node.synthesizer import SOURCE_INPUT, InputRejected, Synthesizer
+from motion_synth_node.synthesizer import (
+    GENERATION_LEAD_S,
+    MATCH_BLEND_S,
+    SOURCE_INPUT,
+    InputRejected,
+    Synthesizer,
+)
 
 SEED_SUFFIXES = {'seed/pose_array': sm.POSE_ARRAY, 'seed/joint_states': sm.JOINT_STATE}
 OUTPUT_SUFFIXES = {'synthesized/pose_array': sm.POSE_ARRAY, 'synthesized/joint_states': sm.JOINT_STATE,
@@ -41,10 +47,10 @@ OUTPUT_SUFFIXES = {'synthesized/pose_array': sm.POSE_ARRAY, 'synthesized/joint_s
 NOT_SCORED_SUFFIXES = ('synthesized/markers',)
 #: truth frames further apart than this many model frames are a gap: no truth inside it
 GAP_FRAMES = 3.0
-#: a label change shows from the node's next horizon, which it makes ``generation_lead_s`` (0.25 s by
-#: default) before the queue runs out and eases in over up to ``match_blend_s`` (0.5 s, a horizon matched on
-#: the switch): output frames logged within one horizon and this long of a change are counted, not scored
-SWITCH_SETTLE_S = 0.75
+#: a label change shows from the node's next horizon, which it makes ``generation_lead_s`` before the queue
+#: runs out and eases in over up to ``match_blend_s`` (a horizon matched on the switch; both the node's
+#: defaults): output frames logged within one horizon and this long of a change are counted, not scored
+SWITCH_SETTLE_S = GENERATION_LEAD_S + MATCH_BLEND_S
 
 
 @dataclass
