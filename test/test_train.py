@@ -190,10 +190,16 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatc
     assert read_container(tmp_path / 'killed' / 'model.safetensors')[1]['extra']['losses'] == losses
     assert json.loads((tmp_path / 'killed' / 'summary.json').read_text())['losses'] == losses
     # resuming with a changed model is refused
+    dataset = load_dataset(str(REPO / 'config/data/pybullet.yaml'), progress=False)
     with pytest.raises(ConfigError, match='model.generator.hidden'):
-        Trainer(load_train_config(DEFAULT, [*TINY, 'model.generator.hidden=32']), load_dataset(
-            str(REPO / 'config/data/pybullet.yaml'), progress=False), tmp_path / 'killed',
-            progress=False).run(resume=True)
+        Trainer(load_train_config(DEFAULT, [*TINY, 'model.generator.hidden=32']), dataset, tmp_path / 'killed',
+                progress=False).run(resume=True)
+    # ... and so is resuming on other training data (one train label changed), with the same config
+    config = load_train_config(DEFAULT, ['training.steps=6', 'training.warmup_steps=2',
+                                         'training.checkpoint_every=3', *TINY])
+    dataset.split('train').labels[0] = (dataset.split('train').labels[0] + 1) % len(dataset.label_names)
+    with pytest.raises(ConfigError, match='the training data changed since the run started'):
+        Trainer(config, dataset, tmp_path / 'killed', progress=False).run(resume=True)
 
 
 @pytest.mark.parametrize('name', ['lstm', 'wgan_gp_no_attention', 'attention_wgan_gp_no_skel_blend'])

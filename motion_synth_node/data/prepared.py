@@ -79,6 +79,23 @@ class PreparedDataset:
             raise KeyError(f'unknown split {name!r}; splits: {", ".join(self.splits)}')
         return self.splits[name]
 
+    def fingerprint(self) -> str:
+        """Return a sha256 (hex) of what training reads: train windows, labels, label names, normaliser."""
+        import hashlib
+        import json
+
+        digest = hashlib.sha256(json.dumps([self.label_names, self.fps, self.seed_frames,
+                                            self.future_frames]).encode())
+        train = self.splits.get('train')
+        arrays = [self.normalizer.mean, self.normalizer.std]
+        if train is not None:
+            arrays += [train.windows.astype(np.float32), train.labels.astype(np.int64),
+                       train.mirrored.astype(np.uint8)]
+        for array in arrays:
+            digest.update(str(array.shape).encode())
+            digest.update(np.ascontiguousarray(array).tobytes())
+        return digest.hexdigest()
+
     def save(self, directory: str | Path) -> Path:
         """Write ``dataset.safetensors`` + ``dataset.json`` into ``directory``; return it."""
         from safetensors.numpy import save_file

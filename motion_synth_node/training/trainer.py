@@ -6,6 +6,7 @@ Everything the ablations and the LSTM baseline change is config; see
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import random
 import shutil
@@ -345,6 +346,11 @@ class Trainer:
             extra={'step': self.step, 'wall_s': round(self.elapsed, 1), **(extra or {})},
             motion_db=ds.motion_db)
 
+    @functools.cached_property
+    def data_sha256(self) -> str:
+        """The dataset's fingerprint (``PreparedDataset.fingerprint``): a resume must train on the same."""
+        return self.dataset.fingerprint()
+
     def save_state(self, path) -> Path:
         """Write everything ``--resume`` needs: networks, optimisers, step, RNG states."""
         tensors, optimizers = {}, {}
@@ -361,7 +367,7 @@ class Trainer:
         if self.drift is not None:
             tensors.update({f'drift.{name}': value for name, value in self.drift.state().items()})
         meta = {'kind': 'train_state', 'step': self.step, 'elapsed': self.elapsed, 'config': self.config,
-                'optimizers': optimizers, 'rng': rng_meta}
+                'optimizers': optimizers, 'rng': rng_meta, 'data_sha256': self.data_sha256}
         return ckpt.write_container(path, tensors, meta)
 
     def load_state(self, path) -> None:
@@ -379,6 +385,11 @@ class Trainer:
         if changed:
             details = ', '.join(f'{key} ({theirs.get(key)!r} -> {ours.get(key)!r})' for key in changed)
             raise ConfigError(f'{path}: cannot resume with a different config; changed: {details}')
+        started_on = meta.get('data_sha256')             # states written before 2026-12-24 have none
+        if started_on is not None and started_on != self.data_sha256:
+            raise ConfigError(f'{path}: cannot resume: the training data changed since the run started '
+                              f'(train windows, labels or normaliser; sha256 {started_on[:12]} -> '
+                              f'{self.data_sha256[:12]}); --overwrite starts the run afresh on the new data')
         for name, net in self.networks.items():
             if net is not None:
                 net.load_state_dict({key[len(name) + 1:]: value for key, value in tensors.items()
