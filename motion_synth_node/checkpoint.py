@@ -269,7 +269,7 @@ def optimizer_state_from_tensors(prefix: str, tensors: dict, meta: dict) -> dict
 
 
 def rng_state() -> tuple[dict, dict]:
-    """Return (tensors, JSON) of the python, numpy and torch global RNG states."""
+    """Return (tensors, JSON) of the python, numpy and torch global RNG states (CUDA's where it is in use)."""
     import random
 
     import torch
@@ -277,8 +277,11 @@ def rng_state() -> tuple[dict, dict]:
     version, internal, gauss = random.getstate()
     numpy_state = np.random.get_state(legacy=False)
     numpy_state['state']['key'] = numpy_state['state']['key'].tolist()
-    return ({'rng.torch': torch.get_rng_state()},
-            {'python': [version, list(internal), gauss], 'numpy': numpy_state})
+    tensors = {'rng.torch': torch.get_rng_state()}
+    if torch.cuda.is_available() and torch.cuda.is_initialized():      # noise drawn on a GPU
+        states = torch.cuda.get_rng_state_all()
+        tensors.update({f'rng.cuda.{index}': state for index, state in enumerate(states)})
+    return tensors, {'python': [version, list(internal), gauss], 'numpy': numpy_state}
 
 
 def set_rng_state(tensors: dict, meta: dict) -> None:
@@ -293,3 +296,7 @@ def set_rng_state(tensors: dict, meta: dict) -> None:
     numpy_state['state']['key'] = np.asarray(numpy_state['state']['key'], dtype=np.uint32)
     np.random.set_state(numpy_state)
     torch.set_rng_state(tensors['rng.torch'])
+    devices = sum(key.startswith('rng.cuda.') for key in tensors)
+    cuda = [tensors[f'rng.cuda.{index}'] for index in range(devices)]
+    if cuda and torch.cuda.is_available() and torch.cuda.device_count() == len(cuda):
+        torch.cuda.set_rng_state_all(cuda)     # resumed on another device: its RNG starts from its seed

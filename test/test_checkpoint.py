@@ -261,6 +261,27 @@ def test_optimizer_and_rng_state_round_trip(tmp_path):
             assert torch.equal(torch.as_tensor(again['state'][index][key]), torch.as_tensor(value))
 
 
+def test_rng_state_keeps_the_gpu_generators_where_they_are_in_use(tmp_path, monkeypatch):
+    """No GPU here: torch.cuda's state calls are replaced by a two-device stand-in that keeps bytes."""
+    devices = [torch.tensor([1, 2, 3], dtype=torch.uint8), torch.tensor([4, 5], dtype=torch.uint8)]
+    restored = []
+    monkeypatch.setattr(torch.cuda, 'is_available', lambda: True)
+    monkeypatch.setattr(torch.cuda, 'is_initialized', lambda: True)
+    monkeypatch.setattr(torch.cuda, 'device_count', lambda: 2)
+    monkeypatch.setattr(torch.cuda, 'get_rng_state_all', lambda: [state.clone() for state in devices])
+    monkeypatch.setattr(torch.cuda, 'set_rng_state_all', restored.extend)
+    rng_tensors, rng_meta = rng_state()
+    assert sorted(key for key in rng_tensors if key.startswith('rng.cuda.')) == ['rng.cuda.0', 'rng.cuda.1']
+    path = write_container(tmp_path / 'state.safetensors', rng_tensors, {'rng': rng_meta})
+    loaded, loaded_meta = read_container(path)
+    set_rng_state(loaded, loaded_meta['rng'])
+    assert [state.tolist() for state in restored] == [[1, 2, 3], [4, 5]]
+    restored.clear()
+    monkeypatch.setattr(torch.cuda, 'device_count', lambda: 1)     # resumed on another machine
+    set_rng_state(loaded, loaded_meta['rng'])
+    assert restored == []
+
+
 def test_default_checkpoint_path_points_into_the_package():
     path = default_checkpoint_path()
     assert path.name == 'default.safetensors' and path.parent.name == 'pretrained'

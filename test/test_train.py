@@ -192,8 +192,8 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatc
     # resuming with a changed model is refused
     dataset = load_dataset(str(REPO / 'config/data/pybullet.yaml'), progress=False)
     with pytest.raises(ConfigError, match='model.generator.hidden'):
-        Trainer(load_train_config(DEFAULT, [*TINY, 'model.generator.hidden=32']), dataset, tmp_path / 'killed',
-                progress=False).run(resume=True)
+        Trainer(load_train_config(DEFAULT, [*TINY, 'model.generator.hidden=32']), dataset,
+                tmp_path / 'killed', progress=False).run(resume=True)
     # ... and so is resuming on other training data (one train label changed), with the same config
     config = load_train_config(DEFAULT, ['training.steps=6', 'training.warmup_steps=2',
                                          'training.checkpoint_every=3', *TINY])
