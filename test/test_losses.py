@@ -97,6 +97,25 @@ def test_critic_loss_uses_the_standard_sign_convention():
     assert loss.item() == pytest.approx(0.0 - 18.0 + 10 * penalty, rel=1e-5)
 
 
+def test_critic_loss_takes_the_penalty_at_the_interpolates():
+    """A critic whose gradient norm depends on where it is taken: 2 ||m|| for sum(m^2)."""
+    def score(m):
+        return m.pow(2).flatten(1).sum(dim=1)
+
+    real = torch.full((3, 4, 2, 3), 0.5, dtype=torch.float64)
+    fake = torch.randn(3, 4, 2, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    _, stats = critic_loss(score, real, fake, gp_weight=10.0, generator=torch.Generator().manual_seed(4))
+    eps = torch.rand(3, 1, 1, 1, generator=torch.Generator().manual_seed(4), dtype=torch.float64)
+    mixed = eps * real + (1 - eps) * fake
+    expected = ((2 * mixed.flatten(1).norm(dim=1) - 1) ** 2).mean().item()
+    assert stats['gradient_penalty'] == pytest.approx(expected, rel=1e-9)
+    at_real = ((2 * real.flatten(1).norm(dim=1) - 1) ** 2).mean().item()
+    at_fake = ((2 * fake.flatten(1).norm(dim=1) - 1) ** 2).mean().item()
+    assert min(abs(expected - at_real), abs(expected - at_fake)) > 1.0        # the test can tell them apart
+    penalty = gradient_penalty(score, real, fake, generator=torch.Generator().manual_seed(4))
+    assert penalty.item() == pytest.approx(expected, rel=1e-9)                 # one definition in both paths
+
+
 def tiny_critic():
     torch.manual_seed(5)
     return Critic(CriticConfig(num_joints=2, num_labels=2, hidden=4, layers=1, kernel_size=3)).double()
@@ -126,6 +145,28 @@ def test_gradient_penalty_matches_finite_differences():
                                           - score(down.reshape(mixed.shape))[b]) / (2 * h)
     expected = ((grads.flatten(1).norm(dim=1) - 1) ** 2).mean()
     assert penalty.item() == pytest.approx(expected.item(), rel=1e-6)
+
+
+def test_critic_objective_scores_each_part_with_its_own_control():
+    """The critic stage scores real, fake and interpolates in one batch, each with its row's label."""
+    from motion_synth_node.training.objectives import CriticObjective
+
+    critic = tiny_critic()
+    control = torch.eye(2, dtype=torch.float64)[[0, 1, 1]]
+    real = torch.randn(3, 6, 2, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(2))
+    fake = torch.randn(3, 6, 2, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(3))
+    torch.manual_seed(11)
+    loss, stats = CriticObjective(critic, gp_weight=10.0)(real, fake, control)
+    with torch.no_grad():
+        assert stats['critic_real'] == pytest.approx(critic(real, control).mean().item(), rel=1e-9)
+        assert stats['critic_fake'] == pytest.approx(critic(fake, control).mean().item(), rel=1e-9)
+        swapped = critic(real, control[[1, 0, 0]]).mean().item()
+    assert abs(stats['critic_real'] - swapped) > 1e-6                 # the label matters to this critic
+    torch.manual_seed(11)
+    penalty = gradient_penalty(lambda m: critic(m, control), real, fake)
+    assert stats['gradient_penalty'] == pytest.approx(penalty.item(), rel=1e-9)
+    assert loss.item() == pytest.approx(stats['critic_fake'] - stats['critic_real'] + 10 * penalty.item(),
+                                        rel=1e-9)
 
 
 def test_gradient_penalty_weight_gradient_matches_finite_differences():
