@@ -200,6 +200,28 @@ def test_guards_keep_run_on_real_poses_where_the_bare_network_drifts(shipped):
     assert synth.anchor_counts()[ANCHOR_DRIFT] >= 1
 
 
+def test_guards_act_on_each_stream_alone(shipped):
+    """Two skeletons in one batch: a switch and the drift guard of one stream leave the other as it was."""
+    db = shipped.motion_db
+    synth = Synthesizer(shipped, num_streams=2, default_label='walk', random_seed=0, clock=lambda: 0.0)
+    synth.next_horizon(now=0.0)
+    synth.set_label('run', stream=1)
+    horizons = [synth.next_horizon(now=0.0) for _ in range(8)]
+    assert horizons[0].anchors[1] == ANCHOR_SWITCH and horizons[0].anchors[0] != ANCHOR_SWITCH
+    assert list(horizons[0].labels) == ['walk', 'run']
+    assert synth.anchor_counts(0)[ANCHOR_SWITCH] == 0 and synth.anchor_counts(1)[ANCHOR_SWITCH] == 1
+    for stream, label in ((0, 'walk'), (1, 'run')):
+        motion = np.concatenate([horizon.frames[stream] for horizon in horizons[3:]])
+        assert np.median(db.pose_distance(label, motion)) < 0.07, label
+        assert 0.9 < np.median(motion[:, 0, 2]) / db.pelvis_height[label] < 1.1, label
+    # the horizon of the switch: stream 0 gets the frames it gets when stream 1 does not switch
+    unswitched = Synthesizer(shipped, num_streams=2, default_label='walk', random_seed=0, clock=lambda: 0.0)
+    unswitched.next_horizon(now=0.0)
+    same = unswitched.next_horizon(now=0.0)
+    np.testing.assert_array_equal(same.frames[0], horizons[0].frames[0])
+    assert same.sources[0] == horizons[0].sources[0] and same.anchors[1] != ANCHOR_SWITCH
+
+
 def test_a_blend_is_guarded_as_its_heaviest_label(shipped):
     # the network was trained on one-hot labels: a blend of 0.75 run + 0.25 walk, unguarded, drifts away
     # from real motion of both; guarded, the switch and the drift checks aim at real run motion
