@@ -147,3 +147,24 @@ def test_a_recording_killed_with_sigkill_keeps_what_it_had_recorded_a_second_bef
     with open_bag(tmp_path / 'killed') as bag:
         messages = sum(1 for _ in bag.messages(topics=['/seed/pose_array']))
     assert messages >= 30, (messages, (tmp_path / 'record.log').read_text())   # at least a second's worth
+
+
+def test_play_offers_the_recorded_qos_and_the_default_where_publishers_differed():
+    """As ``ros2 bag play``: one recorded profile (or several alike) is offered again; a mix is not."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from motion_synth_node.bag.live import _rclpy_qos
+    from motion_synth_node.bag.storage import qos_profile
+
+    lines = []
+    latched = _rclpy_qos([qos_profile(reliable=False, depth=5, transient_local=True)] * 2, lines.append, '/a')
+    assert latched.reliability == ReliabilityPolicy.BEST_EFFORT and latched.depth == 5
+    assert latched.durability == DurabilityPolicy.TRANSIENT_LOCAL and lines == []
+    mixed = _rclpy_qos([qos_profile(reliable=True, depth=10), qos_profile(reliable=False, depth=50)],
+                       lines.append, '/b')
+    assert mixed.reliability == ReliabilityPolicy.RELIABLE and mixed.durability == DurabilityPolicy.VOLATILE
+    assert mixed.depth == 50
+    assert lines == ['warning: /b: its 2 recorded publishers offered different QoS (best_effort/volatile, '
+                     'reliable/volatile): played reliable/volatile']
+    plain = _rclpy_qos([], lines.append, '/c')
+    assert plain.reliability == ReliabilityPolicy.RELIABLE and plain.depth == 10 and len(lines) == 1

@@ -30,20 +30,35 @@ def message_class(msgtype: str):
         return None
 
 
-def _rclpy_qos(profiles):
-    """Return an rclpy QoSProfile from a bag's recorded profiles (reliable, volatile, depth 10 if none)."""
+def _rclpy_qos(profiles, log=None, topic: str = ''):
+    """Return an rclpy QoSProfile from a bag's recorded profiles (reliable, volatile, depth 10 if none).
+
+    Publishers that recorded different reliability or durability are played
+    with the default (reliable, volatile: what reaches the most subscribers),
+    as ``ros2 bag play`` does, with a warning through ``log``; the depth is
+    the largest recorded.
+    """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     qos = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
-    if profiles:
-        profile = profiles[0]
-        if profile.reliability.name == 'BEST_EFFORT':
+    if not profiles:
+        return qos
+    policies = {(profile.reliability.name, profile.durability.name) for profile in profiles}
+    if len(policies) == 1:
+        reliability, durability = next(iter(policies))
+        if reliability == 'BEST_EFFORT':
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
-        if profile.durability.name == 'TRANSIENT_LOCAL':
+        if durability == 'TRANSIENT_LOCAL':
             qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
-        if profile.history.name == 'KEEP_LAST' and profile.depth > 0:
-            qos.depth = int(profile.depth)
+    elif log is not None:
+        offered = ', '.join(f'{r.lower()}/{d.lower()}' for r, d in sorted(policies))
+        log(f'warning: {topic}: its {len(profiles)} recorded publishers offered different QoS ({offered}): '
+            'played reliable/volatile')
+    depths = [int(profile.depth) for profile in profiles
+              if profile.history.name == 'KEEP_LAST' and profile.depth > 0]
+    if depths:
+        qos.depth = max(depths)
     return qos
 
 
@@ -108,7 +123,7 @@ def play_bag(path, rate: float = 1.0, loop: bool = False, start_offset_s: float 
             else:
                 classes[topic] = cls
         messages = [(stamp, topic, raw) for topic, _, stamp, raw in bag.messages(topics=list(classes))]
-        qos = {topic: _rclpy_qos(bag.topics[topic].qos) for topic in classes}
+        qos = {topic: _rclpy_qos(bag.topics[topic].qos, log, topic) for topic in classes}
     if not messages:
         raise MotionSynthError(f'{path}: no messages to play')
     first = messages[0][0] + int(start_offset_s * 1e9)
