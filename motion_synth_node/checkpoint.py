@@ -298,5 +298,13 @@ def set_rng_state(tensors: dict, meta: dict) -> None:
     torch.set_rng_state(tensors['rng.torch'])
     devices = sum(key.startswith('rng.cuda.') for key in tensors)
     cuda = [tensors[f'rng.cuda.{index}'] for index in range(devices)]
-    if cuda and torch.cuda.is_available() and torch.cuda.device_count() == len(cuda):
-        torch.cuda.set_rng_state_all(cuda)     # resumed on another device: its RNG starts from its seed
+    if not cuda:
+        return
+    if torch.cuda.is_available() and torch.cuda.device_count() == len(cuda):
+        torch.cuda.set_rng_state_all(cuda)
+    else:
+        import warnings
+
+        here = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        warnings.warn(f'the resume state holds the RNG of {len(cuda)} GPU(s) and this machine has {here}: '
+                      'noise drawn on a GPU does not continue the run exactly', stacklevel=2)

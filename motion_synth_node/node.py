@@ -72,6 +72,7 @@ from motion_synth_node.ros_startup import parameter_descriptor as _descriptor
 from motion_synth_node.ros_teardown import EXIT_QUIET_WAIT_S, bounded_teardown, wait_for_quiet_graph
 from motion_synth_node.shutdown_signal import ShutdownSignal
 from motion_synth_node.synthesizer import (
+    BLEND_S,
     GENERATION_LEAD_S,
     MATCH_BLEND_S,
     SOURCE_FEEDBACK,
@@ -157,7 +158,7 @@ PARAMETERS = {
                                       constraints='read on configure')),
     'label': ('', _descriptor('current action label, changeable at run time (empty = default_label); '
                               'takes effect at the next horizon')),
-    'blend_s': (0.3, _descriptor('a horizon seeded from real input that does not start where the output '
+    'blend_s': (BLEND_S, _descriptor('a horizon seeded from real input that does not start where the output '
                                  'is eases in over this long (0 = off)', low=0.0, high=10.0,
                                  constraints='read on configure')),
     'max_blend_m': (2.0, _descriptor('a larger mismatch (any joint) is a real jump and is not blended',

@@ -49,9 +49,11 @@ SOURCE_REAL = 'real_motion'       # no prediction: the real continuation of that
 ANCHOR_SWITCH = 'switch'          # why a stream was re-anchored on real motion: a label switch ...
 ANCHOR_DRIFT = 'drift'            # ... or its own roll-out drifted from real motion of the label
 PREFERRED_LABEL = 'walk'          # the default label where a model has it
-#: the node's defaults for when a horizon is made and how long a re-anchored one eases in (its parameters
-#: ``generation_lead_s`` and ``match_blend_s``; here for the ROS-free code that must agree with the node)
+#: the node's defaults for when a horizon is made and how long an input-seeded and a re-anchored one ease in
+#: (its parameters ``generation_lead_s``, ``blend_s`` and ``match_blend_s``; here for the ROS-free code that
+#: must agree with the node)
 GENERATION_LEAD_S = 0.25
+BLEND_S = 0.3
 MATCH_BLEND_S = 0.5
 
 
@@ -244,11 +246,11 @@ class Synthesizer:
     def __init__(self, predictor: MotionPredictor, num_streams: int = 1, horizon_frames: int | None = None,
                  seed_timeout_s: float = 0.5, default_label: str | None = None,
                  max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = MAX_JOINT_SPEED_M_S,
-                 blend_frames: int = 9, max_blend_m: float = 2.0,
+                 blend_frames: int | None = None, max_blend_m: float = 2.0,
                  clock=time.monotonic, generator=None, random_seed: int | None = None,
                  motion_matching: bool = True, match_on_switch: bool = True,
                  max_pose_distance_m: float = 0.06, speed_tolerance: float = 0.25,
-                 match_blend_frames: int = 15, seam_blend: bool = True, real_fallback: bool = True):
+                 match_blend_frames: int | None = None, seam_blend: bool = True, real_fallback: bool = True):
         """Wrap ``predictor``.
 
         Args:
@@ -268,7 +270,8 @@ class Synthesizer:
                 since the previous one starts a new seed track (the buffer restarts).
             blend_frames: when a horizon seeded from real input does not start where the
                 previous output ended, its first frames take the difference out gradually
-                over this many frames (0 = off), so the motion stays continuous.
+                over this many frames (0 = off), so the motion stays continuous (default: the
+                node's ``blend_s``, :data:`BLEND_S`, at the model fps).
             max_blend_m: a larger difference (any joint) is a real jump: not blended.
             clock: monotonic clock (s) for freshness, injectable for tests.
             generator: optional torch.Generator passed to ``predict``.
@@ -284,7 +287,8 @@ class Synthesizer:
             speed_tolerance: guard: a horizon whose limb speed is off the label's mean real
                 limb speed by more than this fraction has drifted (0 = never by speed).
             match_blend_frames: frames over which a horizon seeded from matched real motion
-                is eased in from the output's constant-velocity continuation.
+                is eased in from the output's constant-velocity continuation (default: the
+                node's ``match_blend_s``, :data:`MATCH_BLEND_S`, at the model fps).
             seam_blend: guard: ease every horizon continuing the own output in from the
                 constant-velocity continuation over ``blend_frames`` (the seam keeps its speed);
                 like every guard, only with the guards active (a model with a database).
@@ -305,6 +309,8 @@ class Synthesizer:
         self.predictor = predictor
         self.horizon_frames = horizon_frames
         self.seed_timeout_s = float(seed_timeout_s)
+        if blend_frames is None:
+            blend_frames = round(BLEND_S * predictor.fps)
         self.blend_frames = max(0, min(int(blend_frames), horizon_frames))
         self.max_blend_m = float(max_blend_m)
         if max_pose_distance_m < 0 or speed_tolerance < 0:
@@ -313,6 +319,8 @@ class Synthesizer:
         self.match_on_switch = bool(match_on_switch)
         self.max_pose_distance_m = float(max_pose_distance_m)
         self.speed_tolerance = float(speed_tolerance)
+        if match_blend_frames is None:
+            match_blend_frames = round(MATCH_BLEND_S * predictor.fps)
         self.match_blend_frames = max(0, min(int(match_blend_frames), horizon_frames))
         self.seam_blend = bool(seam_blend) and self.motion_db is not None   # part of the guards
         self.real_fallback = bool(real_fallback)

@@ -476,11 +476,19 @@ def test_a_stray_first_frame_id_does_not_drop_the_stream(tmp_path, walk, zero_ve
     assert recording.seed.count == len(seeds) - 1 and recording.seed.dropped == {'frame_id': 1}
     np.testing.assert_allclose(recording.seed.stamps[0], seeds[1][0], atol=1e-6)
     line = next(line for line in recording.problems if line.startswith('/seed/pose_array'))
-    assert "1 of 90 messages dropped (1 frame_id); first: frame 'camera', not 'world' (the frame most" in line
+    assert line.endswith("1 of 90 messages dropped (1 frame_id); frame 'world' kept (the frame most messages "
+                         "carry; --frame-id picks another), 1 in 'camera' dropped"), line
     named = read_recording(bag, zero_velocity.skeleton, frame_id='camera')   # the node ran in 'camera'
     assert named.seed.count == 2 and named.seed.dropped == {'frame_id': len(seeds) - 2}
     assert cli_main(['bag', 'eval', str(bag), '--checkpoint', 'zero_velocity', '--frame-id', 'map',
                      '--out', str(tmp_path / 'eval')]) == 0
     results = json.loads((tmp_path / 'eval' / 'results.json').read_text())
     assert results['seed']['frames'] == 1 and results['seed']['dropped'] == {'frame_id': len(seeds) - 1}
-    assert any("89 frame_id); first: frame 'camera', not 'map'" in line for line in results['problems'])
+    assert any("89 frame_id); frame 'map' kept (--frame-id), 1 in 'camera', 88 in 'world' dropped" in line
+               for line in results['problems']), results['problems']
+    for _, message in seeds[:45]:                                  # half and half: the node's default wins
+        message.header.frame_id = 'camera'
+    tied = read_recording(write_bag(tmp_path / 'tie', {'/seed/pose_array': (sm.POSE_ARRAY, seeds)}),
+                          zero_velocity.skeleton)
+    assert tied.seed.count == 45 and any("frame 'world' kept (a tie for the most messages" in line
+                                         for line in tied.problems), tied.problems

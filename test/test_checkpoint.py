@@ -278,8 +278,11 @@ def test_rng_state_keeps_the_gpu_generators_where_they_are_in_use(tmp_path, monk
     assert [state.tolist() for state in restored] == [[1, 2, 3], [4, 5]]
     restored.clear()
     monkeypatch.setattr(torch.cuda, 'device_count', lambda: 1)     # resumed on another machine
-    set_rng_state(loaded, loaded_meta['rng'])
+    with pytest.warns(UserWarning, match='RNG of 2 GPU.s. and this machine has 1'):
+        set_rng_state(loaded, loaded_meta['rng'])
     assert restored == []
+    monkeypatch.setattr(torch.cuda, 'is_initialized', lambda: False)   # a CPU run: no GPU state written
+    assert not any(key.startswith('rng.cuda.') for key in rng_state()[0])
 
 
 def test_default_checkpoint_path_points_into_the_package():

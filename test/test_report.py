@@ -164,11 +164,15 @@ def test_report_without_samples_keeps_the_earlier_figures(results_dir, tmp_path)
     (out / 'generation_attention_wgan_gp.gif').unlink()           # one animation lost since
     (out / 'report.md').unlink()
     text = report.write_report(results, out).read_text()
-    assert 'samples.safetensors` is absent' in text and '1 strips, 1 of 2 animations' in text
+    assert 'samples.safetensors` is absent' in text and '(1 strip, 1 of 2 animations)' in text
     assert '](generation_zero_velocity.gif)' in text and 'generation_attention_wgan_gp.gif' not in text
     assert '](poses_10s.png)' in text and "How our numbers compare with the paper's claims" in text
     assert gif.read_bytes() == drawn                              # kept, not redrawn
-    assert f'motion-synth report {results} --out {out}' in text
+    assert f"motion-synth report {results} --out {out} --title 'Motion synthesis evaluation'" in text
+    fresh = report.write_report(results, tmp_path / 'fresh', title="Bob's run", notes=['a note']).read_text()
+    assert 'no pose strips or animations (none were left in this folder either)' in fresh
+    assert '### Animations' not in fresh and '.gif' not in fresh and 'poses_10s.png' not in fresh
+    assert "--title 'Bob'\"'\"'s run' --note 'a note'" in fresh              # shell-quoted
     (results / 'samples.safetensors').write_bytes(b'not safetensors')
     with pytest.raises(MotionSynthError, match='cannot read samples'):
         report.load_results(results)

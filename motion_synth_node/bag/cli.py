@@ -5,6 +5,7 @@ from pathlib import Path
 
 from motion_synth_node.cli import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, output_folder
 from motion_synth_node.errors import MotionSynthError
+from motion_synth_node.synthesizer import BLEND_S
 
 
 def register(subparsers):
@@ -63,9 +64,9 @@ def register(subparsers):
                           help="seconds of bag time between horizons "
                                "(default: the model's horizon, as the node)")
     evaluate.add_argument('--random-seed', type=int, default=0, help="seed of the model's noise (default 0)")
-    evaluate.add_argument('--blend-s', type=NON_NEGATIVE, default=0.3,
-                          help="as the node's blend_s (default 0.3): input-seeded horizons ease in from the "
-                               "previous output; 0 scores the model's raw predictions")
+    evaluate.add_argument('--blend-s', type=NON_NEGATIVE, default=BLEND_S,
+                          help=f"as the node's blend_s (default {BLEND_S:g}): input-seeded horizons ease in "
+                               "from the previous output; 0 scores the model's raw predictions")
     evaluate.add_argument('--threads', type=AT_LEAST_ONE, default=1, help='torch threads (default 1)')
     evaluate.set_defaults(func=run_eval)
 

@@ -13,6 +13,7 @@ from motion_synth_node import render
 from motion_synth_node.bag.replay import read_recording, replay, score_output, score_predictions
 from motion_synth_node.evaluation import plots
 from motion_synth_node.evaluation.metrics import HORIZONS_MS
+from motion_synth_node.synthesizer import BLEND_S
 
 RESULTS_FORMAT = 'motion_synth_bag_eval/1'
 #: (metric key, row title) of the prediction table; a new SCORERS quantity adds a line here
@@ -28,7 +29,7 @@ PREDICTION_ROWS = (
 
 
 def evaluate_bag(bag, predictor, out, stride_s: float | None = None, seed_topic: str | None = None,
-                 random_seed: int = 0, model_name: str = '', blend_s: float = 0.3,
+                 random_seed: int = 0, model_name: str = '', blend_s: float = BLEND_S,
                  frame_id: str | None = None) -> dict:
     """Replay ``bag`` through ``predictor``, score it and write ``out``/results.json, report.md, PNGs.
 

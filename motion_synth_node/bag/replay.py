@@ -34,6 +34,7 @@ from motion_synth_node.bag.storage import BagError, open_bag
 from motion_synth_node.data.timeline import jump_steps
 from motion_synth_node.evaluation import metrics
 from motion_synth_node.synthesizer import (
+    BLEND_S,
     GENERATION_LEAD_S,
     MATCH_BLEND_S,
     SOURCE_INPUT,
@@ -222,11 +223,11 @@ def read_recording(path, skeleton, seed_topic: str | None = None, frame_id: str 
                                    'seed: no usable message')
         if not stream.count:
             problems.append(f'{name}: none of {sum(stream.dropped.values())} messages usable '
-                            f'({_reasons(stream.dropped)})' + _first(streams[name]))
+                            f'({_reasons(stream.dropped)})' + streams[name].notes())
         elif stream.dropped:
             problems.append(f'{name}: {sum(stream.dropped.values())} of '
                             f'{stream.count + sum(stream.dropped.values())} messages dropped '
-                            f'({_reasons(stream.dropped)})' + _first(streams[name]))
+                            f'({_reasons(stream.dropped)})' + streams[name].notes())
     if seed is None:
         problems.append('no usable seed stream: nothing to replay, no ground truth' + (
             f' (the seed topics of {prefix} have no usable message; --seed-topic picks one of '
@@ -266,10 +267,6 @@ def _reasons(counter: Counter) -> str:
     return ', '.join(f'{count} {reason}' for reason, count in counter.most_common())
 
 
-def _first(builder) -> str:
-    return f'; {builder.first_error}' if builder.first_error else ''
-
-
 def _stamp(stamp, fallback: float) -> float:
     return sm.stamp_to_seconds(stamp) if sm.stamp_is_set(stamp) else fallback
 
@@ -289,6 +286,7 @@ class _StreamBuilder:
         self.stamps, self.log_times, self.frames, self.frame_ids = [], [], [], []
         self.dropped = Counter()
         self.first_error = None
+        self.frame_note = None
 
     def add(self, message, log_time: float):
         try:
@@ -302,19 +300,38 @@ class _StreamBuilder:
         self.frames.append(frame)
         self.frame_ids.append(message.header.frame_id)
 
-    def kept_frame_id(self) -> str | None:
-        """Return the frame whose messages are kept (None: no message names one)."""
+    def kept_frame_id(self) -> tuple[str | None, bool]:
+        """Return (the frame whose messages are kept (None: no message names one), whether it was a tie).
+
+        A tie for the most messages goes to ``world`` (the node's default frame) where it is one of
+        them, else to the frame seen first.
+        """
+        if self.frame_id:
+            return self.frame_id, False
         named = Counter(frame_id for frame_id in self.frame_ids if frame_id)
-        return self.frame_id or (named.most_common(1)[0][0] if named else None)
+        if not named:
+            return None, False
+        most = max(named.values())
+        tied = [frame_id for frame_id, count in named.items() if count == most]    # in order of first sight
+        return ('world' if 'world' in tied else tied[0]), len(tied) > 1
+
+    def notes(self) -> str:
+        """Return '; first: ...' naming the first unparsable message and the frames refused ('' if none)."""
+        return ''.join(f'; {note}' for note in (self.first_error, self.frame_note) if note)
 
     def build(self) -> Stream:
-        kept = self.kept_frame_id()
+        kept, tie = self.kept_frame_id()
         keep = [not frame_id or frame_id == kept for frame_id in self.frame_ids]
         other = Counter(frame_id for frame_id, ok in zip(self.frame_ids, keep, strict=True) if not ok)
         dropped = self.dropped + Counter({'frame_id': sum(other.values())})
-        if other and not self.first_error:
-            self.first_error = (f'first: frame {next(iter(other))!r}, not {kept!r}' + (
-                '' if self.frame_id else ' (the frame most messages carry; --frame-id picks another)'))
+        self.frame_note = None
+        if other:
+            why = ('--frame-id' if self.frame_id else
+                   'a tie for the most messages; --frame-id picks another' if tie else
+                   'the frame most messages carry; --frame-id picks another')
+            self.frame_note = (f'frame {kept!r} kept ({why}), '
+                               + ', '.join(f'{count} in {frame!r}' for frame, count in other.items())
+                               + ' dropped')
         joints = self.skeleton.num_joints
         frames = [frame for frame, ok in zip(self.frames, keep, strict=True) if ok]
         frames = np.stack(frames) if frames else np.zeros((0, joints, 3))
@@ -347,7 +364,7 @@ class Replay:
 
 
 def replay(recording: Recording, predictor, stride_s: float | None = None, random_seed: int = 0,
-           default_label: str | None = None, blend_s: float = 0.3) -> Replay:
+           default_label: str | None = None, blend_s: float = BLEND_S) -> Replay:
     """Drive a Synthesizer over the recording at its recorded timing; one horizon every ``stride_s``.
 
     ``stride_s`` defaults to the model's horizon (T_f / fps), what the node

@@ -82,18 +82,16 @@ class PreparedDataset:
     def fingerprint(self) -> str:
         """Return a sha256 (hex) of what training reads: train windows, labels, label names, normaliser."""
         import hashlib
-        import json
 
         digest = hashlib.sha256(json.dumps([self.label_names, self.fps, self.seed_frames,
                                             self.future_frames]).encode())
         train = self.splits.get('train')
-        arrays = [self.normalizer.mean, self.normalizer.std]
+        arrays = [(self.normalizer.mean, np.float32), (self.normalizer.std, np.float32)]
         if train is not None:
-            arrays += [train.windows.astype(np.float32), train.labels.astype(np.int64),
-                       train.mirrored.astype(np.uint8)]
-        for array in arrays:
+            arrays += [(train.windows, np.float32), (train.labels, np.int64), (train.mirrored, np.uint8)]
+        for array, dtype in arrays:
             digest.update(str(array.shape).encode())
-            digest.update(np.ascontiguousarray(array).tobytes())
+            digest.update(memoryview(np.ascontiguousarray(array, dtype=dtype)).cast('B'))  # no copy as stored
         return digest.hexdigest()
 
     def save(self, directory: str | Path) -> Path:

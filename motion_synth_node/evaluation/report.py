@@ -426,6 +426,19 @@ def _caveats(document: dict) -> list[str]:
     return lines
 
 
+def _count(number: int, noun: str) -> str:
+    return f'{number} {noun}' + ('' if number == 1 else 's')
+
+
+def report_command(results_dir, out_dir, title: str, notes=()) -> str:
+    """Return the ``motion-synth report`` command line that writes this report again (shell-quoted)."""
+    import shlex
+
+    words = ['motion-synth', 'report', str(results_dir), '--out', str(out_dir), '--title', title]
+    words += [part for note in notes for part in ('--note', note)]
+    return shlex.join(words)
+
+
 def _sample_figures(samples: dict, out_dir: Path, skeleton, fps: float) -> tuple[list, list]:
     """Draw the pose strips and the 10 s animations of each group's first sample.
 
@@ -489,10 +502,14 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         kept = []
     else:
         strips, animations = _kept_sample_figures(out_dir, groups)
-        kept = [f'> `{Path(results_dir).name}/samples.safetensors` is absent: the pose strips and '
-                f'animations below are kept from an earlier report in this folder ({len(strips)} strips, '
-                f'{len(animations)} of {len(groups)} animations); every table and the other figures are '
-                'made from `results.json` now.', '']
+        missing = f'> `{Path(results_dir).name}/samples.safetensors` is absent: '
+        if strips or animations:
+            kept = [missing + 'the pose strips and animations below are kept from an earlier report in '
+                    f'this folder ({_count(len(strips), "strip")}, {len(animations)} of {len(groups)} '
+                    'animations); every table and the other figures are made from `results.json` now.', '']
+        else:
+            kept = [missing + 'no pose strips or animations (none were left in this folder either); every '
+                    'table and the other figures are made from `results.json`.', '']
 
     # --- text ---
     data = document['data']
@@ -503,7 +520,7 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
         f'(evaluated {document["created"]}). Metric definitions: `docs/evaluation.md`.',
         '',
         f'Regenerate the results with `{document.get("command", "motion-synth evaluate ...")}`'
-        f' and this report alone with `motion-synth report {results_dir} --out {out_dir}`.',
+        f' and this report alone with `{report_command(results_dir, out_dir, title, notes)}`.',
         '',
         '## Data',
         '',
@@ -548,8 +565,9 @@ def write_report(results_dir, out_dir, title: str = 'Motion synthesis evaluation
     for seconds, name in strips:
         lines += [f'### Poses of a {seconds} s generation (style of Fig. 1)', '',
                   f'![{seconds} s poses]({name})', '']
-    lines += ['### Animations (10 s generation, real clip in grey)', '']
-    lines += [f'- {display(group)}: ![{group}]({name})' for group, name in animations]
+    if animations:
+        lines += ['### Animations (10 s generation, real clip in grey)', '']
+        lines += [f'- {display(group)}: ![{group}]({name})' for group, name in animations]
     lines += ['', '## Runs', '', '| model | run | source | training steps | seed | code revision | sha256 |',
               '|---|---|---|---|---|---|---|']
     for run in document['runs']:
