@@ -97,6 +97,15 @@ def test_one_command_trains_evaluates_and_reports(tmp_path, capsys):
     assert steps[0]['seconds'] == measured[steps[0]['what']]  # the measured training time is kept
     reused_log = json.loads((out / 'compare.json').read_text())
     assert reused_log['training_wall_seconds'] == log['training_wall_seconds']
+    # a run whose data changed under the same config (a re-prepared dataset, new code) is not reused
+    run = train_commands(load_compare_config(path), out)[0]
+    assert run.stale_reason() is None
+    summary = json.loads((run.run_dir / 'summary.json').read_text())
+    assert len(summary['data_sha256']) == 64
+    (run.run_dir / 'summary.json').write_text(json.dumps({**summary, 'data_sha256': '0' * 64}))
+    assert run.stale_reason() == (f'trained on other data under the same config (sha256 000000000000 -> '
+                                  f'{summary["data_sha256"][:12]})')
+    (run.run_dir / 'summary.json').write_text(json.dumps(summary))
     # a run trained with another config, or one that did not finish, is retrained and says why
     config['models']['lstm']['set']['model.lstm.hidden'] = 16
     path.write_text(yaml.safe_dump(config))

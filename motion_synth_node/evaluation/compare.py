@@ -10,6 +10,7 @@ command with its wall time.
 """
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 import sys
@@ -106,7 +107,18 @@ class TrainRun:
             return 'trained with a different config: ' + ', '.join(details) + more
         if summary.get('step') != wanted['training.steps']:
             return f'stopped at step {summary.get("step")} of {wanted["training.steps"]}'
+        trained_on, now = summary.get('data_sha256'), data_fingerprint(wanted['data'])
+        if trained_on is not None and trained_on != now:       # runs trained before 2026-12-24 have none
+            return f'trained on other data under the same config (sha256 {trained_on[:12]} -> {now[:12]})'
         return None
+
+
+@functools.cache
+def data_fingerprint(data: str) -> str:
+    """Return the sha256 of the training data a data config (or prepared dataset) gives now."""
+    from motion_synth_node.training.trainer import load_dataset
+
+    return load_dataset(data, progress=False).fingerprint()
 
 
 def train_commands(config: dict, out: Path) -> list[TrainRun]:

@@ -337,7 +337,8 @@ class Trainer:
         summary = {'sources': [Path(s).name for s in ds.meta.get('sources', [])],
                    'takes': ds.meta.get('takes', []), 'split': ds.meta.get('split', {}),
                    'data_config': ds.meta.get('config', {}),
-                   'windows': {name: len(ds.split(name)) for name in ('train', 'val', 'test')}}
+                   'windows': {name: len(ds.split(name)) for name in ('train', 'val', 'test')},
+                   'data_sha256': self.data_sha256}
         return ckpt.save_checkpoint(
             path, kind=self.kind, network=self.network, network_config=self.network_config,
             skeleton=self.skeleton, normalizer=self.normalizer, label_names=self.label_names, fps=ds.fps,
@@ -536,7 +537,7 @@ class Trainer:
                 stream.close()
                 events.close()
         summary = {'step': self.step, 'wall_s': round(self.elapsed, 1), 'losses': self.last_row,
-                   'processes': self.context.world_size}
+                   'processes': self.context.world_size, 'data_sha256': self.data_sha256}
         if self.context.enabled:  # DDP keeps replicas in lock-step; verify it bit for bit
             summary['replicas_identical'] = replicas_identical(
                 [net for net in self.networks.values() if net is not None], self.context)
