@@ -24,7 +24,7 @@
     # run-time motion-matching guards (read on configure; need a model with a motion-matching database)
     motion_matching: true       # false = the bare network
     match_on_switch: true       # after a label switch, seed from the nearest real window of the new label
-    max_pose_distance_m: 0.06   # a horizon further from real poses of the label has drifted (0 = never)
+    max_pose_distance_m: 0.045  # a horizon further from real poses of the label has drifted (0 = never)
     speed_tolerance: 0.25       # ... or one whose limb speed is off the label's real mean by this fraction
     match_blend_s: 0.5          # a re-anchored horizon eases in over this long
     real_fallback: true         # a prediction from a matched window that drifts too: play real motion

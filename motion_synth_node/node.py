@@ -169,7 +169,7 @@ PARAMETERS = {
         'the label; false = the bare network', constraints='read on configure')),
     'match_on_switch': (True, _descriptor('guard: after a label switch, seed from the nearest real window of '
                                           'the new label', constraints='read on configure')),
-    'max_pose_distance_m': (0.06, _descriptor(
+    'max_pose_distance_m': (0.045, _descriptor(
         'guard: a horizon whose median nearest-pose distance to real poses of the label exceeds this has '
         'drifted and is re-anchored (0 = never by pose)', low=0.0, high=10.0,
         constraints='read on configure')),

@@ -249,7 +249,7 @@ class Synthesizer:
                  blend_frames: int | None = None, max_blend_m: float = 2.0,
                  clock=time.monotonic, generator=None, random_seed: int | None = None,
                  motion_matching: bool = True, match_on_switch: bool = True,
-                 max_pose_distance_m: float = 0.06, speed_tolerance: float = 0.25,
+                 max_pose_distance_m: float = 0.045, speed_tolerance: float = 0.25,
                  match_blend_frames: int | None = None, seam_blend: bool = True, real_fallback: bool = True):
         """Wrap ``predictor``.
 

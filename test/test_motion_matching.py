@@ -214,12 +214,15 @@ def test_guards_act_on_each_stream_alone(shipped):
         motion = np.concatenate([horizon.frames[stream] for horizon in horizons[3:]])
         assert np.median(db.pose_distance(label, motion)) < 0.07, label
         assert 0.9 < np.median(motion[:, 0, 2]) / db.pelvis_height[label] < 1.1, label
-    # the horizon of the switch: stream 0 gets the frames it gets when stream 1 does not switch
+    # the horizon of the switch: stream 0 is judged and seeded as when stream 1 does not switch (its
+    # frames may differ in the noise, which the streams draw from one generator in batches)
     unswitched = Synthesizer(shipped, num_streams=2, default_label='walk', random_seed=0, clock=lambda: 0.0)
     unswitched.next_horizon(now=0.0)
     same = unswitched.next_horizon(now=0.0)
-    np.testing.assert_array_equal(same.frames[0], horizons[0].frames[0])
-    assert same.sources[0] == horizons[0].sources[0] and same.anchors[1] != ANCHOR_SWITCH
+    assert same.anchors[1] != ANCHOR_SWITCH
+    assert (same.sources[0], same.anchors[0]) == (horizons[0].sources[0], horizons[0].anchors[0])
+    np.testing.assert_array_equal(same.seeds[0], horizons[0].seeds[0])
+    np.testing.assert_array_equal(same.frames[0, 0], horizons[0].frames[0, 0])
 
 
 def test_a_blend_is_guarded_as_its_heaviest_label(shipped):
