@@ -158,9 +158,9 @@ PARAMETERS = {
                                       constraints='read on configure')),
     'label': ('', _descriptor('current action label, changeable at run time (empty = default_label); '
                               'takes effect at the next horizon')),
-    'blend_s': (BLEND_S, _descriptor('a horizon seeded from real input that does not start where the output '
-                                 'is eases in over this long (0 = off)', low=0.0, high=10.0,
-                                 constraints='read on configure')),
+    'blend_s': (BLEND_S, _descriptor(
+        'a horizon seeded from real input that does not start where the output is eases in over this long '
+        '(0 = off)', low=0.0, high=10.0, constraints='read on configure')),
     'max_blend_m': (2.0, _descriptor('a larger mismatch (any joint) is a real jump and is not blended',
                                      low=0.0, high=1000.0, constraints='read on configure')),
     'motion_matching': (True, _descriptor(

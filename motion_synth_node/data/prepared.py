@@ -91,7 +91,7 @@ class PreparedDataset:
             arrays += [(train.windows, np.float32), (train.labels, np.int64), (train.mirrored, np.uint8)]
         for array, dtype in arrays:
             digest.update(str(array.shape).encode())
-            digest.update(memoryview(np.ascontiguousarray(array, dtype=dtype)).cast('B'))  # no copy as stored
+            digest.update(np.ascontiguousarray(array, dtype=dtype).reshape(-1).view(np.uint8))  # no copy
         return digest.hexdigest()
 
     def save(self, directory: str | Path) -> Path:

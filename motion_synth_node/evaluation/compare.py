@@ -107,8 +107,8 @@ class TrainRun:
             return 'trained with a different config: ' + ', '.join(details) + more
         if summary.get('step') != wanted['training.steps']:
             return f'stopped at step {summary.get("step")} of {wanted["training.steps"]}'
-        trained_on, now = summary.get('data_sha256'), data_fingerprint(wanted['data'])
-        if trained_on is not None and trained_on != now:       # runs trained before 2026-12-24 have none
+        trained_on = summary.get('data_sha256')                # runs trained before 2026-12-24 have none
+        if trained_on is not None and trained_on != (now := data_fingerprint(wanted['data'])):
             return f'trained on other data under the same config (sha256 {trained_on[:12]} -> {now[:12]})'
         return None
 
