@@ -4,10 +4,9 @@
 # then all checkpoints and the baselines are evaluated together and reported (mean ± std over seeds).
 # 6 kinds x 3 seeds: the GANs with the default model's schedule at half length (2250 steps: 1500 warm-up
 # steps, then adversarial), the LSTM 2250 steps, siMLPe 3000 steps; 2 trainings at once. Measured here
-# (results/compare, 2026-12-23, the shipped recipe with levers J + N): siMLPe 146-150 s, GANs 611-820 s,
-# LSTM 1127-1218 s per training, about 112 min of wall time for the 18 (the Attention WGAN-GP group's
-# three came from config/eval/compare_attention.yaml earlier that day, the same config, and were reused
-# with --skip-existing); evaluation of the 20 runs (realism included) 15 min.
+# (results/compare, 2026-12-24, the shipped recipe with levers J + N, on the mirror-fixed data): siMLPe
+# 113-167 s, GANs 436-666 s, LSTM 797-953 s per training, 84 min of wall time for the 18 (beside
+# lighter work); evaluation of the 20 runs (realism included) 10 min.
 # `evaluation.set` can trim the realism evaluation
 # (realism.seconds=[10]: ~5 s per run; realism.matrix_seconds=[]; realism.enabled=false).
 out: results/compare
