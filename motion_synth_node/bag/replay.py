@@ -286,7 +286,6 @@ class _StreamBuilder:
         self.stamps, self.log_times, self.frames, self.frame_ids = [], [], [], []
         self.dropped = Counter()
         self.first_error = None
-        self.frame_note = None
 
     def add(self, message, log_time: float):
         try:
@@ -315,23 +314,28 @@ class _StreamBuilder:
         tied = [frame_id for frame_id, count in named.items() if count == most]    # in order of first sight
         return ('world' if 'world' in tied else tied[0]), len(tied) > 1
 
+    def _refused(self) -> tuple[list[bool], Counter]:
+        """Return (per parsed message: kept?, frame -> messages refused for being in it)."""
+        kept, _ = self.kept_frame_id()
+        keep = [not frame_id or frame_id == kept for frame_id in self.frame_ids]
+        return keep, Counter(frame_id for frame_id, ok in zip(self.frame_ids, keep, strict=True) if not ok)
+
     def notes(self) -> str:
         """Return '; first: ...' naming the first unparsable message and the frames refused ('' if none)."""
-        return ''.join(f'; {note}' for note in (self.first_error, self.frame_note) if note)
-
-    def build(self) -> Stream:
-        kept, tie = self.kept_frame_id()
-        keep = [not frame_id or frame_id == kept for frame_id in self.frame_ids]
-        other = Counter(frame_id for frame_id, ok in zip(self.frame_ids, keep, strict=True) if not ok)
-        dropped = self.dropped + Counter({'frame_id': sum(other.values())})
-        self.frame_note = None
+        _, other = self._refused()
+        frames = None
         if other:
+            kept, tie = self.kept_frame_id()
             why = ('--frame-id' if self.frame_id else
                    'a tie for the most messages; --frame-id picks another' if tie else
                    'the frame most messages carry; --frame-id picks another')
-            self.frame_note = (f'frame {kept!r} kept ({why}), '
-                               + ', '.join(f'{count} in {frame!r}' for frame, count in other.items())
-                               + ' dropped')
+            frames = (f'frame {kept!r} kept ({why}), '
+                      + ', '.join(f'{count} in {frame!r}' for frame, count in other.items()) + ' dropped')
+        return ''.join(f'; {note}' for note in (self.first_error, frames) if note)
+
+    def build(self) -> Stream:
+        keep, other = self._refused()
+        dropped = self.dropped + Counter({'frame_id': sum(other.values())})
         joints = self.skeleton.num_joints
         frames = [frame for frame, ok in zip(self.frames, keep, strict=True) if ok]
         frames = np.stack(frames) if frames else np.zeros((0, joints, 3))
