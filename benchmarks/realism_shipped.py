@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from motion_synth_node.config_file import parse_override
+from motion_synth_node.config_file import parse_named_overrides, parse_override
 from motion_synth_node.data import load_clips
 from motion_synth_node.evaluation import evaluate as ev
 from motion_synth_node.evaluation import realism
@@ -80,10 +80,7 @@ def main():
     torch.set_num_threads(1)
     started = time.perf_counter()
 
-    variants = {}
-    for item in args.variant:
-        name, _, setting = item.partition(':')
-        variants.setdefault(name, {}).update(_options([setting], 'guard=false'))
+    variants = parse_named_overrides(args.variant, 'bare:motion_matching=false')
     block = {'synthesizer_options': _options(args.synthesizer, 'guard=true'), 'variants': variants,
              **_options(args.set, 'seconds=[10]')}
     config = load_eval_config(REPO / 'config/eval/default.yaml')

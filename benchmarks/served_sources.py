@@ -18,7 +18,7 @@ from collections import Counter
 import torch
 
 from motion_synth_node.checkpoint import load_predictor
-from motion_synth_node.config_file import parse_override
+from motion_synth_node.config_file import parse_named_overrides
 from motion_synth_node.synthesizer import Synthesizer
 
 
@@ -40,11 +40,7 @@ def main() -> None:
     parser.add_argument('--variant', action='append', default=[], metavar='NAME:KEY=VALUE')
     args = parser.parse_args()
     torch.set_num_threads(1)
-    variants = {'default': {}}
-    for item in args.variant:
-        name, setting = item.split(':', 1)
-        keys, value = parse_override(setting)
-        variants.setdefault(name, {})['.'.join(keys)] = value
+    variants = {'default': {}, **parse_named_overrides(args.variant, 'pose60:max_pose_distance_m=0.06')}
     predictor = load_predictor()
     result = {'command': 'benchmarks/served_sources.py ' + ' '.join(
         [args.out, '--horizons', str(args.horizons), *[f'--variant {v}' for v in args.variant]]),

@@ -43,3 +43,15 @@ def parse_override(text: str, example: str = 'training.steps=100') -> tuple[list
     except yaml.YAMLError as error:
         raise ConfigError(f'--set {text!r}: value is not valid YAML: {error}') from None
     return key.strip().split('.'), value
+
+
+def parse_named_overrides(items, example: str = 'fast:guard=false') -> dict[str, dict]:
+    """Parse repeated ``NAME:KEY=VALUE`` texts into {NAME: {'KEY': value}} (a NAME may repeat)."""
+    named: dict[str, dict] = {}
+    for text in items:
+        name, sep, setting = text.partition(':')
+        if not sep or not name.strip():
+            raise ConfigError(f'{text!r}: expected NAME:KEY=VALUE, e.g. {example}')
+        keys, value = parse_override(setting, example=example.partition(':')[2])
+        named.setdefault(name.strip(), {})['.'.join(keys)] = value
+    return named

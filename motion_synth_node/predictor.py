@@ -97,7 +97,8 @@ class MotionPredictor:
         Args:
             seed: (B, T_s, J, 3) metres, any world frame.
             control: (B, L) label weights (one-hot, or a blend summing to 1).
-            generator: optional torch.Generator for models that sample noise.
+            generator: optional torch.Generator for models that sample noise, or a
+                sequence of B of them (row b's noise drawn from the b-th).
 
         """
         raise NotImplementedError
@@ -140,9 +141,19 @@ class NetworkPredictor(MotionPredictor):
         self.traced = None               # the frozen TorchScript graph of the predict path, after trace()
 
     def sample_noise(self, batch: int, generator=None):
-        """Return the (B, Z) noise the network would draw itself, or None for a network without noise."""
+        """Return the (B, Z) noise the network would draw itself, or None for a network without noise.
+
+        ``generator``: one torch.Generator (or None: torch's default), or a sequence of
+        B of them, row b drawn from the b-th.
+        """
         if not getattr(self.network.config, 'noise_dim', 0):
             return None
+        if isinstance(generator, (list, tuple)):
+            if len(generator) != batch:
+                raise ValueError(f'{len(generator)} generators for a batch of {batch}')
+            import torch
+
+            return torch.cat([self.network.sample_noise(1, self.device, row) for row in generator])
         return self.network.sample_noise(batch, self.device, generator)
 
     def predict_tensor(self, seed, control, generator=None, noise=None):
@@ -154,6 +165,8 @@ class NetworkPredictor(MotionPredictor):
         origin = origin.unsqueeze(1).unsqueeze(1)                                       # (B, 1, 1, 3)
         to_world = z_rotation(yaw)                                                      # (B, 3, 3)
         local = rotate_rows(seed - origin, to_world.transpose(1, 2))
+        if noise is None and isinstance(generator, (list, tuple)):       # one generator per row
+            noise, generator = self.sample_noise(seed.shape[0], generator), None
         future = predict_canonical(self.network, self.normalizer, self.skeleton, local, control, noise,
                                    generator, self.reproject_bones)
         return rotate_rows(future, to_world) + origin

@@ -57,6 +57,14 @@ BLEND_S = 0.3
 MATCH_BLEND_S = 0.5
 
 
+def stream_generator(random_seed: int, stream: int, device='cpu'):
+    """Return the torch.Generator of stream ``stream`` under ``random_seed`` (independent per stream)."""
+    import torch
+
+    state = np.random.SeedSequence([int(random_seed), int(stream)]).generate_state(1, dtype=np.uint64)[0]
+    return torch.Generator(device=device).manual_seed(int(state))
+
+
 class InputRejected(ValueError):
     """A seed frame, label or control vector that was refused; ``reason`` is a short key for counters."""
 
@@ -274,9 +282,12 @@ class Synthesizer:
                 node's ``blend_s``, :data:`BLEND_S`, at the model fps).
             max_blend_m: a larger difference (any joint) is a real jump: not blended.
             clock: monotonic clock (s) for freshness, injectable for tests.
-            generator: optional torch.Generator passed to ``predict``.
-            random_seed: if given (and no ``generator``), a torch.Generator on the
-                predictor's device seeded with it: a model's noise is reproducible.
+            generator: optional torch.Generator passed to ``predict``, shared by all
+                streams (a stream's noise then depends on what the others draw).
+            random_seed: if given (and no ``generator``), each stream draws the model's
+                noise from its own torch.Generator (:func:`stream_generator`): a
+                stream's output is reproducible and the same whatever the other
+                streams do.
             motion_matching: run-time guards on (where the predictor has a ``motion_db``);
                 False serves the bare network.
             match_on_switch: guard: after a label switch, seed from the nearest real window
@@ -325,12 +336,10 @@ class Synthesizer:
         self.seam_blend = bool(seam_blend) and self.motion_db is not None   # part of the guards
         self.real_fallback = bool(real_fallback)
         self.clock = clock
-        if generator is None and random_seed is not None:
-            import torch
-
-            generator = torch.Generator(device=getattr(predictor, 'device', 'cpu'))
-            generator.manual_seed(int(random_seed))
         self.generator = generator
+        self._stream_generators = None if generator is not None or random_seed is None else [
+            stream_generator(random_seed, stream, getattr(predictor, 'device', 'cpu'))
+            for stream in range(num_streams)]
         self._lock = threading.Lock()
         if default_label is None:
             default_label = PREFERRED_LABEL if PREFERRED_LABEL in predictor.seed_windows else next(
@@ -501,7 +510,7 @@ class Synthesizer:
             labels = tuple(state.label for state in self._streams)
             guarded = tuple(self._guard_label(state) for state in self._streams)
         start = time.perf_counter()
-        future = self._predict(seed, controls)
+        future = self._predict(seed, controls, range(self.num_streams))
         inference_s = time.perf_counter() - start
         frames = np.stack([future[index, skip:skip + self.horizon_frames]
                            for index, skip in enumerate(skips)])                 # (N, H, J, 3)
@@ -526,10 +535,12 @@ class Synthesizer:
                        seeds=seed, inference_s=inference_s, skipped=tuple(skips), anchors=tuple(anchors))
 
     # -- motion-matching guards ---------------------------------------------------------------------
-    def _predict(self, seed: np.ndarray, controls: np.ndarray) -> np.ndarray:
-        """One batched predict call: seed (n, T_s, J, 3), controls (n, L) -> (n, T_f, J, 3)."""
+    def _predict(self, seed: np.ndarray, controls: np.ndarray, streams) -> np.ndarray:
+        """One batched predict call: seed (n, T_s, J, 3), controls (n, L) of ``streams`` -> (n, T_f, J, 3)."""
         predictor = self.predictor
-        future = np.asarray(predictor.predict(seed, controls, generator=self.generator), dtype=np.float32)
+        generator = self.generator if self._stream_generators is None else [
+            self._stream_generators[index] for index in streams]
+        future = np.asarray(predictor.predict(seed, controls, generator=generator), dtype=np.float32)
         expected = (seed.shape[0], predictor.future_frames, predictor.skeleton.num_joints, 3)
         if future.shape != expected:
             raise RuntimeError(f'predictor {predictor.name!r} returned {future.shape}, expected {expected}')
@@ -623,7 +634,7 @@ class Synthesizer:
             with self._lock:
                 matched = self._matched_seeds([self._streams[index] for index in again_rows])
             start = time.perf_counter()
-            again = self._predict(matched, controls[again_rows])
+            again = self._predict(matched, controls[again_rows], again_rows)
             elapsed = time.perf_counter() - start
             for row, index in enumerate(again_rows):
                 seed[index], future[index] = matched[row], again[row]
@@ -708,7 +719,7 @@ class Synthesizer:
             labels = tuple(self._streams[index].label for index in targets)
             guarded = tuple(self._guard_label(self._streams[index]) for index in targets)
         start = time.perf_counter()
-        future = self._predict(seed, controls)
+        future = self._predict(seed, controls, targets)
         inference_s = time.perf_counter() - start
         length = predictor.future_frames - max(skips)
         frames = np.stack([future[row, skip:skip + length] for row, skip in enumerate(skips)])   # n, F, J, 3

@@ -466,6 +466,26 @@ def test_truth_between_messages_of_a_10_hz_stream_is_not_a_gap():
         assert not valid.any()
 
 
+def test_truth_between_frames_keeps_the_bone_lengths(walk):
+    """A limb swinging fast between two recorded frames keeps its bones (a linear blend would shorten them)."""
+    from motion_synth_node.bag.replay import truth_at
+
+    skeleton = walk.skeleton
+    frames = walk.positions[:40].astype(np.float64)
+    stamps = np.arange(0, 40, 4) / 30.0                      # every 4th frame: 7.5 Hz
+    sparse = frames[::4]
+    times = np.arange(1, 36) / 30.0
+    truth, valid = truth_at(stamps, sparse, times, 4.5 / 30.0, np.zeros(len(stamps) - 1, bool), skeleton)
+    assert valid.all()
+    lengths = np.stack([np.linalg.norm(truth[:, c] - truth[:, p], axis=-1) for p, c in skeleton.bones], 1)
+    real = np.stack([np.linalg.norm(frames[:, c] - frames[:, p], axis=-1) for p, c in skeleton.bones], 1)
+    np.testing.assert_allclose(lengths, np.broadcast_to(real.mean(0), lengths.shape), rtol=1e-3)
+    linear, _ = truth_at(stamps, sparse, times, 4.5 / 30.0, np.zeros(len(stamps) - 1, bool))
+    shortened = np.stack([np.linalg.norm(linear[:, c] - linear[:, p], axis=-1) for p, c in skeleton.bones], 1)
+    assert (shortened / real.mean(0)).min() < 0.999              # what the skeleton-free blend does
+    np.testing.assert_allclose(truth[3::4], frames[4:36:4], atol=1e-9)   # on recorded frames: those frames
+
+
 def test_a_stray_first_frame_id_does_not_drop_the_stream(tmp_path, walk, zero_velocity):
     """The node keeps seeds in its frame_id; the bag's majority frame (or --frame-id) stands in for it."""
     seeds = seed_messages(walk, 3.0)

@@ -32,3 +32,17 @@ def test_an_output_folder_that_is_a_file_is_refused_at_once(command, tmp_path, c
         main([*command, '--out', str(in_the_way)])
     assert ended.value.code == 2
     assert f'argument --out: {in_the_way} is a file, not a folder' in capsys.readouterr().err
+
+
+def test_named_overrides_group_settings_by_name_and_refuse_a_missing_name():
+    from motion_synth_node.config_file import parse_named_overrides
+    from motion_synth_node.errors import ConfigError
+
+    named = parse_named_overrides(['bare:motion_matching=false', 'pose60:max_pose_distance_m=0.06',
+                                   'bare:seam_blend=true'])
+    assert named == {'bare': {'motion_matching': False, 'seam_blend': True},
+                     'pose60': {'max_pose_distance_m': 0.06}}
+    with pytest.raises(ConfigError, match="'max_pose_distance_m=0.06': expected NAME:KEY=VALUE"):
+        parse_named_overrides(['max_pose_distance_m=0.06'])
+    with pytest.raises(ConfigError, match='expected KEY=VALUE'):
+        parse_named_overrides(['bare:motion_matching'])

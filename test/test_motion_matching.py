@@ -1,7 +1,6 @@
 """Motion-matching database and the synthesizer's run-time guards: real pybullet clips, the shipped model."""
 import numpy as np
 import pytest
-import torch
 
 from motion_synth_node.checkpoint import (
     default_checkpoint_path,
@@ -21,6 +20,7 @@ from motion_synth_node.synthesizer import (
     SOURCE_MATCHED,
     SOURCE_REAL,
     Synthesizer,
+    stream_generator,
 )
 
 
@@ -214,15 +214,38 @@ def test_guards_act_on_each_stream_alone(shipped):
         motion = np.concatenate([horizon.frames[stream] for horizon in horizons[3:]])
         assert np.median(db.pose_distance(label, motion)) < 0.07, label
         assert 0.9 < np.median(motion[:, 0, 2]) / db.pelvis_height[label] < 1.1, label
-    # the horizon of the switch: stream 0 is judged and seeded as when stream 1 does not switch (its
-    # frames may differ in the noise, which the streams draw from one generator in batches)
+    # stream 0 plays on as when stream 1 does not switch: judged, seeded and drawn alike (each stream
+    # draws the network's noise from its own generator)
     unswitched = Synthesizer(shipped, num_streams=2, default_label='walk', random_seed=0, clock=lambda: 0.0)
     unswitched.next_horizon(now=0.0)
-    same = unswitched.next_horizon(now=0.0)
-    assert same.anchors[1] != ANCHOR_SWITCH
-    assert (same.sources[0], same.anchors[0]) == (horizons[0].sources[0], horizons[0].anchors[0])
-    np.testing.assert_array_equal(same.seeds[0], horizons[0].seeds[0])
-    np.testing.assert_array_equal(same.frames[0, 0], horizons[0].frames[0, 0])
+    same = [unswitched.next_horizon(now=0.0) for _ in range(8)]
+    assert same[0].anchors[1] != ANCHOR_SWITCH
+    for alone, beside in zip(same, horizons, strict=True):
+        assert (alone.sources[0], alone.anchors[0]) == (beside.sources[0], beside.anchors[0])
+        np.testing.assert_allclose(alone.seeds[0], beside.seeds[0], atol=1e-5)
+        np.testing.assert_allclose(alone.frames[0], beside.frames[0], atol=1e-5)
+
+
+def test_each_stream_draws_its_own_noise(shipped):
+    """A stream's bare roll-out is the same alone and beside another stream, and differs between streams."""
+    def rollout(streams):
+        synth = Synthesizer(shipped, num_streams=streams, default_label='walk', random_seed=5,
+                            clock=lambda: 0.0, motion_matching=False)
+        return np.stack([synth.next_horizon(now=0.0).frames for _ in range(3)])     # (3, N, H, J, 3)
+
+    alone, beside = rollout(1), rollout(3)
+    np.testing.assert_allclose(beside[:, 0], alone[:, 0], atol=1e-5)
+    assert np.abs(beside[:, 1] - beside[:, 0]).max() > 1e-4      # same seed window, other noise
+    generators = [stream_generator(5, stream) for stream in range(3)]
+    seed = np.repeat(alone[:1, 0, -shipped.seed_frames:], 3, axis=0)
+    walk = np.eye(shipped.num_labels, dtype=np.float32)[[shipped.label_names.index('walk')]]
+    controls = np.repeat(walk, 3, axis=0)
+    rows = shipped.predict(seed, controls, generator=generators)
+    for stream in range(3):                  # row by row, each from a fresh generator of its stream
+        one = shipped.predict(seed[:1], walk, generator=[stream_generator(5, stream)])
+        np.testing.assert_allclose(rows[stream], one[0], atol=1e-5)
+    with pytest.raises(ValueError, match='2 generators for a batch of 3'):
+        shipped.predict(seed, controls, generator=generators[:2])
 
 
 def test_a_blend_is_guarded_as_its_heaviest_label(shipped):
@@ -264,7 +287,7 @@ def test_each_guard_can_be_switched_off_alone(shipped):
 def test_bare_path_is_the_network_alone(shipped):
     horizons, synth = _roll(shipped, 'walk', 'walk', 3, motion_matching=False)
     assert not synth.guards_active
-    generator = torch.Generator().manual_seed(0)
+    generator = [stream_generator(0, 0)]
     seed = horizons[0].seeds
     for horizon in horizons:
         np.testing.assert_allclose(horizon.seeds, seed, atol=1e-5)

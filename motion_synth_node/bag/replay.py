@@ -31,7 +31,7 @@ import numpy as np
 
 from motion_synth_node import skeleton_messages as sm
 from motion_synth_node.bag.storage import BagError, open_bag
-from motion_synth_node.data.timeline import jump_steps
+from motion_synth_node.data.timeline import interpolate, jump_steps
 from motion_synth_node.evaluation import metrics
 from motion_synth_node.synthesizer import (
     BLEND_S,
@@ -421,12 +421,14 @@ def replay(recording: Recording, predictor, stride_s: float | None = None, rando
 
 # -- scoring -----------------------------------------------------------------------------------------
 def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_s: float,
-             jumps: np.ndarray):
+             jumps: np.ndarray, skeleton=None):
     """Return (frames (K, J, 3) at ``times``, valid (K,): inside the recording, off gaps, off jumps).
 
     ``jumps`` (F - 1,): :func:`~motion_synth_node.data.timeline.jump_steps` of the recording,
     computed once by the caller (a tracker reset or clips joined without a gap: no real motion in
-    between).
+    between). Between recorded frames the package's one interpolation
+    (:func:`~motion_synth_node.data.timeline.interpolate`); with ``skeleton`` it keeps the bone
+    lengths (a fast limb's bones do not shorten between frames).
     """
     times = np.asarray(times, dtype=np.float64)
     if len(stamps) < 2:
@@ -434,8 +436,7 @@ def truth_at(stamps: np.ndarray, frames: np.ndarray, times: np.ndarray, max_gap_
     upper = np.clip(np.searchsorted(stamps, times, side='left'), 1, len(stamps) - 1)
     lower = upper - 1
     span = stamps[upper] - stamps[lower]
-    weight = np.clip((times - stamps[lower]) / np.maximum(span, 1e-12), 0.0, 1.0)[:, None, None]
-    values = (1.0 - weight) * frames[lower] + weight * frames[upper]
+    values = interpolate(frames, stamps, times, skeleton)
     tolerance = 1e-6
     valid = (times >= stamps[0] - tolerance) & (times <= stamps[-1] + tolerance) \
         & (span <= max_gap_s + tolerance) & ~jumps[lower]          # a 10 Hz step of 3 frames is no gap
@@ -575,7 +576,7 @@ def score_predictions(result: Replay, recording: Recording, skeleton, fps: float
             unscored[f'seeded from {prediction.source}'] += 1
             continue
         times = prediction.anchor + (np.arange(len(prediction.frames)) + 1) / fps
-        truth, valid = truth_at(stamps, frames, times, max_gap, jumps)
+        truth, valid = truth_at(stamps, frames, times, max_gap, jumps, skeleton)
         if not valid.all():
             unscored['future not covered by the recording (its end, a gap or a jump)'] += 1
             continue
@@ -606,7 +607,7 @@ def score_predictions(result: Replay, recording: Recording, skeleton, fps: float
 
 
 def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, jumps: np.ndarray, fps: float,
-               max_lag_s: float = 1.0) -> dict:
+               max_lag_s: float = 1.0, skeleton=None) -> dict:
     """Return the shift (s) of the real motion that the output matches best, and the median error there.
 
     lag L > 0: the output at stamp s shows best what really happened at s - L
@@ -615,7 +616,8 @@ def output_lag(output: Stream, stamps: np.ndarray, frames: np.ndarray, jumps: np
     the same frames at no shift, the figure to set beside the one at the lag.
     """
     lags = np.arange(-round(max_lag_s * fps), round(max_lag_s * fps) + 1) / fps
-    truths = [truth_at(stamps, frames, output.stamps - lag, GAP_FRAMES / fps, jumps) for lag in lags]
+    truths = [truth_at(stamps, frames, output.stamps - lag, GAP_FRAMES / fps, jumps, skeleton)
+              for lag in lags]
     valid = np.logical_and.reduce([v for _, v in truths])
     if not valid.any():
         return {}
@@ -638,7 +640,7 @@ def score_output(recording: Recording, skeleton, fps: float, predictor=None) -> 
     result = {}
     output = recording.output
     if output is not None and output.count:
-        truth, valid = truth_at(stamps, frames, output.stamps, max_gap, jumps)
+        truth, valid = truth_at(stamps, frames, output.stamps, max_gap, jumps, skeleton)
         steps = np.diff(np.sort(output.stamps))
         rate = float(1.0 / np.median(steps)) if len(steps) else float('nan')
         grid = np.maximum(np.round(steps * rate), 1.0) if len(steps) else np.zeros(0)
@@ -651,7 +653,7 @@ def score_output(recording: Recording, skeleton, fps: float, predictor=None) -> 
                           'mpjpe_mm_p95': float(np.percentile(scored, 95)),
                           'timeline': {'time_s': (output.stamps[valid] - stamps[0]).tolist(),
                                        'mpjpe_mm': scored.tolist()}})
-            entry.update(output_lag(output, stamps, frames, jumps, fps))
+            entry.update(output_lag(output, stamps, frames, jumps, fps, skeleton=skeleton))
         elif len(frames):
             entry['note'] = 'no output frame lies inside the recorded seed stream (another clock?)'
         else:
@@ -671,7 +673,7 @@ def score_output(recording: Recording, skeleton, fps: float, predictor=None) -> 
         curves, points = [], []
         for stamp, offsets, horizon in zip(trajectories.stamps, trajectories.offsets, trajectories.frames,
                                            strict=True):
-            truth, valid = truth_at(stamps, frames, stamp + offsets, max_gap, jumps)
+            truth, valid = truth_at(stamps, frames, stamp + offsets, max_gap, jumps, skeleton)
             if valid.all():
                 curves.append(1000.0 * np.linalg.norm(horizon - truth, axis=-1).mean(axis=-1))
                 points.append(np.asarray(offsets, dtype=np.float64))
