@@ -127,7 +127,8 @@ PARAMETERS = {
     'traced_inference': (True, _descriptor(
         'run the network as a frozen TorchScript trace: the same numbers in about half the CPU time per '
         'horizon; false = eager PyTorch', constraints='read on configure')),
-    'random_seed': (-1, _descriptor("seed of the model's noise (GAN), for reproducible output; -1 = random",
+    'random_seed': (-1, _descriptor("seed of the model's noise (GAN, one generator per stream), for "
+                                    'reproducible output; -1 = random',
                                     low=-1, high=2**31 - 1, constraints='read on configure')),
     'fps': (30.0, _descriptor('output frame rate (Hz); frames are interpolated if it differs from the '
                               "model's", low=1.0, high=240.0, constraints='read on configure')),

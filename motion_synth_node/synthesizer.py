@@ -238,7 +238,7 @@ class _Stream:
         self.history = history        # (T_s, J, 3) latest output (or the stored seed window)
         self.started = False          # has any horizon been generated yet
         self.planned_input = None     # receive time of the newest seed a re-plan has used
-        self.generated_label = label  # guarded label of the latest horizon (a change is a switch)
+        self.generated_label = label  # label the history was made under (a change is a switch)
         self.anchors = {ANCHOR_SWITCH: 0, ANCHOR_DRIFT: 0, SOURCE_REAL: 0}   # re-anchorings, by reason
         self.match_index = -1         # database frame of the latest matched window (or real playback)
         self.source = SOURCE_STORED   # where the latest horizon came from
@@ -353,6 +353,8 @@ class Synthesizer:
                                min_step_s=1.0 / predictor.fps),
                     control.copy(), default_label, self._stored_window(default_label))
             for _ in range(num_streams)]
+        for state in self._streams:
+            self._start_from_stored(state, default_label)
 
     # -- properties ---------------------------------------------------------------------------------
     @property
@@ -465,7 +467,7 @@ class Synthesizer:
         with self._lock:
             for state in self._targets(stream):
                 state.seeds.clear()
-                state.history = self._stored_window(seed_label or state.label or self.default_label)
+                self._start_from_stored(state, seed_label or state.label or self.default_label)
                 state.started = False
 
     # -- generation ---------------------------------------------------------------------------------
@@ -549,20 +551,31 @@ class Synthesizer:
     def _restart_stored(self, state: _Stream):
         """Start a stream that has not started yet from the stored seed window of its (heaviest) label."""
         if not state.started:
-            state.history = self._stored_window(self._guard_label(state))
+            self._start_from_stored(state, self._guard_label(state))
+
+    def _start_from_stored(self, state: _Stream, label: str):
+        """Put the stored seed window of ``label`` (else the first stored one) in the stream's history.
+
+        The history's label is that window's: where it is not the label the stream
+        is guarded to, its first horizon is a switch (the guards seed it from the
+        nearest real window of its label).
+        """
+        stored = label if label in self.predictor.seed_windows else next(iter(self.predictor.seed_windows))
+        state.history = self._stored_window(stored)
+        state.generated_label = stored
 
     def _guard_label(self, state: _Stream) -> str:
         """Return the label the guards keep ``state`` near: its label, or its blend's heaviest one."""
         return state.label if state.label is not None else self.label_names[int(np.argmax(state.control))]
 
     def _guarded(self, state: _Stream) -> bool:
-        """Whether the guards may re-anchor ``state``: on, a started roll-out of a label they know."""
-        return (self.motion_db is not None and state.started
-                and self.motion_db.has_label(self._guard_label(state)))
+        """Whether the guards may re-anchor ``state``: on, and a label they know."""
+        return self.motion_db is not None and self.motion_db.has_label(self._guard_label(state))
 
     def _switch_anchors(self, sources: list[str]) -> list[str | None]:
-        """Per stream: ANCHOR_SWITCH where its own roll-out continues under a new label, else None."""
-        return [ANCHOR_SWITCH if (self.match_on_switch and source == SOURCE_FEEDBACK and self._guarded(state)
+        """Per stream: ANCHOR_SWITCH where its history (own roll-out or stored window) has another label."""
+        return [ANCHOR_SWITCH if (self.match_on_switch and source in (SOURCE_FEEDBACK, SOURCE_STORED)
+                                  and self._guarded(state)
                                   and self._guard_label(state) != state.generated_label) else None
                 for state, source in zip(self._streams, sources, strict=True)]
 

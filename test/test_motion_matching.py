@@ -248,6 +248,33 @@ def test_each_stream_draws_its_own_noise(shipped):
         shipped.predict(seed, controls, generator=generators[:2])
 
 
+def test_a_start_from_another_labels_stored_window_is_a_switch(shipped):
+    """The first horizon from a stored window of another label is guarded as a switch."""
+    import copy
+
+    db = shipped.motion_db
+    synth = Synthesizer(shipped, default_label='walk', random_seed=0, clock=lambda: 0.0)
+    synth.set_label('run')
+    synth.reset(seed_label='walk')                        # run, from walk's stored window
+    first = synth.next_horizon(now=0.0)
+    assert first.anchors[0] == ANCHOR_SWITCH and first.sources[0] in (SOURCE_MATCHED, SOURCE_REAL)
+    assert synth.anchor_counts()[ANCHOR_SWITCH] == 1
+    plain = Synthesizer(shipped, default_label='run', random_seed=0, clock=lambda: 0.0)
+    assert plain.next_horizon(now=0.0).anchors[0] is None  # its own label's window: no switch
+    # a label without a stored window starts from another label's: switched onto its own real motion
+    without_run = copy.copy(shipped)
+    without_run.seed_windows = {k: v for k, v in shipped.seed_windows.items() if k != 'run'}
+    synth = Synthesizer(without_run, default_label='run', random_seed=0, clock=lambda: 0.0)
+    horizons = [synth.next_horizon(now=0.0) for _ in range(4)]
+    assert horizons[0].anchors[0] == ANCHOR_SWITCH
+    motion = np.concatenate([horizon.frames[0] for horizon in horizons])
+    assert np.median(db.pose_distance('run', motion)) < 0.06
+    unguarded = Synthesizer(without_run, default_label='run', random_seed=0, clock=lambda: 0.0,
+                            motion_matching=False)
+    bare = np.concatenate([unguarded.next_horizon(now=0.0).frames[0] for _ in range(4)])
+    assert np.median(db.pose_distance('run', bare)) > 0.06
+
+
 def test_a_blend_is_guarded_as_its_heaviest_label(shipped):
     # the network was trained on one-hot labels: a blend of 0.75 run + 0.25 walk, unguarded, drifts away
     # from real motion of both; guarded, the switch and the drift checks aim at real run motion

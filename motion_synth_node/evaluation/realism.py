@@ -428,8 +428,8 @@ def served_rollouts(predictor, plans: list[Plan], seconds: float, options: dict,
             if step == lead:
                 for stream, index in enumerate(members):
                     synthesizer.set_label(plans[index].label, stream=stream)
-                    if lead == 0:     # a switch at the start: still from the source's seed, not the label's
-                        synthesizer.reset(stream=stream, seed_label=plans[index].source)
+                    if lead == 0:     # a switch at the start: from the source's stored window (a switch to
+                        synthesizer.reset(stream=stream, seed_label=plans[index].source)   # the guards)
             horizon_frames = synthesizer.next_horizon(now=0.0).frames          # (N', H, J, 3)
             if step >= lead:
                 outputs.append(horizon_frames)
