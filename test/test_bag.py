@@ -467,7 +467,7 @@ def test_truth_between_messages_of_a_10_hz_stream_is_not_a_gap():
 
 
 def test_truth_between_frames_keeps_the_bone_lengths(walk):
-    """A limb swinging fast between two recorded frames keeps its bones (a linear blend would shorten them)."""
+    """A limb swinging fast between two recorded frames keeps its bones (a linear blend shortens them)."""
     from motion_synth_node.bag.replay import truth_at
 
     skeleton = walk.skeleton
