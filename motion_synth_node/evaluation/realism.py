@@ -428,8 +428,10 @@ def served_rollouts(predictor, plans: list[Plan], seconds: float, options: dict,
             if step == lead:
                 for stream, index in enumerate(members):
                     synthesizer.set_label(plans[index].label, stream=stream)
-                    if lead == 0:     # a switch at the start: from the source's stored window (a switch to
-                        synthesizer.reset(stream=stream, seed_label=plans[index].source)   # the guards)
+                    if lead == 0:
+                        # a switch at the start: from the source's stored window, which the guards take
+                        # for a switch as well
+                        synthesizer.reset(stream=stream, seed_label=plans[index].source)
             horizon_frames = synthesizer.next_horizon(now=0.0).frames          # (N', H, J, 3)
             if step >= lead:
                 outputs.append(horizon_frames)
