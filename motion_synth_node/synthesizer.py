@@ -58,10 +58,11 @@ MATCH_BLEND_S = 0.5
 
 
 def stream_generator(random_seed: int, stream: int, device='cpu'):
-    """Return the torch.Generator of stream ``stream`` under ``random_seed`` (independent per stream)."""
+    """Return the torch.Generator of stream ``stream`` under ``random_seed`` (any int), one per stream."""
     import torch
 
-    state = np.random.SeedSequence([int(random_seed), int(stream)]).generate_state(1, dtype=np.uint64)[0]
+    entropy = [int(random_seed) % 2**64, int(stream)]                   # SeedSequence takes no negatives
+    state = np.random.SeedSequence(entropy).generate_state(1, dtype=np.uint64)[0]
     return torch.Generator(device=device).manual_seed(int(state))
 
 
@@ -460,14 +461,14 @@ class Synthesizer:
     def reset(self, stream: int | None = None, seed_label: str | None = None):
         """Forget input and output: restart from a stored seed window, under the current label.
 
-        The window of ``seed_label``, default the current label's.
+        The window of ``seed_label``, default the current label's (a blend's: its heaviest label's).
         """
         if seed_label is not None:
             self._label_control(seed_label)                          # InputRejected for an unknown one
         with self._lock:
             for state in self._targets(stream):
                 state.seeds.clear()
-                self._start_from_stored(state, seed_label or state.label or self.default_label)
+                self._start_from_stored(state, seed_label or self._guard_label(state))
                 state.started = False
 
     # -- generation ---------------------------------------------------------------------------------

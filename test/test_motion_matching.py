@@ -246,6 +246,10 @@ def test_each_stream_draws_its_own_noise(shipped):
         np.testing.assert_allclose(rows[stream], one[0], atol=1e-5)
     with pytest.raises(ValueError, match='2 generators for a batch of 3'):
         shipped.predict(seed, controls, generator=generators[:2])
+    # any int seeds (bag eval --random-seed -1 too), and differently from its neighbours
+    draws = [stream_generator(seed, 0).initial_seed() for seed in (-1, 0, 1, 2**40)]
+    assert len(set(draws)) == 4
+    Synthesizer(shipped, random_seed=-1).next_horizon(now=0.0)
 
 
 def test_a_start_from_another_labels_stored_window_is_a_switch(shipped):
@@ -261,6 +265,14 @@ def test_a_start_from_another_labels_stored_window_is_a_switch(shipped):
     assert synth.anchor_counts()[ANCHOR_SWITCH] == 1
     plain = Synthesizer(shipped, default_label='run', random_seed=0, clock=lambda: 0.0)
     assert plain.next_horizon(now=0.0).anchors[0] is None  # its own label's window: no switch
+    blended = Synthesizer(shipped, default_label='walk', random_seed=0, clock=lambda: 0.0)
+    weights = np.zeros(shipped.num_labels, np.float32)
+    weights[shipped.label_names.index('run')], weights[shipped.label_names.index('walk')] = 0.75, 0.25
+    blended.set_control(weights)
+    blended.reset()                                        # a blend restarts from its heaviest label's window
+    first = blended.next_horizon(now=0.0)
+    assert first.anchors[0] is None
+    np.testing.assert_allclose(first.seeds[0], shipped.seed_windows['run'], atol=1e-6)
     # a label without a stored window starts from another label's: switched onto its own real motion
     without_run = copy.copy(shipped)
     without_run.seed_windows = {k: v for k, v in shipped.seed_windows.items() if k != 'run'}
