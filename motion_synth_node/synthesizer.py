@@ -259,7 +259,8 @@ class Synthesizer:
                  clock=time.monotonic, generator=None, random_seed: int | None = None,
                  motion_matching: bool = True, match_on_switch: bool = True,
                  max_pose_distance_m: float = 0.045, speed_tolerance: float = 0.25,
-                 match_blend_frames: int | None = None, seam_blend: bool = True, real_fallback: bool = True):
+                 match_blend_frames: int | None = None, seam_blend: bool = True, real_fallback: bool = True,
+                 stream_keys=None):
         """Wrap ``predictor``.
 
         Args:
@@ -289,6 +290,9 @@ class Synthesizer:
                 noise from its own torch.Generator (:func:`stream_generator`): a
                 stream's output is reproducible and the same whatever the other
                 streams do.
+            stream_keys: N non-negative ints naming the streams' generators (default
+                0 .. N-1): stream k draws from ``stream_generator(random_seed,
+                stream_keys[k])``, so a stream keeps its noise whatever is batched beside it.
             motion_matching: run-time guards on (where the predictor has a ``motion_db``);
                 False serves the bare network.
             match_on_switch: guard: after a label switch, seed from the nearest real window
@@ -338,9 +342,11 @@ class Synthesizer:
         self.real_fallback = bool(real_fallback)
         self.clock = clock
         self.generator = generator
+        keys = list(range(num_streams)) if stream_keys is None else [int(key) for key in stream_keys]
+        if len(keys) != num_streams or min(keys) < 0:
+            raise ValueError(f'stream_keys must be {num_streams} non-negative ints, got {stream_keys!r}')
         self._stream_generators = None if generator is not None or random_seed is None else [
-            stream_generator(random_seed, stream, getattr(predictor, 'device', 'cpu'))
-            for stream in range(num_streams)]
+            stream_generator(random_seed, key, getattr(predictor, 'device', 'cpu')) for key in keys]
         self._lock = threading.Lock()
         if default_label is None:
             default_label = PREFERRED_LABEL if PREFERRED_LABEL in predictor.seed_windows else next(

@@ -308,3 +308,19 @@ def test_the_switch_lead_in_is_seconds_whatever_the_served_horizon(replay, monke
         frames, horizon = realism.served_rollouts(replay, plans, 1.0, {'horizon_frames': horizon_frames})
         assert horizon == horizon_frames and switched_after == [horizons_before]
         assert frames.shape[1] == 30
+
+
+def test_a_plan_rolls_out_the_same_whatever_plans_are_beside_it():
+    """Each plan's stream draws the GAN's noise from a generator keyed by the plan, not by its place."""
+    from motion_synth_node.checkpoint import load_predictor
+
+    shipped = load_predictor()
+    plans = [realism.Plan('own_seed', 'walk', 'walk', 0.0), realism.Plan('switch', 'walk', 'run', 0.0),
+             realism.Plan('own_seed', 'turn_left', 'turn_left', 0.0)]
+    options = {'motion_matching': False}                       # the bare network: its noise shows
+    together, _ = realism.served_rollouts(shipped, plans, 2.0, options, random_seed=3)
+    alone, _ = realism.served_rollouts(shipped, plans[2:], 2.0, options, random_seed=3)
+    np.testing.assert_allclose(alone[0], together[2], atol=1e-5)
+    other_seed, _ = realism.served_rollouts(shipped, plans[2:], 2.0, options, random_seed=4)
+    assert np.abs(other_seed[0] - alone[0]).max() > 1e-4
+    assert len({realism.plan_key(plan) for plan in plans}) == 3

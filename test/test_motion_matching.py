@@ -250,6 +250,11 @@ def test_each_stream_draws_its_own_noise(shipped):
     draws = [stream_generator(seed, 0).initial_seed() for seed in (-1, 0, 1, 2**40)]
     assert len(set(draws)) == 4
     Synthesizer(shipped, random_seed=-1).next_horizon(now=0.0)
+    keyed = Synthesizer(shipped, num_streams=2, default_label='walk', random_seed=5, clock=lambda: 0.0,
+                        motion_matching=False, stream_keys=[2, 0])      # stream 1 draws as stream 0 did
+    np.testing.assert_allclose(keyed.next_horizon(now=0.0).frames[1], alone[0, 0], atol=1e-5)
+    with pytest.raises(ValueError, match='stream_keys must be 2 non-negative ints'):
+        Synthesizer(shipped, num_streams=2, random_seed=0, stream_keys=[5])
 
 
 def test_a_start_from_another_labels_stored_window_is_a_switch(shipped):

@@ -45,6 +45,7 @@ from __future__ import annotations
 import copy
 import math
 import re
+import zlib
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -396,13 +397,20 @@ def plans_for(labels, config: RealismConfig) -> list[Plan]:
     return plans
 
 
+def plan_key(plan: Plan) -> int:
+    """Return the stable key (CRC-32 of condition, source, label and lead) of a plan's noise generator."""
+    return zlib.crc32(f'{plan.condition}|{plan.source}|{plan.label}|{plan.lead_s:g}'.encode())
+
+
 def served_rollouts(predictor, plans: list[Plan], seconds: float, options: dict,
                     random_seed: int = 0) -> tuple[np.ndarray, int]:
     """Roll every plan out through the served path; return frames (N, F, J, 3) from the switch on, and H.
 
     Plans with the same lead-in share one :class:`Synthesizer` (one stream
-    each, batched): every stream restarts from its source label's stored seed
-    window, runs ``lead_s`` under it (in whole horizons of H frames, the
+    each, batched; each draws the network's noise from a generator keyed by
+    its plan, :func:`plan_key`, so a row does not depend on the plans beside
+    it): every stream restarts from its source label's stored seed window,
+    runs ``lead_s`` under it (in whole horizons of H frames, the
     synthesizer's own), then ``set_label`` switches it (lead 0: before the
     first horizon); frames before the switch are dropped. F = the whole
     horizons covering ``seconds``. Raises ConfigError on Synthesizer options it
@@ -413,8 +421,10 @@ def served_rollouts(predictor, plans: list[Plan], seconds: float, options: dict,
     frames, horizon = [None] * len(plans), 0
     for lead_s in sorted({plan.lead_s for plan in plans}):
         members = [i for i, plan in enumerate(plans) if plan.lead_s == lead_s]
+        keys = [plan_key(plans[index]) for index in members]       # a row's noise: its plan's alone
         try:
-            synthesizer = Synthesizer(predictor, num_streams=len(members), random_seed=random_seed, **options)
+            synthesizer = Synthesizer(predictor, num_streams=len(members), random_seed=random_seed,
+                                      stream_keys=keys, **options)
         except TypeError as error:
             raise ConfigError(f'realism synthesizer_options {options}: {error}') from None
         horizon = synthesizer.horizon_frames
