@@ -232,14 +232,14 @@ class Horizon:
 
 
 class _Stream:
-    def __init__(self, seeds: SeedBuffer, control: np.ndarray, label: str | None, history: np.ndarray):
+    def __init__(self, seeds: SeedBuffer, control: np.ndarray, label: str | None):
         self.seeds = seeds
         self.control = control
         self.label = label
-        self.history = history        # (T_s, J, 3) latest output (or the stored seed window)
+        self.history = None           # (T_s, J, 3) latest output (or the stored seed window)
         self.started = False          # has any horizon been generated yet
         self.planned_input = None     # receive time of the newest seed a re-plan has used
-        self.generated_label = label  # label the history was made under (a change is a switch)
+        self.generated_label = None   # label the history was made under (a change is a switch)
         self.anchors = {ANCHOR_SWITCH: 0, ANCHOR_DRIFT: 0, SOURCE_REAL: 0}   # re-anchorings, by reason
         self.match_index = -1         # database frame of the latest matched window (or real playback)
         self.source = SOURCE_STORED   # where the latest horizon came from
@@ -358,10 +358,10 @@ class Synthesizer:
         self._streams = [
             _Stream(SeedBuffer(joints, span_s, self.seed_timeout_s, max_abs_position_m, max_joint_speed_m_s,
                                min_step_s=1.0 / predictor.fps),
-                    control.copy(), default_label, self._stored_window(default_label))
+                    control.copy(), default_label)
             for _ in range(num_streams)]
         for state in self._streams:
-            self._start_from_stored(state, default_label)
+            self._start_from_stored(state, default_label)              # history, generated_label
 
     # -- properties ---------------------------------------------------------------------------------
     @property
