@@ -20,7 +20,8 @@ import bench_io
 import numpy as np
 
 import motion_synth_node
-from motion_synth_node.synthesizer import Playback, Synthesizer, load_synthesis_predictor
+from motion_synth_node.playback import Playback
+from motion_synth_node.synthesizer import Synthesizer, load_synthesis_predictor
 
 
 def spread(seconds) -> dict:

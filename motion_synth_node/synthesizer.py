@@ -1,4 +1,4 @@
-"""Real-time roll-out around a MotionPredictor: seed buffers, control, playback (ROS-free).
+"""Real-time roll-out around a MotionPredictor: streams, control, run-time guards (ROS-free).
 
 The :class:`Synthesizer` keeps, for each of N streams (skeletons), a ring
 buffer of real seed frames with their stamps, the current control (a label or
@@ -19,26 +19,22 @@ Every horizon not seeded from input is eased in from the constant-velocity
 continuation of the previous output (the seam keeps its speed). With
 ``motion_matching=False`` the synthesizer serves the bare network.
 
-:class:`Playback` turns horizons (at the model's fps) into a steady stream of
-frames at the output fps, interpolating when the two rates differ.
+Each stream's real input is kept by a :class:`~motion_synth_node.seed_buffer.SeedBuffer`;
+:class:`~motion_synth_node.playback.Playback` turns horizons (at the model's fps) into a steady
+stream of frames at the output fps.
 """
 from __future__ import annotations
 
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from motion_synth_node.data.timeline import (
-    MAX_JOINT_SPEED_M_S,
-    constant_velocity_next,
-    interpolate,
-    interpolate_frame,
-)
+from motion_synth_node.data.timeline import MAX_JOINT_SPEED_M_S, constant_velocity_next
 from motion_synth_node.evaluation.realism import limb_speeds
 from motion_synth_node.predictor import MotionPredictor
+from motion_synth_node.seed_buffer import InputRejected, SeedBuffer
 
 # Where a stream's seed window came from.
 SOURCE_INPUT = 'input'            # the latest second of real input
@@ -64,143 +60,6 @@ def stream_generator(random_seed: int, stream: int, device='cpu'):
     entropy = [int(random_seed) % 2**64, int(stream)]                   # SeedSequence takes no negatives
     state = np.random.SeedSequence(entropy).generate_state(1, dtype=np.uint64)[0]
     return torch.Generator(device=device).manual_seed(int(state))
-
-
-class InputRejected(ValueError):
-    """A seed frame, label or control vector that was refused; ``reason`` is a short key for counters."""
-
-    def __init__(self, reason: str, message: str):
-        super().__init__(message)
-        self.reason = reason
-
-
-class SeedBuffer:
-    """Ring buffer of one stream's real frames (J, 3) with stamps in seconds.
-
-    Frames must come with strictly increasing stamps. A gap longer than
-    ``gap_reset_s``, a stamp more than ``gap_reset_s`` before the newest after
-    ``gap_reset_s`` without an accepted frame (a restarted clock, or a bogus
-    far-future stamp before it), or a jump faster than ``max_joint_speed_m_s``
-    (a new track, a tracker reset, a teleport) starts the buffer afresh, so a
-    window never interpolates across an outage or a jump; other stamps not
-    after the newest are refused (``stamp_backwards``).
-    ``track_start`` is the stamp of the first frame of the current track (kept
-    while old frames are trimmed).
-    """
-
-    def __init__(self, num_joints: int, span_s: float, gap_reset_s: float,
-                 max_abs_position_m: float = 100.0, max_joint_speed_m_s: float = MAX_JOINT_SPEED_M_S,
-                 capacity: int = 512, min_step_s: float = 1.0 / 30.0):
-        self.num_joints = int(num_joints)
-        self.span_s = float(span_s)
-        self.gap_reset_s = float(gap_reset_s)
-        self.max_abs_position_m = float(max_abs_position_m)
-        self.max_joint_speed_m_s = float(max_joint_speed_m_s)
-        self.min_step_s = float(min_step_s)      # speeds are judged over at least this step (noise)
-        self.restarts = 0                         # times a gap or a jump restarted the buffer
-        self._stamps: deque[float] = deque(maxlen=capacity)
-        self._frames: deque[np.ndarray] = deque(maxlen=capacity)
-        self.latest_received: float | None = None
-        self.track_start: float | None = None
-
-    def __len__(self) -> int:
-        return len(self._frames)
-
-    @property
-    def latest_stamp(self) -> float | None:
-        """Stamp (s) of the newest frame, or None when empty."""
-        return self._stamps[-1] if self._stamps else None
-
-    @property
-    def oldest(self) -> np.ndarray | None:
-        """Oldest frame kept (J, 3) (the track's first while it is shorter than the span), or None."""
-        return self._frames[0] if self._frames else None
-
-    def clear(self):
-        """Drop every frame (the next one starts a new track)."""
-        self._stamps.clear()
-        self._frames.clear()
-        self.latest_received = None
-        self.track_start = None
-
-    def covers(self, frames: int, fps: float) -> bool:
-        """Whether the frames kept span a whole window of ``frames`` at ``fps`` (half a frame of slack).
-
-        The oldest frame kept, not the track's start: input faster than ``capacity`` frames per
-        span (about 500 Hz) loses its oldest frames, and a window reaching past them would hold one.
-        """
-        latest = self.latest_stamp
-        if latest is None or self.track_start is None:
-            return False
-        return latest - self._stamps[0] >= (frames - 1.5) / fps
-
-    def check(self, positions, stamp: float, received: float | None = None) -> np.ndarray:
-        """Return ``positions`` as float32 (J, 3); InputRejected says why a frame is unusable.
-
-        A stamp before the newest is refused, unless it is more than ``gap_reset_s`` before it and
-        nothing was accepted for ``gap_reset_s`` (by ``received``): then it starts a new track.
-        """
-        try:
-            frame = np.asarray(positions, dtype=np.float32)
-        except (TypeError, ValueError):
-            raise InputRejected('not_numeric', 'seed frame is not numeric') from None
-        if frame.size == 0:
-            raise InputRejected('empty', 'seed frame is empty')
-        if frame.shape != (self.num_joints, 3):
-            joints = frame.shape[0] if frame.ndim >= 1 else 0
-            raise InputRejected('joint_count', f'seed frame has shape {frame.shape} ({joints} joints); '
-                                              f'expected ({self.num_joints}, 3)')
-        if not np.all(np.isfinite(frame)):
-            raise InputRejected('not_finite', 'seed frame contains NaN or Inf')
-        if np.abs(frame).max() > self.max_abs_position_m:
-            raise InputRejected('out_of_range', f'seed frame has a coordinate beyond '
-                                               f'{self.max_abs_position_m:g} m')
-        if not np.isfinite(stamp):
-            raise InputRejected('bad_stamp', f'seed stamp {stamp!r} is not finite')
-        latest = self.latest_stamp
-        if latest is not None and stamp <= latest and not self._restarts_at(stamp, received):
-            raise InputRejected('stamp_backwards', f'seed stamp {stamp:.6f} s is not after the previous '
-                                                  f'one ({latest:.6f} s)')
-        return frame
-
-    def _restarts_at(self, stamp: float, received: float | None) -> bool:
-        """Whether a stamp before the newest starts a new track: a restarted clock, or a bogus newest."""
-        return (received is not None and self.latest_received is not None
-                and stamp < self.latest_stamp - self.gap_reset_s
-                and received - self.latest_received > self.gap_reset_s)
-
-    def push(self, positions, stamp: float, received: float):
-        """Append a frame (J, 3) stamped ``stamp`` (s), received at ``received`` (s, local clock)."""
-        frame = self.check(positions, float(stamp), received)
-        latest = self.latest_stamp
-        if latest is not None:
-            step = stamp - latest
-            jump = float(np.linalg.norm(frame - self._frames[-1], axis=-1).max())
-            # step < 0 passed check(): the publisher's clock restarted, or the newest stamp was bogus
-            if step > self.gap_reset_s or step < 0 \
-                    or jump > self.max_joint_speed_m_s * max(step, self.min_step_s):
-                self.clear()
-                self.restarts += 1
-        if self.track_start is None:
-            self.track_start = float(stamp)
-        self._stamps.append(float(stamp))
-        self._frames.append(frame)
-        self.latest_received = float(received)
-        while len(self._stamps) > 2 and self._stamps[-1] - self._stamps[1] >= self.span_s:
-            self._stamps.popleft()
-            self._frames.popleft()
-
-    def window(self, frames: int, fps: float) -> np.ndarray:
-        """Return (frames, J, 3): the buffer resampled at ``fps``, ending at the newest frame.
-
-        Times before the oldest frame hold the oldest frame (a short buffer
-        seeds a motion that starts at rest).
-        """
-        if not self._frames:
-            raise ValueError('the seed buffer is empty')
-        stamps = np.asarray(self._stamps, dtype=np.float64)
-        times = stamps[-1] - (frames - 1 - np.arange(frames)) / fps      # (frames,)
-        return interpolate(np.stack(self._frames), stamps, times).astype(np.float32)
 
 
 @dataclass
@@ -821,147 +680,6 @@ class Synthesizer:
         """Fresh input covering a whole seed window since its track (re)started: seed from it."""
         predictor = self.predictor
         return self._is_fresh(state, now) and state.seeds.covers(predictor.seed_frames, predictor.fps)
-
-
-class Playback:
-    """Frames generated at ``model_fps`` played out at ``output_fps``, one frame per call.
-
-    Each stream has a timeline of its own. Played-horizon mode appends horizons
-    to it (:meth:`append`); receding-horizon mode replaces what is queued from
-    the next frame on with a new prediction blended in from what is playing
-    (:meth:`replace`). :meth:`next_frame` samples every timeline every
-    1/output_fps (linear interpolation between model frames). When a timeline
-    runs dry its last frame is held and ``underruns`` counts it; playback
-    resumes where it stopped once new frames arrive. ``frame_index`` is the index of
-    the next output frame (frames played + skipped), read and advanced under
-    the same lock as the timelines, so a start index is never stale.
-    """
-
-    def __init__(self, model_fps: float, output_fps: float):
-        if model_fps <= 0 or output_fps <= 0:
-            raise ValueError(f'frame rates must be > 0, got {model_fps} and {output_fps}')
-        self.step = float(model_fps) / float(output_fps)   # model frames per output frame
-        self.model_fps = float(model_fps)
-        self._frames: list[np.ndarray] | None = None       # per stream (F, J, 3)
-        self._positions: list[float] = []                  # per stream: index of the next output frame
-        self.underruns = 0
-        self.frames_out = 0
-        self.frame_index = 0
-        self._lock = threading.Lock()
-
-    def append(self, frames: np.ndarray) -> list[int]:
-        """Append (N, H, J, 3) after each stream's queue; return each one's first output frame index."""
-        frames = np.asarray(frames, dtype=np.float32)
-        with self._lock:
-            if self._frames is None:
-                self._frames = [stream.copy() for stream in frames]
-                self._positions = [0.0] * len(frames)
-                return [self.frame_index] * len(frames)
-            starts = []
-            for stream, horizon in enumerate(frames):
-                starts.append(self.frame_index + self._output_frames_left(stream))
-                timeline = self._trimmed(stream)
-                self._frames[stream] = np.concatenate([timeline, horizon], axis=0)
-            return starts
-
-    @property
-    def started(self) -> bool:
-        """True once the first horizon was appended (replace needs something to blend from)."""
-        return self._frames is not None
-
-    def replace(self, frames: np.ndarray, streams, blend_frames: int = 0, max_blend_m: float = np.inf) -> int:
-        """Play (n, F, J, 3) from the next output frame on for ``streams`` (n indices), not their queue.
-
-        The first ``blend_frames`` frames cross-fade from what would have
-        played into the new frames (weights (k + 1) / (blend_frames + 1)), so
-        the motion stays continuous; a mismatch over ``max_blend_m`` (any joint)
-        is a real jump and is not blended. Returns the output frame index at
-        which the new frames start.
-        """
-        frames = np.asarray(frames, dtype=np.float32)
-        with self._lock:
-            if self._frames is None:
-                raise RuntimeError('replace() before the first append()')
-            for new, stream in zip(frames, streams, strict=True):
-                new = new.copy()
-                position = self._positions[stream]
-                if blend_frames:
-                    # new[k] plays k model frames after the next output frame: so would the old motion
-                    old = np.stack([self._sample(stream, position + k)
-                                    for k in range(min(blend_frames, len(new)))])
-                    if np.linalg.norm(old[0] - new[0], axis=-1).max() <= max_blend_m:
-                        weights = (np.arange(len(old), dtype=np.float32) + 1.0) / (blend_frames + 1.0)
-                        weights = weights[:, None, None]
-                        new[:len(old)] = (1.0 - weights) * old + weights * new[:len(old)]
-                timeline = self._frames[stream]
-                played = min(int(np.floor(position)), len(timeline))
-                past = timeline[max(played - 1, 0):played]            # the frame played last
-                self._frames[stream] = np.concatenate([past, new], axis=0)
-                self._positions[stream] = float(len(past))
-            return self.frame_index
-
-    @property
-    def remaining_s(self) -> float:
-        """Seconds of queued motion from the next output frame on, of the stream with least (0: empty)."""
-        with self._lock:
-            if self._frames is None:
-                return 0.0
-            left = [len(timeline) - position if position <= len(timeline) - 1 + 1e-9 else 0.0
-                    for timeline, position in zip(self._frames, self._positions, strict=True)]
-            return max(min(left), 0.0) / self.model_fps
-
-    def next_frame(self) -> np.ndarray | None:
-        """Return the next (N, J, 3) output frame; None before the first horizon."""
-        with self._lock:
-            if self._frames is None:
-                return None
-            frames = []
-            underrun = False
-            for stream, timeline in enumerate(self._frames):
-                position = self._positions[stream]
-                if position > len(timeline) - 1 + 1e-9:
-                    underrun = True
-                    frames.append(timeline[-1])
-                else:
-                    frames.append(self._sample(stream, position))
-                    self._positions[stream] = position + self.step
-            self.underruns += underrun
-            self.frames_out += 1
-            self.frame_index += 1
-            return np.stack(frames).astype(np.float32)
-
-    def skip(self, count: int):
-        """Skip ``count`` output frames (their time has passed); past the end, the last frame is held."""
-        with self._lock:
-            if count <= 0:
-                return
-            self.frame_index += count
-            if self._frames is None:
-                return
-            for stream, timeline in enumerate(self._frames):
-                self._positions[stream] = min(self._positions[stream] + count * self.step,
-                                              len(timeline) - 1 + self.step)
-
-    def clear(self):
-        """Drop every queued frame."""
-        with self._lock:
-            self._frames, self._positions = None, []
-
-    def _sample(self, stream: int, position: float) -> np.ndarray:
-        """Return the (J, 3) frame of ``stream`` at model-frame ``position`` (interpolated; last held)."""
-        return interpolate_frame(self._frames[stream], position)
-
-    def _output_frames_left(self, stream: int) -> int:
-        timeline, position = self._frames[stream], self._positions[stream]
-        if position > len(timeline) - 1 + 1e-9:
-            return 0
-        return int(round((len(timeline) - position) / self.step))
-
-    def _trimmed(self, stream: int) -> np.ndarray:
-        """Return the timeline of ``stream`` without the frames played (the last one kept to interpolate)."""
-        drop = max(int(np.floor(self._positions[stream])) - 1, 0)
-        self._positions[stream] -= drop
-        return self._frames[stream][drop:]
 
 
 ZERO_VELOCITY = 'zero_velocity'

@@ -2,15 +2,14 @@
 import numpy as np
 import pytest
 
+from motion_synth_node.playback import Playback
 from motion_synth_node.predictor import MotionPredictor, ZeroVelocityPredictor
+from motion_synth_node.seed_buffer import InputRejected, SeedBuffer
 from motion_synth_node.skeleton import Skeleton
 from motion_synth_node.synthesizer import (
     SOURCE_FEEDBACK,
     SOURCE_INPUT,
     SOURCE_STORED,
-    InputRejected,
-    Playback,
-    SeedBuffer,
     Synthesizer,
 )
 

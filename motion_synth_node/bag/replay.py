@@ -33,12 +33,12 @@ from motion_synth_node import skeleton_messages as sm
 from motion_synth_node.bag.storage import BagError, open_bag
 from motion_synth_node.data.timeline import interpolate, jump_steps
 from motion_synth_node.evaluation import metrics
+from motion_synth_node.seed_buffer import InputRejected
 from motion_synth_node.synthesizer import (
     BLEND_S,
     GENERATION_LEAD_S,
     MATCH_BLEND_S,
     SOURCE_INPUT,
-    InputRejected,
     Synthesizer,
 )
 
