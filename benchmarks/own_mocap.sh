@@ -5,7 +5,7 @@
 #   CONFIG=config/train/simlpe.yaml STEPS=3000 WARMUP=3000 bash benchmarks/own_mocap.sh OUT   # another recipe
 # 1. make the long BVH takes (data/own_mocap/walk_01.bvh 90 s, walk_02.bvh 70 s; 20 joints, cm, y-up, 60 fps)
 # 2. prepare them with config/data/own_mocap_walk.yaml (walk_02 held out as test, val cut by time)
-# 3. train the default Attention WGAN-GP config (or CONFIG), shortened (STEPS/WARMUP, default 450/350),
+# 3. train the shipped default recipe, config/train/default.yaml (or CONFIG), shortened (STEPS/WARMUP, default 450/350),
 #    nice'd, 1 thread (the checkpoint is OUT/gan/model.safetensors whatever the recipe)
 # 4. evaluate it and the zero-velocity baseline on the held-out take (default evaluation config)
 # Writes OUT/results/results.json and OUT/summary.json (the numbers benchmarks/own_mocap.md quotes).
@@ -15,7 +15,7 @@ out=${1:-out/own_mocap}
 shift $(( $# > 0 ? 1 : 0 ))
 steps=${STEPS:-450}
 warmup=${WARMUP:-350}
-config=${CONFIG:-config/train/attention_wgan_gp.yaml}
+config=${CONFIG:-config/train/default.yaml}
 bin=.venv/bin
 start=$(date +%s)
 "$bin/python" benchmarks/own_mocap_capture.py --out data/own_mocap

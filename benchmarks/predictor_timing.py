@@ -7,7 +7,8 @@ CHECKPOINT "default" is the shipped model; ``:traced`` runs it through
 ``NetworkPredictor.trace()`` (the node's ``traced_inference``); ``:compiled`` through torch.compile of
 the exported predict path (:func:`compile_predict_path`, batch 1 only); ``:onnx`` through ONNX Runtime
 (:func:`onnx_predict_path`, batch 1 only; needs ``pip install onnxruntime==1.31.1 onnx==1.23.2
-onnxscript==0.7.2``, not package dependencies); ``:forward`` runs a
+onnxscript==0.7.2``, not package dependencies); ``:bf16`` traces it with every convolution's matrix
+product in bfloat16 (:func:`trace_bf16_convolutions`); ``:forward`` runs a
 generator through its training ``forward`` (PyTorch's convolutions) instead of
 the predictor's ``Generator.infer`` (time-major matrix products, the same numbers). ``--gap-ms``
 sleeps that long before each call, as the node's generation thread idles between
@@ -61,6 +62,32 @@ def compile_predict_path(predictor):
     with torch.inference_mode():                                # as predict() calls it
         compiled(*inputs)
     predictor.traced = compiled
+
+
+def trace_bf16_convolutions(predictor):
+    """Trace ``predictor`` with each generator convolution's matrix product in bfloat16 (the rest float32).
+
+    Inputs, weights and bias of :func:`~motion_synth_node.models.layers.conv1d_time_major` are cast to
+    bfloat16 (the weights once: constants of the frozen graph), its output back to float32. This CPU has
+    AVX512-BF16, where one such product alone runs in about half the time. Tried for issue 9's speed
+    condition, not in the package.
+    """
+    from types import SimpleNamespace
+
+    from motion_synth_node.models import generator, layers
+
+    exact = layers.conv1d_time_major
+
+    def in_bf16(x, conv):
+        half = SimpleNamespace(kernel_size=conv.kernel_size, padding=conv.padding,
+                               weight=conv.weight.bfloat16(), bias=conv.bias.bfloat16())
+        return exact(x.bfloat16(), half).float()
+
+    layers.conv1d_time_major = generator.conv1d_time_major = in_bf16
+    try:
+        predictor.trace()
+    finally:
+        layers.conv1d_time_major = generator.conv1d_time_major = exact
 
 
 def onnx_predict_path(predictor):
@@ -119,11 +146,13 @@ def main():
             compile_predict_path(predictors[name])
         elif mode == 'onnx':
             onnx_predict_path(predictors[name])
+        elif mode == 'bf16':
+            trace_bf16_convolutions(predictors[name])
         elif mode == 'forward':
             network = predictors[name].network
             network.infer = network.forward          # this instance only: the path before Generator.infer
         elif mode:
-            raise SystemExit(f'unknown mode {mode!r} (traced, compiled, onnx, forward)')
+            raise SystemExit(f'unknown mode {mode!r} (traced, compiled, onnx, bf16, forward)')
     inputs = {}
     for name, predictor in predictors.items():
         label = 'walk' if 'walk' in predictor.seed_windows else next(iter(predictor.seed_windows))

@@ -17,6 +17,7 @@ from motion_synth_node.training.trainer import Trainer, load_dataset
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT = REPO / 'config' / 'train' / 'attention_wgan_gp.yaml'
+SHIPPED_RECIPE = REPO / 'config' / 'train' / 'default.yaml'       # the shipped default model's
 TINY = ['model.generator.hidden=16', 'model.critic.hidden=16', 'model.classifier.hidden=16',
         'model.lstm.hidden=16', 'training.batch_size=8', 'training.num_threads=1', 'training.sample_every=0']
 
@@ -284,11 +285,11 @@ def test_extra_term_is_trained_and_logged(dataset, tmp_path, term):
 
 @pytest.mark.slow
 def test_default_config_reproduces_the_shipped_model(tmp_path):
-    """The issue's 'done when': the default command on a fresh checkout (about 20 min on 2 cores)."""
+    """The issue's 'done when': the default command on a fresh checkout (about 15 min on 2 cores)."""
     from motion_synth_node.checkpoint import default_checkpoint_path
 
     out = tmp_path / 'default'
-    code = main(['train', str(DEFAULT), '--out', str(out), '--set', 'training.sample_every=0'])
+    code = main(['train', str(SHIPPED_RECIPE), '--out', str(out), '--set', 'training.sample_every=0'])
     assert code == 0
     shipped = read_container(default_checkpoint_path())[1]['extra']
     ours = read_container(out / 'model.safetensors')[1]['extra']
