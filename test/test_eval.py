@@ -239,3 +239,14 @@ def test_a_subsample_keeps_a_window_of_every_held_out_label():
     untouched = np.arange(10, 42)
     covered = ev._cover_labels(untouched, np.arange(50), np.zeros(50, int), rng)
     np.testing.assert_array_equal(covered, untouched)                  # one label: nothing swapped
+
+
+def test_the_shipped_model_is_its_own_group_without_a_name(tmp_path):
+    """`--checkpoint default` is the group `default` (the report's "shipped default model"), not its kind."""
+    out = tmp_path / 'results'
+    argv = ['evaluate', '--checkpoint', 'default', '--data', DATA, '--config', QUICK, '--out', str(out),
+            '--no-progress', '--set', 'realism={enabled: false}']
+    assert main(argv) == 0
+    document = json.loads((out / 'results.json').read_text())
+    assert set(document['groups']) == {'default'}
+    assert document['runs'][0]['kind'] == 'wgan_gp'        # what its metadata describes: no attention

@@ -188,7 +188,7 @@ def run_evaluate(args) -> int:
                 predictor = _load_checkpoint(source)
                 kind = kind_of(predictor, Path(source).stem)
                 run_name = 'default' if source == 'default' else _run_label(Path(source))
-            group = group or kind
+            group = group or ('default' if source == 'default' else kind)  # the shipped model: its own group
             taken = {run['name'] for run in runs}
             base, count = run_name, 1
             while run_name in taken:
