@@ -132,7 +132,8 @@ class NetworkPredictor(MotionPredictor):
         import torch
 
         self.kind = kind
-        self.name = {'gan': 'attention_wgan_gp'}.get(kind, kind)
+        attention = getattr(getattr(network, 'config', None), 'attention', True)     # GANs: the generator's
+        self.name = ('attention_wgan_gp' if attention else 'wgan_gp') if kind == 'gan' else kind
         self.device = torch.device(device)
         self.network = network.to(self.device).eval()
         self.normalizer = normalizer

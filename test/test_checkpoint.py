@@ -293,6 +293,7 @@ def test_default_checkpoint_path_points_into_the_package():
 def test_the_shipped_default_model_loads_and_continues_its_seeds():
     predictor = load_predictor()
     assert predictor.kind == 'gan' and predictor.num_labels >= 10 and predictor.fps == 30.0
+    assert predictor.name == 'wgan_gp'                 # the fast default's generator has no attention
     labels = predictor.label_names
     seeds = np.stack([predictor.seed_windows[label] for label in labels])
     control = np.stack([predictor.label_vector(label) for label in labels])
