@@ -207,7 +207,7 @@ def load_predictor(path=None, device: str = 'cpu', num_threads: int | None = Non
 
     from motion_synth_node.data.normalization import Normalizer
     from motion_synth_node.motion_matching import MotionDatabase
-    from motion_synth_node.predictor import GANPredictor, LSTMPredictor, SiMLPePredictor
+    from motion_synth_node.predictor import GANPredictor, LSTMPredictor, SiMLPePredictor, model_variant
     from motion_synth_node.skeleton import Skeleton
 
     path = Path(path) if path is not None else default_checkpoint_path()
@@ -233,6 +233,7 @@ def load_predictor(path=None, device: str = 'cpu', num_threads: int | None = Non
     except (KeyError, TypeError, ValueError, RuntimeError) as error:
         raise CheckpointError(f'{path}: incompatible checkpoint: {error}') from None
     predictor.metadata = meta
+    predictor.name = model_variant(kind, meta['network_config'], meta.get('train_config'), meta.get('extra'))
     return predictor
 
 

@@ -12,6 +12,33 @@ import numpy as np
 from motion_synth_node.skeleton import Skeleton
 
 
+def model_variant(kind: str, network_config: dict, train_config: dict | None = None,
+                  extra: dict | None = None) -> str:
+    """Return the paper variant a model is, from its kind and configs (the one rule for names in reports).
+
+    An explicit ``variant`` in ``extra`` or the training config wins; otherwise
+    lstm -> ``lstm``, simlpe -> ``simlpe``; a gan with a siMLPe generator
+    backbone -> ``simlpe_wgan_gp``; without generator attention -> ``wgan_gp``;
+    with skeleton and blend loss weights both 0 -> ``attention_wgan_gp_no_skel_blend``;
+    other gans -> ``attention_wgan_gp``.
+    """
+    train_config = train_config or {}
+    for holder in (extra or {}, train_config):
+        if isinstance(holder.get('variant'), str):
+            return holder['variant']
+    if kind != 'gan':
+        return str(kind)
+    network_config = network_config or {}
+    if network_config.get('backbone') == 'simlpe':
+        return 'simlpe_wgan_gp'
+    if not network_config.get('attention', True):
+        return 'wgan_gp'
+    loss = train_config.get('loss') or {}
+    if loss.get('skeleton', 1) == 0 and loss.get('blend', 1) == 0:
+        return 'attention_wgan_gp_no_skel_blend'
+    return 'attention_wgan_gp'
+
+
 def predict_canonical(network, normalizer, skeleton: Skeleton, local, control, noise=None, generator=None,
                       reproject_bones: bool = True):
     """One horizon of a network from seeds canonical on their last frame, in that frame.
@@ -129,11 +156,13 @@ class NetworkPredictor(MotionPredictor):
                  seed_frames: int, future_frames: int, seed_windows=None, device: str = 'cpu',
                  reproject_bones: bool = True):
         super().__init__(skeleton, label_names, fps, seed_frames, future_frames, seed_windows)
+        from dataclasses import asdict, is_dataclass
+
         import torch
 
         self.kind = kind
-        attention = getattr(getattr(network, 'config', None), 'attention', True)     # GANs: the generator's
-        self.name = ('attention_wgan_gp' if attention else 'wgan_gp') if kind == 'gan' else kind
+        config = getattr(network, 'config', None)      # load_predictor refines the name from its metadata
+        self.name = model_variant(kind, asdict(config) if is_dataclass(config) else {})
         self.device = torch.device(device)
         self.network = network.to(self.device).eval()
         self.normalizer = normalizer

@@ -149,6 +149,22 @@ def test_kind_of_reads_the_paper_variant_from_checkpoint_metadata():
     assert kind_of(Fake({'kind': 'simlpe'}), 'x') == 'simlpe'
     assert kind_of(Fake({**gan, 'network_config': {'backbone': 'simlpe'}}), 'x') == 'simlpe_wgan_gp'
     assert kind_of(Fake({**gan, 'extra': {'variant': 'mine'}}), 'x') == 'mine'
+    assert kind_of(object(), 'x') == 'x'                  # no metadata, no name: the caller's fallback
+
+
+def test_the_predictor_name_and_the_evaluation_group_follow_one_rule(tmp_path):
+    """A loaded checkpoint is named what the evaluation groups it under (model_variant), network-only too."""
+    from motion_synth_node.checkpoint import load_predictor
+    from motion_synth_node.models import Generator, GeneratorConfig
+    from motion_synth_node.predictor import NetworkPredictor
+
+    shipped = load_predictor(None, num_threads=1)
+    assert shipped.name == kind_of(shipped, 'x') == 'wgan_gp'        # the fast default has no attention
+    config = GeneratorConfig(**{**shipped.metadata['network_config'], 'attention': True})
+    bare = NetworkPredictor(Generator(config), kind='gan', skeleton=shipped.skeleton,
+                            normalizer=shipped.normalizer, label_names=shipped.label_names, fps=30.0,
+                            seed_frames=30, future_frames=30)
+    assert bare.name == 'attention_wgan_gp' and kind_of(bare, 'x') == 'attention_wgan_gp'
 
 
 @pytest.fixture(scope='module')

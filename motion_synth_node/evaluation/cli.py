@@ -103,31 +103,17 @@ def parse_checkpoint_spec(spec: str) -> tuple[str | None, str]:
 
 
 def kind_of(predictor, fallback: str) -> str:
-    """Return the paper variant a checkpoint's metadata describes, else ``fallback``.
+    """Return the paper variant of a loaded checkpoint (:func:`~motion_synth_node.predictor.model_variant`).
 
-    An explicit ``variant`` in the checkpoint's ``extra`` or training config
-    wins; otherwise lstm -> ``lstm``, simlpe -> ``simlpe``; gan with a siMLPe
-    generator backbone -> ``simlpe_wgan_gp``; gan without generator attention ->
-    ``wgan_gp``; gan with skeleton and blend loss weights both 0 ->
-    ``attention_wgan_gp_no_skel_blend``; other gans -> ``attention_wgan_gp``.
+    A predictor without checkpoint metadata: its ``name``, else ``fallback``.
     """
+    from motion_synth_node.predictor import model_variant
+
     meta = getattr(predictor, 'metadata', None)
     if not isinstance(meta, dict) or 'kind' not in meta:
         return getattr(predictor, 'name', None) or fallback
-    train_config = meta.get('train_config') or {}
-    for holder in (meta.get('extra') or {}, train_config):
-        if isinstance(holder.get('variant'), str):
-            return holder['variant']
-    if meta['kind'] != 'gan':
-        return str(meta['kind'])
-    if (meta.get('network_config') or {}).get('backbone') == 'simlpe':
-        return 'simlpe_wgan_gp'
-    if not (meta.get('network_config') or {}).get('attention', True):
-        return 'wgan_gp'
-    loss = train_config.get('loss') or {}
-    if loss.get('skeleton', 1) == 0 and loss.get('blend', 1) == 0:
-        return 'attention_wgan_gp_no_skel_blend'
-    return 'attention_wgan_gp'
+    return model_variant(meta['kind'], meta.get('network_config'), meta.get('train_config'),
+                         meta.get('extra'))
 
 
 def run_evaluate(args) -> int:
