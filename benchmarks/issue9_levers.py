@@ -6,6 +6,10 @@
     nice -n 10 .venv/bin/python benchmarks/issue9_levers.py train --runs /tmp/issue9_runs --jobs 6
     nice -n 10 .venv/bin/python benchmarks/issue9_levers.py measure --runs /tmp/issue9_runs --seconds 10 60 \
         --switch-from walk
+    # full-length ablations on the shipped recipe (config/train/default.yaml as it is, each lever alone):
+    nice -n 10 .venv/bin/python benchmarks/issue9_levers.py train --full --runs RUNS --jobs 2
+    nice -n 10 .venv/bin/python benchmarks/issue9_levers.py measure --full --runs RUNS --seconds 10 60 \
+        --out benchmarks/issue9_levers_full.json
     # (the runs' databases first made alike: scripts/add_motion_db.py RUN/model.safetensors
     #  --data config/data/pybullet.yaml, so the served rows differ only by the network)
 
@@ -36,6 +40,8 @@ from motion_synth_node.checkpoint import load_predictor
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 DEFAULT_CONFIG = REPO / 'config' / 'train' / 'attention_wgan_gp.yaml'
+#: the shipped default's recipe, for the full-length ablations (``--full``)
+SHIPPED_CONFIG = REPO / 'config' / 'train' / 'default.yaml'
 REDUCED_STEPS = 300
 REDUCED = [f'training.steps={REDUCED_STEPS}', 'training.warmup_steps=200',
            'loss.reconstruction_decay_steps=50',
@@ -51,6 +57,21 @@ VARIANTS = {
                        'training.critic_long=true'],
     'E_augment': [f'data={REPO / "config" / "data" / "pybullet_augment.yaml"}', 'training.body_scale=0.15'],
 }
+#: levers measured at full length only (``--full``): the phase-free speed term (lever L), an
+#: adversarial phase twice as long (6,000 steps after the 6,000 warm-up ones), fewer transition windows
+FULL_ONLY_VARIANTS = {
+    'L_speed': ['loss.speed=1000'],
+    'P_long_adversarial': ['training.steps=12000'],
+    'C_transitions_10': ['training.transition_fraction=0.1'],
+    'C_transitions_10_seed0': ['training.transition_fraction=0.1', 'training.seed=0'],
+    'C_transitions_10_seed1': ['training.transition_fraction=0.1', 'training.seed=1'],
+    'C_transitions_10_P': ['training.transition_fraction=0.1', 'training.steps=12000'],
+    'C_transitions_10_P_seed1': ['training.transition_fraction=0.1', 'training.steps=12000',
+                                 'training.seed=1'],
+    'baseline_seed0': ['training.seed=0'],           # the shipped recipe's other training seeds
+    'baseline_seed1': ['training.seed=1'],
+}
+ALL_VARIANTS = {**VARIANTS, **FULL_ONLY_VARIANTS}
 SUMMARY_KEYS = ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'recognizer_ratio')
 
 
@@ -92,12 +113,31 @@ class Realism:
                         for key in ('condition', 'source', 'label', 'seconds', *SUMMARY_KEYS)}
                        for row in rows if not row['pass']]
             out[variant] = {'summary': summary, 'failing': failing}
+        out['heldout_mpjpe_mm'] = heldout_mpjpe(predictor, self.data)
         out['horizon_sources'] = horizon_sources(predictor)
         out['horizon_cost'] = horizon_cost(predictor)
         extra = predictor.metadata.get('extra', {}).get('eval', {})
         out['training_eval'] = {key: round(extra[key], 1) for key in (
             'test_mm_first_frame', 'test_mm_mean', 'test_mm_last_frame') if key in extra}
         return out
+
+
+def heldout_mpjpe(predictor, data) -> dict:
+    """Held-out (test split) MPJPE (mm) at the evaluation's horizons (ms), as ``motion-synth evaluate``.
+
+    Autoregressive over 1 s from every test window's seed, its own label's control, noise seed 0.
+    """
+    from motion_synth_node.evaluation import metrics
+    from motion_synth_node.evaluation.evaluate import _controls
+    from motion_synth_node.evaluation.rollout import rollout
+
+    seed, truth = data.windows[:, :data.seed_frames], data.windows[:, data.seed_frames:]
+    frames = metrics.frame_index(1000, data.fps) + 1
+    generated = rollout(predictor, seed, _controls(predictor, data, data.labels), frames,
+                        generator=torch.Generator().manual_seed(0))
+    errors = metrics.mpjpe(generated[:, :frames], truth[:, :frames])
+    at = metrics.at_horizons(errors, data.fps)
+    return {str(int(ms)): round(float(value), 1) for ms, value in at.items()}
 
 
 def horizon_sources(predictor, horizons: int = 30) -> dict:
@@ -147,17 +187,19 @@ def horizon_cost(predictor, calls: int = 30) -> dict:
     return result
 
 
-def train(runs: Path, jobs: int, names):
-    """Train every variant (reduced) into ``runs/<name>``; skip finished ones."""
+def train(runs: Path, jobs: int, names, full: bool = False):
+    """Train every variant into ``runs/<name>`` (reduced; ``full``: the shipped recipe); reuse done runs."""
+    config, base = (SHIPPED_CONFIG, ['training.sample_every=0']) if full else (DEFAULT_CONFIG, REDUCED)
+
     def one(name):
         out = runs / name
         if (out / 'model.safetensors').is_file():
             return name, 'reused', 0.0
-        sets = [part for item in [*REDUCED, *VARIANTS[name]] for part in ('--set', item)]
+        sets = [part for item in [*base, *ALL_VARIANTS[name]] for part in ('--set', item)]
         start = time.time()
         log = (runs / f'{name}.log').open('w')
         subprocess.run(['nice', '-n', '10', sys.executable, '-m', 'motion_synth_node.cli', 'train',
-                        str(DEFAULT_CONFIG), '--out', str(out), '--no-progress', '--overwrite', *sets],
+                        str(config), '--out', str(out), '--no-progress', '--overwrite', *sets],
                        check=True, stdout=log, stderr=subprocess.STDOUT)
         return name, 'trained', round(time.time() - start, 1)
 
@@ -168,10 +210,48 @@ def train(runs: Path, jobs: int, names):
             (runs / f'{name}.wall_s').write_text(str(wall))
 
 
+def compact_json(value) -> str:
+    """Return ``value`` as indented JSON with every flat object (a realism row) on one line."""
+    import re
+
+    return re.sub(r'\{[^{}\[\]]*\}', lambda match: re.sub(r'\s*\n\s*', ' ', match.group(0)),
+                  json.dumps(value, indent=1))
+
+
+def compact_table(result: dict) -> list[str]:
+    """Return markdown lines: per model, MPJPE, the bare network's medians and the served rows passing."""
+    tags = ('own_seed@10s', 'own_seed@60s', 'switch@10s', 'switch@60s')
+    lines = ['Bare: the network alone (guards off), medians over the rows of own seed 10 s / 60 s, switch '
+             '10 s / 60 s; served: rows meeting every target (guards on, the same motion database).', '',
+             '| model | held-out MPJPE 80 / 160 / 320 / 400 / 560 / 1000 ms (mm) | bare nearest pose (mm) '
+             '| bare speed ratio | bare pelvis ratio | bare recogniser ratio | served rows passing '
+             '| served horizons: real playback |', '|---|---|---|---|---|---|---|---|']
+    for name, model in result['models'].items():
+        bare, served = model['bare']['summary'], model['served']['summary']
+
+        def cells(summary, key, digits):
+            values = [summary[f'{key}_{tag}'] for tag in tags]
+            return ' / '.join('-' if value is None else f'{value:.{digits}f}' for value in values)
+        mpjpe = ' / '.join(str(value) for value in model['heldout_mpjpe_mm'].values())
+        lines.append(f'| {name} | {mpjpe} | {cells(bare, "pose_mm", 0)} | {cells(bare, "speed_ratio", 2)} | '
+                     f'{cells(bare, "pelvis_ratio", 2)} | {cells(bare, "recognizer_ratio", 2)} | '
+                     + ', '.join(served[f'pass_{tag}'] for tag in tags)
+                     + f' | {model["horizon_sources"]["all"].get("real_motion", 0):.3f} |')
+    return lines
+
+
 def markdown(result: dict) -> str:
     """Return the ablation table (one row per model and variant) of a measure result."""
     lines = ['# Issue 9 levers: ablation rows', '', f'Command: `{result["command"]}`', '',
              f'Machine: {result["machine"]}.', '']
+    full = result.get('full_training')
+    if full:
+        lines += [f'Full-length training: the shipped recipe ({full["recipe"]}: 9,000 steps, seed 2, '
+                  f'{", ".join(full["overrides"])}), each lever alone on it (overrides per variant in the '
+                  f"JSON); `baseline` is the shipped model (that recipe's run); wall time (s, two runs at "
+                  f'once): {full["wall_s"]}. Training seed 2 unless a name says another: compare with the '
+                  "recipe's own spread over its seeds (`baseline`, `baseline_seed0`, `baseline_seed1`).", '',
+                  *compact_table(result), '', '## Every column', '']
     reduced = result.get('reduced_training')
     if reduced:
         lines += [f'Reduced training: {reduced["steps"]} steps ({", ".join(reduced["overrides"])}), '
@@ -179,12 +259,15 @@ def markdown(result: dict) -> str:
                   f'(s, 6 runs at once): {reduced["wall_s"]}. One seed each: differences of a few mm or '
                   'hundredths are noise.', '']
     columns = [key for key in next(iter(result['models'].values()))['served']['summary']]
-    lines += ['| model | variant | test MPJPE first / mean / last frame (mm) | '
-              + ' | '.join(columns) + ' |', '|' + '---|' * (3 + len(columns))]
+    horizons = next(iter(result['models'].values())).get('heldout_mpjpe_mm')
+    heading = (f'held-out MPJPE at {" / ".join(horizons)} ms (mm)' if horizons
+               else 'test MPJPE first / mean / last frame (mm)')
+    lines += [f'| model | variant | {heading} | ' + ' | '.join(columns) + ' |',
+              '|' + '---|' * (3 + len(columns))]
     for name, model in result['models'].items():
-        test = model.get('training_eval', {})
-        mpjpe = ' / '.join(str(test.get(key, '-')) for key in ('test_mm_first_frame', 'test_mm_mean',
-                                                               'test_mm_last_frame'))
+        test = model.get('heldout_mpjpe_mm') if horizons else model.get('training_eval', {})
+        keys = list(test) if horizons else ['test_mm_first_frame', 'test_mm_mean', 'test_mm_last_frame']
+        mpjpe = ' / '.join(str(test.get(key, '-')) for key in keys)
         for variant in ('bare', 'served'):
             summary = model[variant]['summary']
             lines.append(f'| {name} | {variant} | {mpjpe} | '
@@ -197,7 +280,10 @@ def main(argv=None) -> int:
     parser.add_argument('command', choices=['train', 'measure'])
     parser.add_argument('--runs', type=Path, help='folder of the reduced training runs (default: measure the '
                                                   'shipped model only)')
-    parser.add_argument('--variants', nargs='*', default=list(VARIANTS))
+    parser.add_argument('--variants', nargs='*', help=f'default: {", ".join(VARIANTS)} '
+                        f'(with --full also {", ".join(FULL_ONLY_VARIANTS)})')
+    parser.add_argument('--full', action='store_true', help='full-length ablations on the shipped recipe '
+                                                          '(config/train/default.yaml), not reduced ones')
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--seconds', type=float, nargs='*', default=[10.0])
     parser.add_argument('--switch-from', nargs='*', help='switch sources (default: the eval config: walk, '
@@ -207,18 +293,25 @@ def main(argv=None) -> int:
                         help='cached independent recogniser (trained on the real train windows if absent)')
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
+    args.variants = args.variants or list(ALL_VARIANTS if args.full else VARIANTS)
     if args.command == 'train':
-        train(args.runs, args.jobs, args.variants)
+        train(args.runs, args.jobs, args.variants, args.full)
         return 0
     models = {'shipped': None} if args.runs is None else {
         name: args.runs / name / 'model.safetensors' for name in args.variants}
+    walls = [] if args.runs is None else [args.runs / f'{name}.wall_s' for name in args.variants]
+    wall_s = {path.stem: float(path.read_text()) for path in walls if path.is_file()}
+    if args.full and 'baseline' in models and not models['baseline'].is_file():
+        models['baseline'] = None      # the shipped file: this recipe's run (the slow test remakes it)
     result = {'command': ' '.join(['benchmarks/issue9_levers.py', *(argv or sys.argv[1:])]),
               'machine': 'shared 2-core machine, other helpers training at the same time (loaded)',
-              'reduced_training': None if args.runs is None else {
+              'full_training': None if not args.full else {
+                  'recipe': str(SHIPPED_CONFIG.relative_to(REPO)), 'overrides': ['training.sample_every=0'],
+                  'variants': {name: ALL_VARIANTS[name] for name in args.variants}, 'wall_s': wall_s},
+              'reduced_training': None if args.runs is None or args.full else {
                   'steps': REDUCED_STEPS, 'overrides': REDUCED, 'variants': {name: VARIANTS[name]
                                                                              for name in args.variants},
-                  'wall_s': {name: float((args.runs / f'{name}.wall_s').read_text())
-                             for name in args.variants if (args.runs / f'{name}.wall_s').is_file()}},
+                  'wall_s': wall_s},
               'models': {}}
     realism = Realism(args.recognizer)
     for name, path in models.items():
@@ -228,7 +321,7 @@ def main(argv=None) -> int:
                                                                in result['models'][name].items()
                                                                if 'summary' in value}), flush=True)
     out = args.out or HERE / ('issue9_guards.json' if args.runs is None else 'issue9_levers.json')
-    out.write_text(json.dumps(result, indent=1) + '\n')
+    out.write_text(compact_json(result) + '\n')
     out.with_suffix('.md').write_text(markdown(result))
     print(f'wrote {out}')
     return 0

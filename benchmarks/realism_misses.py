@@ -2,7 +2,8 @@
 
     .venv/bin/python benchmarks/realism_misses.py [--out benchmarks/realism_misses.json]
 
-Backs the explanations of docs/MODEL_CARD.md (issue 9, "Missed, with the numbers"):
+Backs the explanations of docs/MODEL_CARD.md ("Missed, with the numbers") and docs/model_history.md
+("Seam misses and loop lengths"):
 - per label, the real-playback loop of the shipped model's motion database (frames, and whether it is
   a whole number of 1 s horizons, so that every seam falls on the same phases);
 - per label, the smallest mean joint step between two neighbouring frames of its loop (mm): a

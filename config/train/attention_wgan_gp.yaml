@@ -9,7 +9,7 @@
 # (travel_input: false) and the prior carries half of the seed's mean walk on (travel_gain: 0.5); the
 # network renews the rest from the poses, so a long rollout's travel cannot build up. Held-out MPJPE
 # 80 ms / 1 s: paper form 35.5 / 197 mm, turn prior 16.9 / 62.3 mm (attention_wgan_gp_turn.yaml), this
-# 17.7 / 114 mm; bare 30 s energy ratio 0.79 / 2.99 / 1.09 (MODEL_CARD.md). Since 2026-12-23 (levers J + N)
+# 17.7 / 114 mm; bare 30 s energy ratio 0.79 / 2.99 / 1.09 (docs/model_history.md). Since 2026-12-23 (levers J + N)
 # half the generator's rows learn to recover from a tipped or lifted seed, outside the critic's view: the
 # bare 30 s rollouts stay in the energy band on a user's own capture too (benchmarks/issue9_adversarial.md).
 # motion-synth train config/train/attention_wgan_gp.yaml
