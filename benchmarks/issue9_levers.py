@@ -66,6 +66,8 @@ FULL_ONLY_VARIANTS = {
     'C_transitions_10_seed0': ['training.transition_fraction=0.1', 'training.seed=0'],
     'C_transitions_10_seed1': ['training.transition_fraction=0.1', 'training.seed=1'],
     'C_transitions_10_P': ['training.transition_fraction=0.1', 'training.steps=12000'],
+    'C_transitions_10_P_seed0': ['training.transition_fraction=0.1', 'training.steps=12000',
+                                 'training.seed=0'],
     'C_transitions_10_P_seed1': ['training.transition_fraction=0.1', 'training.steps=12000',
                                  'training.seed=1'],
     'baseline_seed0': ['training.seed=0'],           # the shipped recipe's other training seeds
@@ -128,12 +130,12 @@ def heldout_mpjpe(predictor, data) -> dict:
     Autoregressive over 1 s from every test window's seed, its own label's control, noise seed 0.
     """
     from motion_synth_node.evaluation import metrics
-    from motion_synth_node.evaluation.evaluate import _controls
+    from motion_synth_node.evaluation.evaluate import label_controls
     from motion_synth_node.evaluation.rollout import rollout
 
     seed, truth = data.windows[:, :data.seed_frames], data.windows[:, data.seed_frames:]
     frames = metrics.frame_index(1000, data.fps) + 1
-    generated = rollout(predictor, seed, _controls(predictor, data, data.labels), frames,
+    generated = rollout(predictor, seed, label_controls(predictor, data, data.labels), frames,
                         generator=torch.Generator().manual_seed(0))
     errors = metrics.mpjpe(generated[:, :frames], truth[:, :frames])
     at = metrics.at_horizons(errors, data.fps)

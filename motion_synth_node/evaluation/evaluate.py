@@ -315,7 +315,7 @@ def build_references(data: EvalData, recognizer: ActionRecognizer, config: EvalC
                       realism=realism_reference)
 
 
-def _controls(predictor: MotionPredictor, data: EvalData, labels: np.ndarray) -> np.ndarray:
+def label_controls(predictor: MotionPredictor, data: EvalData, labels: np.ndarray) -> np.ndarray:
     """One-hot controls (B, L_predictor) for data label indices (B,)."""
     return np.stack([predictor.label_vector(data.label_names[k]) for k in labels])
 
@@ -359,7 +359,7 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
     truth = data.windows[:, seed_frames:]
     curve_frames = min(config.angle_curve_frames, truth.shape[1])
     short_frames = max(curve_frames, metrics.frame_index(max(config.horizons_ms), fps) + 1)
-    generated = rollout(predictor, seed, _controls(predictor, data, data.labels), short_frames,
+    generated = rollout(predictor, seed, label_controls(predictor, data, data.labels), short_frames,
                         generator=_generator(config.seed), batch_size=config.batch_size)
     usable = min(short_frames, truth.shape[1])
     curves['mean_angle_truth'] = metrics.mean_joint_angle(truth[:, :curve_frames], skeleton)
@@ -384,9 +384,9 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
     long_labels = data.reference_labels[long_index]
     long_seed = data.reference_windows[long_index, :seed_frames]
     horizon = int(round(max(config.long_seconds) * fps))
-    long_generated = rollout(predictor, long_seed, _controls(predictor, data, long_labels), horizon,
+    long_generated = rollout(predictor, long_seed, label_controls(predictor, data, long_labels), horizon,
                              generator=_generator(config.seed + 2), batch_size=config.batch_size)
-    raw_generated = _raw_rollout(predictor, long_seed, _controls(predictor, data, long_labels), horizon,
+    raw_generated = _raw_rollout(predictor, long_seed, label_controls(predictor, data, long_labels), horizon,
                                  config, long_generated)
     tick('long rollouts')
     second = int(round(fps))
@@ -429,7 +429,7 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
     # --- diversity: several samples from the same seed and label ------------------------------
     rng = np.random.default_rng(config.seed + 3)
     diverse = rng.choice(len(data.windows), min(len(data.windows), config.diversity_windows), replace=False)
-    controls = _controls(predictor, data, data.labels[diverse])
+    controls = label_controls(predictor, data, data.labels[diverse])
     samples = np.stack([rollout(predictor, seed[diverse], controls, predictor.future_frames,
                                 generator=_generator(config.seed + 100 + s), batch_size=config.batch_size)
                         for s in range(config.diversity_samples)])
@@ -490,8 +490,8 @@ def _label_switch(predictor, data: EvalData, recognizer: ActionRecognizer, confi
     sources, targets = np.array(sources), np.array(targets)
     before = max(1, int(round(config.switch_before_s * data.fps / predictor.future_frames)))
     after = max(1, int(round(config.switch_after_s * data.fps / predictor.future_frames)))
-    controls = np.stack([_controls(predictor, data, data.reference_labels[sources])] * before
-                        + [_controls(predictor, data, targets)] * after)
+    controls = np.stack([label_controls(predictor, data, data.reference_labels[sources])] * before
+                        + [label_controls(predictor, data, targets)] * after)
     seed = data.reference_windows[sources, :data.seed_frames]
     generated = rollout(predictor, seed, controls, (before + after) * predictor.future_frames,
                         generator=_generator(config.seed + 5), batch_size=config.batch_size)
