@@ -250,8 +250,9 @@ def markdown(result: dict) -> str:
     if full:
         lines += [f'Full-length training: the shipped recipe ({full["recipe"]}: 9,000 steps, seed 2, '
                   f'{", ".join(full["overrides"])}), each lever alone on it (overrides per variant in the '
-                  f"JSON); `baseline` is the shipped model (that recipe's run); wall time (s, two runs at "
-                  f'once): {full["wall_s"]}. Training seed 2 unless a name says another: compare with the '
+                  f"JSON); `baseline` is the shipped model (that recipe's run); wall time (s, "
+                  f'{full.get("wall_note", "two runs at once")}): {full["wall_s"]}. Training seed 2 unless '
+                  'a name says another: compare with the '
                   "recipe's own spread over its seeds (`baseline`, `baseline_seed0`, `baseline_seed1`).", '',
                   *compact_table(result), '', '## Every column', '']
     reduced = result.get('reduced_training')
