@@ -115,7 +115,7 @@ class Realism:
                         for key in ('condition', 'source', 'label', 'seconds', *SUMMARY_KEYS)}
                        for row in rows if not row['pass']]
             out[variant] = {'summary': summary, 'failing': failing}
-        out['heldout_mpjpe_mm'] = heldout_mpjpe(predictor, self.data)
+        out['heldout_mpjpe_mm'] = heldout_mpjpe(predictor, self.data, self.config)
         out['horizon_sources'] = horizon_sources(predictor)
         out['horizon_cost'] = horizon_cost(predictor)
         extra = predictor.metadata.get('extra', {}).get('eval', {})
@@ -124,21 +124,15 @@ class Realism:
         return out
 
 
-def heldout_mpjpe(predictor, data) -> dict:
-    """Held-out (test split) MPJPE (mm) at the evaluation's horizons (ms), as ``motion-synth evaluate``.
-
-    Autoregressive over 1 s from every test window's seed, its own label's control, noise seed 0.
-    """
+def heldout_mpjpe(predictor, data, config) -> dict:
+    """Held-out (test split) MPJPE (mm) at the evaluation's horizons (ms), as ``motion-synth evaluate``."""
     from motion_synth_node.evaluation import metrics
-    from motion_synth_node.evaluation.evaluate import label_controls
-    from motion_synth_node.evaluation.rollout import rollout
+    from motion_synth_node.evaluation.evaluate import heldout_rollout
 
-    seed, truth = data.windows[:, :data.seed_frames], data.windows[:, data.seed_frames:]
-    frames = metrics.frame_index(1000, data.fps) + 1
-    generated = rollout(predictor, seed, label_controls(predictor, data, data.labels), frames,
-                        generator=torch.Generator().manual_seed(0))
-    errors = metrics.mpjpe(generated[:, :frames], truth[:, :frames])
-    at = metrics.at_horizons(errors, data.fps)
+    frames = metrics.frame_index(max(config.horizons_ms), data.fps) + 1
+    generated = heldout_rollout(predictor, data, config, frames)
+    errors = metrics.mpjpe(generated, data.windows[:, data.seed_frames:][:, :frames])
+    at = metrics.at_horizons(errors, data.fps, config.horizons_ms)
     return {str(int(ms)): round(float(value), 1) for ms, value in at.items()}
 
 
@@ -228,12 +222,13 @@ def compact_table(result: dict) -> list[str]:
              '| model | held-out MPJPE 80 / 160 / 320 / 400 / 560 / 1000 ms (mm) | bare nearest pose (mm) '
              '| bare speed ratio | bare pelvis ratio | bare recogniser ratio | served rows passing '
              '| served horizons: real playback |', '|---|---|---|---|---|---|---|---|']
+
+    def cells(summary, key, digits):
+        values = [summary[f'{key}_{tag}'] for tag in tags]
+        return ' / '.join('-' if value is None else f'{value:.{digits}f}' for value in values)
+
     for name, model in result['models'].items():
         bare, served = model['bare']['summary'], model['served']['summary']
-
-        def cells(summary, key, digits):
-            values = [summary[f'{key}_{tag}'] for tag in tags]
-            return ' / '.join('-' if value is None else f'{value:.{digits}f}' for value in values)
         mpjpe = ' / '.join(str(value) for value in model['heldout_mpjpe_mm'].values())
         lines.append(f'| {name} | {mpjpe} | {cells(bare, "pose_mm", 0)} | {cells(bare, "speed_ratio", 2)} | '
                      f'{cells(bare, "pelvis_ratio", 2)} | {cells(bare, "recognizer_ratio", 2)} | '

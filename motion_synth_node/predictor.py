@@ -7,6 +7,8 @@ evaluation only ever see metres.
 """
 from __future__ import annotations
 
+from dataclasses import asdict, is_dataclass
+
 import numpy as np
 
 from motion_synth_node.skeleton import Skeleton
@@ -156,8 +158,6 @@ class NetworkPredictor(MotionPredictor):
                  seed_frames: int, future_frames: int, seed_windows=None, device: str = 'cpu',
                  reproject_bones: bool = True):
         super().__init__(skeleton, label_names, fps, seed_frames, future_frames, seed_windows)
-        from dataclasses import asdict, is_dataclass
-
         import torch
 
         self.kind = kind

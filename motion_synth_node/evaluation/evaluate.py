@@ -320,6 +320,17 @@ def label_controls(predictor: MotionPredictor, data: EvalData, labels: np.ndarra
     return np.stack([predictor.label_vector(data.label_names[k]) for k in labels])
 
 
+def heldout_rollout(predictor: MotionPredictor, data: EvalData, config: EvalConfig,
+                    frames: int) -> np.ndarray:
+    """Roll out ``frames`` frames (N, frames, J, 3) from every held-out window's seed, under its own label.
+
+    Noise from ``config.seed``: the rollout behind the held-out MPJPE and angle curves.
+    """
+    controls = label_controls(predictor, data, data.labels)
+    return rollout(predictor, data.windows[:, :data.seed_frames], controls, frames,
+                   generator=_generator(config.seed), batch_size=config.batch_size)
+
+
 def _long_seed_indices(data: EvalData, config: EvalConfig) -> np.ndarray:
     rng = np.random.default_rng(config.seed + 1)
     chosen = []
@@ -359,8 +370,7 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
     truth = data.windows[:, seed_frames:]
     curve_frames = min(config.angle_curve_frames, truth.shape[1])
     short_frames = max(curve_frames, metrics.frame_index(max(config.horizons_ms), fps) + 1)
-    generated = rollout(predictor, seed, label_controls(predictor, data, data.labels), short_frames,
-                        generator=_generator(config.seed), batch_size=config.batch_size)
+    generated = heldout_rollout(predictor, data, config, short_frames)
     usable = min(short_frames, truth.shape[1])
     curves['mean_angle_truth'] = metrics.mean_joint_angle(truth[:, :curve_frames], skeleton)
     curves['mean_angle_generated'] = metrics.mean_joint_angle(generated[:, :curve_frames], skeleton)
