@@ -58,7 +58,8 @@ VARIANTS = {
     'E_augment': [f'data={REPO / "config" / "data" / "pybullet_augment.yaml"}', 'training.body_scale=0.15'],
 }
 #: levers measured at full length only (``--full``): the phase-free speed term (lever L), an
-#: adversarial phase twice as long (6,000 steps after the 6,000 warm-up ones), fewer transition windows
+#: adversarial phase twice as long (6,000 steps after the 6,000 warm-up ones), fewer transition windows,
+#: the best-of-3 variety loss (lever V)
 FULL_ONLY_VARIANTS = {
     'L_speed': ['loss.speed=1000'],
     'P_long_adversarial': ['training.steps=12000'],
@@ -70,6 +71,8 @@ FULL_ONLY_VARIANTS = {
                                  'training.seed=0'],
     'C_transitions_10_P_seed1': ['training.transition_fraction=0.1', 'training.steps=12000',
                                  'training.seed=1'],
+    'V_variety_3': ['training.variety_samples=3'],   # best of 3 noise draws per row (variety loss)
+    'V_variety_3_seed0': ['training.variety_samples=3', 'training.seed=0'],
     'baseline_seed0': ['training.seed=0'],           # the shipped recipe's other training seeds
     'baseline_seed1': ['training.seed=1'],
 }
@@ -116,6 +119,9 @@ class Realism:
                        for row in rows if not row['pass']]
             out[variant] = {'summary': summary, 'failing': failing}
         out['heldout_mpjpe_mm'] = heldout_mpjpe(predictor, self.data, self.config)
+        from motion_synth_node.evaluation.evaluate import heldout_diversity
+
+        out['diversity_mm'] = round(heldout_diversity(predictor, self.data, self.config), 1)
         out['horizon_sources'] = horizon_sources(predictor)
         out['horizon_cost'] = horizon_cost(predictor)
         extra = predictor.metadata.get('extra', {}).get('eval', {})
@@ -221,7 +227,7 @@ def compact_table(result: dict) -> list[str]:
              '10 s / 60 s; served: rows meeting every target (guards on, the same motion database).', '',
              '| model | held-out MPJPE 80 / 160 / 320 / 400 / 560 / 1000 ms (mm) | bare nearest pose (mm) '
              '| bare speed ratio | bare pelvis ratio | bare recogniser ratio | served rows passing '
-             '| served horizons: real playback |', '|---|---|---|---|---|---|---|---|']
+             '| served horizons: real playback | held-out diversity (mm) |', '|---' * 9 + '|']
 
     def cells(summary, key, digits):
         values = [summary[f'{key}_{tag}'] for tag in tags]
@@ -233,7 +239,8 @@ def compact_table(result: dict) -> list[str]:
         lines.append(f'| {name} | {mpjpe} | {cells(bare, "pose_mm", 0)} | {cells(bare, "speed_ratio", 2)} | '
                      f'{cells(bare, "pelvis_ratio", 2)} | {cells(bare, "recognizer_ratio", 2)} | '
                      + ', '.join(served[f'pass_{tag}'] for tag in tags)
-                     + f' | {model["horizon_sources"]["all"].get("real_motion", 0):.3f} |')
+                     + f' | {model["horizon_sources"]["all"].get("real_motion", 0):.3f} '
+                     + f'| {model.get("diversity_mm", "-")} |')
     return lines
 
 

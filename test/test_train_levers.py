@@ -133,7 +133,8 @@ def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database
             'training.body_scale=0.15', 'loss.blend_form=velocity', 'training.control_swap_fraction=0.25',
             'training.seed_noise_m=0.02', 'training.recovery_fraction=0.5',
             'training.recovery_lift_m=0.2', 'training.drift_fraction=0.5', 'training.drift_horizons=2',
-            'training.adversarial_real_seeds_only=true']            # with the long critic: one score per row
+            'training.adversarial_real_seeds_only=true',            # with the long critic: one score per row
+            'training.variety_samples=2']
     assert main(['train', str(DEFAULT), '--out', str(out), '--no-progress',
                  *[part for item in sets for part in ('--set', item)]]) == 0
     predictor = load_predictor(out / 'model.safetensors')
@@ -150,6 +151,8 @@ def test_every_lever_trains_on_real_data_and_the_model_keeps_its_motion_database
         load_train_config(DEFAULT, ['training.recovery_tilt_degrees=120'])
     with pytest.raises(ConfigError, match='drift_horizons'):
         load_train_config(DEFAULT, ['training.drift_horizons=0.5'])
+    with pytest.raises(ConfigError, match='variety_samples'):
+        load_train_config(DEFAULT, ['training.variety_samples=0'])
 
 
 def test_adversarial_term_can_skip_the_rows_whose_seed_the_trainer_made(dataset, tmp_path):
@@ -390,3 +393,35 @@ def test_a_transition_row_keeps_one_body_when_bodies_are_scaled(dataset, tmp_pat
     future = bone_lengths(windows[:, dataset.seed_frames:], dataset.skeleton).mean(dim=(1, 2))
     torch.testing.assert_close(future / seed, torch.ones_like(seed), atol=0.05, rtol=0)   # the ease-in: 2 %
     assert (seed.max() / seed.min()) > 1.1                         # the bodies were scaled
+
+
+def test_the_variety_loss_keeps_per_row_the_rollout_nearest_the_real_future_and_only_its_gradient(dataset):
+    """training.variety_samples (lever V): of S rollouts per row the one nearest the real future is kept."""
+    from motion_synth_node.training.rollout import best_of, rollout
+
+    seed_frames, future_frames, rows, samples = dataset.seed_frames, dataset.future_frames, 4, 3
+    windows = torch.from_numpy(dataset.split('train').windows[:rows]).float()
+    control = torch.eye(len(dataset.label_names))[torch.from_numpy(dataset.split('train').labels[:rows])]
+    # sample s of row b is shifted by 2 m times a different permutation entry: 0 m is nearest the real future
+    order = torch.tensor([[0, 1, 2], [2, 0, 1], [1, 2, 0], [0, 2, 1]])              # (rows, samples)
+    shift = torch.nn.Parameter((2.0 * order.T.reshape(-1)).view(samples * rows, 1, 1, 1))
+
+    def hold(seed, control):                           # holds the last seed pose, shifted per sample and row
+        return seed[:, -1:].expand(-1, future_frames, -1, -1) + shift
+
+    roll = rollout(hold, windows.repeat(samples, 1, 1, 1), control.repeat(samples, 1), dataset.normalizer,
+                   dataset.skeleton, seed_frames, future_frames, 2)
+    kept = best_of(roll, samples, 2)
+    assert kept.future.shape == (2 * rows, future_frames, *windows.shape[2:])
+    assert kept.generated.shape == (rows, 2 * future_frames, *windows.shape[2:])
+    plain = rollout(lambda seed, control: seed[:, -1:].expand(-1, future_frames, -1, -1), windows, control,
+                    dataset.normalizer, dataset.skeleton, seed_frames, future_frames, 2)
+    for name in ('future', 'target', 'seed', 'real', 'control', 'generated', 'start'):
+        torch.testing.assert_close(getattr(kept, name), getattr(plain, name), atol=1e-5, rtol=0)
+    kept.future.sum().backward()
+    used = (shift.grad.view(samples, rows) != 0)
+    assert torch.equal(used, (order == 0).T)                         # the kept samples' gradients only
+    # rows without ground truth (a swapped label) keep sample 0, whatever their error
+    unscored = best_of(roll, samples, 2, row_weight=torch.tensor([1.0, 0.0, 0.0, 1.0]))
+    torch.testing.assert_close(unscored.future.view(2, rows, -1)[:, 1],
+                               roll.future.view(2, samples, rows, -1)[:, 0, 1])

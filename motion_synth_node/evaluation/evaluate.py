@@ -331,6 +331,22 @@ def heldout_rollout(predictor: MotionPredictor, data: EvalData, config: EvalConf
                    generator=_generator(config.seed), batch_size=config.batch_size)
 
 
+def heldout_diversity(predictor: MotionPredictor, data: EvalData, config: EvalConfig) -> float:
+    """Return the diversity (mm) of ``config.diversity_samples`` 1 s futures of held-out seeds.
+
+    ``config.diversity_windows`` windows drawn with ``config.seed``, each under its own label, one noise
+    stream per sample (:func:`~motion_synth_node.evaluation.metrics.diversity`).
+    """
+    rng = np.random.default_rng(config.seed + 3)
+    diverse = rng.choice(len(data.windows), min(len(data.windows), config.diversity_windows), replace=False)
+    controls = label_controls(predictor, data, data.labels[diverse])
+    seed = data.windows[diverse, :data.seed_frames]
+    samples = np.stack([rollout(predictor, seed, controls, predictor.future_frames,
+                                generator=_generator(config.seed + 100 + s), batch_size=config.batch_size)
+                        for s in range(config.diversity_samples)])
+    return metrics.diversity(samples)
+
+
 def _long_seed_indices(data: EvalData, config: EvalConfig) -> np.ndarray:
     rng = np.random.default_rng(config.seed + 1)
     chosen = []
@@ -437,13 +453,8 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
     tick('control')
 
     # --- diversity: several samples from the same seed and label ------------------------------
-    rng = np.random.default_rng(config.seed + 3)
-    diverse = rng.choice(len(data.windows), min(len(data.windows), config.diversity_windows), replace=False)
-    controls = label_controls(predictor, data, data.labels[diverse])
-    samples = np.stack([rollout(predictor, seed[diverse], controls, predictor.future_frames,
-                                generator=_generator(config.seed + 100 + s), batch_size=config.batch_size)
-                        for s in range(config.diversity_samples)])
-    out_metrics['diversity_mm'] = metrics.diversity(samples)
+    out_metrics['diversity_mm'] = heldout_diversity(predictor, data, config)
+    controls = label_controls(predictor, data, data.labels[:1])
     out_metrics['ms_per_horizon'] = _time_predictor(predictor, seed[:1], controls[:1], config.timing_calls)
     tick('diversity and timing')
 

@@ -61,6 +61,8 @@ DEFAULTS = {
         'betas': [0.0, 0.9],
         'rollout_windows': 2,            # k windows generated autoregressively per sample (<= dataset K)
         'detach_rollout': False,         # cut gradients between rollout windows
+        'variety_samples': 1,            # rollouts per generator row (own noise each); every term on the
+                                         # one nearest the real future (best-of-k variety loss; 1 = off)
         'control_swap_fraction': 0.0,    # generator rows given another label (no MSE; critic + class only)
         'transition_fraction': 0.0,      # generator rows whose future is a real clip of another label
         'critic_long': False,            # the critic scores the whole rollout (seed + k futures) at once
@@ -228,6 +230,10 @@ def _check(config: dict, where: str) -> None:
         raise ConfigError(f"{where}: training.drift_fraction must be in [0, 1], drift_horizons >= 1 and "
                           f"drift_velocity_weight >= 0, got {training['drift_fraction']}, "
                           f"{training['drift_horizons']} and {training['drift_velocity_weight']}")
+    if isinstance(training['variety_samples'], bool) or not isinstance(training['variety_samples'], int) \
+            or training['variety_samples'] < 1:
+        raise ConfigError(f'{where}: training.variety_samples must be an integer >= 1, '
+                          f'got {training["variety_samples"]!r}')
     if training['seed_noise_m'] < 0:
         raise ConfigError(f'{where}: training.seed_noise_m must be >= 0, got {training["seed_noise_m"]}')
     for key in ('steps', 'batch_size', 'n_critic', 'n_generator', 'rollout_windows', 'log_every',

@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from motion_synth_node.losses import classification_loss, critic_loss, generator_loss
-from motion_synth_node.training.rollout import rollout
+from motion_synth_node.training.rollout import best_of, rollout
 
 
 @contextlib.contextmanager
@@ -71,7 +71,7 @@ class GeneratorObjective(nn.Module):
 
     def __init__(self, network: nn.Module, critic, classifier, normalizer, skeleton, seed_frames: int,
                  future_frames: int, skeleton_form: str = 'length', distance: str = 'squared',
-                 blend_form: str = 'pose', critic_long: bool = False):
+                 blend_form: str = 'pose', critic_long: bool = False, variety_samples: int = 1):
         super().__init__()
         self.network = network
         self._others = (critic, classifier)          # a tuple: not registered as submodules
@@ -83,6 +83,7 @@ class GeneratorObjective(nn.Module):
         self.distance = distance
         self.blend_form = blend_form
         self.critic_long = critic_long      # score the whole rollout (seed + k futures) in one go
+        self.variety_samples = variety_samples      # rollouts per row, the best of them kept (best_of)
 
     def forward(self, windows: torch.Tensor, control: torch.Tensor, weights: dict, num_windows: int,
                 detach: bool = False, swap_fraction: float = 0.0, seed_noise_m: float = 0.0,
@@ -111,8 +112,14 @@ class GeneratorObjective(nn.Module):
             if seed_noise_m > 0:
                 offset = torch.randn(windows.shape[0], 1, *windows.shape[2:], device=windows.device,
                                      dtype=windows.dtype) * seed_noise_m
-            roll = rollout(self.network, windows, control, self.normalizer, self.skeleton, self.seed_frames,
-                           self.future_frames, num_windows, detach, seed_offset=offset)
+            samples = self.variety_samples          # rows repeated sample-major, each with its own noise
+            repeated = windows.repeat(samples, 1, 1, 1), control.repeat(samples, 1)
+            roll = rollout(self.network, *repeated, self.normalizer, self.skeleton, self.seed_frames,
+                           self.future_frames, num_windows, detach,
+                           seed_offset=None if offset is None else offset.repeat(samples, 1, 1, 1))
+            if samples > 1:
+                row_weight = None if target_weight is None else target_weight[:windows.shape[0]]
+                roll = best_of(roll, samples, num_windows, row_weight)
             seed_n = self.normalizer.normalize(roll.seed)
             future_n = self.normalizer.normalize(roll.future)
             if not use_critic:

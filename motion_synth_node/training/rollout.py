@@ -82,3 +82,33 @@ def rollout(network, windows: torch.Tensor, control: torch.Tensor, normalizer, s
     return Rollout(**{name: torch.cat(values) for name, values in parts.items()},
                    control=control.repeat(num_windows, 1), generated=torch.cat(generated_windows, dim=1),
                    start=start_seed)
+
+
+def best_of(roll: Rollout, samples: int, num_windows: int, row_weight: torch.Tensor | None = None) -> Rollout:
+    """Keep, per data row, the one of ``samples`` rollouts nearest its real future (the variety loss).
+
+    ``roll`` was generated from the data rows repeated ``samples`` times along the batch (sample-major:
+    row b of sample s is s B + b), each with its own noise. The kept sample of a row is the one
+    whose futures, over all k windows, have the least mean squared error to the real ones; rows
+    whose ``row_weight`` (B,) is 0 (no ground truth) keep sample 0. Returns the k B rows of an
+    ordinary rollout of B rows, with the gradients of the kept samples only (Gupta et al. 2018,
+    Social GAN: the reconstruction of the best of k samples lets the noise pick among the possible
+    futures instead of the network averaging them).
+    """
+    batch = roll.start.shape[0] // samples
+    error = ((roll.future - roll.target) ** 2).mean(dim=(1, 2, 3)).view(num_windows, samples, batch).mean(0)
+    if row_weight is not None:
+        error = torch.where(row_weight[None] > 0, error, torch.zeros_like(error))
+    kept = error.argmin(dim=0)                                                            # (B,)
+    rows = torch.arange(batch, device=kept.device)
+
+    def windowed(value):           # (k S B, ...) -> (k B, ...), the kept sample of each row
+        picked = value.view(num_windows, samples, batch, *value.shape[1:])[:, kept, rows]      # (k, B, ...)
+        return picked.reshape(num_windows * batch, *picked.shape[2:])
+
+    def whole(value):              # (S B, ...) -> (B, ...)
+        return value.view(samples, batch, *value.shape[1:])[kept, rows]
+
+    per_window = {name: windowed(getattr(roll, name))
+                  for name in ('seed', 'future', 'target', 'reference', 'real', 'control')}
+    return Rollout(**per_window, generated=whole(roll.generated), start=whole(roll.start))

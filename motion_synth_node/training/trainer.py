@@ -161,7 +161,7 @@ class Trainer:
         self.generator_objective = wrap(GeneratorObjective(
             self.network, self.critic, self.classifier, self.normalizer, self.skeleton, self.seed_frames,
             self.future_frames, loss['skeleton_form'], loss['distance'], loss['blend_form'],
-            train['critic_long']), self.context)
+            train['critic_long'], train['variety_samples']), self.context)
         self.optimizers = {'network': torch.optim.Adam(self.network.parameters(), train['lr_generator'],
                                                        betas=betas)}
         if self.critic is not None:
