@@ -322,9 +322,9 @@ def main(argv=None) -> int:
     for name, path in models.items():
         start = time.time()
         result['models'][name] = realism.measure(load_predictor(path), args.seconds, args.switch_from)
-        print(name, f'{time.time() - start:.0f} s', json.dumps({variant: value['summary'] for variant, value
-                                                               in result['models'][name].items()
-                                                               if 'summary' in value}), flush=True)
+        summaries = {variant: value['summary'] for variant, value in result['models'][name].items()
+                     if isinstance(value, dict) and 'summary' in value}
+        print(name, f'{time.time() - start:.0f} s', json.dumps(summaries), flush=True)
     out = args.out or HERE / ('issue9_guards.json' if args.runs is None else 'issue9_levers.json')
     out.write_text(compact_json(result) + '\n')
     out.with_suffix('.md').write_text(markdown(result))
