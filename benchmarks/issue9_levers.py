@@ -73,6 +73,7 @@ FULL_ONLY_VARIANTS = {
                                  'training.seed=1'],
     'V_variety_3': ['training.variety_samples=3'],   # best of 3 noise draws per row (variety loss)
     'V_variety_3_seed0': ['training.variety_samples=3', 'training.seed=0'],
+    'V_variety_3_seed1': ['training.variety_samples=3', 'training.seed=1'],
     'baseline_seed0': ['training.seed=0'],           # the shipped recipe's other training seeds
     'baseline_seed1': ['training.seed=1'],
 }
