@@ -452,10 +452,10 @@ def evaluate_predictor(predictor: MotionPredictor, data: EvalData, recognizer: A
     out_metrics.update(_label_switch(predictor, data, recognizer, config))
     tick('control')
 
-    # --- diversity: several samples from the same seed and label ------------------------------
+    # --- diversity (several samples from the same seed and label) and timing (batch 1) --------
     out_metrics['diversity_mm'] = heldout_diversity(predictor, data, config)
-    controls = label_controls(predictor, data, data.labels[:1])
-    out_metrics['ms_per_horizon'] = _time_predictor(predictor, seed[:1], controls[:1], config.timing_calls)
+    first_control = label_controls(predictor, data, data.labels[:1])
+    out_metrics['ms_per_horizon'] = _time_predictor(predictor, seed[:1], first_control, config.timing_calls)
     tick('diversity and timing')
 
     # --- realism: the served path (Synthesizer) over long rollouts, against real frames --------
