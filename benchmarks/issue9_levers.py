@@ -95,6 +95,7 @@ class Realism:
 
     def measure(self, predictor, seconds, switch_from=None) -> dict:
         """Return {variant: {summary, failing rows}} for the served (guards) and bare variants."""
+        from motion_synth_node.evaluation.evaluate import heldout_diversity
         from motion_synth_node.evaluation.realism import OWN, SWITCH, RealismConfig, evaluate_realism
 
         chosen_sources = {'switch_from': list(switch_from)} if switch_from else {}
@@ -120,8 +121,6 @@ class Realism:
                        for row in rows if not row['pass']]
             out[variant] = {'summary': summary, 'failing': failing}
         out['heldout_mpjpe_mm'] = heldout_mpjpe(predictor, self.data, self.config)
-        from motion_synth_node.evaluation.evaluate import heldout_diversity
-
         out['diversity_mm'] = round(heldout_diversity(predictor, self.data, self.config), 1)
         out['horizon_sources'] = horizon_sources(predictor)
         out['horizon_cost'] = horizon_cost(predictor)

@@ -230,10 +230,9 @@ def _check(config: dict, where: str) -> None:
         raise ConfigError(f"{where}: training.drift_fraction must be in [0, 1], drift_horizons >= 1 and "
                           f"drift_velocity_weight >= 0, got {training['drift_fraction']}, "
                           f"{training['drift_horizons']} and {training['drift_velocity_weight']}")
-    if isinstance(training['variety_samples'], bool) or not isinstance(training['variety_samples'], int) \
-            or training['variety_samples'] < 1:
-        raise ConfigError(f'{where}: training.variety_samples must be an integer >= 1, '
-                          f'got {training["variety_samples"]!r}')
+    samples = training['variety_samples']
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ConfigError(f'{where}: training.variety_samples must be an integer >= 1, got {samples!r}')
     if training['seed_noise_m'] < 0:
         raise ConfigError(f'{where}: training.seed_noise_m must be >= 0, got {training["seed_noise_m"]}')
     for key in ('steps', 'batch_size', 'n_critic', 'n_generator', 'rollout_windows', 'log_every',

@@ -103,10 +103,11 @@ class GeneratorObjective(nn.Module):
         critic, classifier = self._others
         use_critic = critic is not None and weights.get('adversarial', 0) > 0
         use_classifier = classifier is not None and weights.get('class', 0) > 0
-        target_weight = None
+        target_weight = row_weight = None
         if swap_fraction > 0 and (use_critic or use_classifier):
             control, swapped = swap_labels(control, swap_fraction)
-            target_weight = (~swapped).to(windows.dtype).repeat(num_windows)
+            row_weight = (~swapped).to(windows.dtype)                  # (B,) 0: no ground truth
+            target_weight = row_weight.repeat(num_windows)
         with frozen(critic, classifier):
             offset = None
             if seed_noise_m > 0:
@@ -118,7 +119,6 @@ class GeneratorObjective(nn.Module):
                            self.future_frames, num_windows, detach,
                            seed_offset=None if offset is None else offset.repeat(samples, 1, 1, 1))
             if samples > 1:
-                row_weight = None if target_weight is None else target_weight[:windows.shape[0]]
                 roll = best_of(roll, samples, num_windows, row_weight)
             seed_n = self.normalizer.normalize(roll.seed)
             future_n = self.normalizer.normalize(roll.future)

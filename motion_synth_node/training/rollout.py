@@ -7,7 +7,7 @@ of everything so far, exactly as at inference.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import torch
 
@@ -109,6 +109,7 @@ def best_of(roll: Rollout, samples: int, num_windows: int, row_weight: torch.Ten
     def whole(value):              # (S B, ...) -> (B, ...)
         return value.view(samples, batch, *value.shape[1:])[kept, rows]
 
-    per_window = {name: windowed(getattr(roll, name))
-                  for name in ('seed', 'future', 'target', 'reference', 'real', 'control')}
-    return Rollout(**per_window, generated=whole(roll.generated), start=whole(roll.start))
+    def kept_rows(name):           # generated and start have one row per data row, the rest one per window
+        return (whole if name in ('generated', 'start') else windowed)(getattr(roll, name))
+
+    return Rollout(**{field.name: kept_rows(field.name) for field in fields(Rollout)})
