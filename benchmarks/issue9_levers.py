@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -34,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from bench_io import machine
 
 from motion_synth_node.checkpoint import load_predictor
 
@@ -59,7 +61,7 @@ VARIANTS = {
 }
 #: levers measured at full length only (``--full``): the phase-free speed term (lever L), an
 #: adversarial phase twice as long (6,000 steps after the 6,000 warm-up ones), fewer transition windows,
-#: the best-of-3 variety loss (lever V)
+#: the best-of-3 variety loss (lever V), and V with transition windows
 FULL_ONLY_VARIANTS = {
     'L_speed': ['loss.speed=1000'],
     'P_long_adversarial': ['training.steps=12000'],
@@ -74,6 +76,12 @@ FULL_ONLY_VARIANTS = {
     'V_variety_3': ['training.variety_samples=3'],   # best of 3 noise draws per row (variety loss)
     'V_variety_3_seed0': ['training.variety_samples=3', 'training.seed=0'],
     'V_variety_3_seed1': ['training.variety_samples=3', 'training.seed=1'],
+    # V with transition windows at a tenth of the rows (both move the bare network towards real motion)
+    'VC_variety_transitions_10': ['training.variety_samples=3', 'training.transition_fraction=0.1'],
+    'VC_variety_transitions_10_seed0': ['training.variety_samples=3', 'training.transition_fraction=0.1',
+                                        'training.seed=0'],
+    'VC_variety_transitions_10_seed1': ['training.variety_samples=3', 'training.transition_fraction=0.1',
+                                        'training.seed=1'],
     'baseline_seed0': ['training.seed=0'],           # the shipped recipe's other training seeds
     'baseline_seed1': ['training.seed=1'],
 }
@@ -244,15 +252,25 @@ def compact_table(result: dict) -> list[str]:
     return lines
 
 
+def machine_line(value) -> str:
+    """Return the machine of a result as words: a note with the measured load, or an older file's text."""
+    if not isinstance(value, dict):
+        return str(value)
+    loads = ' -> '.join(str(value[key][0]) for key in ('load_average_before', 'load_average_after')
+                        if key in value)
+    return f'{value.get("note", "")}, {value["cpu_count"]} CPUs, 1-min load average {loads}'.lstrip(', ')
+
+
 def markdown(result: dict) -> str:
     """Return the ablation table (one row per model and variant) of a measure result."""
     lines = ['# Issue 9 levers: ablation rows', '', f'Command: `{result["command"]}`', '',
-             f'Machine: {result["machine"]}.', '']
+             f'Machine: {machine_line(result["machine"])}.', '']
     full = result.get('full_training')
     if full:
         lines += [f'Full-length training: the shipped recipe ({full["recipe"]}: 9,000 steps, seed 2, '
-                  f'{", ".join(full["overrides"])}), each lever alone on it (overrides per variant in the '
-                  f"JSON); `baseline` is the shipped model (that recipe's run); wall time (s, "
+                  f'{", ".join(full["overrides"])}), the overrides of each variant on it (one lever alone '
+                  'unless its name joins two; overrides per variant in the JSON); '
+                  f"`baseline` is the shipped model (that recipe's run); wall time (s, "
                   f'{full.get("wall_note", "two runs at once")}): {full["wall_s"]}. Training seed 2 unless '
                   'a name says another: compare with the '
                   "recipe's own spread over its seeds (`baseline`, `baseline_seed0`, `baseline_seed1`).", '',
@@ -294,6 +312,8 @@ def main(argv=None) -> int:
     parser.add_argument('--switch-from', nargs='*', help='switch sources (default: the eval config: walk, '
                                                          'run, punch, dance_a)')
     parser.add_argument('--out', type=Path)
+    parser.add_argument('--machine-note', default='shared 2-core machine',
+                        help='what else ran on the machine during the measurement (written beside its load)')
     parser.add_argument('--recognizer', type=Path, default=Path('/tmp/issue9_recognizer.safetensors'),
                         help='cached independent recogniser (trained on the real train windows if absent)')
     args = parser.parse_args(argv)
@@ -308,8 +328,9 @@ def main(argv=None) -> int:
     wall_s = {path.stem: float(path.read_text()) for path in walls if path.is_file()}
     if args.full and 'baseline' in models and not models['baseline'].is_file():
         models['baseline'] = None      # the shipped file: this recipe's run (the slow test remakes it)
+    load_before = os.getloadavg()
     result = {'command': ' '.join(['benchmarks/issue9_levers.py', *(argv or sys.argv[1:])]),
-              'machine': 'shared 2-core machine, other helpers training at the same time (loaded)',
+              'machine': None,
               'full_training': None if not args.full else {
                   'recipe': str(SHIPPED_CONFIG.relative_to(REPO)), 'overrides': ['training.sample_every=0'],
                   'variants': {name: ALL_VARIANTS[name] for name in args.variants}, 'wall_s': wall_s},
@@ -325,6 +346,7 @@ def main(argv=None) -> int:
         summaries = {variant: value['summary'] for variant, value in result['models'][name].items()
                      if isinstance(value, dict) and 'summary' in value}
         print(name, f'{time.time() - start:.0f} s', json.dumps(summaries), flush=True)
+    result['machine'] = machine(load_before, note=args.machine_note)
     out = args.out or HERE / ('issue9_guards.json' if args.runs is None else 'issue9_levers.json')
     out.write_text(compact_json(result) + '\n')
     out.with_suffix('.md').write_text(markdown(result))
