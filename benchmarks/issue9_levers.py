@@ -59,31 +59,33 @@ VARIANTS = {
                        'training.critic_long=true'],
     'E_augment': [f'data={REPO / "config" / "data" / "pybullet_augment.yaml"}', 'training.body_scale=0.15'],
 }
+#: the training seeds a lever is checked on besides the shipped one (2): variants NAME_seed0, NAME_seed1
+OTHER_SEEDS = (0, 1)
+
+
+def other_seeds(name: str, overrides: list[str]) -> dict:
+    """Return {NAME_seedK: overrides + training.seed=K} for each of OTHER_SEEDS."""
+    return {f'{name}_seed{seed}': [*overrides, f'training.seed={seed}'] for seed in OTHER_SEEDS}
+
+
+def with_other_seeds(name: str, overrides: list[str]) -> dict:
+    """Return the variant ``name`` (the shipped training seed) and its :func:`other_seeds`."""
+    return {name: overrides, **other_seeds(name, overrides)}
+
+
 #: levers measured at full length only (``--full``): the phase-free speed term (lever L), an
 #: adversarial phase twice as long (6,000 steps after the 6,000 warm-up ones), fewer transition windows,
-#: the best-of-3 variety loss (lever V), and V with transition windows
+#: the best-of-3 variety loss (lever V), and V with transition windows (both move the bare network towards
+#: real motion)
 FULL_ONLY_VARIANTS = {
     'L_speed': ['loss.speed=1000'],
     'P_long_adversarial': ['training.steps=12000'],
-    'C_transitions_10': ['training.transition_fraction=0.1'],
-    'C_transitions_10_seed0': ['training.transition_fraction=0.1', 'training.seed=0'],
-    'C_transitions_10_seed1': ['training.transition_fraction=0.1', 'training.seed=1'],
-    'C_transitions_10_P': ['training.transition_fraction=0.1', 'training.steps=12000'],
-    'C_transitions_10_P_seed0': ['training.transition_fraction=0.1', 'training.steps=12000',
-                                 'training.seed=0'],
-    'C_transitions_10_P_seed1': ['training.transition_fraction=0.1', 'training.steps=12000',
-                                 'training.seed=1'],
-    'V_variety_3': ['training.variety_samples=3'],   # best of 3 noise draws per row (variety loss)
-    'V_variety_3_seed0': ['training.variety_samples=3', 'training.seed=0'],
-    'V_variety_3_seed1': ['training.variety_samples=3', 'training.seed=1'],
-    # V with transition windows at a tenth of the rows (both move the bare network towards real motion)
-    'VC_variety_transitions_10': ['training.variety_samples=3', 'training.transition_fraction=0.1'],
-    'VC_variety_transitions_10_seed0': ['training.variety_samples=3', 'training.transition_fraction=0.1',
-                                        'training.seed=0'],
-    'VC_variety_transitions_10_seed1': ['training.variety_samples=3', 'training.transition_fraction=0.1',
-                                        'training.seed=1'],
-    'baseline_seed0': ['training.seed=0'],           # the shipped recipe's other training seeds
-    'baseline_seed1': ['training.seed=1'],
+    **with_other_seeds('C_transitions_10', ['training.transition_fraction=0.1']),
+    **with_other_seeds('C_transitions_10_P', ['training.transition_fraction=0.1', 'training.steps=12000']),
+    **with_other_seeds('V_variety_3', ['training.variety_samples=3']),   # best of 3 noise draws per row
+    **with_other_seeds('VC_variety_transitions_10', ['training.variety_samples=3',
+                                                      'training.transition_fraction=0.1']),
+    **other_seeds('baseline', []),           # the shipped recipe's other training seeds
 }
 ALL_VARIANTS = {**VARIANTS, **FULL_ONLY_VARIANTS}
 SUMMARY_KEYS = ('pose_mm', 'speed_ratio', 'pelvis_ratio', 'seam_ratio', 'recognizer_ratio')
@@ -258,7 +260,7 @@ def machine_line(value) -> str:
         return str(value)
     loads = ' -> '.join(str(value[key][0]) for key in ('load_average_before', 'load_average_after')
                         if key in value)
-    return f'{value.get("note", "")}, {value["cpu_count"]} CPUs, 1-min load average {loads}'.lstrip(', ')
+    return f'{value["note"]}, {value["cpu_count"]} CPUs, 1-min load average {loads}'
 
 
 def markdown(result: dict) -> str:
@@ -312,6 +314,8 @@ def main(argv=None) -> int:
     parser.add_argument('--switch-from', nargs='*', help='switch sources (default: the eval config: walk, '
                                                          'run, punch, dance_a)')
     parser.add_argument('--out', type=Path)
+    parser.add_argument('--wall-note', default='two runs at once',
+                        help='how the --full runs were trained, for their wall times (e.g. how many at once)')
     parser.add_argument('--machine-note', default='shared 2-core machine',
                         help='what else ran on the machine during the measurement (written beside its load)')
     parser.add_argument('--recognizer', type=Path, default=Path('/tmp/issue9_recognizer.safetensors'),
@@ -324,8 +328,6 @@ def main(argv=None) -> int:
         return 0
     models = {'shipped': None} if args.runs is None else {
         name: args.runs / name / 'model.safetensors' for name in args.variants}
-    walls = [] if args.runs is None else [args.runs / f'{name}.wall_s' for name in args.variants]
-    wall_s = {path.stem: float(path.read_text()) for path in walls if path.is_file()}
     if args.full and 'baseline' in models and not models['baseline'].is_file():
         models['baseline'] = None      # the shipped file: this recipe's run (the slow test remakes it)
     load_before = os.getloadavg()
@@ -333,11 +335,11 @@ def main(argv=None) -> int:
               'machine': None,
               'full_training': None if not args.full else {
                   'recipe': str(SHIPPED_CONFIG.relative_to(REPO)), 'overrides': ['training.sample_every=0'],
-                  'variants': {name: ALL_VARIANTS[name] for name in args.variants}, 'wall_s': wall_s},
+                  'variants': {name: ALL_VARIANTS[name] for name in args.variants},
+                  'wall_note': args.wall_note},
               'reduced_training': None if args.runs is None or args.full else {
                   'steps': REDUCED_STEPS, 'overrides': REDUCED, 'variants': {name: VARIANTS[name]
-                                                                             for name in args.variants},
-                  'wall_s': wall_s},
+                                                                             for name in args.variants}},
               'models': {}}
     realism = Realism(args.recognizer)
     for name, path in models.items():
@@ -347,6 +349,10 @@ def main(argv=None) -> int:
                      if isinstance(value, dict) and 'summary' in value}
         print(name, f'{time.time() - start:.0f} s', json.dumps(summaries), flush=True)
     result['machine'] = machine(load_before, note=args.machine_note)
+    training = result['full_training'] or result['reduced_training']
+    if training is not None:     # the training wall times, read last: a run may end during the measurement
+        walls = [] if args.runs is None else [args.runs / f'{name}.wall_s' for name in args.variants]
+        training['wall_s'] = {path.stem: float(path.read_text()) for path in walls if path.is_file()}
     out = args.out or HERE / ('issue9_guards.json' if args.runs is None else 'issue9_levers.json')
     out.write_text(compact_json(result) + '\n')
     out.with_suffix('.md').write_text(markdown(result))
