@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -331,7 +332,7 @@ def main(argv=None) -> int:
     if args.full and 'baseline' in models and not models['baseline'].is_file():
         models['baseline'] = None      # the shipped file: this recipe's run (the slow test remakes it)
     load_before = os.getloadavg()
-    result = {'command': ' '.join(['benchmarks/issue9_levers.py', *(argv or sys.argv[1:])]),
+    result = {'command': shlex.join(['benchmarks/issue9_levers.py', *(argv or sys.argv[1:])]),
               'machine': None,
               'full_training': None if not args.full else {
                   'recipe': str(SHIPPED_CONFIG.relative_to(REPO)), 'overrides': ['training.sample_every=0'],
